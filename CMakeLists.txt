@@ -1,0 +1,81 @@
+# msol: Multitask Soft Option Learning in C++ (library, CLI, tests, benches).
+cmake_minimum_required(VERSION 3.20)
+project(msol VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(MSOL_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(MSOL_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(MSOL_BUILD_BENCH "Build the Google Benchmark benches" ON)
+
+set(MSOL_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wconversion -Wno-sign-conversion)
+if(MSOL_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Torch REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(tomlplusplus REQUIRED)
+find_package(fmt REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(Threads REQUIRED)
+
+# Environments: plain C++, no torch (fast to compile, usable on their own).
+file(GLOB MSOL_ENV_SOURCES CONFIGURE_DEPENDS src/envs/*.cpp)
+add_library(msol_envs STATIC ${MSOL_ENV_SOURCES})
+target_include_directories(msol_envs PUBLIC src)
+target_compile_options(msol_envs PRIVATE ${MSOL_WARNINGS})
+target_link_libraries(msol_envs PUBLIC fmt::fmt)
+
+# Everything that learns: models, algorithms, training, io.
+file(GLOB MSOL_CORE_SOURCES CONFIGURE_DEPENDS src/models/*.cpp src/algos/*.cpp src/train/*.cpp src/io/*.cpp)
+add_library(msol_core STATIC ${MSOL_CORE_SOURCES})
+target_include_directories(msol_core PUBLIC src)
+# Torch headers trip -Wshadow/-Wconversion; keep ours strict but silence theirs via SYSTEM includes.
+target_include_directories(msol_core SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
+target_compile_options(msol_core PRIVATE ${MSOL_WARNINGS})
+target_link_libraries(msol_core PUBLIC msol_envs ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json
+  tomlplusplus::tomlplusplus fmt::fmt ZLIB::ZLIB Threads::Threads ${CMAKE_DL_LIBS})
+
+file(GLOB MSOL_APP_SOURCES CONFIGURE_DEPENDS apps/*.cpp)
+add_executable(msol ${MSOL_APP_SOURCES})
+target_compile_options(msol PRIVATE ${MSOL_WARNINGS})
+target_include_directories(msol PRIVATE .)
+target_link_libraries(msol PRIVATE msol_core CLI11::CLI11)
+
+if(MSOL_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  file(GLOB MSOL_ENV_TESTS CONFIGURE_DEPENDS tests/envs/*.cpp)
+  add_executable(msol_env_tests ${MSOL_ENV_TESTS})
+  target_link_libraries(msol_env_tests PRIVATE msol_envs GTest::gtest_main)
+  target_compile_options(msol_env_tests PRIVATE ${MSOL_WARNINGS})
+  gtest_discover_tests(msol_env_tests DISCOVERY_TIMEOUT 60)
+
+  file(GLOB MSOL_CORE_TESTS CONFIGURE_DEPENDS tests/core/*.cpp tests/io/*.cpp)
+  add_executable(msol_core_tests ${MSOL_CORE_TESTS})
+  target_link_libraries(msol_core_tests PRIVATE msol_core GTest::gtest_main)
+  target_compile_options(msol_core_tests PRIVATE ${MSOL_WARNINGS})
+  target_compile_definitions(msol_core_tests PRIVATE MSOL_SOURCE_DIR="${CMAKE_SOURCE_DIR}" MSOL_BINARY="$<TARGET_FILE:msol>")
+  add_dependencies(msol_core_tests msol)
+  gtest_discover_tests(msol_core_tests DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 600)
+endif()
+
+if(MSOL_BUILD_BENCH)
+  find_package(benchmark REQUIRED)
+  file(GLOB MSOL_BENCH_SOURCES CONFIGURE_DEPENDS bench/*.cpp)
+  if(MSOL_BENCH_SOURCES)
+    add_executable(msol_bench ${MSOL_BENCH_SOURCES})
+    target_link_libraries(msol_bench PRIVATE msol_core benchmark::benchmark)
+    target_compile_options(msol_bench PRIVATE ${MSOL_WARNINGS})
+  endif()
+endif()

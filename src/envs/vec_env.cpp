@@ -1,0 +1,155 @@
+// The batched engine's stepping loop, bookkeeping and state save/restore.
+#include "envs/vec_env.h"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+
+namespace msol::envs {
+
+uint64_t derive_seed(uint64_t run_seed, uint64_t stream) {
+  auto splitmix = [](uint64_t z) {
+    z += 0x9e3779b97f4a7c15ULL;
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+  };
+  return splitmix(splitmix(run_seed) ^ (stream * 0xd1342543de82ef95ULL + 1));
+}
+
+VecEnv::VecEnv(const TaskFamily& family, Phase phase, int envs_per_task, uint64_t seed, uint64_t stream) {
+  if (envs_per_task < 1) throw std::invalid_argument("envs_per_task must be at least 1");
+  const int tasks = int(family.tasks(phase).size());
+  for (int t = 0; t < tasks; ++t)
+    for (int e = 0; e < envs_per_task; ++e) envs_.push_back(family.make_env(t, phase));
+  envs_per_task_ = envs_per_task;
+  init(seed, stream);
+}
+
+VecEnv::VecEnv(std::vector<std::unique_ptr<Env>> envs, int envs_per_task, uint64_t seed, uint64_t stream)
+    : envs_(std::move(envs)), envs_per_task_(envs_per_task) {
+  if (envs_per_task < 1 || envs_.empty() || envs_.size() % size_t(envs_per_task) != 0)
+    throw std::invalid_argument("VecEnv: number of envs must be a positive multiple of envs_per_task");
+  init(seed, stream);
+}
+
+void VecEnv::init(uint64_t seed, uint64_t stream) {
+  spec_ = envs_[0]->spec();
+  for (const auto& e : envs_) {
+    const EnvSpec& s = e->spec();
+    if (s.obs_dim != spec_.obs_dim || s.obs_active != spec_.obs_active || s.num_actions != spec_.num_actions)
+      throw std::invalid_argument("VecEnv: all environments must share one spec");
+  }
+  const size_t n = envs_.size();
+  num_tasks_ = int(n) / envs_per_task_;
+  for (size_t i = 0; i < n; ++i) rngs_.emplace_back(derive_seed(seed, (stream << 32) + i));
+  if (one_hot()) {
+    obs_index_.assign(n * size_t(spec_.obs_active), 0);
+    final_obs_index_.assign(n * size_t(spec_.obs_active), 0);
+  } else {
+    obs_.assign(n * size_t(spec_.obs_dim), 0.0f);
+    final_obs_.assign(n * size_t(spec_.obs_dim), 0.0f);
+  }
+  rewards_.assign(n, 0.0f);
+  terminated_.assign(n, 0);
+  truncated_.assign(n, 0);
+  episode_start_.assign(n, 1);
+  running_return_.assign(n, 0.0);
+  last_return_.assign(n, std::numeric_limits<double>::quiet_NaN());
+  stats_.assign(size_t(num_tasks_), TaskEpisodeStats{});
+}
+
+void VecEnv::write_obs(int i) {
+  if (one_hot())
+    envs_[size_t(i)]->write_obs_index(&obs_index_[size_t(i) * size_t(spec_.obs_active)]);
+  else
+    envs_[size_t(i)]->write_obs(&obs_[size_t(i) * size_t(spec_.obs_dim)]);
+}
+
+void VecEnv::reset() {
+  for (int i = 0; i < num_envs(); ++i) {
+    envs_[size_t(i)]->reset(rngs_[size_t(i)]);
+    write_obs(i);
+    episode_start_[size_t(i)] = 1;
+    running_return_[size_t(i)] = 0.0;
+  }
+}
+
+void VecEnv::step(const int64_t* actions) {
+  const size_t k = size_t(one_hot() ? spec_.obs_active : spec_.obs_dim);
+  for (size_t i = 0; i < envs_.size(); ++i) {
+    Env& e = *envs_[i];
+    const StepOutcome out = e.step(int(actions[i]), rngs_[i]);
+    rewards_[i] = out.reward;
+    terminated_[i] = out.terminated;
+    truncated_[i] = out.truncated;
+    running_return_[i] += out.reward;
+    const bool done = out.terminated || out.truncated;
+    episode_start_[i] = done;
+    if (done) {
+      if (one_hot())
+        e.write_obs_index(&final_obs_index_[i * k]);
+      else
+        e.write_obs(&final_obs_[i * k]);
+      TaskEpisodeStats& s = stats_[i / size_t(envs_per_task_)];
+      ++s.episodes;
+      s.return_sum += running_return_[i];
+      s.length_sum += e.elapsed_steps();
+      last_return_[i] = running_return_[i];
+      running_return_[i] = 0.0;
+      e.reset(rngs_[i]);
+    }
+    if (one_hot())
+      e.write_obs_index(&obs_index_[i * k]);
+    else
+      e.write_obs(&obs_[i * k]);
+  }
+}
+
+void VecEnv::write_dense_obs(float* out) const {
+  for (size_t i = 0; i < envs_.size(); ++i) envs_[i]->write_obs(out + i * size_t(spec_.obs_dim));
+}
+
+std::vector<TaskEpisodeStats> VecEnv::take_stats() {
+  std::vector<TaskEpisodeStats> out(static_cast<size_t>(num_tasks_));
+  out.swap(stats_);
+  return out;
+}
+
+VecEnv::State VecEnv::save_state() const {
+  State s;
+  for (size_t i = 0; i < envs_.size(); ++i) {
+    s.env_states.push_back(envs_[i]->save_state());
+    std::ostringstream os;
+    os << rngs_[i];
+    s.rngs.push_back(os.str());
+  }
+  s.running_return = running_return_;
+  s.last_return = last_return_;
+  s.stats = stats_;
+  s.episode_start = episode_start_;
+  return s;
+}
+
+void VecEnv::load_state(const State& s) {
+  const size_t n = envs_.size();
+  if (s.env_states.size() != n || s.rngs.size() != n || s.running_return.size() != n || s.last_return.size() != n ||
+      s.stats.size() != size_t(num_tasks_) || s.episode_start.size() != n)
+    throw std::invalid_argument(fmt::format("engine state is for {} envs, this engine has {}", s.env_states.size(), n));
+  for (size_t i = 0; i < n; ++i) {
+    envs_[i]->load_state(s.env_states[i]);
+    std::istringstream is(s.rngs[i]);
+    is >> rngs_[i];
+    if (!is) throw std::invalid_argument(fmt::format("engine state: RNG of env {} is unreadable", i));
+    write_obs(int(i));
+  }
+  running_return_ = s.running_return;
+  last_return_ = s.last_return;
+  stats_ = s.stats;
+  episode_start_ = s.episode_start;
+}
+
+}  // namespace msol::envs

@@ -1,0 +1,1 @@
+int msol_core_placeholder = 0;

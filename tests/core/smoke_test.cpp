@@ -1,0 +1,3 @@
+// Placeholder core test until the model lands.
+#include <gtest/gtest.h>
+TEST(Core, Builds) { SUCCEED(); }
