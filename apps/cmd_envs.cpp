@@ -1,32 +1,67 @@
-// `msol envs [--json]`: lists the environment families (placeholder until the full command lands).
+// `msol envs [--json]`: lists the environment families with observation size, actions, task lists and a
+// one-line description, as a table or as a JSON array for scripts.
 #include <CLI/CLI.hpp>
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include <iostream>
+#include <memory>
+#include <string>
 
 #include "apps/commands.h"
 #include "envs/task_family.h"
 
 namespace msol::apps {
+namespace {
+
+nlohmann::ordered_json family_json(const envs::TaskFamily& f) {
+  const envs::EnvSpec& s = f.spec();
+  return {{"name", f.name()},
+          {"description", f.description()},
+          {"obs_dim", s.obs_dim},
+          {"obs_active", s.obs_active},
+          {"num_actions", s.num_actions},
+          {"time_limit", s.time_limit},
+          {"tasks", f.tasks(envs::Phase::Train)},
+          {"test_tasks", f.tasks(envs::Phase::Test)}};
+}
+
+void print_table() {
+  std::cout << fmt::format("{:<18} {:>7} {:>7} {:>11} {:>11} {:>6}  {}\n", "family", "obs_dim", "actions",
+                           "train tasks", "test tasks", "limit", "description");
+  for (const auto& name : envs::family_names()) {
+    const auto f = envs::make_family(name);
+    const envs::EnvSpec& s = f->spec();
+    std::cout << fmt::format("{:<18} {:>7} {:>7} {:>11} {:>11} {:>6}  {}\n", name, s.obs_dim, s.num_actions,
+                             f->tasks(envs::Phase::Train).size(), f->tasks(envs::Phase::Test).size(), s.time_limit,
+                             f->description());
+  }
+  std::cout << "\nTaxi tasks are pickup-dropoff pairs (R-G, R-Y, ...); Moving Bandits tasks name the correct goal.\n"
+               "Settings (config [env] section; `msol play` flags): shift 0|1|2 (test landmarks moved), split all|gen\n"
+               "(gen: train 8, test R-B G-Y B-G Y-R), plus_action (one-hot last action appended), scramble P\n"
+               "(taxi-directional), time_limit N, bandit_tasks N.  `msol envs --json` for the task lists.\n";
+}
+
+}  // namespace
 
 void register_envs(CLI::App& app) {
   auto* sub = app.add_subcommand("envs", "List environment families with observation size, actions and tasks");
   auto json = std::make_shared<bool>(false);
-  sub->add_flag("--json", *json, "Print a JSON array");
+  sub->add_flag("--json", *json,
+                "Print a JSON array of {name, description, obs_dim, obs_active, num_actions, time_limit, tasks, "
+                "test_tasks}");
   sub->callback([json] {
     select_command([json] {
-      nlohmann::json arr = nlohmann::json::array();
-      for (const auto& name : envs::family_names()) {
-        auto f = envs::make_family(name);
-        arr.push_back({{"name", name}, {"obs_dim", f->spec().obs_dim}, {"num_actions", f->spec().num_actions},
-                       {"tasks", f->tasks(envs::Phase::Train)}});
+      if (*json) {
+        nlohmann::ordered_json arr = nlohmann::ordered_json::array();
+        for (const auto& name : envs::family_names()) arr.push_back(family_json(*envs::make_family(name)));
+        std::cout << arr.dump() << "\n";
+      } else {
+        print_table();
       }
-      std::cout << arr.dump(*json ? -1 : 2) << "\n";
       return 0;
     });
   });
 }
-
-void register_play(CLI::App& app) { app.add_subcommand("play", "Play an episode (not yet implemented)"); }
 
 }  // namespace msol::apps
