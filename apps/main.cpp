@@ -11,6 +11,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   msol::apps::register_envs(app);
   msol::apps::register_play(app);
+  msol::apps::register_train(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,0 +1,77 @@
+// `msol train [CONFIG.toml] [--set section.key=value ...] [--out DIR] [--from CHECKPOINT]`: runs the phases the
+// config names and writes the run directory.
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include <cstdio>
+#include <filesystem>
+
+#include "apps/commands.h"
+#include "io/checkpoint_file.h"
+#include "io/config.h"
+#include "train/run_config.h"
+#include "train/trainer.h"
+
+namespace msol::apps {
+namespace {
+
+struct TrainArgs {
+  std::string config_path;
+  std::vector<std::string> sets;
+  std::string out;
+  std::string from;
+  bool quiet = false;
+};
+
+int run_train(const TrainArgs& args) {
+  io::Config config(train::run_config_schema());
+  try {
+    if (!args.config_path.empty()) config.merge_file(args.config_path);
+    for (const auto& s : args.sets) config.set(s);
+    train::resolve_run_config(config);  // cross-key checks before anything is written
+  } catch (const io::ConfigError& e) {
+    std::fprintf(stderr, "msol: config error: %s\n", e.what());
+    return 2;
+  }
+  train::RunOptions options;
+  options.quiet = args.quiet;
+  options.from_checkpoint = args.from;
+  if (args.out.empty()) {
+    const std::string stem =
+        args.config_path.empty() ? std::string("default") : std::filesystem::path(args.config_path).stem().string();
+    options.out_dir = fmt::format("runs/{}-seed{}", stem, config.get_int("seed"));
+  } else {
+    options.out_dir = args.out;
+  }
+  try {
+    const train::RunSummary s = train::run(config, options);
+    std::printf("run directory: %s\n", options.out_dir.c_str());
+    if (s.train) std::printf("train: eval return %.3f over %lld frames per task (%.0f frames/s)\n", s.train->final_eval_return,
+                             static_cast<long long>(s.train->frames_per_task), s.train->fps);
+    if (s.transfer)
+      std::printf("transfer: eval return %.3f over %lld frames per task (%.0f frames/s)\n", s.transfer->final_eval_return,
+                  static_cast<long long>(s.transfer->frames_per_task), s.transfer->fps);
+  } catch (const io::ConfigError& e) {
+    std::fprintf(stderr, "msol: config error: %s\n", e.what());
+    return 2;
+  } catch (const io::CheckpointError& e) {
+    std::fprintf(stderr, "msol: checkpoint error: %s\n", e.what());
+    return 2;
+  }
+  return 0;
+}
+
+}  // namespace
+
+void register_train(CLI::App& app) {
+  auto* sub = app.add_subcommand("train", "Train options on the training tasks, then transfer to the test tasks");
+  auto args = std::make_shared<TrainArgs>();
+  sub->add_option("config", args->config_path, "TOML config (default: the paper's Taxi MSOL settings)");
+  sub->add_option("--set", args->sets, "Override a config key: section.key=value (repeatable)")->take_all();
+  sub->add_option("--out", args->out, "Run directory (default runs/<config>-seed<seed>; must not exist)");
+  sub->add_option("--from", args->from, "Trained run directory or checkpoint to start the transfer from");
+  sub->add_flag("--quiet", args->quiet, "No progress output");
+  sub->callback([args] { select_command([args] { return run_train(*args); }); });
+}
+
+}  // namespace msol::apps

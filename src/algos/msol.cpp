@@ -1,0 +1,68 @@
+// MSOL loss terms, written as the paper's equations (appendix B).
+#include "algos/msol.h"
+
+#include <cmath>
+
+namespace msol::algos {
+namespace {
+
+torch::Tensor pick(const torch::Tensor& logp, const torch::Tensor& index) {
+  return logp.gather(1, index.unsqueeze(1)).squeeze(1);
+}
+
+torch::Tensor entropy_of(const torch::Tensor& logp) { return -(logp.exp() * logp).sum(-1); }
+
+}  // namespace
+
+torch::Tensor regularised_reward(const torch::Tensor& reward, const torch::Tensor& action_log_ratio,
+                                 const torch::Tensor& termination_log_ratio, const torch::Tensor& mask, double beta) {
+  return reward + beta * action_log_ratio + beta * termination_log_ratio * mask;
+}
+
+torch::Tensor fixed_termination_prior_logp(const torch::Tensor& b, double alpha) {
+  return torch::where(b > 0.5, torch::full_like(b, std::log(1.0 - alpha)), torch::full_like(b, std::log(alpha)));
+}
+
+torch::Tensor n_step_returns(const torch::Tensor& rewards, const torch::Tensor& dones, const torch::Tensor& bootstrap,
+                             double gamma) {
+  const int64_t steps = rewards.size(0);
+  torch::Tensor out = torch::empty_like(rewards);
+  torch::Tensor g = bootstrap;
+  for (int64_t t = steps - 1; t >= 0; --t) {
+    g = rewards[t] + gamma * g * (1.0 - dones[t]);
+    out[t].copy_(g);
+  }
+  return out;
+}
+
+MsolLoss msol_loss(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c) {
+  MsolLoss out;
+  const torch::Tensor value = pass.value(batch.z_prev);
+  const torch::Tensor advantage = batch.returns - value;
+  const torch::Tensor adv = advantage.detach();
+
+  const torch::Tensor logq_l = pass.action_logp(batch.z);
+  torch::Tensor log_q = pick(logq_l, batch.a);
+  torch::Tensor entropy = entropy_of(logq_l);
+  if (c.hierarchical) {
+    const torch::Tensor logq_h = pass.master_logp();
+    const torch::Tensor logq_t = pass.termination_logp(batch.z_prev);
+    log_q = log_q + pick(logq_h, batch.z) * batch.b + pick(logq_t, batch.b.to(torch::kInt64)) * batch.mask;
+    entropy = entropy + entropy_of(logq_t) * batch.mask + entropy_of(logq_h) * batch.b;
+  }
+  out.value = 0.5 * advantage.pow(2).mean();
+  out.policy = -(adv * log_q).mean();
+  out.entropy = entropy.mean();
+  out.total = 2.0 * c.value * out.value + out.policy - c.entropy * out.entropy;
+  if (c.learn_priors) {
+    torch::Tensor prior_nll = -pick(pass.prior_action_logp(batch.z), batch.a);
+    if (c.hierarchical) prior_nll = prior_nll - pick(pass.prior_termination_logp(batch.z_prev), batch.b_tilde) * batch.mask;
+    out.prior = prior_nll.mean();
+    out.total = out.total + c.prior * out.prior;
+  } else {
+    out.prior = torch::zeros({});
+  }
+  return out;
+}
+
+}  // namespace msol::algos

@@ -1,0 +1,60 @@
+// The MSOL objective (paper section 3 and appendix B; REFERENCE.md section 2): the regularised reward,
+// n-step returns and the A2C loss with the prior distillation and entropy terms. Distral is the same
+// machinery with one option and no master or termination terms.
+#pragma once
+
+#include <torch/torch.h>
+
+#include "models/hierarchical_policy.h"
+
+namespace msol::algos {
+
+// Eq. (9) as the authors ran it (the q^H/p^H term is dropped; the entropy bonus takes its role):
+//   R_reg = r + beta * [ln p^L(a|s,z) - ln q^L(a|s,z)] + beta * [ln p^T(b) - ln q^T(b|s,z_prev)] * mask
+// mask = 0 at episode starts, where b = 1 is forced rather than sampled.
+torch::Tensor regularised_reward(const torch::Tensor& reward, const torch::Tensor& action_log_ratio,
+                                 const torch::Tensor& termination_log_ratio, const torch::Tensor& mask, double beta);
+
+// ln p^T(b) of the fixed Bernoulli termination prior used during option learning: p^T(b=0) = alpha.
+torch::Tensor fixed_termination_prior_logp(const torch::Tensor& b, double alpha);
+
+// k-step returns (appendix B, eq. for A): G_t = R_t + gamma * G_{t+1} * (1 - done_t), G_S = bootstrap.
+// rewards, dones: [S, N]; bootstrap: [N]. Returns [S, N].
+torch::Tensor n_step_returns(const torch::Tensor& rewards, const torch::Tensor& dones, const torch::Tensor& bootstrap,
+                             double gamma);
+
+// One update's samples, rows task-major and aligned.
+struct MsolBatch {
+  torch::Tensor obs;       // int64 [B, K] indices or float [B, D]
+  torch::Tensor z_prev;    // int64 [B], num_options = no option (episode start)
+  torch::Tensor b;         // float [B], 1 = terminated (forced at episode start)
+  torch::Tensor z;         // int64 [B]
+  torch::Tensor a;         // int64 [B]
+  torch::Tensor b_tilde;   // int64 [B], 1 = a fresh master sample z' differs from z_prev
+  torch::Tensor mask;      // float [B], 0 at episode starts
+  torch::Tensor returns;   // float [B]
+};
+
+struct MsolCoefficients {
+  double value = 0.5;    // lambda_V (2 lambda_V = 1 in the paper)
+  double prior = 1.0;    // lambda_P
+  double entropy = 0.1;  // lambda_H
+  bool hierarchical = true;  // false: Distral, no master or termination terms at all
+  bool learn_priors = true;  // false at transfer: priors are frozen, no distillation term
+};
+
+// Scalar loss terms, for logging; `total` is what is differentiated.
+struct MsolLoss {
+  torch::Tensor total;
+  torch::Tensor value;           // mean 0.5 A^2 (before lambda_V)
+  torch::Tensor policy;          // mean -A (ln q^L + b ln q^H + mask ln q^T)
+  torch::Tensor prior;           // mean -(ln p^L(a) + mask ln p^T(b~))
+  torch::Tensor entropy;         // mean (H_a + mask H_b + b H_z)
+};
+
+// Appendix B: L = lambda_V A^2 - A^- (ln q^L + b ln q^H + mask ln q^T)
+//               + lambda_P (-ln p^L(a) - mask ln p^T(b~)) - lambda_H (H_a + mask H_b + b H_z),
+// averaged over tasks, steps and envs. Entropies are per sample and masked per sample.
+MsolLoss msol_loss(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c);
+
+}  // namespace msol::algos

@@ -1,0 +1,237 @@
+// Encoder, per-task heads and the hierarchical policy's forward pieces.
+#include "models/hierarchical_policy.h"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace msol::models {
+namespace {
+
+const double kEncoderGain = std::sqrt(2.0);
+constexpr double kPolicyGain = 0.01;
+constexpr double kValueGain = 1.0;
+
+// Orthogonal [out, in] weight with the given gain, zero bias (REFERENCE.md section 2).
+void init_linear(torch::nn::Linear& l, double gain) {
+  torch::NoGradGuard g;
+  torch::nn::init::orthogonal_(l->weight, gain);
+  torch::nn::init::zeros_(l->bias);
+}
+
+torch::Tensor orthogonal(int64_t out, int64_t in, double gain) {
+  torch::Tensor w = torch::empty({out, in});
+  torch::nn::init::orthogonal_(w, gain);
+  return w;
+}
+
+void copy_parameters(torch::nn::Module& from, torch::nn::Module& to) {
+  torch::NoGradGuard g;
+  auto src = from.named_parameters(true);
+  for (auto& p : to.named_parameters(true)) p.value().copy_(src[p.key()]);
+}
+
+}  // namespace
+
+EncoderImpl::EncoderImpl(const PolicyConfig& c) : config_(c) {
+  if (c.obs_dim <= 0 || c.num_options <= 0 || c.hidden <= 0 || c.features <= 0 || c.option_embed <= 0)
+    throw std::invalid_argument("encoder: obs_dim, num_options, hidden, features and option_embed must be positive");
+  const bool one_hot = c.obs_active > 0;
+  first_weight_ = register_parameter("first_weight", one_hot ? torch::empty({c.obs_dim, c.hidden}) : torch::empty({c.hidden, c.obs_dim}));
+  first_bias_ = register_parameter("first_bias", torch::zeros({c.hidden}));
+  const int state_dim = c.hidden2 > 0 ? c.hidden2 : c.hidden;
+  if (c.hidden2 > 0) second_ = register_module("second", torch::nn::Linear(c.hidden, c.hidden2));
+  option_embed_ = register_module("option_embed", torch::nn::Linear(c.num_options, c.option_embed));
+  last_state_weight_ = register_parameter("last_state_weight", torch::empty({c.features, state_dim}));
+  last_option_weight_ = register_parameter("last_option_weight", torch::empty({c.features, c.option_embed}));
+  last_bias_ = register_parameter("last_bias", torch::zeros({c.features}));
+  reset_parameters();
+}
+
+void EncoderImpl::reset_parameters() {
+  torch::NoGradGuard g;
+  const bool one_hot = config_.obs_active > 0;
+  torch::Tensor w1 = orthogonal(config_.hidden, config_.obs_dim, kEncoderGain);
+  first_weight_.copy_(one_hot ? w1.t() : w1);
+  first_bias_.zero_();
+  if (second_) init_linear(second_, kEncoderGain);
+  init_linear(option_embed_, kEncoderGain);
+  // The last layer is one Linear on [state embedding, option embedding]; initialise it whole, then split.
+  const int64_t state_dim = last_state_weight_.size(1);
+  torch::Tensor w = orthogonal(config_.features, state_dim + config_.option_embed, kEncoderGain);
+  last_state_weight_.copy_(w.narrow(1, 0, state_dim));
+  last_option_weight_.copy_(w.narrow(1, state_dim, config_.option_embed));
+  last_bias_.zero_();
+}
+
+EncodedState EncoderImpl::forward(const torch::Tensor& obs) {
+  torch::Tensor h;
+  if (config_.obs_active > 0) {
+    const int64_t batch = obs.size(0);
+    h = first_weight_.index_select(0, obs.reshape({-1}));
+    if (config_.obs_active > 1) h = h.view({batch, config_.obs_active, config_.hidden}).sum(1);
+    h = torch::relu(h + first_bias_);
+  } else {
+    h = torch::relu(torch::addmm(first_bias_, obs, first_weight_.t()));
+  }
+  if (second_) h = torch::relu(second_->forward(h));
+  EncodedState out;
+  out.state_part = torch::addmm(last_bias_, h, last_state_weight_.t());
+  // Option embeddings: row z is E onehot(z) + b_E; the last row (no option) is b_E alone.
+  torch::Tensor embed = torch::cat({option_embed_->weight.t() + option_embed_->bias, option_embed_->bias.unsqueeze(0)}, 0);
+  out.option_part = torch::mm(embed, last_option_weight_.t());
+  return out;
+}
+
+torch::Tensor EncoderImpl::features(const EncodedState& enc, const torch::Tensor& option) {
+  return torch::relu(enc.state_part + enc.option_part.index_select(0, option));
+}
+
+TaskHeadsImpl::TaskHeadsImpl(int tasks, int in, int out, double gain) : gain_(gain) {
+  weight_ = register_parameter("weight", torch::empty({tasks, in, out}));
+  bias_ = register_parameter("bias", torch::zeros({tasks, out}));
+  for (int t = 0; t < tasks; ++t) reset_task(t);
+}
+
+void TaskHeadsImpl::reset_task(int task) {
+  torch::NoGradGuard g;
+  weight_[task].copy_(orthogonal(weight_.size(2), weight_.size(1), gain_).t());
+  bias_[task].zero_();
+}
+
+void TaskHeadsImpl::copy_task_from(int task, const torch::nn::Linear& shared) {
+  torch::NoGradGuard g;
+  weight_[task].copy_(shared->weight.t());
+  bias_[task].copy_(shared->bias);
+}
+
+torch::Tensor TaskHeadsImpl::forward(const torch::Tensor& x) {
+  const int64_t tasks = weight_.size(0);
+  const int64_t rows = x.size(0) / tasks;
+  torch::Tensor y = torch::baddbmm(bias_.unsqueeze(1), x.view({tasks, rows, x.size(1)}), weight_);
+  return y.view({tasks * rows, weight_.size(2)});
+}
+
+HierarchicalPolicyImpl::HierarchicalPolicyImpl(const PolicyConfig& c) : config_(c) {
+  if (c.num_tasks <= 0 || c.num_actions <= 0) throw std::invalid_argument("policy: num_tasks and num_actions must be positive");
+  rebuild_encoders(1, {0, 0, 0});
+  master_ = register_module("master", TaskHeads(c.num_tasks, c.features, c.num_options, kPolicyGain));
+  termination_ = register_module("termination", TaskHeads(c.num_tasks, c.features, 2, kPolicyGain));
+  option_policy_ = register_module("option_policy", TaskHeads(c.num_tasks, c.features, c.num_actions, kPolicyGain));
+  value_ = register_module("value", TaskHeads(c.num_tasks, c.features, 1, kValueGain));
+  prior_policy_ = register_module("prior_policy", torch::nn::Linear(c.features, c.num_actions));
+  prior_termination_ = register_module("prior_termination", torch::nn::Linear(c.features, 2));
+  init_linear(prior_policy_, kPolicyGain);
+  init_linear(prior_termination_, kPolicyGain);
+  // Posteriors start at their priors: the KL terms start at zero.
+  for (int t = 0; t < c.num_tasks; ++t) {
+    option_policy_->copy_task_from(t, prior_policy_);
+    termination_->copy_task_from(t, prior_termination_);
+  }
+}
+
+void HierarchicalPolicyImpl::rebuild_encoders(int count, std::array<int, 3> roles) {
+  while (int(encoders_.size()) < count) {
+    const std::string name = "encoder" + std::to_string(encoders_.size());
+    encoders_.push_back(register_module(name, Encoder(config_)));
+  }
+  role_encoder_ = roles;
+}
+
+void HierarchicalPolicyImpl::reset_task(int task) {
+  master_->reset_task(task);
+  value_->reset_task(task);
+  option_policy_->copy_task_from(task, prior_policy_);
+  termination_->copy_task_from(task, prior_termination_);
+}
+
+void HierarchicalPolicyImpl::prepare_transfer(const TransferSetup& s) {
+  if (num_encoders() != 1) throw std::logic_error("prepare_transfer: the policy has already been prepared for transfer");
+  config_.num_tasks = s.num_tasks;
+  tie_posteriors_ = s.tie_posteriors;
+  // Hard options need an encoder the master can train without moving the options: never share it then.
+  const bool split = s.split_encoders || s.tie_posteriors;
+  if (split) {
+    rebuild_encoders(3, {0, s.tie_posteriors ? 0 : 1, 2});
+    copy_parameters(*encoders_[0], *encoders_[1]);
+    if (s.reinit_master_encoder)
+      encoders_[2]->reset_parameters();
+    else
+      copy_parameters(*encoders_[0], *encoders_[2]);
+    for (auto& p : encoders_[0]->parameters()) p.set_requires_grad(false);
+    if (s.tie_posteriors)
+      for (auto& p : encoders_[1]->parameters()) p.set_requires_grad(false);  // unused copy: keep it out of the optimiser
+  }
+  master_ = replace_module("master", TaskHeads(s.num_tasks, config_.features, config_.num_options, kPolicyGain));
+  termination_ = replace_module("termination", TaskHeads(s.num_tasks, config_.features, 2, kPolicyGain));
+  option_policy_ = replace_module("option_policy", TaskHeads(s.num_tasks, config_.features, config_.num_actions, kPolicyGain));
+  value_ = replace_module("value", TaskHeads(s.num_tasks, config_.features, 1, kValueGain));
+  for (int t = 0; t < s.num_tasks; ++t) {
+    option_policy_->copy_task_from(t, prior_policy_);
+    termination_->copy_task_from(t, prior_termination_);
+  }
+  if (s.tie_posteriors) {
+    for (auto& p : option_policy_->parameters()) p.set_requires_grad(false);
+    for (auto& p : termination_->parameters()) p.set_requires_grad(false);
+  }
+  for (auto& p : prior_policy_->parameters()) p.set_requires_grad(false);
+  for (auto& p : prior_termination_->parameters()) p.set_requires_grad(false);
+}
+
+std::vector<torch::Tensor> HierarchicalPolicyImpl::trainable_parameters() {
+  std::vector<torch::Tensor> out;
+  for (auto& p : parameters())
+    if (p.requires_grad()) out.push_back(p);
+  return out;
+}
+
+PolicyPass::PolicyPass(HierarchicalPolicyImpl& policy, const torch::Tensor& obs)
+    : policy_(policy), encoded_(size_t(policy.num_encoders())), obs_(obs) {
+  no_option_ = torch::full({obs.size(0)}, policy.config().num_options, torch::kInt64);
+}
+
+torch::Tensor PolicyPass::features(Role role, const torch::Tensor& option) {
+  const int e = policy_.encoder_of(role);
+  for (const Cached& c : cache_)
+    if (c.encoder == e && c.option == option.data_ptr()) return c.features;
+  if (!encoded_[size_t(e)]) encoded_[size_t(e)] = policy_.encoders_[size_t(e)]->forward(obs_);
+  cache_.push_back(Cached{e, option.data_ptr(), EncoderImpl::features(*encoded_[size_t(e)], option)});
+  // Keep the option tensor alive so that its address cannot be reused by another tensor in this pass.
+  keep_alive_.push_back(option);
+  return cache_.back().features;
+}
+
+torch::Tensor PolicyPass::master_logp() {
+  return torch::log_softmax(policy_.master_->forward(features(Role::Master, no_option_)), -1);
+}
+
+torch::Tensor PolicyPass::termination_logp(const torch::Tensor& z_prev) {
+  if (policy_.tied()) return prior_termination_logp(z_prev);
+  return torch::log_softmax(policy_.termination_->forward(features(Role::Option, z_prev)), -1);
+}
+
+torch::Tensor PolicyPass::value(const torch::Tensor& z_prev) {
+  return policy_.value_->forward(features(Role::Master, z_prev)).squeeze(-1);
+}
+
+torch::Tensor PolicyPass::action_logp(const torch::Tensor& z) {
+  if (policy_.tied()) return prior_action_logp(z);
+  return torch::log_softmax(policy_.option_policy_->forward(features(Role::Option, z)), -1);
+}
+
+torch::Tensor PolicyPass::prior_action_logp(const torch::Tensor& z) {
+  return torch::log_softmax(policy_.prior_policy_->forward(features(Role::Prior, z)), -1);
+}
+
+torch::Tensor PolicyPass::prior_termination_logp(const torch::Tensor& z_prev) {
+  return torch::log_softmax(policy_.prior_termination_->forward(features(Role::Prior, z_prev)), -1);
+}
+
+torch::Tensor sample_categorical(const torch::Tensor& logp, at::Generator& gen) {
+  const int64_t k = logp.size(-1);
+  torch::Tensor cdf = logp.exp().cumsum(-1);
+  torch::Tensor u = torch::rand({logp.size(0), 1}, gen, torch::kFloat);
+  return (cdf < u).sum(-1).clamp_max(k - 1);
+}
+
+}  // namespace msol::models

@@ -1,0 +1,145 @@
+// The hierarchical policy of MSOL (REFERENCE.md section 2): a shared encoder with the option injected before
+// the last hidden layer, per-task posterior heads (master q^H, termination q^T, intra-option q^L, value V)
+// and shared learned priors (p^L, p^T).
+//
+// The option enters the last hidden layer through a linear map, so its contribution is one vector per
+// option: features(s, z) = relu(W_s enc(s) + b + c_z) with c_z = W_o (E onehot(z) + b_E). We compute the
+// state part once and add c_z for whichever option a head needs; this is exactly the concatenation of the
+// paper's architecture, without the repeated multiply. Option index m (= num_options) means "no option"
+// (the master's input, z zeroed).
+#pragma once
+
+#include <torch/torch.h>
+
+#include <array>
+#include <optional>
+#include <vector>
+
+namespace msol::models {
+
+struct PolicyConfig {
+  int obs_dim = 0;
+  int obs_active = 0;   // > 0: observations are one-hot index lists [B, obs_active] (embedding look-up)
+  int num_actions = 0;
+  int num_options = 4;
+  int num_tasks = 1;
+  int hidden = 512;     // first state layer
+  int hidden2 = 256;    // second state layer (0: none)
+  int option_embed = 128;
+  int features = 512;   // last hidden layer, on [state embedding, option embedding]
+};
+
+// The state-dependent part of the last hidden layer and the option vectors c_0..c_m (row m: no option).
+struct EncodedState {
+  torch::Tensor state_part;   // [B, F], pre-activation
+  torch::Tensor option_part;  // [m+1, F]
+};
+
+class EncoderImpl : public torch::nn::Module {
+ public:
+  explicit EncoderImpl(const PolicyConfig& config);
+  EncodedState forward(const torch::Tensor& obs);
+  // relu(state_part + c_option) for an int64 option per row ([B], values 0..m).
+  static torch::Tensor features(const EncodedState& enc, const torch::Tensor& option);
+  void reset_parameters();
+
+ private:
+  PolicyConfig config_;
+  torch::Tensor first_weight_;  // one-hot: [obs_dim, hidden] rows looked up; dense: [hidden, obs_dim]
+  torch::Tensor first_bias_;
+  torch::nn::Linear second_{nullptr};
+  torch::nn::Linear option_embed_{nullptr};  // onehot(z) -> option_embed
+  torch::Tensor last_state_weight_, last_option_weight_, last_bias_;
+};
+TORCH_MODULE(Encoder);
+
+// n independent linear heads, one per task, applied to rows laid out task-major ([T*R, in]).
+class TaskHeadsImpl : public torch::nn::Module {
+ public:
+  TaskHeadsImpl(int tasks, int in, int out, double gain);
+  torch::Tensor forward(const torch::Tensor& x);  // [T*R, in] -> [T*R, out]
+  void reset_task(int task);
+  void copy_task_from(int task, const torch::nn::Linear& shared);
+  int tasks() const { return int(weight_.size(0)); }
+  torch::Tensor weight_, bias_;  // [T, in, out], [T, out]
+
+ private:
+  double gain_;
+};
+TORCH_MODULE(TaskHeads);
+
+// Which encoder each part of the policy reads. During option learning all three are the one shared encoder;
+// at transfer the authors split it into a frozen prior copy, a fine-tuned option copy and a master copy.
+enum class Role : int { Prior = 0, Option = 1, Master = 2 };
+
+class HierarchicalPolicyImpl : public torch::nn::Module {
+ public:
+  explicit HierarchicalPolicyImpl(const PolicyConfig& config);
+  const PolicyConfig& config() const { return config_; }
+
+  // Transfer to new tasks: new task heads, q^L and q^T copied from the priors, fresh master and value heads,
+  // priors frozen. split_encoders: separate prior (frozen), option and master encoders; reinit_master: the
+  // master copy is re-initialised. tie_posteriors: q^L = p^L and q^T = p^T exactly (hard/frozen options).
+  struct TransferSetup {
+    int num_tasks = 1;
+    bool split_encoders = true;
+    bool reinit_master_encoder = true;
+    bool tie_posteriors = false;
+  };
+  void prepare_transfer(const TransferSetup& setup);
+  // Task reset during option learning: fresh master and value heads, posteriors copied from the priors.
+  void reset_task(int task);
+
+  int num_encoders() const { return int(encoders_.size()); }
+  int encoder_of(Role r) const { return role_encoder_[size_t(r)]; }
+  bool tied() const { return tie_posteriors_; }
+  Encoder& encoder(int i) { return encoders_[size_t(i)]; }
+
+  // Parameters the optimiser updates (excludes frozen priors).
+  std::vector<torch::Tensor> trainable_parameters();
+
+  TaskHeads master_{nullptr}, termination_{nullptr}, option_policy_{nullptr}, value_{nullptr};
+  torch::nn::Linear prior_policy_{nullptr}, prior_termination_{nullptr};
+
+ private:
+  void rebuild_encoders(int count, std::array<int, 3> roles);
+  friend class PolicyPass;
+  PolicyConfig config_;
+  std::vector<Encoder> encoders_;
+  std::array<int, 3> role_encoder_{0, 0, 0};
+  bool tie_posteriors_ = false;
+};
+TORCH_MODULE(HierarchicalPolicy);
+
+// One forward evaluation of the policy on a batch of observations laid out task-major (rows of task t are
+// t*R .. t*R+R-1). Each encoder runs once; each (encoder, option) feature map is computed once and reused.
+// All log-probabilities are log-softmax outputs over the last dimension.
+class PolicyPass {
+ public:
+  PolicyPass(HierarchicalPolicyImpl& policy, const torch::Tensor& obs);
+  torch::Tensor master_logp();                                   // log q^H(z|s)          [B, m]
+  torch::Tensor termination_logp(const torch::Tensor& z_prev);   // log q^T(b|s,z_{t-1})  [B, 2]
+  torch::Tensor value(const torch::Tensor& z_prev);              // V(s, z_{t-1})         [B]
+  torch::Tensor action_logp(const torch::Tensor& z);             // log q^L(a|s,z)        [B, A]
+  torch::Tensor prior_action_logp(const torch::Tensor& z);       // log p^L(a|s,z)        [B, A]
+  torch::Tensor prior_termination_logp(const torch::Tensor& z_prev);  // log p^T_theta(b|s,z_{t-1}) [B, 2]
+
+ private:
+  torch::Tensor features(Role role, const torch::Tensor& option);
+  HierarchicalPolicyImpl& policy_;
+  std::vector<std::optional<EncodedState>> encoded_;
+  struct Cached {
+    int encoder;
+    const void* option;  // identity of the option tensor's storage
+    torch::Tensor features;
+  };
+  std::vector<Cached> cache_;
+  std::vector<torch::Tensor> keep_alive_;
+  torch::Tensor no_option_;
+  torch::Tensor obs_;
+};
+
+// Samples one category per row from log-probabilities [B, k] with the given generator.
+torch::Tensor sample_categorical(const torch::Tensor& logp, at::Generator& gen);
+
+}  // namespace msol::models

@@ -1,0 +1,38 @@
+// One decision step of the hierarchical policy (paper Fig. 1 and algorithm 1): b ~ q^T(.|s, z_prev) (b = 1 at
+// episode start), z ~ q^H(.|s) when b = 1 else z_prev, a ~ q^L(.|s, z); plus the log-ratios of the
+// regularised reward and the distillation target b~. Used by the rollout (sampling) and evaluation (argmax).
+#pragma once
+
+#include <torch/torch.h>
+
+#include "models/hierarchical_policy.h"
+
+namespace msol::train {
+
+struct ActOptions {
+  bool hierarchical = true;     // false: Distral, one option and no termination
+  bool greedy = false;          // argmax for b, z and a (deterministic evaluation)
+  bool fixed_termination_prior = true;  // option learning: p^T is Bernoulli(alpha); transfer: learned p^T_theta
+  double termination_alpha = 0.95;
+};
+
+struct Decision {
+  torch::Tensor b;                      // float [N]: 1 = previous option terminated
+  torch::Tensor z;                      // int64 [N]
+  torch::Tensor a;                      // int64 [N]
+  torch::Tensor b_tilde;                // int64 [N]: a fresh master sample differs from z_prev
+  torch::Tensor action_log_ratio;       // ln p^L(a|s,z) - ln q^L(a|s,z)
+  torch::Tensor termination_log_ratio;  // ln p^T(b) - ln q^T(b|s,z_prev), 0 where masked
+  torch::Tensor mask;                   // float [N]: 0 at episode starts
+};
+
+// obs: the current observations (task-major rows); z_prev: int64 [N] with num_options at episode starts;
+// start: float [N], 1 where this observation begins an episode.
+Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev,
+                const torch::Tensor& start, const ActOptions& options, at::Generator& gen);
+
+// Threads of the learner: LibTorch's intra-op pool, OpenMP and OpenBLAS's own pool (at::set_num_threads does
+// not reach OpenBLAS's pthreads pool).
+void pin_threads(int threads);
+
+}  // namespace msol::train

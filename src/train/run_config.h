@@ -1,0 +1,73 @@
+// The run configuration: every setting of a training run, its default, range and meaning (one schema), and
+// the typed view the trainer reads. Config files are TOML; `--set section.key=value` overrides any key.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "envs/task_family.h"
+#include "io/config.h"
+
+namespace msol::train {
+
+enum class Algo { Msol, Distral };
+enum class TransferMode { Soft, Frozen };
+
+struct EnvSettings {
+  std::string family;
+  envs::FamilySettings family_settings;
+  int envs_per_task = 3;
+};
+
+struct ModelSettings {
+  int options = 4, hidden = 512, hidden2 = 256, option_embed = 128, features = 512;
+};
+
+// Settings shared by the phases' optimisation.
+struct OptimSettings {
+  int n_steps = 5;
+  double gamma = 0.95;
+  double rms_alpha = 0.99, rms_eps = 5e-5, max_grad_norm = 0.5;
+  double value_coef = 0.5, prior_coef = 1.0;
+  double termination_alpha = 0.95;  // fixed termination prior p^T(b=0) during option learning
+  bool truncation_bootstrap = true;
+};
+
+struct PhaseSettings {
+  int64_t frames_per_task = 0;
+  double lr = 1e-3;
+  double beta_start = 0.0, beta_end = 0.0;
+  double entropy_start = 0.0, entropy_end = 0.0;
+  int64_t task_reset_interval = 0;  // updates between task resets (training only; 0 = off)
+  int tasks_per_reset = 2;
+};
+
+struct TransferSettings {
+  TransferMode mode = TransferMode::Soft;
+  bool split_encoders = true;
+  bool reinit_master_encoder = true;
+};
+
+struct RunConfig {
+  uint64_t seed = 1;
+  int threads = 1;
+  Algo algo = Algo::Msol;
+  bool run_train = true, run_transfer = true;
+  EnvSettings env;
+  ModelSettings model;
+  OptimSettings optim;
+  PhaseSettings train, transfer;
+  TransferSettings transfer_setup;
+  int64_t eval_interval_frames = 20000;
+  int eval_episodes_per_task = 10;
+  int64_t log_interval_frames = 5000;
+  int64_t checkpoint_interval_frames = 100000;
+  int keep_checkpoints = 3;
+};
+
+// The schema of every key (defaults are the paper's Taxi MSOL settings).
+const io::ConfigSchema& run_config_schema();
+// Typed view with cross-key checks (envs and tasks, phases and budgets); throws io::ConfigError.
+RunConfig resolve_run_config(const io::Config& config);
+
+}  // namespace msol::train

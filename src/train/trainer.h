@@ -1,0 +1,34 @@
+// Runs the phases a config names (option learning on the training tasks, then transfer to the test tasks),
+// writing the run directory: config.toml (resolved), metrics.csv, checkpoints/, summary.json.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "io/config.h"
+
+namespace msol::train {
+
+struct RunOptions {
+  std::string out_dir;          // the run directory (must not exist yet)
+  std::string from_checkpoint;  // start the transfer from this trained checkpoint
+  bool quiet = false;           // no progress output
+};
+
+struct PhaseSummary {
+  double final_eval_return = 0.0;
+  std::vector<double> final_eval_task_returns;
+  int64_t frames_per_task = 0;
+  int64_t updates = 0;
+  double fps = 0.0;      // env frames per second, all tasks together
+  double seconds = 0.0;
+};
+
+struct RunSummary {
+  std::optional<PhaseSummary> train, transfer;
+};
+
+RunSummary run(const io::Config& config, const RunOptions& options);
+
+}  // namespace msol::train

@@ -1,0 +1,168 @@
+// The hierarchical policy: shapes, agreement with the straightforward architecture, transfer set-up.
+#include <gtest/gtest.h>
+
+#include "reference_policy.h"
+
+namespace msol {
+namespace {
+
+models::PolicyConfig tiny(int obs_active = 1, int tasks = 3, int options = 2) {
+  models::PolicyConfig c;
+  c.obs_dim = obs_active > 0 ? 7 : 4;
+  c.obs_active = obs_active;
+  c.num_actions = 3;
+  c.num_options = options;
+  c.num_tasks = tasks;
+  c.hidden = 6;
+  c.hidden2 = 5;
+  c.option_embed = 3;
+  c.features = 4;
+  return c;
+}
+
+// Valid one-hot index lists: like the environments' (state, last action) layout, the hot entries of a row lie in
+// disjoint ranges, so they never coincide.
+torch::Tensor random_obs(const models::PolicyConfig& c, int64_t rows) {
+  if (c.obs_active == 0) return torch::randn({rows, c.obs_dim});
+  const int64_t span = c.obs_dim / c.obs_active;
+  std::vector<torch::Tensor> cols;
+  for (int k = 0; k < c.obs_active; ++k) cols.push_back(torch::randint(k * span, (k + 1) * span, {rows}, torch::kInt64));
+  return torch::stack(cols, 1);
+}
+
+TEST(Policy, PassReturnsOneDistributionPerRowForEveryHead) {
+  torch::manual_seed(0);
+  for (int options : {1, 2, 4}) {
+    const auto c = tiny(1, 3, options);
+    models::HierarchicalPolicy p(c);
+    const int64_t rows = 3 * 5;
+    models::PolicyPass pass(*p, random_obs(c, rows));
+    const torch::Tensor z = torch::randint(0, options, {rows}, torch::kInt64);
+    EXPECT_EQ(pass.master_logp().sizes(), (std::vector<int64_t>{rows, options}));
+    EXPECT_EQ(pass.termination_logp(z).sizes(), (std::vector<int64_t>{rows, 2}));
+    EXPECT_EQ(pass.value(z).sizes(), (std::vector<int64_t>{rows}));
+    EXPECT_EQ(pass.action_logp(z).sizes(), (std::vector<int64_t>{rows, 3}));
+    EXPECT_EQ(pass.prior_action_logp(z).sizes(), (std::vector<int64_t>{rows, 3}));
+    EXPECT_NEAR(pass.action_logp(z).exp().sum(-1).mean().item<double>(), 1.0, 1e-6);
+  }
+}
+
+// The option-vector decomposition and the embedding look-up are the paper's concatenation architecture.
+TEST(Policy, OptimisedForwardEqualsConcatenationArchitectureForSeveralTasksAndOptions) {
+  torch::manual_seed(1);
+  for (int obs_active : {0, 1, 2}) {
+    for (int options : {1, 3}) {
+      const auto c = tiny(obs_active, 4, options);
+      models::HierarchicalPolicy p(c);
+      // Non-trivial heads: the default init copies priors into posteriors and uses a tiny gain.
+      {
+        torch::NoGradGuard g;
+        for (auto& t : p->parameters()) t.copy_(torch::randn_like(t));
+      }
+      const int64_t rows = 4 * 3;
+      const torch::Tensor obs = random_obs(c, rows);
+      const torch::Tensor z = torch::randint(0, options + 1, {rows}, torch::kInt64);  // includes "no option"
+      const torch::Tensor none = torch::full({rows}, options, torch::kInt64);
+      testing::ReferencePolicy ref{*p};
+      models::PolicyPass pass(*p, obs);
+      const torch::Tensor fz = ref.features(0, obs, z), fn = ref.features(0, obs, none);
+      EXPECT_TRUE(torch::allclose(pass.master_logp(), torch::log_softmax(ref.task_heads(p->master_, fn), -1), 1e-5, 1e-5));
+      EXPECT_TRUE(torch::allclose(pass.termination_logp(z), torch::log_softmax(ref.task_heads(p->termination_, fz), -1), 1e-5, 1e-5));
+      EXPECT_TRUE(torch::allclose(pass.value(z), ref.task_heads(p->value_, fz).squeeze(-1), 1e-5, 1e-5));
+      EXPECT_TRUE(torch::allclose(pass.action_logp(z), torch::log_softmax(ref.task_heads(p->option_policy_, fz), -1), 1e-5, 1e-5));
+      EXPECT_TRUE(torch::allclose(pass.prior_action_logp(z), torch::log_softmax(p->prior_policy_->forward(fz), -1), 1e-5, 1e-5));
+      EXPECT_TRUE(torch::allclose(pass.prior_termination_logp(z), torch::log_softmax(p->prior_termination_->forward(fz), -1), 1e-5, 1e-5));
+    }
+  }
+}
+
+TEST(Policy, OptimisedGradientsEqualConcatenationArchitecture) {
+  torch::manual_seed(2);
+  const auto c = tiny(2, 2, 3);
+  models::HierarchicalPolicy p(c);
+  {
+    torch::NoGradGuard g;
+    for (auto& t : p->parameters()) t.copy_(torch::randn_like(t));
+  }
+  const int64_t rows = 2 * 4;
+  const torch::Tensor obs = random_obs(c, rows);
+  const torch::Tensor z = torch::randint(0, 3, {rows}, torch::kInt64);
+  auto grads = [&](bool optimised) {
+    p->zero_grad();
+    torch::Tensor loss;
+    if (optimised) {
+      models::PolicyPass pass(*p, obs);
+      loss = pass.action_logp(z).pow(2).sum() + pass.value(z).pow(2).sum() + pass.master_logp().sum();
+    } else {
+      testing::ReferencePolicy ref{*p};
+      const torch::Tensor fz = ref.features(0, obs, z), fn = ref.features(0, obs, torch::full({rows}, 3, torch::kInt64));
+      loss = torch::log_softmax(ref.task_heads(p->option_policy_, fz), -1).pow(2).sum() +
+             ref.task_heads(p->value_, fz).squeeze(-1).pow(2).sum() +
+             torch::log_softmax(ref.task_heads(p->master_, fn), -1).sum();
+    }
+    loss.backward();
+    std::vector<torch::Tensor> g;
+    for (auto& t : p->parameters()) g.push_back(t.grad().defined() ? t.grad().clone() : torch::zeros_like(t));
+    return g;
+  };
+  const auto a = grads(true), b = grads(false);
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_TRUE(torch::allclose(a[i], b[i], 1e-4, 1e-5)) << "parameter " << i;
+}
+
+TEST(Policy, NewPolicyStartsWithPosteriorsEqualToPriors) {
+  models::HierarchicalPolicy p(tiny());
+  models::PolicyPass pass(*p, random_obs(tiny(), 9));
+  const torch::Tensor z = torch::randint(0, 2, {9}, torch::kInt64);
+  EXPECT_TRUE(torch::allclose(pass.action_logp(z), pass.prior_action_logp(z)));
+  EXPECT_TRUE(torch::allclose(pass.termination_logp(z), pass.prior_termination_logp(z)));
+}
+
+TEST(Policy, TransferCopiesPriorsIntoPosteriorsFreezesPriorsAndResizesTasks) {
+  torch::manual_seed(3);
+  models::HierarchicalPolicy p(tiny(1, 3, 2));
+  {
+    torch::NoGradGuard g;
+    for (auto& t : p->parameters()) t.copy_(torch::randn_like(t));
+  }
+  p->prepare_transfer({5, true, true, false});
+  EXPECT_EQ(p->master_->tasks(), 5);
+  EXPECT_EQ(p->num_encoders(), 3);
+  for (auto& t : p->prior_policy_->parameters()) EXPECT_FALSE(t.requires_grad());
+  for (auto& t : p->encoder(p->encoder_of(models::Role::Prior))->parameters()) EXPECT_FALSE(t.requires_grad());
+  for (auto& t : p->encoder(p->encoder_of(models::Role::Option))->parameters()) EXPECT_TRUE(t.requires_grad());
+  models::PolicyPass pass(*p, random_obs(tiny(), 10));
+  const torch::Tensor z = torch::randint(0, 2, {10}, torch::kInt64);
+  EXPECT_TRUE(torch::allclose(pass.action_logp(z), pass.prior_action_logp(z), 1e-6, 1e-6));
+  EXPECT_TRUE(torch::allclose(pass.termination_logp(z), pass.prior_termination_logp(z), 1e-6, 1e-6));
+}
+
+TEST(Policy, FrozenTransferLeavesOnlyMasterAndValueTrainable) {
+  models::HierarchicalPolicy p(tiny(1, 3, 2));
+  p->prepare_transfer({4, true, true, true});
+  const auto trainable = p->trainable_parameters();
+  size_t expected = 0;
+  for (auto* m : {&p->master_, &p->value_}) expected += (*m)->parameters().size();
+  expected += p->encoder(p->encoder_of(models::Role::Master))->parameters().size();
+  EXPECT_EQ(trainable.size(), expected);
+  EXPECT_EQ(p->encoder_of(models::Role::Option), p->encoder_of(models::Role::Prior));
+}
+
+TEST(Policy, TaskResetGivesPosteriorsThePriorsAndLeavesOtherTasksAlone) {
+  torch::manual_seed(4);
+  models::HierarchicalPolicy p(tiny(1, 3, 2));
+  {
+    torch::NoGradGuard g;
+    for (auto& t : p->parameters()) t.copy_(torch::randn_like(t));
+  }
+  const torch::Tensor other = p->option_policy_->weight_[2].clone();
+  const torch::Tensor master_before = p->master_->weight_[1].clone();
+  p->reset_task(1);
+  EXPECT_TRUE(torch::equal(p->option_policy_->weight_[1], p->prior_policy_->weight.t()));
+  EXPECT_TRUE(torch::equal(p->termination_->bias_[1], p->prior_termination_->bias));
+  EXPECT_FALSE(torch::equal(p->master_->weight_[1], master_before));
+  EXPECT_TRUE(torch::equal(p->option_policy_->weight_[2], other));
+}
+
+}  // namespace
+}  // namespace msol
