@@ -3,6 +3,7 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
 #include <stdexcept>
 
 namespace msol::envs {
@@ -71,9 +72,19 @@ std::vector<double> MovingBanditsEnv::save_state() const {
 
 void MovingBanditsEnv::load_state(const std::vector<double>& s) {
   if (s.size() != 8) throw std::invalid_argument(fmt::format("moving-bandits: state has {} values, expected 8", s.size()));
+  for (size_t i = 0; i < 6; ++i)
+    if (!std::isfinite(s[i])) throw std::invalid_argument(fmt::format("moving-bandits: state position {} is not finite", i));
+  auto integer_in = [&](size_t i, int lo, int hi, const char* what) {
+    if (!(s[i] >= lo && s[i] <= hi) || s[i] != static_cast<double>(static_cast<int>(s[i])))
+      throw std::invalid_argument(
+          fmt::format("moving-bandits: state {} = {} is not an integer in [{}, {}]", what, s[i], lo, hi));
+    return static_cast<int>(s[i]);
+  };
+  const int last_action = integer_in(6, 0, spec_.num_actions - 1, "last action");
+  const int elapsed = integer_in(7, 0, config_.time_limit, "elapsed steps");
   set_positions(s[0], s[1], s[2], s[3], s[4], s[5]);
-  last_action_ = int(s[6]);
-  elapsed_ = int(s[7]);
+  last_action_ = last_action;
+  elapsed_ = elapsed;
 }
 
 void MovingBanditsEnv::set_positions(double x, double y, double g0x, double g0y, double g1x, double g1y) {

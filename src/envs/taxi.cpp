@@ -3,6 +3,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <stdexcept>
 
 namespace msol::envs {
@@ -116,11 +117,24 @@ std::vector<double> TaxiEnv::save_state() const {
 
 void TaxiEnv::load_state(const std::vector<double>& s) {
   if (s.size() != 6) throw std::invalid_argument(fmt::format("taxi: state has {} values, expected 6", s.size()));
-  taxi_ = Cell{int(s[0]), int(s[1])};
-  passenger_ = s[2] != 0.0;
-  rot_ = int(s[3]);
-  last_action_ = int(s[4]);
-  elapsed_ = int(s[5]);
+  // A corrupt state would index outside the observation and the rendering: reject it whole.
+  auto integer_in = [&](size_t i, int lo, int hi, const char* what) {
+    if (!(s[i] >= lo && s[i] <= hi) || s[i] != static_cast<double>(static_cast<int>(s[i])))
+      throw std::invalid_argument(fmt::format("taxi: state {} = {} is not an integer in [{}, {}]", what, s[i], lo, hi));
+    return static_cast<int>(s[i]);
+  };
+  const Cell cell{integer_in(0, 1, config_.map->width(), "x"), integer_in(1, 1, config_.map->height(), "y")};
+  if (config_.map->blocked(cell.x, cell.y))
+    throw std::invalid_argument(fmt::format("taxi: state cell ({},{}) is blocked", cell.x, cell.y));
+  const bool passenger = integer_in(2, 0, 1, "passenger") == 1;
+  const int rot = integer_in(3, 0, config_.directional ? 3 : 0, "rot");
+  const int last_action = integer_in(4, 0, spec_.num_actions - 1, "last action");
+  const int elapsed = integer_in(5, 0, config_.time_limit, "elapsed steps");
+  taxi_ = cell;
+  passenger_ = passenger;
+  rot_ = rot;
+  last_action_ = last_action;
+  elapsed_ = elapsed;
 }
 
 void TaxiEnv::set_state(Cell taxi, bool passenger, int rot) {

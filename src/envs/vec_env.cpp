@@ -139,13 +139,24 @@ void VecEnv::load_state(const State& s) {
   if (s.env_states.size() != n || s.rngs.size() != n || s.running_return.size() != n || s.last_return.size() != n ||
       s.stats.size() != size_t(num_tasks_) || s.episode_start.size() != n)
     throw std::invalid_argument(fmt::format("engine state is for {} envs, this engine has {}", s.env_states.size(), n));
+  // All or nothing: a bad entry leaves the engine as it was.
+  std::vector<Rng> rngs(n);
   for (size_t i = 0; i < n; ++i) {
-    envs_[i]->load_state(s.env_states[i]);
     std::istringstream is(s.rngs[i]);
-    is >> rngs_[i];
+    is >> rngs[i];
     if (!is) throw std::invalid_argument(fmt::format("engine state: RNG of env {} is unreadable", i));
-    write_obs(int(i));
   }
+  std::vector<std::vector<double>> previous;
+  for (const auto& e : envs_) previous.push_back(e->save_state());
+  size_t loaded = 0;
+  try {
+    for (; loaded < n; ++loaded) envs_[loaded]->load_state(s.env_states[loaded]);
+  } catch (const std::invalid_argument& e) {
+    for (size_t i = 0; i < loaded; ++i) envs_[i]->load_state(previous[i]);
+    throw std::invalid_argument(fmt::format("engine state of env {}: {}", loaded, e.what()));
+  }
+  rngs_ = std::move(rngs);
+  for (size_t i = 0; i < n; ++i) write_obs(int(i));
   running_return_ = s.running_return;
   last_return_ = s.last_return;
   stats_ = s.stats;

@@ -209,6 +209,18 @@ TEST(MovingBandits, SavedStateContinuesIdentically) {
   EXPECT_THROW(b.load_state({1, 2, 3}), std::invalid_argument);
 }
 
+TEST(MovingBandits, LoadStateRejectsNonFinitePositionsAndBadCounters) {
+  MovingBanditsEnv env = make_bandits();
+  env.set_positions(1, 2, 3, 4, 5, 6);
+  const std::vector<double> good = env.save_state();
+  EXPECT_THROW(env.load_state({NAN, 0, 0, 0, 0, 0, 0, 0}), std::invalid_argument);
+  EXPECT_THROW(env.load_state({0, 0, 0, INFINITY, 0, 0, 0, 0}), std::invalid_argument);
+  EXPECT_THROW(env.load_state({0, 0, 0, 0, 0, 0, 5, 0}), std::invalid_argument);
+  EXPECT_THROW(env.load_state({0, 0, 0, 0, 0, 0, 0, 51}), std::invalid_argument);
+  EXPECT_EQ(env.save_state(), good);
+  EXPECT_NO_THROW(env.load_state({-300, 900, 0, 400, 12.5, 0, 4, 50}));  // positions are not clipped
+}
+
 TEST(MovingBandits, ReadableStateNamesAgentAndGoals) {
   MovingBanditsEnv env = make_bandits(1);
   env.set_positions(1, 2, 3, 4, 5, 6);

@@ -392,6 +392,33 @@ TEST(Taxi, LoadStateRejectsAWrongSizedState) {
   EXPECT_THROW(env.load_state({1.0, 2.0}), std::invalid_argument);
 }
 
+TEST(Taxi, LoadStateRejectsValuesNoEpisodeCanReachAndKeepsTheOldState) {
+  TaxiEnv env = make_taxi();
+  env.set_state(Cell{4, 4}, true);
+  const std::vector<double> good = env.save_state();
+  const std::vector<std::vector<double>> bad = {
+      {3, 1, 0, 0, 0, 0},    // blocked cell
+      {0, 2, 0, 0, 0, 0},    // border
+      {7, 2, 0, 0, 0, 0},    // outside
+      {2, 2, 2, 0, 0, 0},    // passenger not 0/1
+      {2, 2, 0, 1, 0, 0},    // rot on a plain taxi
+      {2, 2, 0, 0, 6, 0},    // last action out of range
+      {2, 2, 0, 0, 0, 51},   // past the time limit
+      {2, 2, 0, 0, 0, -1},   // negative step count
+      {2.5, 2, 0, 0, 0, 0},  // not an integer
+  };
+  for (const auto& s : bad) {
+    EXPECT_THROW(env.load_state(s), std::invalid_argument) << s[0] << "," << s[1] << "," << s[2] << "," << s[3];
+    EXPECT_EQ(env.save_state(), good);
+  }
+  TaxiConfig c;
+  c.directional = true;
+  TaxiEnv directional(c);
+  EXPECT_NO_THROW(directional.load_state({2, 2, 0, 3, 4, 50}));
+  EXPECT_THROW(directional.load_state({2, 2, 0, 4, 0, 0}), std::invalid_argument);
+  EXPECT_THROW(directional.load_state({2, 2, 0, 0, 5, 0}), std::invalid_argument);
+}
+
 TEST(Taxi, ReadableStateNamesPositionAndPassenger) {
   TaxiEnv env = make_taxi();
   env.set_state(Cell{5, 3}, true);

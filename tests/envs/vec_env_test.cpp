@@ -343,6 +343,20 @@ TEST(VecEnv, LoadStateRejectsAStateOfAnotherSize) {
   EXPECT_THROW(a.load_state(bad), std::invalid_argument);
 }
 
+TEST(VecEnv, LoadStateWithOneCorruptEnvChangesNothing) {
+  const auto family = make_family("taxi");
+  VecEnv a(*family, Phase::Train, 3, 1), b(*family, Phase::Train, 3, 2);
+  a.reset();
+  b.reset();
+  const VecEnv::State before = b.save_state();
+  VecEnv::State bad = a.save_state();
+  bad.env_states[20] = {3, 1, 0, 0, 0, 0};  // a blocked cell
+  EXPECT_THROW(b.load_state(bad), std::invalid_argument);
+  const VecEnv::State after = b.save_state();
+  EXPECT_EQ(after.env_states, before.env_states);
+  EXPECT_EQ(after.rngs, before.rngs);
+}
+
 TEST(VecEnv, DenseObservationsOfAOneHotEngineMatchItsIndices) {
   FamilySettings s;
   s.plus_action = true;
