@@ -8,7 +8,6 @@
 
 #include <charconv>
 #include <cmath>
-#include <cstdio>
 #include <iostream>
 #include <iterator>
 #include <memory>
@@ -229,6 +228,7 @@ constexpr int kUnknownKey = -2;
 
 // Maps a key (after decoding arrow escape sequences to 'w', 's', 'd', 'a') to an action, kQuit or kUnknownKey.
 int action_for_key(int key, Kind kind, int num_actions) {
+  if (key == kUnknownKey) return kUnknownKey;
   if (key < 0 || key == 'q' || key == 'Q' || key == 3 || key == 4) return kQuit;  // EOF, q, Ctrl-C, Ctrl-D
   if (key >= '0' && key <= '9') return key - '0' < num_actions ? key - '0' : kUnknownKey;
   if (key == '.') return 0;
