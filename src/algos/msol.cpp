@@ -23,6 +23,11 @@ torch::Tensor fixed_termination_prior_logp(const torch::Tensor& b, double alpha)
   return torch::where(b > 0.5, torch::full_like(b, std::log(1.0 - alpha)), torch::full_like(b, std::log(alpha)));
 }
 
+torch::Tensor bootstrap_truncated(const torch::Tensor& reward, const torch::Tensor& final_value,
+                                  const torch::Tensor& truncated, double gamma) {
+  return reward + gamma * final_value * truncated;
+}
+
 torch::Tensor n_step_returns(const torch::Tensor& rewards, const torch::Tensor& dones, const torch::Tensor& bootstrap,
                              double gamma) {
   const int64_t steps = rewards.size(0);

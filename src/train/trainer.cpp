@@ -81,7 +81,7 @@ class PhaseRunner {
  private:
   void rollout(int64_t update);
   void log_row(int64_t update, double eval_return, double fps, double elapsed);
-  void checkpoint(const std::string& file);
+  void checkpoint(const std::string& file, int64_t update);
   void reset_tasks(int64_t update);
 
   const RunConfig& rc_;
@@ -147,7 +147,7 @@ void PhaseRunner::rollout(int64_t /*update*/) {
     if (rc_.optim.truncation_bootstrap && any_truncated) {
       // A truncated state is not terminal: fold gamma V(s_T, z_{T-1}) into the last reward.
       models::PolicyPass final_pass(*policy_, final_obs_view(env_));
-      reward = reward + rc_.optim.gamma * final_pass.value(d.z) * truncated;
+      reward = algos::bootstrap_truncated(reward, final_pass.value(d.z), truncated, rc_.optim.gamma);
     }
     z_prev_[t].copy_(z_prev);
     z_[t].copy_(d.z);
@@ -163,9 +163,10 @@ void PhaseRunner::rollout(int64_t /*update*/) {
   }
 }
 
-void PhaseRunner::checkpoint(const std::string& file) {
+void PhaseRunner::checkpoint(const std::string& file, int64_t update) {
   TrainingState st;
   st.phase = spec_.name;
+  st.update = update;
   save_checkpoint((run_dir_ / "checkpoints" / file).string(), structure_, *policy_, st, config_json_, opt_.get(), &gen_,
                   &env_, &z_cur_);
 }
@@ -310,7 +311,7 @@ PhaseSummary PhaseRunner::run() {
     for (double ret : env_.last_returns())
       if (!std::isnan(ret)) last_train_return = ret;  // cheap proxy for the progress line only
     if (frames >= next_ckpt && !last) {
-      checkpoint(fmt::format("{}-{:010d}.ckpt", spec_.name, u + 1));
+      checkpoint(io::checkpoint_file_name(spec_.name, u + 1), u + 1);
       io::prune_checkpoints((run_dir_ / "checkpoints").string(), spec_.name, rc_.keep_checkpoints);
       while (next_ckpt <= frames) next_ckpt += rc_.checkpoint_interval_frames;
     }
@@ -329,7 +330,7 @@ PhaseSummary PhaseRunner::run() {
   }
   (void)last_train_return;
   if (progress) progress->finish();
-  checkpoint(spec_.name + "-final.ckpt");
+  checkpoint(spec_.name + "-final.ckpt", total_updates);
 
   PhaseSummary s;
   s.final_eval_return = final_eval.mean_return;

@@ -43,6 +43,15 @@ TEST(Returns, NStepReturnsDiscountBootstrapAndStopAtEpisodeEnds) {
   EXPECT_NEAR(g[0][1].item<float>(), 2.0 + 0.9 * 3.0, 1e-5);
 }
 
+TEST(Returns, TruncatedStepBootstrapsFromTheTruncatedStateNotTheNextEpisode) {
+  // Env 0 is truncated at the last rollout step; env 1 terminates there. V(s_T) = 2 for both.
+  const torch::Tensor reward = torch::tensor({-0.1f, 1.9f});
+  const torch::Tensor folded = algos::bootstrap_truncated(reward, torch::tensor({2.0f, 2.0f}), torch::tensor({1.0f, 0.0f}), 0.95);
+  const torch::Tensor g = algos::n_step_returns(folded.unsqueeze(0), torch::ones({1, 2}), torch::tensor({100.0f, 100.0f}), 0.95);
+  EXPECT_NEAR(g[0][0].item<float>(), -0.1 + 0.95 * 2.0, 1e-5);
+  EXPECT_NEAR(g[0][1].item<float>(), 1.9, 1e-5);  // terminal: no bootstrap at all
+}
+
 TEST(Schedules, LinearScheduleHitsStartMiddleAndEndAtChosenUpdates) {
   const train::LinearSchedule beta{0.02, 0.1, 101};
   EXPECT_DOUBLE_EQ(beta.at(0), 0.02);
