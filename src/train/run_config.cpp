@@ -5,6 +5,8 @@
 
 #include <limits>
 
+#include "train/baselines.h"
+
 namespace msol::train {
 
 const io::ConfigSchema& run_config_schema() {
@@ -12,8 +14,9 @@ const io::ConfigSchema& run_config_schema() {
     io::ConfigSchema s;
     s.add_int("seed", 1, "run seed: fixes environments, initialisation and sampling", 0);
     s.add_int("threads", 1, "intra-op threads of this learner (OpenBLAS and OpenMP are pinned to it)", 1, 64);
-    s.add_string("algo", "msol", "method: msol (hierarchical soft options) or distral (one option, no hierarchy)",
-                 {"msol", "distral"});
+    s.add_string("algo", "msol",
+                 "method: msol (hierarchical soft options), distral (one option, no hierarchy), mlsh, option-critic",
+                 {"msol", "distral", "mlsh", "option-critic"});
     s.add_string("phases", "train+transfer", "which phases to run", {"train", "transfer", "train+transfer"});
 
     s.add_string("env.family", "taxi", "environment family (see `msol envs`)",
@@ -70,6 +73,7 @@ const io::ConfigSchema& run_config_schema() {
     s.add_int("log.interval_frames", 5000, "frames per task between metrics rows", 1);
     s.add_int("log.checkpoint_interval_frames", 100000, "frames per task between periodic checkpoints", 1);
     s.add_int("log.keep_checkpoints", 3, "periodic checkpoints kept per phase", 1, 1000);
+    add_baseline_keys(s);
     return s;
   }();
   return schema;
@@ -83,7 +87,8 @@ RunConfig resolve_run_config(const io::Config& c) {
   RunConfig r;
   r.seed = static_cast<uint64_t>(c.get_int("seed"));
   r.threads = as_int(c.get_int("threads"));
-  r.algo = c.get_string("algo") == "distral" ? Algo::Distral : Algo::Msol;
+  const std::string& algo = c.get_string("algo");
+  r.algo = algo == "distral" ? Algo::Distral : algo == "mlsh" ? Algo::Mlsh : algo == "option-critic" ? Algo::OptionCritic : Algo::Msol;
   const std::string& phases = c.get_string("phases");
   r.run_train = phases != "transfer";
   r.run_transfer = phases != "train";

@@ -10,7 +10,7 @@
 
 namespace msol::train {
 
-enum class Algo { Msol, Distral };
+enum class Algo { Msol, Distral, Mlsh, OptionCritic };
 enum class TransferMode { Soft, Frozen };
 
 struct EnvSettings {

@@ -18,6 +18,7 @@
 #include "io/metrics.h"
 #include "io/progress.h"
 #include "train/act.h"
+#include "train/baselines.h"
 #include "train/checkpoint.h"
 #include "train/evaluate.h"
 #include "train/obs.h"
@@ -70,15 +71,19 @@ class PhaseRunner {
  public:
   PhaseRunner(const RunConfig& rc, const nlohmann::json& config_json, const envs::TaskFamily& family,
               models::HierarchicalPolicy policy, PolicyStructure structure, PhaseSpec spec, const fs::path& run_dir,
-              io::CsvWriter& csv, int max_tasks, bool quiet)
+              io::CsvWriter* csv, int max_tasks, bool quiet)
       : rc_(rc), config_json_(config_json), family_(family), policy_(std::move(policy)), structure_(std::move(structure)),
         spec_(std::move(spec)), run_dir_(run_dir), csv_(csv), max_tasks_(max_tasks), quiet_(quiet),
         env_(family, spec_.env_phase, rc.env.envs_per_task, rc.seed, spec_.engine_stream),
         gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(rc.seed, 7919 + spec_.engine_stream))) {}
 
   PhaseSummary run();
+  // Throughput of the bare loop (rollout and update, no logging, evaluation or checkpoints), env frames/s.
+  double measure_fps(int64_t warmup_updates, int64_t updates);
 
  private:
+  void setup();
+  void update(int64_t u);
   void rollout(int64_t update);
   void log_row(int64_t update, double eval_return, double fps, double elapsed);
   void checkpoint(const std::string& file, int64_t update);
@@ -91,7 +96,10 @@ class PhaseRunner {
   PolicyStructure structure_;
   PhaseSpec spec_;
   fs::path run_dir_;
-  io::CsvWriter& csv_;
+  io::CsvWriter* csv_;
+  int64_t total_updates_ = 0;
+  LinearSchedule beta_schedule_, entropy_schedule_;
+  algos::MsolCoefficients coef_;
   int max_tasks_;
   bool quiet_;
   envs::VecEnv env_;
@@ -204,18 +212,16 @@ void PhaseRunner::log_row(int64_t update, double eval_return, double fps, double
       throw std::runtime_error(fmt::format("{} phase: non-finite {} at update {}; the last good checkpoint is kept in "
                                            "{}; lower the learning rate or check the config",
                                            spec_.name, kSlotNames[s], update, (run_dir_ / "checkpoints").string()));
-  csv_.write_row(row);
+  csv_->write_row(row);
   window_.zero_();
   window_updates_ = 0;
 }
 
-PhaseSummary PhaseRunner::run() {
+void PhaseRunner::setup() {
   const int n = env_.num_envs();
-  const int tasks = env_.num_tasks();
   const int steps = rc_.optim.n_steps;
-  const int per_task = rc_.env.envs_per_task;
-  const int64_t frames_per_update = int64_t(per_task) * steps;
-  const int64_t total_updates = spec_.settings.frames_per_task / frames_per_update;
+  const int64_t frames_per_update = int64_t(rc_.env.envs_per_task) * steps;
+  total_updates_ = spec_.settings.frames_per_task / frames_per_update;
   const bool hierarchical = rc_.algo == Algo::Msol;
 
   params_ = policy_->trainable_parameters();
@@ -224,13 +230,12 @@ PhaseSummary PhaseRunner::run() {
   act_.hierarchical = hierarchical;
   act_.fixed_termination_prior = spec_.fixed_termination_prior;
   act_.termination_alpha = rc_.optim.termination_alpha;
-  const LinearSchedule beta{spec_.settings.beta_start, spec_.settings.beta_end, total_updates};
-  const LinearSchedule entropy{spec_.settings.entropy_start, spec_.settings.entropy_end, total_updates};
-  algos::MsolCoefficients coef;
-  coef.value = rc_.optim.value_coef;
-  coef.prior = rc_.optim.prior_coef;
-  coef.hierarchical = hierarchical;
-  coef.learn_priors = spec_.learn_priors;
+  beta_schedule_ = LinearSchedule{spec_.settings.beta_start, spec_.settings.beta_end, total_updates_};
+  entropy_schedule_ = LinearSchedule{spec_.settings.entropy_start, spec_.settings.entropy_end, total_updates_};
+  coef_.value = rc_.optim.value_coef;
+  coef_.prior = rc_.optim.prior_coef;
+  coef_.hierarchical = hierarchical;
+  coef_.learn_priors = spec_.learn_priors;
 
   const envs::EnvSpec& es = env_.spec();
   obs_ = env_.one_hot() ? torch::zeros({steps, n, es.obs_active}, torch::kInt64) : torch::zeros({steps, n, es.obs_dim});
@@ -239,7 +244,33 @@ PhaseSummary PhaseRunner::run() {
   z_cur_ = torch::full({n}, policy_->config().num_options, torch::kInt64);
   window_ = torch::zeros({kSlots}, torch::kFloat64);
   env_.reset();
+}
 
+// One A2C update: rollout of n_steps, k-step returns bootstrapped with V(s_{t+k}, z_{t+k-1}), the MSOL loss,
+// a clipped RMSprop step.
+void PhaseRunner::update(int64_t u) {
+  const int n = env_.num_envs();
+  const int tasks = env_.num_tasks();
+  const int steps = rc_.optim.n_steps;
+  const int per_task = rc_.env.envs_per_task;
+  beta_ = beta_schedule_.at(u);
+  entropy_coef_ = entropy_schedule_.at(u);
+  coef_.entropy = entropy_coef_;
+  if (spec_.name == "train" && spec_.settings.task_reset_interval > 0 && u > 0 &&
+      u % spec_.settings.task_reset_interval == 0)
+    reset_tasks(u);
+
+  rollout(u);
+  torch::Tensor bootstrap;
+  {
+    torch::NoGradGuard no_grad;
+    const torch::Tensor start = flags_view(env_.episode_start(), n);
+    const torch::Tensor z_prev =
+        torch::where(start > 0.5, torch::full_like(z_cur_, policy_->config().num_options), z_cur_);
+    models::PolicyPass pass(*policy_, obs_view(env_));
+    bootstrap = pass.value(z_prev);
+  }
+  const torch::Tensor returns = algos::n_step_returns(reward_, done_, bootstrap, rc_.optim.gamma);
   // Task-major batch: [S, T*E, ...] -> [T*S*E, ...], so that per-task heads see contiguous rows.
   auto task_major = [&](const torch::Tensor& x) {
     std::vector<int64_t> shape = {steps, tasks, per_task};
@@ -250,7 +281,35 @@ PhaseSummary PhaseRunner::run() {
     }
     return x.view(shape).transpose(0, 1).reshape(flat);
   };
+  algos::MsolBatch batch{task_major(obs_), task_major(z_prev_),   task_major(b_),    task_major(z_),
+                         task_major(a_),   task_major(b_tilde_), task_major(mask_), task_major(returns)};
+  models::PolicyPass pass(*policy_, batch.obs);
+  const algos::MsolLoss loss = algos::msol_loss(pass, batch, coef_);
+  opt_->zero_grad();
+  loss.total.backward();
+  torch::nn::utils::clip_grad_norm_(params_, rc_.optim.max_grad_norm);
+  opt_->step();
+  torch::NoGradGuard no_grad;
+  window_ += torch::stack({loss.value.detach(), loss.policy.detach(), loss.prior.detach(), loss.entropy.detach(),
+                           kl_option_.mean(), (kl_termination_ * mask_).sum() / mask_.sum().clamp_min(1.0),
+                           (b_ * mask_).sum(), mask_.sum()})
+                 .to(torch::kFloat64);
+  ++window_updates_;
+}
 
+double PhaseRunner::measure_fps(int64_t warmup_updates, int64_t updates) {
+  setup();
+  for (int64_t u = 0; u < warmup_updates; ++u) update(u);
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int64_t u = 0; u < updates; ++u) update(warmup_updates + u);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return double(updates) * rc_.optim.n_steps * env_.num_envs() / std::max(seconds, 1e-9);
+}
+
+PhaseSummary PhaseRunner::run() {
+  setup();
+  const int tasks = env_.num_tasks();
+  const int64_t frames_per_update = int64_t(rc_.env.envs_per_task) * rc_.optim.n_steps;
   fs::create_directories(run_dir_ / "checkpoints");
   std::unique_ptr<io::Progress> progress;
   if (!quiet_) progress = std::make_unique<io::Progress>(spec_.name, double(spec_.settings.frames_per_task));
@@ -258,45 +317,13 @@ PhaseSummary PhaseRunner::run() {
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   int64_t next_log = rc_.log_interval_frames, next_eval = rc_.eval_interval_frames;
   int64_t next_ckpt = rc_.checkpoint_interval_frames;
-  double last_eval = kNaN, last_train_return = kNaN;
+  double last_eval = kNaN;
   EvalResult final_eval;
 
-  for (int64_t u = 0; u < total_updates; ++u) {
-    beta_ = beta.at(u);
-    entropy_coef_ = entropy.at(u);
-    coef.entropy = entropy_coef_;
-    if (spec_.name == "train" && spec_.settings.task_reset_interval > 0 && u > 0 &&
-        u % spec_.settings.task_reset_interval == 0)
-      reset_tasks(u);
-
-    rollout(u);
-    torch::Tensor bootstrap;
-    {
-      torch::NoGradGuard no_grad;
-      const torch::Tensor start = flags_view(env_.episode_start(), n);
-      const torch::Tensor z_prev = torch::where(start > 0.5, torch::full_like(z_cur_, policy_->config().num_options), z_cur_);
-      models::PolicyPass pass(*policy_, obs_view(env_));
-      bootstrap = pass.value(z_prev);
-    }
-    const torch::Tensor returns = algos::n_step_returns(reward_, done_, bootstrap, rc_.optim.gamma);
-    algos::MsolBatch batch{task_major(obs_),  task_major(z_prev_), task_major(b_), task_major(z_),
-                           task_major(a_),    task_major(b_tilde_), task_major(mask_), task_major(returns)};
-    models::PolicyPass pass(*policy_, batch.obs);
-    const algos::MsolLoss loss = algos::msol_loss(pass, batch, coef);
-    opt_->zero_grad();
-    loss.total.backward();
-    torch::nn::utils::clip_grad_norm_(params_, rc_.optim.max_grad_norm);
-    opt_->step();
-    {
-      torch::NoGradGuard no_grad;
-      window_ += torch::stack({loss.value.detach(), loss.policy.detach(), loss.prior.detach(), loss.entropy.detach(),
-                               kl_option_.mean(), (kl_termination_ * mask_).sum() / mask_.sum().clamp_min(1.0),
-                               (b_ * mask_).sum(), mask_.sum()}).to(torch::kFloat64);
-      ++window_updates_;
-    }
-
+  for (int64_t u = 0; u < total_updates_; ++u) {
+    update(u);
     const int64_t frames = (u + 1) * frames_per_update;
-    const bool last = u + 1 == total_updates;
+    const bool last = u + 1 == total_updates_;
     const double fps = double(frames) * tasks / std::max(elapsed(), 1e-9);
     double eval_return = kNaN;
     if (frames >= next_eval || last) {
@@ -308,11 +335,9 @@ PhaseSummary PhaseRunner::run() {
       log_row(u + 1, eval_return, fps, elapsed());
       while (next_log <= frames) next_log += rc_.log_interval_frames;
     }
-    for (double ret : env_.last_returns())
-      if (!std::isnan(ret)) last_train_return = ret;  // cheap proxy for the progress line only
     if (frames >= next_ckpt && !last) {
       checkpoint(io::checkpoint_file_name(spec_.name, u + 1), u + 1);
-      io::prune_checkpoints((run_dir_ / "checkpoints").string(), spec_.name, rc_.keep_checkpoints);
+      io::prune_checkpoints((run_dir_ / "checkpoints").string(), spec_.name, size_t(rc_.keep_checkpoints));
       while (next_ckpt <= frames) next_ckpt += rc_.checkpoint_interval_frames;
     }
     if (progress) {
@@ -328,15 +353,14 @@ PhaseSummary PhaseRunner::run() {
                                         {"fps", fmt::format("{:.0f}", fps)}});
     }
   }
-  (void)last_train_return;
   if (progress) progress->finish();
-  checkpoint(spec_.name + "-final.ckpt", total_updates);
+  checkpoint(spec_.name + "-final.ckpt", total_updates_);
 
   PhaseSummary s;
   s.final_eval_return = final_eval.mean_return;
   s.final_eval_task_returns = final_eval.task_returns;
-  s.updates = total_updates;
-  s.frames_per_task = total_updates * frames_per_update;
+  s.updates = total_updates_;
+  s.frames_per_task = total_updates_ * frames_per_update;
   s.seconds = elapsed();
   s.fps = double(s.frames_per_task) * tasks / std::max(s.seconds, 1e-9);
   return s;
@@ -364,6 +388,8 @@ std::string resolve_checkpoint_path(const std::string& from) {
 
 RunSummary run(const io::Config& config, const RunOptions& options) {
   const RunConfig rc = resolve_run_config(config);
+  if (rc.algo == Algo::Mlsh) return run_mlsh(config, options);
+  if (rc.algo == Algo::OptionCritic) return run_option_critic(config, options);
   if (!rc.run_train && options.from_checkpoint.empty())
     throw io::ConfigError("phases = \"transfer\" needs a trained checkpoint: pass --from RUN_DIR_OR_CHECKPOINT");
   if (rc.run_train && !options.from_checkpoint.empty())
@@ -417,7 +443,7 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
   RunSummary summary;
   if (rc.run_train) {
     PhaseSpec spec{"train", envs::Phase::Train, rc.train, true, true, 0, 100};
-    PhaseRunner runner(rc, config_json, *family, policy, structure, spec, dir, csv, max_tasks, options.quiet);
+    PhaseRunner runner(rc, config_json, *family, policy, structure, spec, dir, &csv, max_tasks, options.quiet);
     summary.train = runner.run();
   }
   if (rc.run_transfer) {
@@ -426,7 +452,7 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
                           rc.transfer_setup.mode == TransferMode::Frozen};
     policy->prepare_transfer(structure.transfer);
     PhaseSpec spec{"transfer", envs::Phase::Test, rc.transfer, false, false, 1, 101};
-    PhaseRunner runner(rc, config_json, *family, policy, structure, spec, dir, csv, max_tasks, options.quiet);
+    PhaseRunner runner(rc, config_json, *family, policy, structure, spec, dir, &csv, max_tasks, options.quiet);
     summary.transfer = runner.run();
   }
 
@@ -449,6 +475,22 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
   j["env"] = rc.env.family;
   io::write_json_atomic((dir / "summary.json").string(), j);
   return summary;
+}
+
+double measure_training_fps(const io::Config& config, int64_t warmup_updates, int64_t updates) {
+  const RunConfig rc = resolve_run_config(config);
+  pin_threads(rc.threads);
+  torch::manual_seed(rc.seed);
+  const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
+  PolicyStructure structure;
+  const envs::EnvSpec& es = family->spec();
+  structure.config = models::PolicyConfig{es.obs_dim,       es.obs_active,  es.num_actions,
+                                          rc.model.options, int(family->tasks(envs::Phase::Train).size()),
+                                          rc.model.hidden,  rc.model.hidden2, rc.model.option_embed, rc.model.features};
+  const nlohmann::json config_json = config.to_json();
+  PhaseSpec spec{"train", envs::Phase::Train, rc.train, true, true, 0, 100};
+  PhaseRunner runner(rc, config_json, *family, build_policy(structure), structure, spec, fs::path(), nullptr, 0, true);
+  return runner.measure_fps(warmup_updates, updates);
 }
 
 }  // namespace msol::train

@@ -31,4 +31,8 @@ struct RunSummary {
 
 RunSummary run(const io::Config& config, const RunOptions& options);
 
+// Env frames per second (all tasks together) of the training phase's loop, rollout and update, after a
+// warm-up, with no logging, evaluation or checkpoints: what `msol bench` reports as train_fps.
+double measure_training_fps(const io::Config& config, int64_t warmup_updates, int64_t updates);
+
 }  // namespace msol::train

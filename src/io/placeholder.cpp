@@ -1,1 +1,0 @@
-int msol_core_placeholder = 0;
