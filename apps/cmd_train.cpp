@@ -20,12 +20,26 @@ struct TrainArgs {
   std::vector<std::string> sets;
   std::string out;
   std::string from;
+  std::string resume;
+  int64_t stop_after_updates = -1;
   bool quiet = false;
 };
 
 int run_train(const TrainArgs& args) {
   io::Config config(train::run_config_schema());
+  if (!args.resume.empty() && (!args.config_path.empty() || !args.sets.empty() || !args.from.empty() || !args.out.empty())) {
+    std::fprintf(stderr, "msol: error: --resume RUN_DIR continues a run with its own config.toml; drop CONFIG, --set, "
+                         "--from and --out\n");
+    return 2;
+  }
   try {
+    if (!args.resume.empty()) {
+      if (!std::filesystem::exists(std::filesystem::path(args.resume) / "config.toml")) {
+        std::fprintf(stderr, "msol: error: --resume %s: not a run directory (no config.toml)\n", args.resume.c_str());
+        return 2;
+      }
+      config.merge_file((std::filesystem::path(args.resume) / "config.toml").string());
+    }
     if (!args.config_path.empty()) config.merge_file(args.config_path);
     for (const auto& s : args.sets) config.set(s);
     train::resolve_run_config(config);  // cross-key checks before anything is written
@@ -36,13 +50,18 @@ int run_train(const TrainArgs& args) {
   train::RunOptions options;
   options.quiet = args.quiet;
   options.from_checkpoint = args.from;
-  if (args.out.empty()) {
+  options.resume = !args.resume.empty();
+  options.stop_after_updates = args.stop_after_updates;
+  if (options.resume) {
+    options.out_dir = args.resume;
+  } else if (args.out.empty()) {
     const std::string stem =
         args.config_path.empty() ? std::string("default") : std::filesystem::path(args.config_path).stem().string();
     options.out_dir = fmt::format("runs/{}-seed{}", stem, config.get_int("seed"));
   } else {
     options.out_dir = args.out;
   }
+  train::install_stop_handlers();
   try {
     const train::RunSummary s = train::run(config, options);
     std::printf("run directory: %s\n", options.out_dir.c_str());
@@ -57,6 +76,9 @@ int run_train(const TrainArgs& args) {
   } catch (const io::CheckpointError& e) {
     std::fprintf(stderr, "msol: checkpoint error: %s\n", e.what());
     return 2;
+  } catch (const train::Interrupted& e) {
+    std::fprintf(stderr, "msol: %s\n", e.what());
+    return 128 + e.signal;
   }
   return 0;
 }
@@ -70,7 +92,10 @@ void register_train(CLI::App& app) {
   sub->add_option("--set", args->sets, "Override a config key: section.key=value (repeatable)")->take_all();
   sub->add_option("--out", args->out, "Run directory (default runs/<config>-seed<seed>; must not exist)");
   sub->add_option("--from", args->from, "Trained run directory or checkpoint to start the transfer from");
+  sub->add_option("--resume", args->resume, "Continue the run in this directory from its last checkpoint");
   sub->add_flag("--quiet", args->quiet, "No progress output");
+  sub->add_option("--stop-after-updates", args->stop_after_updates, "Testing: stop as on SIGTERM after N updates")
+      ->group("");
   sub->callback([args] { select_command([args] { return run_train(*args); }); });
 }
 

@@ -4,7 +4,9 @@
 
 #include <fmt/format.h>
 
+#include <atomic>
 #include <chrono>
+#include <csignal>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -30,6 +32,9 @@ namespace fs = std::filesystem;
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+std::atomic<int> g_stop_signal{0};
+
+extern "C" void on_stop_signal(int sig) { g_stop_signal.store(sig); }
 
 // What differs between option learning and transfer.
 struct PhaseSpec {
@@ -42,7 +47,7 @@ struct PhaseSpec {
 };
 
 std::vector<std::string> metric_columns(int max_tasks) {
-  std::vector<std::string> c = {"phase", "update", "frames_per_task", "train_return"};
+  std::vector<std::string> c = {"step", "phase", "update", "frames_per_task", "train_return"};
   for (int k = 0; k < max_tasks; ++k) c.push_back(fmt::format("task_return_{}", k));
   for (const char* s : {"eval_return", "value_loss", "policy_loss", "prior_loss", "entropy", "kl_option",
                         "kl_termination", "termination_rate", "beta", "entropy_coef", "fps", "elapsed_s"})
@@ -51,7 +56,11 @@ std::vector<std::string> metric_columns(int max_tasks) {
 }
 
 // Sums over the updates since the last metrics row, kept as one tensor to avoid per-update reads.
-enum WindowSlot : int64_t { kValue, kPolicy, kPrior, kEntropy, kKlOption, kKlTermination, kTerminations, kDecisions, kSlots };
+enum WindowSlot : int64_t {
+  kValue, kPolicy, kPrior, kEntropy, kKlOption, kKlTermination, kTerminations, kDecisions, kGradNorm, kSlots
+};
+constexpr const char* kSlotNames[kSlots] = {"value_loss", "policy_loss", "prior_loss", "entropy", "kl_option",
+                                           "kl_termination", "terminations", "decisions", "gradient norm"};
 
 // Zeroes the RMSprop statistics of task `task` in per-task head parameters (a reset task starts afresh).
 void reset_optimizer_rows(torch::optim::RMSprop& opt, const std::vector<torch::Tensor>& params, int task) {
@@ -67,27 +76,66 @@ void reset_optimizer_rows(torch::optim::RMSprop& opt, const std::vector<torch::T
   }
 }
 
+nlohmann::json phase_json(const PhaseSummary& p) {
+  return {{"eval_return", p.final_eval_return}, {"eval_task_returns", p.final_eval_task_returns},
+          {"frames_per_task", p.frames_per_task}, {"updates", p.updates}, {"fps", p.fps}, {"seconds", p.seconds}};
+}
+
+// Where a phase stands between updates: everything besides the model, optimiser, RNG and engine that the
+// loop needs to continue exactly (saved in checkpoints' "extra").
+struct LoopState {
+  int64_t next_log = 0, next_eval = 0, next_ckpt = 0;
+  int64_t reset_round = 0;
+  int64_t window_updates = 0;
+  std::vector<double> window = std::vector<double>(size_t(kSlots), 0.0);
+  double last_eval = kNaN;
+  double elapsed_before = 0.0;  // seconds spent in this phase by earlier invocations
+  nlohmann::json to_json() const {
+    return {{"next_log", next_log}, {"next_eval", next_eval}, {"next_ckpt", next_ckpt}, {"reset_round", reset_round},
+            {"window_updates", window_updates}, {"window", window},
+            {"last_eval", std::isnan(last_eval) ? nlohmann::json(nullptr) : nlohmann::json(last_eval)},
+            {"elapsed_before", elapsed_before}};
+  }
+  static LoopState from_json(const nlohmann::json& j) {
+    LoopState s;
+    s.next_log = j.at("next_log");
+    s.next_eval = j.at("next_eval");
+    s.next_ckpt = j.at("next_ckpt");
+    s.reset_round = j.at("reset_round");
+    s.window_updates = j.at("window_updates");
+    s.window = j.at("window").get<std::vector<double>>();
+    if (s.window.size() != size_t(kSlots)) throw std::runtime_error("checkpoint: loop state has a wrong window size");
+    s.last_eval = j.at("last_eval").is_null() ? kNaN : j.at("last_eval").get<double>();
+    s.elapsed_before = j.at("elapsed_before");
+    return s;
+  }
+};
+
 class PhaseRunner {
  public:
   PhaseRunner(const RunConfig& rc, const nlohmann::json& config_json, const envs::TaskFamily& family,
               models::HierarchicalPolicy policy, PolicyStructure structure, PhaseSpec spec, const fs::path& run_dir,
-              io::CsvWriter* csv, int max_tasks, bool quiet)
+              io::CsvWriter* csv, int max_tasks, int64_t step_offset, bool quiet)
       : rc_(rc), config_json_(config_json), family_(family), policy_(std::move(policy)), structure_(std::move(structure)),
-        spec_(std::move(spec)), run_dir_(run_dir), csv_(csv), max_tasks_(max_tasks), quiet_(quiet),
-        env_(family, spec_.env_phase, rc.env.envs_per_task, rc.seed, spec_.engine_stream),
+        spec_(std::move(spec)), run_dir_(run_dir), csv_(csv), max_tasks_(max_tasks), step_offset_(step_offset),
+        quiet_(quiet), env_(family, spec_.env_phase, rc.env.envs_per_task, rc.seed, spec_.engine_stream),
         gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(rc.seed, 7919 + spec_.engine_stream))) {}
 
-  PhaseSummary run();
+  // Runs the phase to its end, from the start or from `resume` (a checkpoint of this phase). Stops early with
+  // Interrupted when a stop signal arrives (or after stop_after updates, for tests), after a checkpoint.
+  PhaseSummary run(const CheckpointContents* resume, int64_t stop_after, nlohmann::json summary_so_far);
   // Throughput of the bare loop (rollout and update, no logging, evaluation or checkpoints), env frames/s.
   double measure_fps(int64_t warmup_updates, int64_t updates);
+  int64_t total_updates() const { return total_updates_; }
 
  private:
   void setup();
   void update(int64_t u);
-  void rollout(int64_t update);
+  void rollout();
   void log_row(int64_t update, double eval_return, double fps, double elapsed);
-  void checkpoint(const std::string& file, int64_t update);
-  void reset_tasks(int64_t update);
+  void ensure_finite(int64_t update) const;
+  void checkpoint(const std::string& file, int64_t update, double elapsed);
+  void reset_tasks();
 
   const RunConfig& rc_;
   const nlohmann::json& config_json_;
@@ -97,42 +145,44 @@ class PhaseRunner {
   PhaseSpec spec_;
   fs::path run_dir_;
   io::CsvWriter* csv_;
-  int64_t total_updates_ = 0;
-  LinearSchedule beta_schedule_, entropy_schedule_;
-  algos::MsolCoefficients coef_;
   int max_tasks_;
+  int64_t step_offset_;  // updates of the run's earlier phases: metrics rows are keyed by the run's step
   bool quiet_;
   envs::VecEnv env_;
   at::Generator gen_;
   std::unique_ptr<torch::optim::RMSprop> opt_;
   std::vector<torch::Tensor> params_;
+  int64_t total_updates_ = 0;
+  LinearSchedule beta_schedule_, entropy_schedule_;
+  algos::MsolCoefficients coef_;
   ActOptions act_;
   double beta_ = 0.0, entropy_coef_ = 0.0;
-  int64_t reset_round_ = 0;
+  LoopState loop_;
+  nlohmann::json summary_so_far_;  // earlier phases' summaries, carried in checkpoints for resumed runs
 
   // Rollout storage, [S, N, ...].
   torch::Tensor obs_, z_prev_, z_, a_, b_tilde_, b_, mask_, reward_, done_, kl_option_, kl_termination_;
   torch::Tensor z_cur_;  // option of the last step per env
-  torch::Tensor window_;
-  int64_t window_updates_ = 0;
+  torch::Tensor window_;  // sums since the last metrics row, [kSlots] float64
 };
 
-void PhaseRunner::reset_tasks(int64_t update) {
+void PhaseRunner::reset_tasks() {
   const int tasks = env_.num_tasks();
   const int count = std::min(rc_.train.tasks_per_reset, tasks);
   std::vector<torch::Tensor> head_params;
   for (auto* heads : {&policy_->master_, &policy_->value_, &policy_->option_policy_, &policy_->termination_})
     for (auto& p : (*heads)->parameters()) head_params.push_back(p);
+  // Fresh heads come from a seed of their own per reset round, so that a resumed run draws the same ones.
+  torch::manual_seed(envs::derive_seed(rc_.seed, 100000 + uint64_t(loop_.reset_round)));
   for (int i = 0; i < count; ++i) {
-    const int task = int((reset_round_ + int64_t(i) * tasks / count) % tasks);
+    const int task = int((loop_.reset_round + int64_t(i) * tasks / count) % tasks);
     policy_->reset_task(task);
     reset_optimizer_rows(*opt_, head_params, task);
   }
-  ++reset_round_;
-  (void)update;
+  ++loop_.reset_round;
 }
 
-void PhaseRunner::rollout(int64_t /*update*/) {
+void PhaseRunner::rollout() {
   torch::NoGradGuard no_grad;
   const int n = env_.num_envs();
   const int m = policy_->config().num_options;
@@ -171,20 +221,37 @@ void PhaseRunner::rollout(int64_t /*update*/) {
   }
 }
 
-void PhaseRunner::checkpoint(const std::string& file, int64_t update) {
+void PhaseRunner::checkpoint(const std::string& file, int64_t update, double elapsed) {
   TrainingState st;
   st.phase = spec_.name;
   st.update = update;
+  LoopState loop = loop_;
+  loop.window_updates = loop_.window_updates;
+  const auto* w = window_.data_ptr<double>();
+  loop.window.assign(w, w + kSlots);
+  loop.elapsed_before = elapsed;
+  st.extra = {{"loop", loop.to_json()}, {"summary_so_far", summary_so_far_}};
   save_checkpoint((run_dir_ / "checkpoints" / file).string(), structure_, *policy_, st, config_json_, opt_.get(), &gen_,
                   &env_, &z_cur_);
 }
 
+void PhaseRunner::ensure_finite(int64_t update) const {
+  const auto* v = window_.data_ptr<double>();
+  for (int64_t s = 0; s < kSlots; ++s)
+    if (!std::isfinite(v[s]))
+      throw std::runtime_error(fmt::format("{} phase: non-finite {} at update {}; the last good checkpoint is kept in "
+                                           "{}; lower the learning rate or check the config",
+                                           spec_.name, kSlotNames[s], update, (run_dir_ / "checkpoints").string()));
+}
+
 void PhaseRunner::log_row(int64_t update, double eval_return, double fps, double elapsed) {
+  ensure_finite(update);
   const std::vector<envs::TaskEpisodeStats> stats = env_.take_stats();
   std::vector<io::CsvCell> row;
+  row.emplace_back(step_offset_ + update);
   row.emplace_back(spec_.name);
-  row.emplace_back(double(update));
-  row.emplace_back(double((update) * rc_.env.envs_per_task * rc_.optim.n_steps));
+  row.emplace_back(update);
+  row.emplace_back(update * rc_.env.envs_per_task * rc_.optim.n_steps);
   double sum = 0.0;
   int with_episodes = 0;
   for (const auto& s : stats)
@@ -196,25 +263,17 @@ void PhaseRunner::log_row(int64_t update, double eval_return, double fps, double
   for (int k = 0; k < max_tasks_; ++k)
     row.emplace_back(k < int(stats.size()) && stats[size_t(k)].episodes > 0 ? stats[size_t(k)].mean_return() : kNaN);
   row.emplace_back(eval_return);
-  const torch::Tensor w = window_ / double(std::max<int64_t>(window_updates_, 1));
-  const auto* v = w.data_ptr<double>();
-  for (int64_t s : {kValue, kPolicy, kPrior, kEntropy, kKlOption, kKlTermination}) row.emplace_back(v[s]);
-  const double decisions = window_[kDecisions].item<double>();
-  row.emplace_back(decisions > 0 ? window_[kTerminations].item<double>() / decisions : kNaN);
+  const auto* v = window_.data_ptr<double>();
+  const double updates = double(std::max<int64_t>(loop_.window_updates, 1));
+  for (int64_t s : {kValue, kPolicy, kPrior, kEntropy, kKlOption, kKlTermination}) row.emplace_back(v[s] / updates);
+  row.emplace_back(v[kDecisions] > 0 ? v[kTerminations] / v[kDecisions] : kNaN);
   row.emplace_back(beta_);
   row.emplace_back(entropy_coef_);
   row.emplace_back(fps);
   row.emplace_back(elapsed);
-  static constexpr const char* kSlotNames[kSlots] = {"value_loss", "policy_loss", "prior_loss", "entropy",
-                                                     "kl_option", "kl_termination", "terminations", "decisions"};
-  for (int64_t s = 0; s < kSlots; ++s)
-    if (!std::isfinite(v[s]))
-      throw std::runtime_error(fmt::format("{} phase: non-finite {} at update {}; the last good checkpoint is kept in "
-                                           "{}; lower the learning rate or check the config",
-                                           spec_.name, kSlotNames[s], update, (run_dir_ / "checkpoints").string()));
   csv_->write_row(row);
   window_.zero_();
-  window_updates_ = 0;
+  loop_.window_updates = 0;
 }
 
 void PhaseRunner::setup() {
@@ -243,6 +302,10 @@ void PhaseRunner::setup() {
   for (torch::Tensor* t : {&b_, &mask_, &reward_, &done_, &kl_option_, &kl_termination_}) *t = torch::zeros({steps, n});
   z_cur_ = torch::full({n}, policy_->config().num_options, torch::kInt64);
   window_ = torch::zeros({kSlots}, torch::kFloat64);
+  loop_ = LoopState{};
+  loop_.next_log = rc_.log_interval_frames;
+  loop_.next_eval = rc_.eval_interval_frames;
+  loop_.next_ckpt = rc_.checkpoint_interval_frames;
   env_.reset();
 }
 
@@ -258,9 +321,9 @@ void PhaseRunner::update(int64_t u) {
   coef_.entropy = entropy_coef_;
   if (spec_.name == "train" && spec_.settings.task_reset_interval > 0 && u > 0 &&
       u % spec_.settings.task_reset_interval == 0)
-    reset_tasks(u);
+    reset_tasks();
 
-  rollout(u);
+  rollout();
   torch::Tensor bootstrap;
   {
     torch::NoGradGuard no_grad;
@@ -287,14 +350,14 @@ void PhaseRunner::update(int64_t u) {
   const algos::MsolLoss loss = algos::msol_loss(pass, batch, coef_);
   opt_->zero_grad();
   loss.total.backward();
-  torch::nn::utils::clip_grad_norm_(params_, rc_.optim.max_grad_norm);
+  const torch::Tensor grad_norm = torch::nn::utils::clip_grad_norm_(params_, rc_.optim.max_grad_norm) * torch::ones({});
   opt_->step();
   torch::NoGradGuard no_grad;
   window_ += torch::stack({loss.value.detach(), loss.policy.detach(), loss.prior.detach(), loss.entropy.detach(),
                            kl_option_.mean(), (kl_termination_ * mask_).sum() / mask_.sum().clamp_min(1.0),
-                           (b_ * mask_).sum(), mask_.sum()})
+                           (b_ * mask_).sum(), mask_.sum(), grad_norm})
                  .to(torch::kFloat64);
-  ++window_updates_;
+  ++loop_.window_updates;
 }
 
 double PhaseRunner::measure_fps(int64_t warmup_updates, int64_t updates) {
@@ -306,39 +369,61 @@ double PhaseRunner::measure_fps(int64_t warmup_updates, int64_t updates) {
   return double(updates) * rc_.optim.n_steps * env_.num_envs() / std::max(seconds, 1e-9);
 }
 
-PhaseSummary PhaseRunner::run() {
+PhaseSummary PhaseRunner::run(const CheckpointContents* resume, int64_t stop_after, nlohmann::json summary_so_far) {
   setup();
+  summary_so_far_ = std::move(summary_so_far);
+  int64_t first_update = 0;
+  if (resume) {
+    load_optimizer(*opt_, resume->optimizer);
+    if (!resume->rng_state || !resume->engine || !resume->z_prev)
+      throw std::runtime_error("checkpoint lacks the RNG, engine or option state needed to resume");
+    gen_.set_state(*resume->rng_state);
+    env_.load_state(*resume->engine);
+    z_cur_ = resume->z_prev->clone();
+    loop_ = LoopState::from_json(resume->state.extra.at("loop"));
+    window_ = torch::tensor(loop_.window, torch::kFloat64);
+    first_update = resume->state.update;
+  }
   const int tasks = env_.num_tasks();
   const int64_t frames_per_update = int64_t(rc_.env.envs_per_task) * rc_.optim.n_steps;
   fs::create_directories(run_dir_ / "checkpoints");
   std::unique_ptr<io::Progress> progress;
   if (!quiet_) progress = std::make_unique<io::Progress>(spec_.name, double(spec_.settings.frames_per_task));
   const auto t0 = std::chrono::steady_clock::now();
-  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
-  int64_t next_log = rc_.log_interval_frames, next_eval = rc_.eval_interval_frames;
-  int64_t next_ckpt = rc_.checkpoint_interval_frames;
-  double last_eval = kNaN;
+  auto elapsed = [&] {
+    return loop_.elapsed_before + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
   EvalResult final_eval;
+  int64_t updates_here = 0;
 
-  for (int64_t u = 0; u < total_updates_; ++u) {
+  for (int64_t u = first_update; u < total_updates_; ++u) {
     update(u);
+    ++updates_here;
     const int64_t frames = (u + 1) * frames_per_update;
     const bool last = u + 1 == total_updates_;
     const double fps = double(frames) * tasks / std::max(elapsed(), 1e-9);
     double eval_return = kNaN;
-    if (frames >= next_eval || last) {
+    if (frames >= loop_.next_eval || last) {
       final_eval = evaluate(*policy_, family_, spec_.env_phase, rc_.eval_episodes_per_task, rc_.seed, spec_.eval_stream, act_);
-      eval_return = last_eval = final_eval.mean_return;
-      while (next_eval <= frames) next_eval += rc_.eval_interval_frames;
+      eval_return = loop_.last_eval = final_eval.mean_return;
+      while (loop_.next_eval <= frames) loop_.next_eval += rc_.eval_interval_frames;
     }
-    if (frames >= next_log || last || !std::isnan(eval_return)) {
+    if (frames >= loop_.next_log || last || !std::isnan(eval_return)) {
       log_row(u + 1, eval_return, fps, elapsed());
-      while (next_log <= frames) next_log += rc_.log_interval_frames;
+      while (loop_.next_log <= frames) loop_.next_log += rc_.log_interval_frames;
     }
-    if (frames >= next_ckpt && !last) {
-      checkpoint(io::checkpoint_file_name(spec_.name, u + 1), u + 1);
+    const int stop_signal = g_stop_signal.load() ? g_stop_signal.load() : (updates_here == stop_after ? SIGTERM : 0);
+    if ((frames >= loop_.next_ckpt || stop_signal) && !last) {
+      while (loop_.next_ckpt <= frames) loop_.next_ckpt += rc_.checkpoint_interval_frames;
+      ensure_finite(u + 1);
+      checkpoint(io::checkpoint_file_name(spec_.name, u + 1), u + 1, elapsed());
       io::prune_checkpoints((run_dir_ / "checkpoints").string(), spec_.name, size_t(rc_.keep_checkpoints));
-      while (next_ckpt <= frames) next_ckpt += rc_.checkpoint_interval_frames;
+    }
+    if (stop_signal && !last) {
+      if (progress) progress->finish();
+      throw Interrupted(stop_signal, fmt::format("{} phase stopped by signal {} after update {}; checkpoint written; "
+                                                 "continue with: msol train --resume {}",
+                                                 spec_.name, stop_signal, u + 1, run_dir_.string()));
     }
     if (progress) {
       double recent = 0.0;
@@ -349,12 +434,11 @@ PhaseSummary PhaseRunner::run() {
           ++count;
         }
       progress->update(double(frames), {{"return", count ? fmt::format("{:.2f}", recent / count) : "-"},
-                                        {"eval", std::isnan(last_eval) ? "-" : fmt::format("{:.2f}", last_eval)},
+                                        {"eval", std::isnan(loop_.last_eval) ? "-" : fmt::format("{:.2f}", loop_.last_eval)},
                                         {"fps", fmt::format("{:.0f}", fps)}});
     }
   }
   if (progress) progress->finish();
-  checkpoint(spec_.name + "-final.ckpt", total_updates_);
 
   PhaseSummary s;
   s.final_eval_return = final_eval.mean_return;
@@ -363,13 +447,10 @@ PhaseSummary PhaseRunner::run() {
   s.frames_per_task = total_updates_ * frames_per_update;
   s.seconds = elapsed();
   s.fps = double(s.frames_per_task) * tasks / std::max(s.seconds, 1e-9);
+  summary_so_far_[spec_.name] = phase_json(s);
+  ensure_finite(total_updates_);
+  checkpoint(spec_.name + "-final.ckpt", total_updates_, s.seconds);
   return s;
-}
-
-nlohmann::json phase_json(const std::optional<PhaseSummary>& p) {
-  if (!p) return nullptr;
-  return {{"eval_return", p->final_eval_return}, {"eval_task_returns", p->final_eval_task_returns},
-          {"frames_per_task", p->frames_per_task}, {"updates", p->updates}, {"fps", p->fps}, {"seconds", p->seconds}};
 }
 
 std::string resolve_checkpoint_path(const std::string& from) {
@@ -384,15 +465,73 @@ std::string resolve_checkpoint_path(const std::string& from) {
   return from;
 }
 
+PhaseSummary phase_from_json(const nlohmann::json& j) {
+  PhaseSummary s;
+  s.final_eval_return = j.at("eval_return");
+  s.final_eval_task_returns = j.at("eval_task_returns").get<std::vector<double>>();
+  s.frames_per_task = j.at("frames_per_task");
+  s.updates = j.at("updates");
+  s.fps = j.at("fps");
+  s.seconds = j.at("seconds");
+  return s;
+}
+
+// Where a resumed run picks up: a phase checkpoint to continue, or the start of a phase.
+struct ResumePoint {
+  bool train_done = false;
+  std::optional<CheckpointContents> checkpoint;  // of the phase to continue (train or transfer)
+  std::optional<CheckpointContents> trained;     // train-final, to start the transfer from
+};
+
+ResumePoint find_resume_point(const fs::path& dir, const RunConfig& rc) {
+  const fs::path ck = dir / "checkpoints";
+  if (fs::exists(ck / "transfer-final.ckpt") || (!rc.run_transfer && fs::exists(ck / "train-final.ckpt")))
+    throw std::runtime_error(fmt::format("run '{}' has already finished; nothing to resume", dir.string()));
+  ResumePoint r;
+  const auto transfer = io::list_checkpoints(ck.string(), "transfer");
+  const auto train = io::list_checkpoints(ck.string(), "train");
+  if (!transfer.empty()) {
+    r.train_done = true;
+    r.checkpoint = load_checkpoint(transfer.back());
+  } else if (rc.run_train && fs::exists(ck / "train-final.ckpt")) {
+    r.train_done = true;
+    r.trained = load_checkpoint((ck / "train-final.ckpt").string());
+  } else if (rc.run_train && !train.empty()) {
+    r.checkpoint = load_checkpoint(train.back());
+  }
+  return r;
+}
+
+void check_fits(const std::string& what, const PolicyStructure& st, const envs::EnvSpec& es, const RunConfig& rc) {
+  const auto& pc = st.config;
+  if (pc.obs_dim != es.obs_dim || pc.obs_active != es.obs_active || pc.num_actions != es.num_actions ||
+      pc.num_options != rc.model.options)
+    throw std::runtime_error(fmt::format(
+        "{}: the checkpoint's policy (obs_dim {}, actions {}, options {}) does not fit this config's environment "
+        "'{}' (obs_dim {}, actions {}) with model.options = {}",
+        what, pc.obs_dim, pc.num_actions, pc.num_options, rc.env.family, es.obs_dim, es.num_actions, rc.model.options));
+}
+
 }  // namespace
+
+void install_stop_handlers() {
+  std::signal(SIGINT, on_stop_signal);
+  std::signal(SIGTERM, on_stop_signal);
+}
 
 RunSummary run(const io::Config& config, const RunOptions& options) {
   const RunConfig rc = resolve_run_config(config);
   if (rc.algo == Algo::Mlsh) return run_mlsh(config, options);
   if (rc.algo == Algo::OptionCritic) return run_option_critic(config, options);
-  if (!rc.run_train && options.from_checkpoint.empty())
+  const fs::path dir(options.out_dir);
+  std::string from = options.from_checkpoint;
+  if (options.resume) {
+    std::ifstream f(dir / "run.json");
+    if (f) from = nlohmann::json::parse(f).value("from", std::string());
+  }
+  if (!rc.run_train && from.empty())
     throw io::ConfigError("phases = \"transfer\" needs a trained checkpoint: pass --from RUN_DIR_OR_CHECKPOINT");
-  if (rc.run_train && !options.from_checkpoint.empty())
+  if (rc.run_train && !from.empty())
     throw io::ConfigError("--from starts the transfer from a trained checkpoint: set phases = \"transfer\" (--set phases=transfer)");
   pin_threads(rc.threads);
   torch::manual_seed(rc.seed);
@@ -401,23 +540,29 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
   const envs::EnvSpec& es = family->spec();
   const int train_tasks = int(family->tasks(envs::Phase::Train).size());
   const int test_tasks = int(family->tasks(envs::Phase::Test).size());
+  const int max_tasks = std::max(train_tasks, test_tasks);
+  const int64_t train_updates = rc.train.frames_per_task / (int64_t(rc.env.envs_per_task) * rc.optim.n_steps);
 
-  // Load the trained checkpoint before touching the run directory: a bad --from must not leave a half run.
+  // Everything is loaded and checked before the run directory is touched: bad input must not leave a half run.
   PolicyStructure structure;
   models::HierarchicalPolicy policy{nullptr};
-  if (!options.from_checkpoint.empty()) {
-    CheckpointContents c = load_checkpoint(resolve_checkpoint_path(options.from_checkpoint));
+  ResumePoint resume;
+  if (options.resume) {
+    if (!fs::exists(dir / "config.toml"))
+      throw std::runtime_error(fmt::format("--resume {}: not a run directory (no config.toml)", dir.string()));
+    resume = find_resume_point(dir, rc);
+  }
+  const CheckpointContents* start = resume.checkpoint ? &*resume.checkpoint : resume.trained ? &*resume.trained : nullptr;
+  if (start) {
+    check_fits("--resume " + dir.string(), start->structure, es, rc);
+    structure = start->structure;
+    policy = start->policy;
+  } else if (!from.empty()) {
+    CheckpointContents c = load_checkpoint(resolve_checkpoint_path(from));
     if (c.structure.transfer_prepared || c.state.phase != "train")
       throw std::runtime_error(fmt::format("--from {}: this checkpoint is from a {} phase; transfer starts from a "
-                                           "training checkpoint", options.from_checkpoint, c.state.phase));
-    const auto& pc = c.structure.config;
-    if (pc.obs_dim != es.obs_dim || pc.obs_active != es.obs_active || pc.num_actions != es.num_actions ||
-        pc.num_options != rc.model.options)
-      throw std::runtime_error(fmt::format(
-          "--from {}: the checkpoint's policy (obs_dim {}, actions {}, options {}) does not fit this config's "
-          "environment '{}' (obs_dim {}, actions {}) with model.options = {}",
-          options.from_checkpoint, pc.obs_dim, pc.num_actions, pc.num_options, rc.env.family, es.obs_dim,
-          es.num_actions, rc.model.options));
+                                           "training checkpoint", from, c.state.phase));
+    check_fits("--from " + from, c.structure, es, rc);
     structure = c.structure;
     policy = c.policy;
   } else {
@@ -427,33 +572,56 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
     policy = build_policy(structure);
   }
 
-  const fs::path dir(options.out_dir);
-  if (fs::exists(dir) && !fs::is_empty(dir))
-    throw std::runtime_error(fmt::format("run directory '{}' already exists and is not empty; choose another --out",
-                                         options.out_dir));
-  fs::create_directories(dir);
-  {
-    std::ofstream f(dir / "config.toml");
-    f << config.to_toml();
+  if (!options.resume) {
+    if (fs::exists(dir) && !fs::is_empty(dir))
+      throw std::runtime_error(fmt::format("run directory '{}' already exists and is not empty; choose another --out "
+                                           "or continue it with --resume", options.out_dir));
+    fs::create_directories(dir);
+    std::ofstream(dir / "config.toml") << config.to_toml();
+    if (!from.empty()) io::write_json_atomic((dir / "run.json").string(), {{"from", fs::absolute(from).string()}});
   }
   const nlohmann::json config_json = config.to_json();
-  const int max_tasks = std::max(train_tasks, test_tasks);
-  io::CsvWriter csv((dir / "metrics.csv").string(), metric_columns(max_tasks));
+  // Metrics rows are keyed by the run's step (updates over all phases); a resumed run drops rows written after
+  // its checkpoint so that none is duplicated or missing.
+  const int64_t transfer_offset = rc.run_train ? train_updates : 0;
+  int64_t resumed_step = 0;
+  if (resume.checkpoint)
+    resumed_step = (resume.checkpoint->state.phase == "transfer" ? transfer_offset : 0) + resume.checkpoint->state.update;
+  else if (resume.trained)
+    resumed_step = train_updates;
+  io::CsvWriter csv = options.resume ? io::CsvWriter::open_for_resume((dir / "metrics.csv").string(),
+                                                                      metric_columns(max_tasks), "step", double(resumed_step))
+                                     : io::CsvWriter((dir / "metrics.csv").string(), metric_columns(max_tasks));
 
+  nlohmann::json phases = nlohmann::json::object();
+  if (start) phases = start->state.extra.value("summary_so_far", nlohmann::json::object());
+  const bool resuming_transfer = resume.checkpoint && resume.checkpoint->state.phase == "transfer";
+  int64_t stop_after = options.stop_after_updates;
   RunSummary summary;
-  if (rc.run_train) {
+  if (rc.run_train && !resume.train_done) {
     PhaseSpec spec{"train", envs::Phase::Train, rc.train, true, true, 0, 100};
-    PhaseRunner runner(rc, config_json, *family, policy, structure, spec, dir, &csv, max_tasks, options.quiet);
-    summary.train = runner.run();
+    PhaseRunner runner(rc, config_json, *family, policy, structure, spec, dir, &csv, max_tasks, 0, options.quiet);
+    const int64_t first = resume.checkpoint ? resume.checkpoint->state.update : 0;
+    summary.train = runner.run(resume.checkpoint ? &*resume.checkpoint : nullptr, stop_after, phases);
+    if (stop_after >= 0) stop_after = std::max<int64_t>(stop_after - (summary.train->updates - first), 0);
+    phases["train"] = phase_json(*summary.train);
+  } else if (phases.contains("train")) {
+    summary.train = phase_from_json(phases.at("train"));
   }
   if (rc.run_transfer) {
-    structure.transfer_prepared = true;
-    structure.transfer = {test_tasks, rc.transfer_setup.split_encoders, rc.transfer_setup.reinit_master_encoder,
-                          rc.transfer_setup.mode == TransferMode::Frozen};
-    policy->prepare_transfer(structure.transfer);
+    if (!resuming_transfer) {
+      structure.transfer_prepared = true;
+      structure.transfer = {test_tasks, rc.transfer_setup.split_encoders, rc.transfer_setup.reinit_master_encoder,
+                            rc.transfer_setup.mode == TransferMode::Frozen};
+      // Fresh heads are drawn from a seed of their own, so a resumed run draws the same ones.
+      torch::manual_seed(envs::derive_seed(rc.seed, 4242));
+      policy->prepare_transfer(structure.transfer);
+    }
     PhaseSpec spec{"transfer", envs::Phase::Test, rc.transfer, false, false, 1, 101};
-    PhaseRunner runner(rc, config_json, *family, policy, structure, spec, dir, &csv, max_tasks, options.quiet);
-    summary.transfer = runner.run();
+    PhaseRunner runner(rc, config_json, *family, policy, structure, spec, dir, &csv, max_tasks, transfer_offset,
+                       options.quiet);
+    summary.transfer = runner.run(resuming_transfer ? &*resume.checkpoint : nullptr, stop_after == 0 ? -1 : stop_after, phases);
+    phases["transfer"] = phase_json(*summary.transfer);
   }
 
   nlohmann::json j;
@@ -469,7 +637,8 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
     }
   j["frames_per_task"] = frames;
   j["fps"] = seconds > 0 ? env_frames / seconds : 0.0;
-  j["phases"] = {{"train", phase_json(summary.train)}, {"transfer", phase_json(summary.transfer)}};
+  j["phases"] = {{"train", phases.value("train", nlohmann::json(nullptr))},
+                 {"transfer", phases.value("transfer", nlohmann::json(nullptr))}};
   j["seed"] = rc.seed;
   j["algo"] = config.get_string("algo");
   j["env"] = rc.env.family;
@@ -489,7 +658,7 @@ double measure_training_fps(const io::Config& config, int64_t warmup_updates, in
                                           rc.model.hidden,  rc.model.hidden2, rc.model.option_embed, rc.model.features};
   const nlohmann::json config_json = config.to_json();
   PhaseSpec spec{"train", envs::Phase::Train, rc.train, true, true, 0, 100};
-  PhaseRunner runner(rc, config_json, *family, build_policy(structure), structure, spec, fs::path(), nullptr, 0, true);
+  PhaseRunner runner(rc, config_json, *family, build_policy(structure), structure, spec, fs::path(), nullptr, 0, 0, true);
   return runner.measure_fps(warmup_updates, updates);
 }
 

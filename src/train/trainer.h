@@ -11,10 +11,22 @@
 namespace msol::train {
 
 struct RunOptions {
-  std::string out_dir;          // the run directory (must not exist yet)
+  std::string out_dir;          // the run directory (must not exist yet, unless resuming it)
   std::string from_checkpoint;  // start the transfer from this trained checkpoint
   bool quiet = false;           // no progress output
+  bool resume = false;          // continue the run in out_dir from its last checkpoint
+  // Testing hook: behave as if SIGTERM arrived after this many updates of this invocation (< 0: never).
+  int64_t stop_after_updates = -1;
 };
+
+// SIGINT/SIGTERM arrived: the current update was finished, a checkpoint written and the logs flushed.
+struct Interrupted : std::runtime_error {
+  Interrupted(int sig, const std::string& what) : std::runtime_error(what), signal(sig) {}
+  int signal;
+};
+
+// Installs SIGINT/SIGTERM handlers that ask a running phase to stop after its current update.
+void install_stop_handlers();
 
 struct PhaseSummary {
   double final_eval_return = 0.0;

@@ -1,0 +1,409 @@
+// MLSH's training run: option learning on the training tasks with the master re-initialised every task
+// iteration (W warm-up rollouts, U joint rollouts), then transfer to the test tasks with frozen sub-policies
+// and fresh masters; the same run directory, metrics, evaluation and checkpoints as MSOL.
+#include "train/mlsh_trainer.h"
+
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <nlohmann/json.hpp>
+
+#include "io/checkpoint_file.h"
+#include "io/progress.h"
+#include "models/hierarchical_policy.h"
+#include "train/act.h"
+#include "train/baseline_run.h"
+#include "train/baselines.h"
+#include "train/option_goals.h"
+#include "train/run_config.h"
+
+namespace msol::train {
+namespace fs = std::filesystem;
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr const char* kCheckpointKind = "msol-mlsh";
+constexpr double kAdamEps = 1e-5;  // as the baselines' MPI Adam that MLSH used
+
+nlohmann::json structure_json(const algos::MlshNetConfig& c) {
+  return {{"obs_dim", c.obs_dim}, {"num_actions", c.num_actions}, {"num_subpolicies", c.num_subpolicies},
+          {"num_tasks", c.num_tasks}, {"hidden", c.hidden}, {"layers", c.layers}};
+}
+
+algos::MlshNetConfig structure_from_json(const nlohmann::json& j) {
+  algos::MlshNetConfig c;
+  c.obs_dim = j.at("obs_dim");
+  c.num_actions = j.at("num_actions");
+  c.num_subpolicies = j.at("num_subpolicies");
+  c.num_tasks = j.at("num_tasks");
+  c.hidden = j.at("hidden");
+  c.layers = j.at("layers");
+  return c;
+}
+
+}  // namespace
+
+MlshSettings mlsh_settings(const io::Config& c) {
+  MlshSettings s;
+  s.subpolicies = int(c.get_int("model.options"));
+  s.duration = int(c.get_int("mlsh.duration"));
+  s.epsilon = c.get_float("mlsh.epsilon");
+  s.rollout_steps = int(c.get_int("mlsh.rollout_steps"));
+  s.hidden = int(c.get_int("mlsh.hidden"));
+  s.layers = int(c.get_int("mlsh.layers"));
+  s.schedule.warmup = int(c.get_int("mlsh.warmup"));
+  s.schedule.joint = int(c.get_int("mlsh.joint"));
+  for (algos::PpoSettings* p : {&s.master_ppo, &s.subpolicy_ppo}) {
+    p->clip = c.get_float("mlsh.clip");
+    p->epochs = int(c.get_int("mlsh.epochs"));
+    p->value_coef = c.get_float("mlsh.value_coef");
+    p->entropy_coef = c.get_float("mlsh.entropy");
+    p->normalize_advantages = true;
+    p->max_grad_norm = 0.0;
+  }
+  s.master_ppo.minibatch_rows = c.get_int("mlsh.master_minibatch");
+  s.subpolicy_ppo.minibatches = int(c.get_int("mlsh.subpolicy_minibatches"));
+  s.master_lr = c.get_float("mlsh.master_lr");
+  s.subpolicy_lr = c.get_float("mlsh.subpolicy_lr");
+  s.returns.gamma = c.get_float("mlsh.gamma");
+  s.returns.lambda = c.get_float("mlsh.gae_lambda");
+  s.returns.truncation_bootstrap = c.get_bool("optim.truncation_bootstrap");
+  s.diagnostic_episodes = int(c.get_int("mlsh.goal_episodes"));
+  return s;
+}
+
+MlshLearner::MlshLearner(algos::MlshPolicy policy, const envs::TaskFamily& family, envs::Phase phase, int envs_per_task,
+                         const MlshSettings& settings, bool transfer, uint64_t seed, uint64_t stream, at::Generator& gen)
+    : policy_(std::move(policy)), settings_(settings), transfer_(transfer),
+      env_(family, phase, envs_per_task, seed, stream), gen_(gen) {
+  if (policy_->config().num_tasks != env_.num_tasks())
+    throw std::logic_error("mlsh learner: the policy's masters do not match the engine's tasks");
+  const int n = env_.num_envs();
+  rollout_.allocate(settings_.rollout_steps, n, env_.spec().obs_dim);
+  z_cur_ = torch::zeros({n}, torch::kInt64);
+  steps_left_.assign(size_t(n), 0);
+  new_master_optimizer();
+  subpolicy_opt_ = std::make_unique<torch::optim::Adam>(
+      policy_->subpolicy_parameters(), torch::optim::AdamOptions(settings_.subpolicy_lr).eps(kAdamEps));
+  env_.reset();
+}
+
+void MlshLearner::new_master_optimizer() {
+  master_opt_ = std::make_unique<torch::optim::Adam>(policy_->master_parameters(),
+                                                      torch::optim::AdamOptions(settings_.master_lr).eps(kAdamEps));
+}
+
+void MlshLearner::collect() {
+  torch::NoGradGuard no_grad;
+  const int64_t n = env_.num_envs(), dim = env_.spec().obs_dim, steps = settings_.rollout_steps;
+  rollout_.decision.zero_();
+  rollout_.final_obs.zero_();
+  float* obs = rollout_.obs.data_ptr<float>();
+  float* final_obs = rollout_.final_obs.data_ptr<float>();
+  float* decision = rollout_.decision.data_ptr<float>();
+  float* reward = rollout_.reward.data_ptr<float>();
+  float* terminated = rollout_.terminated.data_ptr<float>();
+  float* truncated = rollout_.truncated.data_ptr<float>();
+  int64_t* z_store = rollout_.z.data_ptr<int64_t>();
+  int64_t* a_store = rollout_.a.data_ptr<int64_t>();
+  int64_t* z = z_cur_.data_ptr<int64_t>();
+  for (int64_t t = 0; t < steps; ++t) {
+    const int64_t row0 = t * n;
+    baseline::write_dense_obs(env_, obs + row0 * dim);
+    const torch::Tensor obs_t = rollout_.obs[t];
+    // The master chooses at every episode start and then every `duration` steps: a fixed option duration.
+    const uint8_t* start = env_.episode_start();
+    bool any = false;
+    for (int64_t i = 0; i < n; ++i) any |= start[i] || steps_left_[size_t(i)] <= 0;
+    if (any) {
+      const torch::Tensor choice =
+          algos::choose_subpolicies(policy_->master_logp(obs_t), settings_.epsilon, false, gen_).contiguous();
+      const int64_t* c = choice.data_ptr<int64_t>();
+      for (int64_t i = 0; i < n; ++i)
+        if (start[i] || steps_left_[size_t(i)] <= 0) {
+          z[i] = c[i];
+          steps_left_[size_t(i)] = settings_.duration;
+          decision[row0 + i] = 1.0f;
+        }
+    }
+    for (int64_t i = 0; i < n; ++i) {
+      --steps_left_[size_t(i)];
+      z_store[row0 + i] = z[i];
+    }
+    const torch::Tensor a =
+        models::sample_categorical(policy_->subpolicy_logp(obs_t, z_cur_), gen_).contiguous();
+    std::memcpy(a_store + row0, a.data_ptr<int64_t>(), size_t(n) * sizeof(int64_t));
+    env_.step(a_store + row0);
+    for (int64_t i = 0; i < n; ++i) {
+      reward[row0 + i] = env_.rewards()[i];
+      terminated[row0 + i] = env_.terminated()[i];
+      truncated[row0 + i] = env_.truncated()[i];
+      if (env_.truncated()[i]) baseline::write_dense_final_obs(env_, int(i), final_obs + (row0 + i) * dim);
+    }
+  }
+  baseline::write_dense_obs(env_, rollout_.next_obs.data_ptr<float>());
+}
+
+MlshLearner::Report MlshLearner::iterate(int64_t rollout) {
+  Report r;
+  r.step = settings_.schedule.at(rollout, transfer_);
+  if (r.step.reset_masters) {
+    policy_->reset_masters(gen_);
+    new_master_optimizer();
+  }
+  collect();
+  const algos::MlshTargets targets = algos::mlsh_targets(*policy_, rollout_, settings_.returns);
+  if (r.step.update_masters) r.master = algos::update_masters(*policy_, targets, settings_.master_ppo, *master_opt_, gen_);
+  if (r.step.update_subpolicies)
+    r.subpolicy = algos::update_subpolicies(*policy_, targets, settings_.subpolicy_ppo, *subpolicy_opt_, gen_);
+  torch::NoGradGuard no_grad;
+  const int m = policy_->config().num_subpolicies;
+  const torch::Tensor chosen =
+      (torch::one_hot(rollout_.z, m).to(torch::kFloat) * rollout_.decision.unsqueeze(-1)).flatten(0, 1).sum(0).to(torch::kFloat64);
+  const torch::Tensor usage = chosen / chosen.sum().clamp_min(1.0);
+  r.usage.assign(usage.data_ptr<double>(), usage.data_ptr<double>() + m);
+  return r;
+}
+
+EvalResult evaluate_mlsh(algos::MlshPolicyImpl& policy, const envs::TaskFamily& family, envs::Phase phase,
+                         int episodes_per_task, int duration, uint64_t seed, uint64_t stream) {
+  torch::NoGradGuard no_grad;
+  envs::VecEnv env(family, phase, episodes_per_task, seed, stream);
+  env.reset();
+  const int n = env.num_envs(), dim = env.spec().obs_dim;
+  torch::Tensor obs = torch::zeros({n, dim});
+  torch::Tensor z = torch::zeros({n}, torch::kInt64);
+  std::vector<int> left(size_t(n), 0);
+  std::vector<double> returns(size_t(n), 0.0);
+  std::vector<char> finished(size_t(n), 0);
+  at::Generator unused = at::make_generator<at::CPUGeneratorImpl>(seed);
+  double decisions = 0.0, steps = 0.0;
+  int remaining = n;
+  while (remaining > 0) {
+    baseline::write_dense_obs(env, obs.data_ptr<float>());
+    const torch::Tensor choice = algos::choose_subpolicies(policy.master_logp(obs), 0.0, true, unused).contiguous();
+    int64_t* zp = z.data_ptr<int64_t>();
+    for (int i = 0; i < n; ++i) {
+      const bool start = env.episode_start()[i] != 0;
+      const bool decide = start || left[size_t(i)] <= 0;
+      if (decide) {
+        zp[i] = choice.data_ptr<int64_t>()[i];
+        left[size_t(i)] = duration;
+      }
+      if (!finished[size_t(i)] && !start) {
+        steps += 1.0;
+        decisions += decide;
+      }
+      --left[size_t(i)];
+    }
+    const torch::Tensor a = policy.subpolicy_logp(obs, z).argmax(-1).contiguous();
+    env.step(a.data_ptr<int64_t>());
+    for (int i = 0; i < n; ++i) {
+      if (finished[size_t(i)]) continue;
+      returns[size_t(i)] += env.rewards()[i];
+      if (env.terminated()[i] || env.truncated()[i]) {
+        finished[size_t(i)] = 1;
+        --remaining;
+      }
+    }
+  }
+  EvalResult r;
+  r.task_returns.assign(size_t(env.num_tasks()), 0.0);
+  for (int i = 0; i < n; ++i) r.task_returns[size_t(env.task_of(i))] += returns[size_t(i)] / episodes_per_task;
+  for (double t : r.task_returns) r.mean_return += t / double(r.task_returns.size());
+  r.termination_rate = steps > 0 ? decisions / steps : 0.0;
+  return r;
+}
+
+namespace {
+
+struct PhasePlan {
+  std::string name;
+  envs::Phase env_phase;
+  int64_t frames_per_task;
+  bool transfer;
+  uint64_t engine_stream, eval_stream;
+  int64_t step_offset;
+};
+
+std::vector<std::string> extra_columns(int m) {
+  std::vector<std::string> c = {"master_policy_loss", "master_value_loss", "master_entropy", "master_clip_fraction",
+                                "master_approx_kl", "sub_policy_loss", "sub_value_loss", "sub_entropy",
+                                "sub_clip_fraction", "sub_approx_kl", "masters_reset"};
+  for (int k = 0; k < m; ++k) c.push_back(fmt::format("usage_{}", k));
+  return c;
+}
+
+// Means over the rollouts since the last metrics row; a level that did not update in the window logs NaN.
+struct Window {
+  std::vector<double> sums;
+  std::vector<int> counts;
+  explicit Window(size_t width) : sums(width, 0.0), counts(width, 0) {}
+  void add(size_t i, double v) {
+    sums[i] += v;
+    ++counts[i];
+  }
+  std::vector<double> take() {
+    std::vector<double> out(sums.size());
+    for (size_t i = 0; i < sums.size(); ++i) out[i] = counts[i] ? sums[i] / counts[i] : kNaN;
+    std::fill(sums.begin(), sums.end(), 0.0);
+    std::fill(counts.begin(), counts.end(), 0);
+    return out;
+  }
+};
+
+void add_report(Window& w, const MlshLearner::Report& r) {
+  auto add_ppo = [&](size_t at, const algos::PpoStats& s) {
+    if (s.steps == 0) return;
+    for (double v : {s.policy, s.value, s.entropy, s.clip_fraction, s.approx_kl}) w.add(at++, v);
+  };
+  add_ppo(0, r.master);
+  add_ppo(5, r.subpolicy);
+  w.sums[10] += r.step.reset_masters ? 1.0 : 0.0;  // a count, not a mean
+  w.counts[10] = 1;
+  for (size_t k = 0; k < r.usage.size(); ++k) w.add(11 + k, r.usage[k]);
+}
+
+}  // namespace
+
+RunSummary run_mlsh(const io::Config& config, const RunOptions& options) {
+  const RunConfig rc = resolve_run_config(config);
+  const MlshSettings ms = mlsh_settings(config);
+  if (!rc.run_train && options.from_checkpoint.empty())
+    throw io::ConfigError("phases = \"transfer\" needs a trained checkpoint: pass --from RUN_DIR_OR_CHECKPOINT");
+  if (rc.run_train && !options.from_checkpoint.empty())
+    throw io::ConfigError("--from starts the transfer from a trained checkpoint: set phases = \"transfer\" (--set phases=transfer)");
+  const int64_t frames_per_rollout = int64_t(rc.env.envs_per_task) * ms.rollout_steps;
+  for (const auto& [name, frames, on] : {std::tuple{"train", rc.train.frames_per_task, rc.run_train},
+                                         std::tuple{"transfer", rc.transfer.frames_per_task, rc.run_transfer}})
+    if (on && frames < frames_per_rollout)
+      throw io::ConfigError(fmt::format("{}.frames_per_task = {} is less than one MLSH rollout ({} frames per task = "
+                                        "env.envs_per_task x mlsh.rollout_steps); raise it", name, frames,
+                                        frames_per_rollout));
+  pin_threads(rc.threads);
+  torch::manual_seed(rc.seed);
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(rc.seed, 7919));
+
+  const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
+  const envs::EnvSpec& es = family->spec();
+  const int train_tasks = int(family->tasks(envs::Phase::Train).size());
+  const int test_tasks = int(family->tasks(envs::Phase::Test).size());
+
+  algos::MlshNetConfig net{es.obs_dim, es.num_actions, ms.subpolicies, train_tasks, ms.hidden, ms.layers};
+  algos::MlshPolicy policy{nullptr};
+  if (!options.from_checkpoint.empty()) {
+    const std::string path = baseline::resolve_from(options.from_checkpoint);
+    const baseline::ModuleCheckpoint c = baseline::read_module_checkpoint(path, kCheckpointKind);
+    if (c.meta.value("phase", std::string()) != "train")
+      throw std::runtime_error(fmt::format("--from {}: transfer starts from a training checkpoint", options.from_checkpoint));
+    const algos::MlshNetConfig saved = structure_from_json(c.meta.at("structure"));
+    if (saved.obs_dim != net.obs_dim || saved.num_actions != net.num_actions || saved.num_subpolicies != net.num_subpolicies ||
+        saved.hidden != net.hidden || saved.layers != net.layers)
+      throw std::runtime_error(fmt::format("--from {}: the checkpoint's networks (obs_dim {}, actions {}, sub-policies {}, "
+                                           "{}x{}) do not fit this config", options.from_checkpoint, saved.obs_dim,
+                                           saved.num_actions, saved.num_subpolicies, saved.layers, saved.hidden));
+    policy = algos::MlshPolicy(saved, gen);
+    baseline::load_module(*policy, c);
+  } else {
+    policy = algos::MlshPolicy(net, gen);
+  }
+
+  const fs::path dir = baseline::create_run_dir(config, options.out_dir);
+  const nlohmann::json config_json = config.to_json();
+  const int max_tasks = std::max(train_tasks, test_tasks);
+  io::CsvWriter csv((dir / "metrics.csv").string(), baseline::metric_columns(max_tasks, extra_columns(ms.subpolicies)));
+
+  auto save = [&](const std::string& file, const std::string& phase, int64_t rollout) {
+    nlohmann::json meta = {{"structure", structure_json(policy->config())}, {"phase", phase}, {"update", rollout},
+                           {"config", config_json}};
+    baseline::save_module_checkpoint((dir / "checkpoints" / file).string(), kCheckpointKind, *policy, meta, &gen);
+  };
+
+  auto run_phase = [&](const PhasePlan& plan) {
+    MlshLearner learner(policy, *family, plan.env_phase, rc.env.envs_per_task, ms, plan.transfer, rc.seed,
+                        plan.engine_stream, gen);
+    const int64_t rollouts = plan.frames_per_task / frames_per_rollout;
+    std::unique_ptr<io::Progress> progress;
+    if (!options.quiet) progress = std::make_unique<io::Progress>(plan.name, double(rollouts * frames_per_rollout));
+    const auto t0 = std::chrono::steady_clock::now();
+    auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+    baseline::Cadence log_every(rc.log_interval_frames), eval_every(rc.eval_interval_frames),
+        ckpt_every(rc.checkpoint_interval_frames);
+    Window window(extra_columns(ms.subpolicies).size());
+    EvalResult final_eval;
+    double last_eval = kNaN;
+    for (int64_t r = 0; r < rollouts; ++r) {
+      add_report(window, learner.iterate(r));
+      const int64_t frames = (r + 1) * frames_per_rollout;
+      const bool last = r + 1 == rollouts;
+      const double fps = double(frames) * learner.engine().num_tasks() / std::max(elapsed(), 1e-9);
+      double eval_return = kNaN;
+      if (eval_every.due(frames) || last) {
+        final_eval = evaluate_mlsh(*policy, *family, plan.env_phase, rc.eval_episodes_per_task, ms.duration, rc.seed,
+                                   plan.eval_stream);
+        eval_return = last_eval = final_eval.mean_return;
+      }
+      if (log_every.due(frames) || last || !std::isnan(eval_return)) {
+        baseline::MetricRow row{plan.step_offset + r + 1, plan.name, r + 1, frames, eval_return, window.take(), fps,
+                                elapsed()};
+        csv.write_row(baseline::metric_row(row, learner.engine().take_stats(), max_tasks));
+      }
+      if (ckpt_every.due(frames) && !last) {
+        save(io::checkpoint_file_name(plan.name, r + 1), plan.name, r + 1);
+        io::prune_checkpoints((dir / "checkpoints").string(), plan.name, size_t(rc.keep_checkpoints));
+      }
+      if (progress) {
+        double recent = 0.0;
+        int count = 0;
+        for (double ret : learner.engine().last_returns())
+          if (!std::isnan(ret)) {
+            recent += ret;
+            ++count;
+          }
+        progress->update(double(frames), {{"return", count ? fmt::format("{:.2f}", recent / count) : "-"},
+                                          {"eval", std::isnan(last_eval) ? "-" : fmt::format("{:.2f}", last_eval)},
+                                          {"fps", fmt::format("{:.0f}", fps)}});
+      }
+    }
+    if (progress) progress->finish();
+    save(plan.name + "-final.ckpt", plan.name, rollouts);
+    PhaseSummary s;
+    s.final_eval_return = final_eval.mean_return;
+    s.final_eval_task_returns = final_eval.task_returns;
+    s.updates = rollouts;
+    s.frames_per_task = rollouts * frames_per_rollout;
+    s.seconds = elapsed();
+    s.fps = double(s.frames_per_task) * learner.engine().num_tasks() / std::max(s.seconds, 1e-9);
+    return s;
+  };
+
+  RunSummary summary;
+  nlohmann::json extra;
+  extra["subpolicy_goals"] = nullptr;
+  int64_t train_rollouts = 0;
+  if (rc.run_train) {
+    summary.train = run_phase({"train", envs::Phase::Train, rc.train.frames_per_task, false, 0, 100, 0});
+    train_rollouts = summary.train->updates;
+    const int64_t per_iteration = ms.schedule.warmup + ms.schedule.joint;
+    extra["train_iterations"] = double(train_rollouts) / double(per_iteration);
+    extra["train_ends_at_iteration_position"] = train_rollouts % per_iteration;
+  }
+  if (rc.env.family == "moving-bandits")
+    extra["subpolicy_goals"] = option_goals_json(moving_bandits_option_goals(
+        mlsh_subpolicy_actor(*policy), ms.subpolicies, ms.diagnostic_episodes, rc.env.family_settings.time_limit,
+        rc.env.family_settings.plus_action, rc.seed, 200));
+  if (rc.run_transfer) {
+    // Hard options: the sub-policies are kept as they are; fresh masters learn the test tasks.
+    policy->replace_masters(test_tasks, gen);
+    summary.transfer = run_phase({"transfer", envs::Phase::Test, rc.transfer.frames_per_task, true, 1, 101, train_rollouts});
+  }
+  extra["mlsh"] = {{"subpolicies", ms.subpolicies}, {"duration", ms.duration}, {"rollout_steps", ms.rollout_steps},
+                   {"frames_per_rollout", frames_per_rollout}, {"warmup", ms.schedule.warmup}, {"joint", ms.schedule.joint}};
+  baseline::write_summary(dir, config, rc, summary, extra);
+  return summary;
+}
+
+}  // namespace msol::train

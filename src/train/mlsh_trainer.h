@@ -1,0 +1,75 @@
+// MLSH's phase loop pieces: settings from the mlsh.* keys, the learner (rollouts with fixed-duration sub-policy
+// choices, the warm-up / joint schedule, PPO for both levels) and its deterministic evaluation.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "algos/mlsh.h"
+#include "algos/ppo.h"
+#include "envs/task_family.h"
+#include "envs/vec_env.h"
+#include "io/config.h"
+#include "train/evaluate.h"
+
+namespace msol::train {
+
+struct MlshSettings {
+  int subpolicies = 2;      // model.options
+  int duration = 10;        // N: steps between the master's choices
+  double epsilon = 0.1;     // probability of a uniformly random sub-policy instead of the master's choice
+  int rollout_steps = 2000; // T: steps per env per rollout
+  int hidden = 32, layers = 2;
+  algos::MlshSchedule schedule;
+  algos::PpoSettings master_ppo, subpolicy_ppo;
+  double master_lr = 1e-2, subpolicy_lr = 3e-4;
+  algos::MlshReturnSettings returns;
+  int diagnostic_episodes = 100;
+};
+MlshSettings mlsh_settings(const io::Config& config);
+
+// One phase of MLSH on one engine (training: the training tasks with the schedule; transfer: the test tasks,
+// sub-policies frozen). The policy's masters must already match the engine's tasks.
+class MlshLearner {
+ public:
+  MlshLearner(algos::MlshPolicy policy, const envs::TaskFamily& family, envs::Phase phase, int envs_per_task,
+              const MlshSettings& settings, bool transfer, uint64_t seed, uint64_t stream, at::Generator& gen);
+
+  struct Report {
+    algos::MlshSchedule::Step step;
+    algos::PpoStats master, subpolicy;
+    std::vector<double> usage;  // fraction of this rollout's decisions that chose each sub-policy
+  };
+  // Rollout number `rollout` of the phase: re-initialise the masters if the schedule says so, collect T steps
+  // per env, update what the schedule says.
+  Report iterate(int64_t rollout);
+  // Collects one rollout with the current networks (no update).
+  void collect();
+
+  const algos::MlshRollout& rollout() const { return rollout_; }
+  envs::VecEnv& engine() { return env_; }
+  int64_t frames_per_rollout() const { return int64_t(env_.envs_per_task()) * settings_.rollout_steps; }
+
+ private:
+  void new_master_optimizer();
+
+  algos::MlshPolicy policy_;
+  MlshSettings settings_;
+  bool transfer_;
+  envs::VecEnv env_;
+  at::Generator& gen_;
+  algos::MlshRollout rollout_;
+  torch::Tensor z_cur_;          // int64 [N]: the active sub-policy
+  std::vector<int> steps_left_;  // steps until the master chooses again
+  std::unique_ptr<torch::optim::Adam> master_opt_, subpolicy_opt_;
+};
+
+// Fresh environments, one episode each: greedy master every `duration` steps (no epsilon), greedy actions.
+// termination_rate is the fraction of non-initial steps where the master chose.
+EvalResult evaluate_mlsh(algos::MlshPolicyImpl& policy, const envs::TaskFamily& family, envs::Phase phase,
+                         int episodes_per_task, int duration, uint64_t seed, uint64_t stream);
+
+}  // namespace msol::train

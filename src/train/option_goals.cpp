@@ -1,0 +1,93 @@
+// The Moving Bandits option-goal diagnostic and its adapters for MLSH sub-policies and MSOL option priors.
+#include "train/option_goals.h"
+
+#include <torch/torch.h>
+
+#include <cstring>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+#include "algos/mlsh.h"
+#include "envs/moving_bandits.h"
+#include "envs/vec_env.h"
+#include "models/hierarchical_policy.h"
+
+namespace msol::train {
+
+std::vector<OptionGoal> moving_bandits_option_goals(const OptionActor& act, int options, int episodes, int steps,
+                                                    bool plus_action, uint64_t seed, uint64_t stream) {
+  std::vector<OptionGoal> out;
+  for (int option = 0; option < options; ++option) {
+    // A time limit past the horizon, so that the engine does not reset the episode we measure.
+    std::vector<std::unique_ptr<envs::Env>> list;
+    for (int e = 0; e < episodes; ++e)
+      list.push_back(std::make_unique<envs::MovingBanditsEnv>(envs::MovingBanditsConfig{0, plus_action, steps + 1}));
+    // The same episodes (goal draws) for every option: the stream does not depend on the option.
+    envs::VecEnv env(std::move(list), episodes, seed, stream);
+    env.reset();
+    const int dim = env.spec().obs_dim;
+    std::vector<int64_t> actions(size_t(episodes), 0);
+    for (int t = 0; t < steps; ++t) {
+      act(env.obs(), episodes, dim, option, actions.data());
+      env.step(actions.data());
+    }
+    OptionGoal g;
+    g.option = option;
+    g.episodes = episodes;
+    for (int e = 0; e < episodes; ++e) {
+      double x = 0, y = 0, g0x = 0, g0y = 0, g1x = 0, g1y = 0;
+      for (const auto& [name, value] : env.env(e).readable_state()) {
+        if (name == "x") x = value;
+        if (name == "y") y = value;
+        if (name == "g0x") g0x = value;
+        if (name == "g0y") g0y = value;
+        if (name == "g1x") g1x = value;
+        if (name == "g1y") g1y = value;
+      }
+      const double d0 = (x - g0x) * (x - g0x) + (y - g0y) * (y - g0y);
+      const double d1 = (x - g1x) * (x - g1x) + (y - g1y) * (y - g1y);
+      (d0 <= d1 ? g.nearest_goal0 : g.nearest_goal1) += 1.0 / episodes;
+      if (d0 < envs::MovingBanditsEnv::kRadiusSquared) g.within_goal0 += 1.0 / episodes;
+      if (d1 < envs::MovingBanditsEnv::kRadiusSquared) g.within_goal1 += 1.0 / episodes;
+    }
+    out.push_back(g);
+  }
+  return out;
+}
+
+nlohmann::json option_goals_json(const std::vector<OptionGoal>& goals) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const OptionGoal& g : goals)
+    a.push_back({{"option", g.option}, {"episodes", g.episodes}, {"nearest_goal0", g.nearest_goal0},
+                 {"nearest_goal1", g.nearest_goal1}, {"within_goal0", g.within_goal0}, {"within_goal1", g.within_goal1}});
+  return a;
+}
+
+namespace {
+torch::Tensor obs_tensor(const float* obs, int64_t rows, int dim) {
+  return torch::from_blob(const_cast<float*>(obs), {rows, dim}, torch::kFloat);
+}
+void write_actions(const torch::Tensor& a, int64_t* out) {
+  const torch::Tensor c = a.contiguous();
+  std::memcpy(out, c.data_ptr<int64_t>(), size_t(c.numel()) * sizeof(int64_t));
+}
+}  // namespace
+
+OptionActor mlsh_subpolicy_actor(algos::MlshPolicyImpl& policy) {
+  return [&policy](const float* obs, int64_t rows, int dim, int option, int64_t* actions) {
+    torch::NoGradGuard g;
+    const torch::Tensor z = torch::full({rows}, option, torch::kInt64);
+    write_actions(policy.subpolicy_logp(obs_tensor(obs, rows, dim), z).argmax(-1), actions);
+  };
+}
+
+OptionActor msol_prior_actor(models::HierarchicalPolicyImpl& policy) {
+  return [&policy](const float* obs, int64_t rows, int dim, int option, int64_t* actions) {
+    torch::NoGradGuard g;
+    models::PolicyPass pass(policy, obs_tensor(obs, rows, dim));
+    const torch::Tensor z = torch::full({rows}, option, torch::kInt64);
+    write_actions(pass.prior_action_logp(z).argmax(-1), actions);
+  };
+}
+
+}  // namespace msol::train

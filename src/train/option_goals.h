@@ -1,0 +1,40 @@
+// Which goal each option reaches on Moving Bandits: every option runs alone (greedy actions, no master, no
+// termination) for a number of steps on fresh episodes, and we record which of the two goals the agent ends
+// nearest to and whether it ends within the reward radius. Collapsed options (paper section 4.5) show up as
+// all options ending at the same goal.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <nlohmann/json_fwd.hpp>
+#include <vector>
+
+namespace msol::algos {
+class MlshPolicyImpl;
+}
+namespace msol::models {
+class HierarchicalPolicyImpl;
+}
+
+namespace msol::train {
+
+struct OptionGoal {
+  int option = 0;
+  int episodes = 0;
+  double nearest_goal0 = 0.0, nearest_goal1 = 0.0;  // fraction of episodes ending nearer to goal 0 / goal 1
+  double within_goal0 = 0.0, within_goal1 = 0.0;    // fraction ending inside the reward radius of goal 0 / 1
+};
+
+// Greedy actions of option `option` for `rows` dense observations of obs_dim floats each.
+using OptionActor = std::function<void(const float* obs, int64_t rows, int obs_dim, int option, int64_t* actions)>;
+
+// Runs `episodes` fresh episodes per option, `steps` steps each, seeded from (seed, stream).
+std::vector<OptionGoal> moving_bandits_option_goals(const OptionActor& act, int options, int episodes, int steps,
+                                                    bool plus_action, uint64_t seed, uint64_t stream);
+nlohmann::json option_goals_json(const std::vector<OptionGoal>& goals);
+
+// MLSH: sub-policy k alone. MSOL: the option prior p^L(a|s, z=k) alone.
+OptionActor mlsh_subpolicy_actor(algos::MlshPolicyImpl& policy);
+OptionActor msol_prior_actor(models::HierarchicalPolicyImpl& policy);
+
+}  // namespace msol::train

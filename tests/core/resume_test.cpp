@@ -1,0 +1,156 @@
+// Interrupted runs: a run stopped (as by SIGTERM) or killed (SIGKILL) and resumed ends bitwise like an
+// uninterrupted run of the same seed (one thread); same seed, same metrics.
+#include <gtest/gtest.h>
+
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <sys/wait.h>
+#include <thread>
+#include <unistd.h>
+
+#include "io/config.h"
+#include "train/checkpoint.h"
+#include "train/run_config.h"
+#include "train/trainer.h"
+
+namespace msol {
+namespace {
+namespace fs = std::filesystem;
+
+fs::path fresh(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("msol_resume_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  return p;
+}
+
+const std::vector<std::string> kSmall = {
+    "train.frames_per_task=1500", "transfer.frames_per_task=900", "log.interval_frames=150", "eval.interval_frames=300",
+    "log.checkpoint_interval_frames=300", "model.hidden=64", "model.hidden2=32", "model.features=64",
+    "model.option_embed=16", "eval.episodes_per_task=2", "train.task_reset_interval=30"};
+
+io::Config small_config() {
+  io::Config c(train::run_config_schema());
+  c.merge_file(std::string(MSOL_SOURCE_DIR) + "/configs/taxi-msol.toml");
+  for (const auto& s : kSmall) c.set(s);
+  return c;
+}
+
+// The metrics without the timing columns (fps, elapsed_s), which no two runs share.
+std::string metrics_without_timing(const fs::path& dir) {
+  std::ifstream f(dir / "metrics.csv");
+  std::string out, line;
+  while (std::getline(f, line)) {
+    const size_t cut = line.rfind(',', line.rfind(',') - 1);
+    out += line.substr(0, cut) + "\n";
+  }
+  return out;
+}
+
+void expect_same_parameters(const fs::path& a, const fs::path& b, const std::string& file) {
+  const auto ca = train::load_checkpoint((a / "checkpoints" / file).string());
+  const auto cb = train::load_checkpoint((b / "checkpoints" / file).string());
+  const auto pa = ca.policy->named_parameters(), pb = cb.policy->named_parameters();
+  ASSERT_EQ(pa.size(), pb.size());
+  for (const auto& item : pa) EXPECT_TRUE(torch::equal(item.value(), pb[item.key()])) << item.key();
+}
+
+TEST(Determinism, SameSeedAndThreadCountGiveBitwiseIdenticalMetricsAndParameters) {
+  const fs::path a = fresh("det_a"), b = fresh("det_b");
+  train::RunOptions o;
+  o.quiet = true;
+  o.out_dir = a.string();
+  train::run(small_config(), o);
+  o.out_dir = b.string();
+  train::run(small_config(), o);
+  EXPECT_EQ(metrics_without_timing(a), metrics_without_timing(b));
+  expect_same_parameters(a, b, "transfer-final.ckpt");
+  fs::remove_all(a);
+  fs::remove_all(b);
+}
+
+TEST(Resume, StoppedTwiceAndResumedEndsBitwiseLikeTheUninterruptedRun) {
+  const fs::path a = fresh("stop_a"), b = fresh("stop_b");
+  train::RunOptions o;
+  o.quiet = true;
+  o.out_dir = a.string();
+  train::run(small_config(), o);
+
+  o.out_dir = b.string();
+  o.stop_after_updates = 37;  // mid-training, between checkpoints
+  EXPECT_THROW(train::run(small_config(), o), train::Interrupted);
+  io::Config resumed(train::run_config_schema());
+  resumed.merge_file((b / "config.toml").string());
+  o.resume = true;
+  o.stop_after_updates = 80;  // past the end of training, into the transfer
+  EXPECT_THROW(train::run(resumed, o), train::Interrupted);
+  o.stop_after_updates = -1;
+  train::run(resumed, o);
+
+  EXPECT_EQ(metrics_without_timing(a), metrics_without_timing(b));
+  expect_same_parameters(a, b, "train-final.ckpt");
+  expect_same_parameters(a, b, "transfer-final.ckpt");
+  std::ifstream sa(a / "summary.json"), sb(b / "summary.json");
+  const auto ja = nlohmann::json::parse(sa), jb = nlohmann::json::parse(sb);
+  EXPECT_EQ(ja.at("train_return"), jb.at("train_return"));
+  EXPECT_EQ(ja.at("transfer_return"), jb.at("transfer_return"));
+  fs::remove_all(a);
+  fs::remove_all(b);
+}
+
+bool io_no_ckpt(const fs::path& run) {
+  const fs::path ck = run / "checkpoints";
+  if (!fs::exists(ck)) return true;
+  for (const auto& e : fs::directory_iterator(ck))
+    if (e.path().extension() == ".ckpt") return false;
+  return true;
+}
+
+int run_binary(const std::string& args) {
+  const std::string cmd = std::string(MSOL_BINARY) + " " + args + " >/dev/null 2>&1";
+  const int st = std::system(cmd.c_str());
+  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+TEST(Resume, KilledWithSigkillAndResumedEndsLikeTheUninterruptedRun) {
+  const fs::path a = fresh("kill_a"), b = fresh("kill_b");
+  std::string sets;
+  for (const auto& s : kSmall) sets += " --set " + s;
+  sets += " --set train.frames_per_task=15000 --set transfer.frames_per_task=1500";
+  const std::string cfg = std::string(MSOL_SOURCE_DIR) + "/configs/taxi-msol.toml";
+  ASSERT_EQ(run_binary("train " + cfg + sets + " --quiet --out " + a.string()), 0);
+
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const std::string out = b.string();
+    std::vector<std::string> argv_s = {MSOL_BINARY, "train", cfg};
+    std::stringstream ss(sets);
+    for (std::string w; ss >> w;) argv_s.push_back(w);
+    for (const char* w : {"--quiet", "--out"}) argv_s.push_back(w);
+    argv_s.push_back(out);
+    std::vector<char*> argv;
+    for (auto& w : argv_s) argv.push_back(w.data());
+    argv.push_back(nullptr);
+    freopen("/dev/null", "w", stdout);
+    freopen("/dev/null", "w", stderr);
+    execv(MSOL_BINARY, argv.data());
+    _exit(127);
+  }
+  // Kill once the first periodic checkpoint exists (or the run is over).
+  for (int i = 0; i < 600 && io_no_ckpt(b); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  kill(pid, SIGKILL);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFSIGNALED(status)) << "the run ended before it could be killed";
+  ASSERT_FALSE(fs::exists(b / "checkpoints" / "train-final.ckpt"));
+  EXPECT_EQ(run_binary("train --quiet --resume " + b.string()), 0);
+  EXPECT_EQ(metrics_without_timing(a), metrics_without_timing(b));
+  expect_same_parameters(a, b, "transfer-final.ckpt");
+  fs::remove_all(a);
+  fs::remove_all(b);
+}
+
+}  // namespace
+}  // namespace msol
