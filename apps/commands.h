@@ -16,5 +16,6 @@ int run_selected(CLI::App& app);
 void register_envs(CLI::App& app);
 void register_play(CLI::App& app);
 void register_train(CLI::App& app);
+void register_bench(CLI::App& app);
 
 }  // namespace msol::apps

@@ -12,6 +12,7 @@ int main(int argc, char** argv) {
   msol::apps::register_envs(app);
   msol::apps::register_play(app);
   msol::apps::register_train(app);
+  msol::apps::register_bench(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

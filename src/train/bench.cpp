@@ -75,7 +75,8 @@ struct GemmOperands {
 
 GemmOperands make_operands(const Gemm& g) {
   auto operand = [&](int64_t rows, int64_t cols, bool transposed) {
-    torch::Tensor t = transposed ? torch::rand({g.batch, cols, rows}).transpose(1, 2) : torch::rand({g.batch, rows, cols});
+    torch::Tensor t =
+        transposed ? torch::rand({g.batch, cols, rows}).transpose(1, 2) : torch::rand({g.batch, rows, cols});
     return g.batch == 1 ? t.select(0, 0) : t;
   };
   GemmOperands o{operand(g.m, g.k, g.trans_a), operand(g.k, g.n, g.trans_b), torch::Tensor(), g.per_update};
