@@ -64,7 +64,7 @@ void EncoderImpl::reset_parameters() {
   last_bias_.zero_();
 }
 
-EncodedState EncoderImpl::forward(const torch::Tensor& obs) {
+torch::Tensor EncoderImpl::state_part(const torch::Tensor& obs) {
   torch::Tensor h;
   if (config_.obs_active > 0) {
     const int64_t batch = obs.size(0);
@@ -75,11 +75,47 @@ EncodedState EncoderImpl::forward(const torch::Tensor& obs) {
     h = torch::relu(torch::addmm(first_bias_, obs, first_weight_.t()));
   }
   if (second_) h = torch::relu(second_->forward(h));
-  EncodedState out;
-  out.state_part = torch::addmm(last_bias_, h, last_state_weight_.t());
-  // Option embeddings: row z is E onehot(z) + b_E; the last row (no option) is b_E alone.
+  return torch::addmm(last_bias_, h, last_state_weight_.t());
+}
+
+torch::Tensor EncoderImpl::option_part() {
+  // Row z is E onehot(z) + b_E; the last row (no option) is b_E alone.
   torch::Tensor embed = torch::cat({option_embed_->weight.t() + option_embed_->bias, option_embed_->bias.unsqueeze(0)}, 0);
-  out.option_part = torch::mm(embed, last_option_weight_.t());
+  return torch::mm(embed, last_option_weight_.t());
+}
+
+EncodedState EncoderImpl::forward(const torch::Tensor& obs) {
+  EncodedState out;
+  out.option_part = option_part();
+  if (config_.obs_active == 0) {
+    out.state_part = state_part(obs);
+    return out;
+  }
+  // One key per distinct observation: the hot indices of a row lie in disjoint ranges, so a mixed-radix key
+  // identifies the row.
+  torch::Tensor keys = obs.select(1, 0);
+  for (int k = 1; k < config_.obs_active; ++k) keys = keys * config_.obs_dim + obs.select(1, k);
+  const auto [unique_keys, inverse, counts] = at::_unique2(keys, /*sorted=*/false, /*return_inverse=*/true);
+  if (unique_keys.size(0) == obs.size(0)) {
+    out.state_part = state_part(obs);
+    return out;
+  }
+  std::vector<torch::Tensor> cols(size_t(config_.obs_active));
+  torch::Tensor rest = unique_keys;
+  for (int k = config_.obs_active - 1; k > 0; --k) {
+    cols[size_t(k)] = rest.remainder(config_.obs_dim);
+    rest = rest.div(config_.obs_dim, "floor");
+  }
+  cols[0] = rest;
+  out.state_part = state_part(torch::stack(cols, 1)).index_select(0, inverse);
+  return out;
+}
+
+EncodedState EncoderImpl::forward_all_states() {
+  if (config_.obs_active != 1) throw std::logic_error("forward_all_states: needs one-hot observations with one hot entry");
+  EncodedState out;
+  out.option_part = option_part();
+  out.state_part = state_part(torch::arange(config_.obs_dim, torch::kInt64).unsqueeze(1));
   return out;
 }
 
@@ -185,8 +221,8 @@ std::vector<torch::Tensor> HierarchicalPolicyImpl::trainable_parameters() {
   return out;
 }
 
-PolicyPass::PolicyPass(HierarchicalPolicyImpl& policy, const torch::Tensor& obs)
-    : policy_(policy), encoded_(size_t(policy.num_encoders())), obs_(obs) {
+PolicyPass::PolicyPass(HierarchicalPolicyImpl& policy, const torch::Tensor& obs, const StateTables* tables)
+    : policy_(policy), encoded_(size_t(policy.num_encoders())), obs_(obs), tables_(tables) {
   no_option_ = torch::full({obs.size(0)}, policy.config().num_options, torch::kInt64);
 }
 
@@ -194,7 +230,14 @@ torch::Tensor PolicyPass::features(Role role, const torch::Tensor& option) {
   const int e = policy_.encoder_of(role);
   for (const Cached& c : cache_)
     if (c.encoder == e && c.option == option.data_ptr()) return c.features;
-  if (!encoded_[size_t(e)]) encoded_[size_t(e)] = policy_.encoders_[size_t(e)]->forward(obs_);
+  if (!encoded_[size_t(e)]) {
+    if (tables_) {
+      const EncodedState& table = tables_->per_encoder[size_t(e)];
+      encoded_[size_t(e)] = EncodedState{table.state_part.index_select(0, obs_.view({-1})), table.option_part};
+    } else {
+      encoded_[size_t(e)] = policy_.encoders_[size_t(e)]->forward(obs_);
+    }
+  }
   cache_.push_back(Cached{e, option.data_ptr(), EncoderImpl::features(*encoded_[size_t(e)], option)});
   // Keep the option tensor alive so that its address cannot be reused by another tensor in this pass.
   keep_alive_.push_back(option);
@@ -225,6 +268,16 @@ torch::Tensor PolicyPass::prior_action_logp(const torch::Tensor& z) {
 
 torch::Tensor PolicyPass::prior_termination_logp(const torch::Tensor& z_prev) {
   return torch::log_softmax(policy_.prior_termination_->forward(features(Role::Prior, z_prev)), -1);
+}
+
+bool tabulation_pays(const PolicyConfig& config, int64_t rows) {
+  return config.obs_active == 1 && config.obs_dim <= rows;
+}
+
+StateTables tabulate_states(HierarchicalPolicyImpl& policy) {
+  StateTables t;
+  for (int e = 0; e < policy.num_encoders(); ++e) t.per_encoder.push_back(policy.encoder(e)->forward_all_states());
+  return t;
 }
 
 torch::Tensor sample_categorical(const torch::Tensor& logp, at::Generator& gen) {

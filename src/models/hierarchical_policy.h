@@ -38,12 +38,19 @@ struct EncodedState {
 class EncoderImpl : public torch::nn::Module {
  public:
   explicit EncoderImpl(const PolicyConfig& config);
+  // One-hot observations repeat heavily within a batch (Taxi has 72 states): the state layers run once per
+  // distinct observation and the rows are gathered back, which is the same function with fewer FLOPs.
   EncodedState forward(const torch::Tensor& obs);
+  // The encoding of every state of a one-hot environment with one hot entry (obs_active == 1): state_part
+  // row k is the encoding of state k.
+  EncodedState forward_all_states();
   // relu(state_part + c_option) for an int64 option per row ([B], values 0..m).
   static torch::Tensor features(const EncodedState& enc, const torch::Tensor& option);
   void reset_parameters();
 
  private:
+  torch::Tensor state_part(const torch::Tensor& obs);  // [B, F] without de-duplication
+  torch::Tensor option_part();
   PolicyConfig config_;
   torch::Tensor first_weight_;  // one-hot: [obs_dim, hidden] rows looked up; dense: [hidden, obs_dim]
   torch::Tensor first_bias_;
@@ -114,9 +121,15 @@ TORCH_MODULE(HierarchicalPolicy);
 // One forward evaluation of the policy on a batch of observations laid out task-major (rows of task t are
 // t*R .. t*R+R-1). Each encoder runs once; each (encoder, option) feature map is computed once and reused.
 // All log-probabilities are log-softmax outputs over the last dimension.
+// Encodings of every state, one per encoder, valid while the parameters do not change (one rollout).
+struct StateTables {
+  std::vector<EncodedState> per_encoder;
+};
+
 class PolicyPass {
  public:
-  PolicyPass(HierarchicalPolicyImpl& policy, const torch::Tensor& obs);
+  // With tables (from tabulate_states), obs must be [B, 1] state indices and no encoder runs.
+  PolicyPass(HierarchicalPolicyImpl& policy, const torch::Tensor& obs, const StateTables* tables = nullptr);
   torch::Tensor master_logp();                                   // log q^H(z|s)          [B, m]
   torch::Tensor termination_logp(const torch::Tensor& z_prev);   // log q^T(b|s,z_{t-1})  [B, 2]
   torch::Tensor value(const torch::Tensor& z_prev);              // V(s, z_{t-1})         [B]
@@ -137,7 +150,12 @@ class PolicyPass {
   std::vector<torch::Tensor> keep_alive_;
   torch::Tensor no_option_;
   torch::Tensor obs_;
+  const StateTables* tables_;
 };
+
+// Whether tabulating every state is cheaper than encoding `rows` observations one by one.
+bool tabulation_pays(const PolicyConfig& config, int64_t rows);
+StateTables tabulate_states(HierarchicalPolicyImpl& policy);
 
 // Samples one category per row from log-probabilities [B, k] with the given generator.
 torch::Tensor sample_categorical(const torch::Tensor& logp, at::Generator& gen);

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
@@ -131,7 +132,7 @@ class PhaseRunner {
  private:
   void setup();
   void update(int64_t u);
-  void rollout();
+  torch::Tensor rollout();  // returns the bootstrap value V(s_{t+k}, z_{t+k-1})
   void log_row(int64_t update, double eval_return, double fps, double elapsed);
   void ensure_finite(int64_t update) const;
   void checkpoint(const std::string& file, int64_t update, double elapsed);
@@ -182,16 +183,20 @@ void PhaseRunner::reset_tasks() {
   ++loop_.reset_round;
 }
 
-void PhaseRunner::rollout() {
+torch::Tensor PhaseRunner::rollout() {
   torch::NoGradGuard no_grad;
   const int n = env_.num_envs();
   const int m = policy_->config().num_options;
   const int steps = rc_.optim.n_steps;
+  // The parameters are fixed for the whole rollout: with few distinct states, encode each once.
+  std::optional<models::StateTables> tables;
+  if (models::tabulation_pays(policy_->config(), int64_t(n) * steps)) tables = models::tabulate_states(*policy_);
+  const models::StateTables* table = tables ? &*tables : nullptr;
   for (int t = 0; t < steps; ++t) {
     obs_[t].copy_(obs_view(env_));
     const torch::Tensor start = flags_view(env_.episode_start(), n);
     const torch::Tensor z_prev = torch::where(start > 0.5, torch::full_like(z_cur_, m), z_cur_);
-    models::PolicyPass pass(*policy_, obs_[t]);
+    models::PolicyPass pass(*policy_, obs_[t], table);
     const Decision d = decide(pass, z_prev, start, act_, gen_);
     const torch::Tensor a = d.a.contiguous();
     env_.step(a.data_ptr<int64_t>());
@@ -204,7 +209,7 @@ void PhaseRunner::rollout() {
     for (int i = 0; i < n; ++i) any_truncated |= env_.truncated()[i] != 0;
     if (rc_.optim.truncation_bootstrap && any_truncated) {
       // A truncated state is not terminal: fold gamma V(s_T, z_{T-1}) into the last reward.
-      models::PolicyPass final_pass(*policy_, final_obs_view(env_));
+      models::PolicyPass final_pass(*policy_, final_obs_view(env_), table);
       reward = algos::bootstrap_truncated(reward, final_pass.value(d.z), truncated, rc_.optim.gamma);
     }
     z_prev_[t].copy_(z_prev);
@@ -219,6 +224,10 @@ void PhaseRunner::rollout() {
     kl_termination_[t].copy_(-d.termination_log_ratio);
     z_cur_ = d.z;
   }
+  const torch::Tensor start = flags_view(env_.episode_start(), n);
+  const torch::Tensor z_prev = torch::where(start > 0.5, torch::full_like(z_cur_, m), z_cur_);
+  models::PolicyPass pass(*policy_, obs_view(env_), table);
+  return pass.value(z_prev);
 }
 
 void PhaseRunner::checkpoint(const std::string& file, int64_t update, double elapsed) {
@@ -312,7 +321,6 @@ void PhaseRunner::setup() {
 // One A2C update: rollout of n_steps, k-step returns bootstrapped with V(s_{t+k}, z_{t+k-1}), the MSOL loss,
 // a clipped RMSprop step.
 void PhaseRunner::update(int64_t u) {
-  const int n = env_.num_envs();
   const int tasks = env_.num_tasks();
   const int steps = rc_.optim.n_steps;
   const int per_task = rc_.env.envs_per_task;
@@ -323,16 +331,7 @@ void PhaseRunner::update(int64_t u) {
       u % spec_.settings.task_reset_interval == 0)
     reset_tasks();
 
-  rollout();
-  torch::Tensor bootstrap;
-  {
-    torch::NoGradGuard no_grad;
-    const torch::Tensor start = flags_view(env_.episode_start(), n);
-    const torch::Tensor z_prev =
-        torch::where(start > 0.5, torch::full_like(z_cur_, policy_->config().num_options), z_cur_);
-    models::PolicyPass pass(*policy_, obs_view(env_));
-    bootstrap = pass.value(z_prev);
-  }
+  const torch::Tensor bootstrap = rollout();
   const torch::Tensor returns = algos::n_step_returns(reward_, done_, bootstrap, rc_.optim.gamma);
   // Task-major batch: [S, T*E, ...] -> [T*S*E, ...], so that per-task heads see contiguous rows.
   auto task_major = [&](const torch::Tensor& x) {

@@ -110,6 +110,31 @@ TEST(Policy, OptimisedGradientsEqualConcatenationArchitecture) {
   for (size_t i = 0; i < a.size(); ++i) EXPECT_TRUE(torch::allclose(a[i], b[i], 1e-4, 1e-5)) << "parameter " << i;
 }
 
+TEST(Policy, StateTablesAndDeduplicatedBatchesGiveTheSameDistributionsAsThePlainForward) {
+  torch::manual_seed(5);
+  const auto c = tiny(1, 3, 2);
+  models::HierarchicalPolicy p(c);
+  {
+    torch::NoGradGuard g;
+    for (auto& t : p->parameters()) t.copy_(torch::randn_like(t));
+  }
+  p->prepare_transfer({3, true, false, false});  // three distinct encoders
+  const int64_t rows = 3 * 6;
+  const torch::Tensor obs = torch::randint(0, c.obs_dim, {rows, 1}, torch::kInt64);  // many repeats
+  const torch::Tensor z = torch::randint(0, 3, {rows}, torch::kInt64);
+  testing::ReferencePolicy ref{*p};
+  const models::StateTables tables = models::tabulate_states(*p);
+  models::PolicyPass plain(*p, obs), tabled(*p, obs, &tables);
+  const int option_encoder = p->encoder_of(models::Role::Option);
+  EXPECT_TRUE(torch::allclose(plain.action_logp(z),
+                              torch::log_softmax(ref.task_heads(p->option_policy_, ref.features(option_encoder, obs, z)), -1),
+                              1e-5, 1e-5));
+  EXPECT_TRUE(torch::allclose(plain.action_logp(z), tabled.action_logp(z), 1e-5, 1e-5));
+  EXPECT_TRUE(torch::allclose(plain.master_logp(), tabled.master_logp(), 1e-5, 1e-5));
+  EXPECT_TRUE(torch::allclose(plain.value(z), tabled.value(z), 1e-5, 1e-5));
+  EXPECT_TRUE(torch::allclose(plain.prior_termination_logp(z), tabled.prior_termination_logp(z), 1e-5, 1e-5));
+}
+
 TEST(Policy, NewPolicyStartsWithPosteriorsEqualToPriors) {
   models::HierarchicalPolicy p(tiny());
   models::PolicyPass pass(*p, random_obs(tiny(), 9));
