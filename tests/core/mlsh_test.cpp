@@ -1,0 +1,391 @@
+// MLSH: the networks' routing, the master's semi-MDP transitions and both levels' PPO targets against values
+// computed by hand on a tiny linear network; the warm-up / joint schedule (which rollouts update what); the
+// fixed option duration; epsilon-random choices; frozen sub-policies at transfer; the run directory; and a
+// CI-sized learning test on Moving Bandits.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "algos/mlsh.h"
+#include "envs/task_family.h"
+#include "io/config.h"
+#include "train/mlsh_trainer.h"
+#include "train/run_config.h"
+#include "train/trainer.h"
+
+namespace msol {
+namespace {
+namespace fs = std::filesystem;
+
+fs::path fresh_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("msol_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  return p;
+}
+
+io::Config bandits_config(const std::vector<std::string>& sets) {
+  io::Config c(train::run_config_schema());
+  c.merge_file(std::string(MSOL_SOURCE_DIR) + "/configs/moving-bandits-mlsh.toml");
+  for (const auto& s : sets) c.set(s);
+  return c;
+}
+
+// A linear (no hidden layer) MLSH policy with zero weights: every output is its bias.
+algos::MlshPolicy linear_policy(int obs_dim, int actions, int subs, int tasks, at::Generator& gen) {
+  algos::MlshPolicy p(algos::MlshNetConfig{obs_dim, actions, subs, tasks, 4, 0}, gen);
+  torch::NoGradGuard g;
+  for (auto& t : p->parameters()) t.zero_();
+  return p;
+}
+
+void set_bias(models::GroupedMlp& net, int group, std::vector<float> bias) {
+  torch::NoGradGuard g;
+  net->biases_.back()[group][0].copy_(torch::tensor(bias));
+}
+
+std::vector<torch::Tensor> snapshot(const std::vector<torch::Tensor>& params) {
+  std::vector<torch::Tensor> out;
+  for (const auto& p : params) out.push_back(p.detach().clone());
+  return out;
+}
+
+bool same(const std::vector<torch::Tensor>& a, const std::vector<torch::Tensor>& b) {
+  for (size_t i = 0; i < a.size(); ++i)
+    if (!torch::equal(a[i], b[i])) return false;
+  return true;
+}
+
+TEST(MlshNetworks, EachTaskHasItsOwnMasterAndEachRowItsActiveSubPolicy) {
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(1);
+  algos::MlshPolicy p = linear_policy(2, 2, 2, 2, gen);
+  set_bias(p->master_, 0, {0.0f, std::log(3.0f)});
+  set_bias(p->master_, 1, {std::log(3.0f), 0.0f});
+  {
+    torch::NoGradGuard g;
+    p->subpolicy_->weights_[0][0].copy_(torch::tensor({{1.0f, 0.0f}, {0.0f, 0.0f}}));  // sub 0: logits (x0, 0)
+  }
+  set_bias(p->subpolicy_, 1, {0.0f, 2.0f});
+  set_bias(p->subpolicy_value_, 0, {1.0f});
+  set_bias(p->subpolicy_value_, 1, {2.0f});
+  const torch::Tensor obs = torch::tensor({{1.0f, 5.0f}, {0.0f, 5.0f}, {2.0f, 5.0f}, {3.0f, 5.0f}});  // 2 rows per task
+  torch::NoGradGuard g;
+  const torch::Tensor master = p->master_logp(obs).exp();
+  EXPECT_NEAR(master[1][1].item<float>(), 0.75, 1e-6);  // task 0
+  EXPECT_NEAR(master[2][0].item<float>(), 0.75, 1e-6);  // task 1
+  const torch::Tensor z = torch::tensor({0, 1, 0, 1}, torch::kInt64);
+  const torch::Tensor sub = p->subpolicy_logp(obs, z).exp();
+  EXPECT_NEAR(sub[0][0].item<float>(), std::exp(1.0) / (std::exp(1.0) + 1.0), 1e-6);
+  EXPECT_NEAR(sub[2][0].item<float>(), std::exp(2.0) / (std::exp(2.0) + 1.0), 1e-6);
+  EXPECT_NEAR(sub[1][1].item<float>(), std::exp(2.0) / (std::exp(2.0) + 1.0), 1e-6);
+  EXPECT_TRUE(torch::allclose(p->subpolicy_value(obs, z), torch::tensor({1.0f, 2.0f, 1.0f, 2.0f})));
+}
+
+TEST(MlshMacroSteps, MasterTransitionsSumRewardsUntilTheNextDecisionAndStopAtEpisodeEnds) {
+  // Env 0: decisions at 0, 2, 3, 5; the episode ends at step 2. Env 1: its first decision is at step 2 (steps 0-1
+  // belong to a choice of the previous rollout).
+  const torch::Tensor decision = torch::tensor({{1.f, 0.f}, {0.f, 0.f}, {1.f, 1.f}, {1.f, 0.f}, {0.f, 0.f}, {1.f, 0.f}});
+  const torch::Tensor reward = torch::tensor({{1.f, 1.f}, {2.f, 1.f}, {3.f, 1.f}, {4.f, 1.f}, {5.f, 1.f}, {6.f, 1.f}});
+  const torch::Tensor done = torch::tensor({{0.f, 0.f}, {0.f, 0.f}, {1.f, 0.f}, {0.f, 0.f}, {0.f, 0.f}, {0.f, 0.f}});
+  const torch::Tensor value = torch::tensor({{10.f, 0.f}, {0.f, 0.f}, {20.f, 7.f}, {30.f, 0.f}, {0.f, 0.f}, {50.f, 0.f}});
+  const algos::MacroSteps m = algos::macro_steps(decision, reward, done, value, torch::tensor({60.f, 8.f}));
+  ASSERT_EQ(m.reward.size(0), 4);
+  EXPECT_TRUE(torch::equal(m.reward.select(1, 0), torch::tensor({3.f, 3.f, 9.f, 6.f})));
+  EXPECT_TRUE(torch::equal(m.value.select(1, 0), torch::tensor({10.f, 20.f, 30.f, 50.f})));
+  EXPECT_TRUE(torch::equal(m.done.select(1, 0), torch::tensor({0.f, 1.f, 0.f, 0.f})));
+  EXPECT_EQ(m.next_value[0][0].item<float>(), 20.f);
+  EXPECT_EQ(m.next_value[2][0].item<float>(), 50.f);
+  EXPECT_EQ(m.next_value[3][0].item<float>(), 60.f);  // after the rollout: the bootstrap
+  EXPECT_TRUE(torch::equal(m.row.select(1, 0), torch::tensor({0, 4, 6, 10}, torch::kInt64)));
+  EXPECT_EQ(m.reward[0][1].item<float>(), 4.f);
+  EXPECT_EQ(m.next_value[0][1].item<float>(), 8.f);
+  EXPECT_EQ(m.row[1][1].item<int64_t>(), -1);  // padding
+  EXPECT_EQ(m.done[1][1].item<float>(), 1.f);
+  // GAE on these transitions (gamma 0.5, lambda 1), by hand for env 0.
+  const algos::Advantages a = algos::gae(m.reward, m.value, m.next_value, m.done, 0.5, 1.0);
+  EXPECT_NEAR(a.advantages[3][0].item<float>(), 6 + 0.5 * 60 - 50, 1e-5);
+  EXPECT_NEAR(a.advantages[2][0].item<float>(), 9 + 0.5 * 50 - 30 + 0.5 * -14, 1e-5);
+  EXPECT_NEAR(a.advantages[1][0].item<float>(), 3 - 20, 1e-5);
+  EXPECT_NEAR(a.advantages[0][0].item<float>(), 3 + 0.5 * 20 - 10 + 0.5 * -17, 1e-5);
+}
+
+TEST(MlshTargets, BothLevelsAdvantagesReturnsAndOldLogProbsMatchHandValues) {
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(1);
+  // Two tasks with one env each; sub-policy values are constants 1 and 2, master values 3 (task 0) and 4.
+  algos::MlshPolicy p = linear_policy(1, 2, 2, 2, gen);
+  set_bias(p->subpolicy_value_, 0, {1.0f});
+  set_bias(p->subpolicy_value_, 1, {2.0f});
+  set_bias(p->master_value_, 0, {3.0f});
+  set_bias(p->master_value_, 1, {4.0f});
+  set_bias(p->master_, 0, {0.0f, std::log(3.0f)});
+  algos::MlshRollout ro;
+  ro.allocate(3, 2, 1);
+  ro.z.copy_(torch::tensor({{0, 1}, {0, 1}, {1, 1}}, torch::kInt64));
+  ro.decision.copy_(torch::tensor({{1.f, 1.f}, {0.f, 0.f}, {1.f, 0.f}}));
+  ro.reward.copy_(torch::tensor({{1.f, 0.f}, {2.f, 1.f}, {1.f, 0.f}}));
+  algos::MlshReturnSettings s{0.5, 0.5, true};
+  const algos::MlshTargets t = algos::mlsh_targets(*p, ro, s);
+  // Sub-policies, env 0: V = (1, 1, 2), V' = (1, 2, 2): delta = (0.5, 2, 0), A = (0.5 + 0.25*2, 2, 0).
+  const torch::Tensor adv = t.sub_step_advantages;
+  EXPECT_NEAR(adv[2][0].item<float>(), 0.0, 1e-6);
+  EXPECT_NEAR(adv[1][0].item<float>(), 2.0, 1e-6);
+  EXPECT_NEAR(adv[0][0].item<float>(), 1.0, 1e-6);
+  // Env 1: V = V' = 2, r = (0, 1, 0): delta = (-1, 0, -1).
+  EXPECT_NEAR(adv[2][1].item<float>(), -1.0, 1e-6);
+  EXPECT_NEAR(adv[1][1].item<float>(), -0.25, 1e-6);
+  EXPECT_NEAR(adv[0][1].item<float>(), -1.0625, 1e-6);
+  EXPECT_NEAR(t.sub_step_returns[0][1].item<float>(), 2.0 - 1.0625, 1e-6);
+  // Sub-policy groups: sub 0 ran rows 0 and 2 (t = 0, 1 of env 0); old log-probs are ln 0.5 (zero logits).
+  EXPECT_EQ(t.sub_rows.counts, (std::vector<int64_t>{2, 4}));
+  EXPECT_NEAR(t.sub_advantages[0][1].item<float>(), 2.0, 1e-6);
+  EXPECT_NEAR(t.sub_old_logp[1][0].item<float>(), std::log(0.5), 1e-6);
+  // Masters, task 0: decisions at t = 0 (R = 3, next V = 3) and t = 2 (R = 1, bootstrap 3).
+  EXPECT_EQ(t.master_rows.counts, (std::vector<int64_t>{2, 1}));
+  EXPECT_NEAR(t.master_advantages[0][1].item<float>(), 1 + 0.5 * 3 - 3, 1e-6);
+  EXPECT_NEAR(t.master_advantages[0][0].item<float>(), 3 + 0.5 * 3 - 3 + 0.25 * -0.5, 1e-6);
+  EXPECT_NEAR(t.master_returns[0][0].item<float>(), 3 + 1.375, 1e-6);
+  // Task 1: one decision, R = 1, bootstrap 4.
+  EXPECT_NEAR(t.master_advantages[1][0].item<float>(), 1 + 0.5 * 4 - 4, 1e-6);
+  EXPECT_NEAR(t.master_old_logp[0][0].item<float>(), std::log(0.25), 1e-6);  // chose 0 under (0.25, 0.75)
+  EXPECT_NEAR(t.master_old_logp[0][1].item<float>(), std::log(0.75), 1e-6);
+  EXPECT_NEAR(t.master_old_logp[1][0].item<float>(), std::log(0.5), 1e-6);
+}
+
+TEST(MlshTargets, TimeLimitTruncationBootstrapsFromTheTruncatedStateOnBothLevels) {
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(1);
+  algos::MlshPolicy p = linear_policy(1, 2, 1, 1, gen);
+  set_bias(p->subpolicy_value_, 0, {2.0f});
+  set_bias(p->master_value_, 0, {4.0f});
+  algos::MlshRollout ro;
+  ro.allocate(2, 1, 1);
+  ro.decision.copy_(torch::tensor({{1.f}, {1.f}}));
+  ro.reward.copy_(torch::tensor({{1.f}, {0.f}}));
+  ro.truncated.copy_(torch::tensor({{1.f}, {0.f}}));
+  const algos::MlshTargets t = algos::mlsh_targets(*p, ro, algos::MlshReturnSettings{0.5, 1.0, true});
+  EXPECT_NEAR(t.sub_step_advantages[0][0].item<float>(), 1 + 0.5 * 2 - 2, 1e-6);  // no chain into the next episode
+  EXPECT_NEAR(t.master_advantages[0][0].item<float>(), 1 + 0.5 * 4 - 4, 1e-6);
+  const algos::MlshTargets cut = algos::mlsh_targets(*p, ro, algos::MlshReturnSettings{0.5, 1.0, false});
+  EXPECT_NEAR(cut.sub_step_advantages[0][0].item<float>(), 1 - 2, 1e-6);
+}
+
+TEST(MlshSchedule, EachTaskIterationResetsTheMastersThenWarmsUpThenTrainsJointly) {
+  const algos::MlshSchedule s{9, 1};
+  for (int64_t r = 0; r < 30; ++r) {
+    const auto step = s.at(r, false);
+    EXPECT_EQ(step.reset_masters, r % 10 == 0) << r;
+    EXPECT_TRUE(step.update_masters) << r;
+    EXPECT_EQ(step.update_subpolicies, r % 10 == 9) << r;
+    const auto transfer = s.at(r, true);
+    EXPECT_FALSE(transfer.reset_masters || transfer.update_subpolicies);
+    EXPECT_TRUE(transfer.update_masters);
+  }
+  const algos::MlshSchedule two{2, 3};
+  EXPECT_FALSE(two.at(1, false).update_subpolicies);
+  EXPECT_TRUE(two.at(2, false).update_subpolicies && two.at(4, false).update_subpolicies);
+  EXPECT_TRUE(two.at(5, false).reset_masters);
+}
+
+train::MlshSettings small_settings(int rollout_steps) {
+  train::MlshSettings s = train::mlsh_settings(bandits_config({}));
+  s.rollout_steps = rollout_steps;
+  s.schedule = {2, 1};
+  s.master_ppo.epochs = s.subpolicy_ppo.epochs = 2;
+  return s;
+}
+
+TEST(MlshSchedule, WarmUpRolloutsLeaveSubPoliciesAloneJointOnesTrainThemAndIterationsResetTheMasters) {
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(2);
+  const auto family = envs::make_family("moving-bandits", {});
+  const train::MlshSettings s = small_settings(60);
+  algos::MlshPolicy p(algos::MlshNetConfig{6, 5, 2, 10, 8, 2}, gen);
+  train::MlshLearner learner(p, *family, envs::Phase::Train, 2, s, false, 1, 0, gen);
+  auto subs = snapshot(p->subpolicy_parameters());
+  auto masters = snapshot(p->master_parameters());
+  for (int64_t r = 0; r < 2; ++r) {  // warm-up
+    const auto report = learner.iterate(r);
+    EXPECT_EQ(report.step.reset_masters, r == 0);
+    EXPECT_GT(report.master.steps, 0);
+    EXPECT_EQ(report.subpolicy.steps, 0);
+    EXPECT_TRUE(same(subs, snapshot(p->subpolicy_parameters()))) << "warm-up rollout " << r << " changed a sub-policy";
+    EXPECT_FALSE(same(masters, snapshot(p->master_parameters())));
+    masters = snapshot(p->master_parameters());
+  }
+  const auto joint = learner.iterate(2);
+  EXPECT_GT(joint.subpolicy.steps, 0);
+  EXPECT_FALSE(same(subs, snapshot(p->subpolicy_parameters())));
+  // Rollout 3 starts a new task iteration: the masters are re-initialised before it collects.
+  subs = snapshot(p->subpolicy_parameters());
+  EXPECT_TRUE(learner.iterate(3).step.reset_masters);
+  EXPECT_TRUE(same(subs, snapshot(p->subpolicy_parameters())));
+  // A re-initialisation draws new master weights and keeps the sub-policies.
+  masters = snapshot(p->master_parameters());
+  p->reset_masters(gen);
+  EXPECT_FALSE(same(masters, snapshot(p->master_parameters())));
+  EXPECT_TRUE(same(subs, snapshot(p->subpolicy_parameters())));
+}
+
+TEST(MlshTransfer, SubPoliciesStayFrozenWhileFreshMastersLearn) {
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(2);
+  const auto family = envs::make_family("moving-bandits", {});
+  const train::MlshSettings s = small_settings(60);
+  algos::MlshPolicy p(algos::MlshNetConfig{6, 5, 2, 10, 8, 2}, gen);
+  p->replace_masters(10, gen);
+  train::MlshLearner learner(p, *family, envs::Phase::Test, 2, s, true, 1, 1, gen);
+  const auto subs = snapshot(p->subpolicy_parameters());
+  const auto masters = snapshot(p->master_parameters());
+  for (int64_t r = 0; r < 4; ++r) {
+    const auto report = learner.iterate(r);
+    EXPECT_FALSE(report.step.reset_masters);
+    EXPECT_EQ(report.subpolicy.steps, 0);
+  }
+  EXPECT_TRUE(same(subs, snapshot(p->subpolicy_parameters())));
+  EXPECT_FALSE(same(masters, snapshot(p->master_parameters())));
+}
+
+// Every env's decisions fall exactly on episode starts and every `duration` steps after, across rollouts, and
+// the sub-policy does not change in between.
+void expect_fixed_duration(const std::string& family_name, int duration, int rollout_steps) {
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(4);
+  const auto family = envs::make_family(family_name, {});
+  train::MlshSettings s = small_settings(rollout_steps);
+  s.duration = duration;
+  const envs::EnvSpec& es = family->spec();
+  const int tasks = int(family->tasks(envs::Phase::Train).size());
+  algos::MlshPolicy p(algos::MlshNetConfig{es.obs_dim, es.num_actions, 3, tasks, 8, 2}, gen);
+  train::MlshLearner learner(p, *family, envs::Phase::Train, 2, s, false, 1, 0, gen);
+  const int n = learner.engine().num_envs();
+  std::vector<int> since(size_t(n), 0);          // steps since the episode started
+  std::vector<char> ended(size_t(n), 1);         // the previous step ended the episode (true before the first)
+  std::vector<int64_t> last_z(size_t(n), -1);
+  int decisions = 0, mid_option_restarts = 0;
+  for (int r = 0; r < 3; ++r) {
+    learner.collect();
+    const auto& ro = learner.rollout();
+    const auto dec = ro.decision.accessor<float, 2>(), term = ro.terminated.accessor<float, 2>(),
+               trunc = ro.truncated.accessor<float, 2>();
+    const auto z = ro.z.accessor<int64_t, 2>();
+    for (int t = 0; t < rollout_steps; ++t)
+      for (int i = 0; i < n; ++i) {
+        if (ended[size_t(i)]) {
+          mid_option_restarts += since[size_t(i)] % duration != 0;
+          since[size_t(i)] = 0;
+        }
+        const bool decided = dec[t][i] > 0.5f;
+        EXPECT_EQ(decided, since[size_t(i)] % duration == 0) << family_name << " rollout " << r << " t " << t << " env " << i;
+        if (!decided) {
+          EXPECT_EQ(z[t][i], last_z[size_t(i)]);
+        }
+        decisions += decided;
+        last_z[size_t(i)] = z[t][i];
+        ++since[size_t(i)];
+        ended[size_t(i)] = term[t][i] + trunc[t][i] > 0.0f;
+      }
+  }
+  EXPECT_GT(decisions, 0);
+  if (family_name == "taxi") {
+    EXPECT_GT(mid_option_restarts, 0) << "no episode ended in the middle of an option";
+  }
+}
+
+TEST(MlshDuration, MovingBanditsChoicesComeExactlyEveryNStepsFromEpisodeStarts) { expect_fixed_duration("moving-bandits", 10, 73); }
+
+TEST(MlshDuration, TaxiChoicesRestartAtEveryEpisodeStartEvenMidOption) { expect_fixed_duration("taxi", 7, 61); }
+
+TEST(MlshChoice, EpsilonReplacesTheMastersChoiceByAUniformSubPolicy) {
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(6);
+  const torch::Tensor logp = torch::log_softmax(torch::tensor({{-30.0f, 30.0f, -30.0f}}).repeat({20000, 1}), -1);
+  EXPECT_TRUE(torch::all(algos::choose_subpolicies(logp, 0.0, false, gen) == 1).item<bool>());
+  EXPECT_TRUE(torch::all(algos::choose_subpolicies(logp, 0.5, true, gen) == 1).item<bool>());  // greedy: no epsilon
+  const torch::Tensor z = algos::choose_subpolicies(logp, 0.3, false, gen);
+  // P(z != 1) = 0.3 * 2/3 = 0.2.
+  EXPECT_NEAR((z != 1).to(torch::kFloat).mean().item<float>(), 0.2, 0.015);
+  EXPECT_NEAR((z == 0).to(torch::kFloat).mean().item<float>(), 0.1, 0.01);
+}
+
+TEST(MlshRun, WritesTheSameRunDirectoryAsMsolWithTheSubPolicyGoalDiagnostic) {
+  const fs::path dir = fresh_dir("mlsh_rundir");
+  const io::Config c = bandits_config({"train.frames_per_task=600", "transfer.frames_per_task=300", "mlsh.rollout_steps=50",
+                                       "env.envs_per_task=2", "mlsh.warmup=2", "mlsh.joint=1", "log.interval_frames=100",
+                                       "eval.interval_frames=400", "eval.episodes_per_task=2", "mlsh.epochs=1",
+                                       "mlsh.goal_episodes=10"});
+  train::RunOptions o;
+  o.out_dir = dir.string();
+  o.quiet = true;
+  const train::RunSummary s = train::run(c, o);
+  ASSERT_TRUE(s.train && s.transfer);
+  EXPECT_EQ(s.train->frames_per_task, 600);
+  EXPECT_EQ(s.train->updates, 6);
+  EXPECT_EQ(s.transfer->frames_per_task, 300);
+  EXPECT_TRUE(fs::exists(dir / "config.toml"));
+  EXPECT_TRUE(fs::exists(dir / "checkpoints" / "train-final.ckpt"));
+  EXPECT_TRUE(fs::exists(dir / "checkpoints" / "transfer-final.ckpt"));
+  std::ifstream mf(dir / "metrics.csv");
+  std::string header, line;
+  std::getline(mf, header);
+  EXPECT_EQ(header.rfind("step,phase,update,frames_per_task,train_return,task_return_0,", 0), 0u) << header;
+  EXPECT_NE(header.find("eval_return,master_policy_loss"), std::string::npos);
+  EXPECT_NE(header.find("usage_1,fps,elapsed_s"), std::string::npos);
+  int rows = 0;
+  while (std::getline(mf, line)) ++rows;
+  EXPECT_EQ(rows, 6 + 3);
+  std::ifstream sf(dir / "summary.json");
+  const nlohmann::json j = nlohmann::json::parse(sf);
+  EXPECT_NEAR(j.at("train_return").get<double>(), s.train->final_eval_return, 1e-9);
+  EXPECT_NEAR(j.at("transfer_return").get<double>(), s.transfer->final_eval_return, 1e-9);
+  EXPECT_EQ(j.at("frames_per_task").get<int64_t>(), 900);
+  EXPECT_EQ(j.at("algo").get<std::string>(), "mlsh");
+  ASSERT_EQ(j.at("subpolicy_goals").size(), 2u);
+  for (const auto& g : j.at("subpolicy_goals"))
+    EXPECT_NEAR(g.at("nearest_goal0").get<double>() + g.at("nearest_goal1").get<double>(), 1.0, 1e-9);
+  // The trained checkpoint starts a transfer-only run.
+  const fs::path again = fresh_dir("mlsh_from");
+  o.out_dir = again.string();
+  o.from_checkpoint = dir.string();
+  io::Config t = c;
+  t.set("phases=transfer");
+  const train::RunSummary st = train::run(t, o);
+  EXPECT_TRUE(st.transfer && !st.train);
+  // A run directory that is not empty is never overwritten.
+  o.from_checkpoint.clear();
+  o.out_dir = dir.string();
+  EXPECT_THROW(train::run(c, o), std::runtime_error);
+  fs::remove_all(dir);
+  fs::remove_all(again);
+}
+
+TEST(MlshRun, OneSeedFixesTheRun) {
+  const io::Config c = bandits_config({"train.frames_per_task=400", "phases=train", "mlsh.rollout_steps=50",
+                                       "env.envs_per_task=2", "mlsh.warmup=1", "mlsh.joint=1", "mlsh.epochs=2",
+                                       "eval.episodes_per_task=2", "mlsh.goal_episodes=5"});
+  std::vector<double> returns;
+  for (int k = 0; k < 2; ++k) {
+    const fs::path dir = fresh_dir("mlsh_seed" + std::to_string(k));
+    train::RunOptions o;
+    o.out_dir = dir.string();
+    o.quiet = true;
+    returns.push_back(train::run(c, o).train->final_eval_return);
+    fs::remove_all(dir);
+  }
+  EXPECT_EQ(returns[0], returns[1]);
+}
+
+// CI-sized learning test (fixed seed, a few seconds): with short rollouts, a 2 + 2 schedule and a faster
+// sub-policy learning rate, MLSH's deterministic training return on Moving Bandits rises from the random
+// policy's (about 1-2 of 50) to reaching a goal (about 20).
+TEST(MlshLearning, MovingBanditsTrainingReturnRisesWellAboveRandomWithinASmallBudget) {
+  const fs::path dir = fresh_dir("mlsh_learn");
+  const io::Config c = bandits_config({"phases=train", "train.frames_per_task=36000", "mlsh.rollout_steps=200",
+                                       "mlsh.warmup=2", "mlsh.joint=2", "mlsh.subpolicy_lr=1e-2",
+                                       "eval.interval_frames=100000", "log.interval_frames=1200", "mlsh.goal_episodes=20"});
+  train::RunOptions o;
+  o.out_dir = dir.string();
+  o.quiet = true;
+  const train::RunSummary s = train::run(c, o);
+  EXPECT_GT(s.train->final_eval_return, 10.0);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace msol
