@@ -49,7 +49,9 @@ StepOutcome TaxiEnv::pick_or_drop() {
   if (!passenger_ && taxi_ == config_.map->landmark(config_.pickup)) {
     passenger_ = true;
   } else if (passenger_ && taxi_ == config_.map->landmark(config_.dropoff)) {
-    out.reward += kDropoffReward;
+    // The delivery step earns +2 instead of the step cost: this is what makes the mean optimum 1.03 on the
+    // training tasks and 0.59 on the test tasks (REFERENCE.md section 1); +1.9 would give 0.94 and 0.49.
+    out.reward = kDropoffReward;
     out.terminated = true;
   }
   return out;

@@ -1,5 +1,6 @@
 // Taxi and Directional Taxi (REFERENCE.md section 1): pick the passenger up at one landmark, drop it off at
-// another. -0.1 per step, +2 and termination on a successful dropoff, truncation at the time limit.
+// another. -0.1 per step; a successful dropoff earns +2 (instead of -0.1) and terminates; truncation at the
+// time limit.
 //
 // Parameters (TaxiConfig)
 //   map                  grid map (default: the small 8x8 map)

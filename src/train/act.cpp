@@ -2,6 +2,7 @@
 #include "train/act.h"
 
 #include <dlfcn.h>
+#include <malloc.h>
 
 #include "algos/msol.h"
 
@@ -49,6 +50,10 @@ Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev,
 }
 
 void pin_threads(int threads) {
+  // The training loop frees and re-allocates the same tensor sizes every step; by default glibc hands large
+  // blocks back to the kernel and every re-allocation page-faults (15% of the time in the Taxi loop).
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
   at::set_num_threads(threads);
   using SetThreads = void (*)(int);
   if (auto fn = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) fn(threads);

@@ -32,7 +32,7 @@ Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev,
                 const torch::Tensor& start, const ActOptions& options, at::Generator& gen);
 
 // Threads of the learner: LibTorch's intra-op pool, OpenMP and OpenBLAS's own pool (at::set_num_threads does
-// not reach OpenBLAS's pthreads pool).
+// not reach OpenBLAS's pthreads pool); also keeps freed memory in the process (see act.cpp).
 void pin_threads(int threads);
 
 }  // namespace msol::train

@@ -1,6 +1,9 @@
 // Deterministic evaluation on fresh environments.
 #include "train/evaluate.h"
 
+#include <limits>
+
+#include "envs/taxi_oracle.h"
 #include "envs/vec_env.h"
 #include "train/obs.h"
 
@@ -13,6 +16,12 @@ EvalResult evaluate(models::HierarchicalPolicyImpl& policy, const envs::TaskFami
   envs::VecEnv env(family, phase, episodes_per_task, seed, stream);
   env.reset();
   const int n = env.num_envs();
+  double optimum = 0.0;
+  for (int i = 0; i < n; ++i) {
+    const auto* taxi = dynamic_cast<const envs::TaxiEnv*>(&env.env(i));
+    optimum += taxi && !taxi->config().directional ? envs::taxi_optimal_return(*taxi) / n
+                                                    : std::numeric_limits<double>::quiet_NaN();
+  }
   const int m = policy.config().num_options;
   std::vector<double> returns(size_t(n), 0.0);
   std::vector<char> finished(size_t(n), 0);
@@ -49,6 +58,7 @@ EvalResult evaluate(models::HierarchicalPolicyImpl& policy, const envs::TaskFami
   for (int i = 0; i < n; ++i) r.task_returns[size_t(env.task_of(i))] += returns[size_t(i)] / episodes_per_task;
   for (double t : r.task_returns) r.mean_return += t / double(r.task_returns.size());
   r.termination_rate = decisions > 0 ? terminations / decisions : 0.0;
+  r.optimal_return = optimum;
   return r;
 }
 

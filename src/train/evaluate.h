@@ -14,6 +14,8 @@ struct EvalResult {
   double mean_return = 0.0;
   std::vector<double> task_returns;  // mean over the task's episodes
   double termination_rate = 0.0;     // fraction of non-initial steps with b = 1
+  // Plain Taxi: the mean optimal return from the same start states (envs/taxi_oracle.h); NaN otherwise.
+  double optimal_return = 0.0;
 };
 
 // Runs episodes_per_task episodes per task on fresh environments seeded from (seed, stream).

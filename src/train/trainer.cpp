@@ -79,6 +79,7 @@ void reset_optimizer_rows(torch::optim::RMSprop& opt, const std::vector<torch::T
 
 nlohmann::json phase_json(const PhaseSummary& p) {
   return {{"eval_return", p.final_eval_return}, {"eval_task_returns", p.final_eval_task_returns},
+          {"eval_optimal_return", std::isnan(p.eval_optimal_return) ? nlohmann::json(nullptr) : nlohmann::json(p.eval_optimal_return)},
           {"frames_per_task", p.frames_per_task}, {"updates", p.updates}, {"fps", p.fps}, {"seconds", p.seconds}};
 }
 
@@ -442,6 +443,7 @@ PhaseSummary PhaseRunner::run(const CheckpointContents* resume, int64_t stop_aft
   PhaseSummary s;
   s.final_eval_return = final_eval.mean_return;
   s.final_eval_task_returns = final_eval.task_returns;
+  s.eval_optimal_return = final_eval.optimal_return;
   s.updates = total_updates_;
   s.frames_per_task = total_updates_ * frames_per_update;
   s.seconds = elapsed();
@@ -468,6 +470,8 @@ PhaseSummary phase_from_json(const nlohmann::json& j) {
   PhaseSummary s;
   s.final_eval_return = j.at("eval_return");
   s.final_eval_task_returns = j.at("eval_task_returns").get<std::vector<double>>();
+  s.eval_optimal_return = j.value("eval_optimal_return", nlohmann::json(nullptr)).is_null()
+                              ? kNaN : j.at("eval_optimal_return").get<double>();
   s.frames_per_task = j.at("frames_per_task");
   s.updates = j.at("updates");
   s.fps = j.at("fps");

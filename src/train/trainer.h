@@ -31,6 +31,7 @@ void install_stop_handlers();
 struct PhaseSummary {
   double final_eval_return = 0.0;
   std::vector<double> final_eval_task_returns;
+  double eval_optimal_return = 0.0;  // plain Taxi: optimal return from the evaluation's start states
   int64_t frames_per_task = 0;
   int64_t updates = 0;
   double fps = 0.0;      // env frames per second, all tasks together

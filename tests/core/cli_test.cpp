@@ -55,7 +55,7 @@ TEST(Cli, PlayJsonPrintsTheResetStateThenOneObjectPerStepUntilDropoff) {
   const auto first = nlohmann::json::parse(l[0]), last = nlohmann::json::parse(l[2]);
   EXPECT_EQ(first.at("t"), 0);
   EXPECT_TRUE(first.at("action").is_null());
-  EXPECT_NEAR(last.at("reward").get<double>(), 1.9, 1e-6);
+  EXPECT_NEAR(last.at("reward").get<double>(), 2.0, 1e-6);
   EXPECT_TRUE(last.at("terminated").get<bool>());
   for (const char* k : {"t", "action", "reward", "terminated", "truncated", "obs_index", "x", "y", "passenger"})
     EXPECT_TRUE(last.contains(k)) << k;

@@ -130,7 +130,7 @@ TEST(DirectionalTaxi, ActionFourPicksUpAndDropsOff) {
   EXPECT_FALSE(out.terminated);
   env.set_state(Cell{5, 6}, true, 3);
   out = env.step(kDirPickDrop, rng);
-  EXPECT_FLOAT_EQ(out.reward, 1.9f);
+  EXPECT_FLOAT_EQ(out.reward, 2.0f);
   EXPECT_TRUE(out.terminated);
 }
 

@@ -363,8 +363,8 @@ TEST_P(RandomPlay, KeepsEveryInvariant) {
       const float r = v.rewards()[i];
       const bool term = v.terminated()[i] != 0, trunc = v.truncated()[i] != 0;
       if (taxi) {
-        ASSERT_TRUE(r == -0.1f || r == 1.9f) << r;
-        ASSERT_EQ(term, r == 1.9f);
+        ASSERT_TRUE(r == -0.1f || r == 2.0f) << r;
+        ASSERT_EQ(term, r == 2.0f);
       } else {
         ASSERT_TRUE(r == 0.0f || r == 1.0f) << r;
         ASSERT_FALSE(term);

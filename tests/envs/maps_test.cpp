@@ -210,7 +210,7 @@ TEST(Maps, TaxiOnTheLargeMapHas128ObservationsWithEightWideRows) {
   env.set_state(Cell{1, 8}, true);
   const StepOutcome out = env.step(kPickDrop, rng);
   EXPECT_TRUE(out.terminated);
-  EXPECT_FLOAT_EQ(out.reward, 1.9f);
+  EXPECT_FLOAT_EQ(out.reward, 2.0f);
 }
 
 TEST(Maps, TaxiOnTheLargeMapStartsOnIts54StartCells) {

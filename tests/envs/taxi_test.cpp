@@ -188,7 +188,7 @@ TEST(Taxi, DropoffAtTheGoalWithPassengerEndsTheEpisodeWithPlusTwo) {
     env.reset(rng);
     env.set_state(cell, true);
     const StepOutcome out = env.step(kPickDrop, rng);
-    EXPECT_FLOAT_EQ(out.reward, 1.9f);  // -0.1 step cost + 2
+    EXPECT_FLOAT_EQ(out.reward, 2.0f);  // the delivery step earns +2, no step cost
     EXPECT_TRUE(out.terminated);
     EXPECT_FALSE(out.truncated);
   }
@@ -216,7 +216,7 @@ TEST(Taxi, DropoffWithoutPassengerOrAwayFromTheGoalOnlyCostsPointOne) {
   EXPECT_FALSE(out.terminated);
 }
 
-TEST(Taxi, ShortestRedToGreenEpisodeReturnsPointNine) {
+TEST(Taxi, ShortestRedToGreenEpisodeReturnsOne) {
   TaxiEnv env = make_taxi(Landmark::R, Landmark::G);
   Rng rng(1);
   env.reset(rng);
@@ -231,7 +231,7 @@ TEST(Taxi, ShortestRedToGreenEpisodeReturnsPointNine) {
   }
   EXPECT_TRUE(out.terminated);
   EXPECT_EQ(env.elapsed_steps(), 11);
-  EXPECT_NEAR(ret, 11 * -0.1 + 2.0, 1e-5);
+  EXPECT_NEAR(ret, 10 * -0.1 + 2.0, 1e-5);
 }
 
 TEST(Taxi, TruncatedButNotTerminatedAtStep50) {

@@ -145,7 +145,7 @@ TEST(VecEnv, TerminatedEnvResetsAndKeepsItsLastObservationInFinalObs) {
   v.step(actions.data());
   EXPECT_EQ(v.terminated()[4], 1);
   EXPECT_EQ(v.truncated()[4], 0);
-  EXPECT_FLOAT_EQ(v.rewards()[4], 1.9f);
+  EXPECT_FLOAT_EQ(v.rewards()[4], 2.0f);
   EXPECT_EQ(v.episode_start()[4], 1);
   EXPECT_EQ(engine_final_index(v, 4), (std::vector<int64_t>{36 + 5 * 6 + 0}));
   EXPECT_EQ(engine_index(v, 4), index_of_env(e));  // the new episode's first observation
@@ -154,12 +154,12 @@ TEST(VecEnv, TerminatedEnvResetsAndKeepsItsLastObservationInFinalObs) {
     if (i != 4) {
       EXPECT_EQ(v.episode_start()[i], 0);
     }
-  EXPECT_FLOAT_EQ(float(v.last_returns()[4]), 1.9f);
+  EXPECT_FLOAT_EQ(float(v.last_returns()[4]), 2.0f);
   EXPECT_TRUE(std::isnan(v.last_returns()[3]));
   const std::vector<TaskEpisodeStats> stats = v.take_stats();
   ASSERT_EQ(stats.size(), 12u);
   EXPECT_EQ(stats[1].episodes, 1);
-  EXPECT_NEAR(stats[1].return_sum, 1.9, 1e-6);
+  EXPECT_NEAR(stats[1].return_sum, 2.0, 1e-6);
   EXPECT_EQ(stats[1].length_sum, 1.0);
   for (size_t t = 0; t < 12; ++t)
     if (t != 1) {
