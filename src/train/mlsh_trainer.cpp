@@ -229,6 +229,8 @@ struct PhasePlan {
   int64_t step_offset;
 };
 
+// The extra metrics columns: five PPO terms per level, the number of master re-initialisations, then usage.
+enum Column : size_t { kMasterTerms = 0, kSubTerms = 5, kMastersReset = 10, kUsage = 11 };
 std::vector<std::string> extra_columns(int m) {
   std::vector<std::string> c = {"master_policy_loss", "master_value_loss", "master_entropy", "master_clip_fraction",
                                 "master_approx_kl", "sub_policy_loss", "sub_value_loss", "sub_entropy",
@@ -257,14 +259,14 @@ struct Window {
 
 void add_report(Window& w, const MlshLearner::Report& r) {
   auto add_ppo = [&](size_t at, const algos::PpoStats& s) {
-    if (s.steps == 0) return;
+    if (s.steps == 0) return;  // this level did not learn on this rollout
     for (double v : {s.policy, s.value, s.entropy, s.clip_fraction, s.approx_kl}) w.add(at++, v);
   };
-  add_ppo(0, r.master);
-  add_ppo(5, r.subpolicy);
-  w.sums[10] += r.step.reset_masters ? 1.0 : 0.0;  // a count, not a mean
-  w.counts[10] = 1;
-  for (size_t k = 0; k < r.usage.size(); ++k) w.add(11 + k, r.usage[k]);
+  add_ppo(kMasterTerms, r.master);
+  add_ppo(kSubTerms, r.subpolicy);
+  w.sums[kMastersReset] += r.step.reset_masters ? 1.0 : 0.0;  // a count over the window, not a mean
+  w.counts[kMastersReset] = 1;
+  for (size_t k = 0; k < r.usage.size(); ++k) w.add(kUsage + k, r.usage[k]);
 }
 
 }  // namespace

@@ -31,9 +31,7 @@ std::vector<OptionGoal> moving_bandits_option_goals(const OptionActor& act, int 
       act(env.obs(), episodes, dim, option, actions.data());
       env.step(actions.data());
     }
-    OptionGoal g;
-    g.option = option;
-    g.episodes = episodes;
+    int nearest0 = 0, within0 = 0, within1 = 0;
     for (int e = 0; e < episodes; ++e) {
       double x = 0, y = 0, g0x = 0, g0y = 0, g1x = 0, g1y = 0;
       for (const auto& [name, value] : env.env(e).readable_state()) {
@@ -46,10 +44,17 @@ std::vector<OptionGoal> moving_bandits_option_goals(const OptionActor& act, int 
       }
       const double d0 = (x - g0x) * (x - g0x) + (y - g0y) * (y - g0y);
       const double d1 = (x - g1x) * (x - g1x) + (y - g1y) * (y - g1y);
-      (d0 <= d1 ? g.nearest_goal0 : g.nearest_goal1) += 1.0 / episodes;
-      if (d0 < envs::MovingBanditsEnv::kRadiusSquared) g.within_goal0 += 1.0 / episodes;
-      if (d1 < envs::MovingBanditsEnv::kRadiusSquared) g.within_goal1 += 1.0 / episodes;
+      nearest0 += d0 <= d1;
+      within0 += d0 < envs::MovingBanditsEnv::kRadiusSquared;
+      within1 += d1 < envs::MovingBanditsEnv::kRadiusSquared;
     }
+    OptionGoal g;
+    g.option = option;
+    g.episodes = episodes;
+    g.nearest_goal0 = double(nearest0) / episodes;
+    g.nearest_goal1 = double(episodes - nearest0) / episodes;
+    g.within_goal0 = double(within0) / episodes;
+    g.within_goal1 = double(within1) / episodes;
     out.push_back(g);
   }
   return out;
