@@ -3,17 +3,38 @@
 
 #include <fmt/format.h>
 
+#include <atomic>
 #include <cmath>
+#include <csignal>
 #include <cstring>
 #include <fstream>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
 
+#include "envs/taxi.h"
+#include "envs/taxi_oracle.h"
 #include "io/checkpoint_file.h"
 
 namespace msol::train::baseline {
 namespace fs = std::filesystem;
+namespace {
+std::atomic<int> g_stop_signal{0};
+extern "C" void on_baseline_stop(int sig) { g_stop_signal.store(sig); }
+}  // namespace
+
+StopSignals::StopSignals() {
+  g_stop_signal.store(0);
+  previous_int_ = std::signal(SIGINT, on_baseline_stop);
+  previous_term_ = std::signal(SIGTERM, on_baseline_stop);
+}
+
+StopSignals::~StopSignals() {
+  std::signal(SIGINT, previous_int_ == SIG_ERR ? SIG_DFL : previous_int_);
+  std::signal(SIGTERM, previous_term_ == SIG_ERR ? SIG_DFL : previous_term_);
+}
+
+int StopSignals::pending() const { return g_stop_signal.load(); }
 
 fs::path create_run_dir(const io::Config& config, const std::string& out_dir) {
   const fs::path dir(out_dir);
@@ -65,6 +86,8 @@ namespace {
 nlohmann::json phase_json(const std::optional<PhaseSummary>& p) {
   if (!p) return nullptr;
   return {{"eval_return", p->final_eval_return}, {"eval_task_returns", p->final_eval_task_returns},
+          {"eval_optimal_return",
+           std::isnan(p->eval_optimal_return) ? nlohmann::json(nullptr) : nlohmann::json(p->eval_optimal_return)},
           {"frames_per_task", p->frames_per_task}, {"updates", p->updates}, {"fps", p->fps}, {"seconds", p->seconds}};
 }
 }  // namespace
@@ -148,6 +171,17 @@ std::string resolve_from(const std::string& from) {
     return f.string();
   }
   return from;
+}
+
+double optimal_start_return(const envs::VecEnv& env) {
+  double optimum = 0.0;
+  const int n = env.num_envs();
+  for (int i = 0; i < n; ++i) {
+    const auto* taxi = dynamic_cast<const envs::TaxiEnv*>(&env.env(i));
+    if (!taxi || taxi->config().directional) return std::numeric_limits<double>::quiet_NaN();
+    optimum += envs::taxi_optimal_return(*taxi) / n;
+  }
+  return optimum;
 }
 
 void write_dense_obs(const envs::VecEnv& env, float* out) {

@@ -55,6 +55,21 @@ void load_module(torch::nn::Module& module, const ModuleCheckpoint& checkpoint);
 // --from: a checkpoint file, or a run directory holding checkpoints/train-final.ckpt.
 std::string resolve_from(const std::string& from);
 
+// While alive, SIGINT and SIGTERM ask the baseline's loop to stop after its current update (the previous
+// handlers are restored on destruction). The loops write a checkpoint and throw train::Interrupted.
+class StopSignals {
+ public:
+  StopSignals();
+  ~StopSignals();
+  StopSignals(const StopSignals&) = delete;
+  StopSignals& operator=(const StopSignals&) = delete;
+  int pending() const;  // the signal number, or 0
+
+ private:
+  void (*previous_int_)(int) = nullptr;
+  void (*previous_term_)(int) = nullptr;
+};
+
 // Fires once each time the frames counter passes another multiple of the interval.
 struct Cadence {
   int64_t interval = 1, next = 1;
@@ -65,6 +80,10 @@ struct Cadence {
     return true;
   }
 };
+
+// Plain Taxi: the mean optimal return from the engine's current (start) states (envs/taxi_oracle.h); NaN for
+// other families, as in MSOL's evaluation.
+double optimal_start_return(const envs::VecEnv& env);
 
 // Dense observations of every env ([N, obs_dim] floats), also for one-hot envs.
 void write_dense_obs(const envs::VecEnv& env, float* out);

@@ -173,6 +173,7 @@ EvalResult evaluate_mlsh(algos::MlshPolicyImpl& policy, const envs::TaskFamily& 
   torch::NoGradGuard no_grad;
   envs::VecEnv env(family, phase, episodes_per_task, seed, stream);
   env.reset();
+  const double optimum = baseline::optimal_start_return(env);
   const int n = env.num_envs(), dim = env.spec().obs_dim;
   torch::Tensor obs = torch::zeros({n, dim});
   torch::Tensor z = torch::zeros({n}, torch::kInt64);
@@ -214,6 +215,7 @@ EvalResult evaluate_mlsh(algos::MlshPolicyImpl& policy, const envs::TaskFamily& 
   r.task_returns.assign(size_t(env.num_tasks()), 0.0);
   for (int i = 0; i < n; ++i) r.task_returns[size_t(env.task_of(i))] += returns[size_t(i)] / episodes_per_task;
   for (double t : r.task_returns) r.mean_return += t / double(r.task_returns.size());
+  r.optimal_return = optimum;
   r.termination_rate = steps > 0 ? decisions / steps : 0.0;
   return r;
 }
@@ -274,6 +276,9 @@ void add_report(Window& w, const MlshLearner::Report& r) {
 RunSummary run_mlsh(const io::Config& config, const RunOptions& options) {
   const RunConfig rc = resolve_run_config(config);
   const MlshSettings ms = mlsh_settings(config);
+  if (options.resume)
+    throw io::ConfigError(fmt::format("--resume is not available for algo = \"{}\" yet; start a new run directory",
+                                      config.get_string("algo")));
   if (!rc.run_train && options.from_checkpoint.empty())
     throw io::ConfigError("phases = \"transfer\" needs a trained checkpoint: pass --from RUN_DIR_OR_CHECKPOINT");
   if (rc.run_train && !options.from_checkpoint.empty())
@@ -314,6 +319,7 @@ RunSummary run_mlsh(const io::Config& config, const RunOptions& options) {
   }
 
   const fs::path dir = baseline::create_run_dir(config, options.out_dir);
+  const baseline::StopSignals stop;
   const nlohmann::json config_json = config.to_json();
   const int max_tasks = std::max(train_tasks, test_tasks);
   io::CsvWriter csv((dir / "metrics.csv").string(), baseline::metric_columns(max_tasks, extra_columns(ms.subpolicies)));
@@ -369,12 +375,19 @@ RunSummary run_mlsh(const io::Config& config, const RunOptions& options) {
                                           {"eval", std::isnan(last_eval) ? "-" : fmt::format("{:.2f}", last_eval)},
                                           {"fps", fmt::format("{:.0f}", fps)}});
       }
+      if (const int sig = stop.pending()) {
+        save(io::checkpoint_file_name(plan.name, r + 1), plan.name, r + 1);
+        throw Interrupted(sig, fmt::format("{} phase stopped by signal {} after rollout {}; metrics and checkpoint are in "
+                                           "{} ({} runs cannot be resumed yet)", plan.name, sig, r + 1,
+                                           dir.string(), config.get_string("algo")));
+      }
     }
     if (progress) progress->finish();
     save(plan.name + "-final.ckpt", plan.name, rollouts);
     PhaseSummary s;
     s.final_eval_return = final_eval.mean_return;
     s.final_eval_task_returns = final_eval.task_returns;
+    s.eval_optimal_return = final_eval.optimal_return;
     s.updates = rollouts;
     s.frames_per_task = rollouts * frames_per_rollout;
     s.seconds = elapsed();

@@ -159,6 +159,7 @@ EvalResult evaluate_option_critic(models::OptionCriticNetImpl& net, const envs::
   torch::NoGradGuard no_grad;
   envs::VecEnv env(family, phase, episodes_per_task, seed, stream);
   env.reset();
+  const double optimum = baseline::optimal_start_return(env);
   const int n = env.num_envs(), dim = env.spec().obs_dim, m = net.config().num_options;
   std::vector<int64_t> per_env;
   for (int i = 0; i < n; ++i) per_env.push_back(slots[size_t(env.task_of(i))]);
@@ -198,6 +199,7 @@ EvalResult evaluate_option_critic(models::OptionCriticNetImpl& net, const envs::
   r.task_returns.assign(size_t(env.num_tasks()), 0.0);
   for (int i = 0; i < n; ++i) r.task_returns[size_t(env.task_of(i))] += returns[size_t(i)] / episodes_per_task;
   for (double t : r.task_returns) r.mean_return += t / double(r.task_returns.size());
+  r.optimal_return = optimum;
   r.termination_rate = decisions > 0 ? terminations / decisions : 0.0;
   return r;
 }
@@ -227,6 +229,9 @@ std::vector<double> window_row(const torch::Tensor& window, int64_t updates, int
 
 RunSummary run_option_critic(const io::Config& config, const RunOptions& options) {
   const RunConfig rc = resolve_run_config(config);
+  if (options.resume)
+    throw io::ConfigError(fmt::format("--resume is not available for algo = \"{}\" yet; start a new run directory",
+                                      config.get_string("algo")));
   if (!rc.run_train && options.from_checkpoint.empty())
     throw io::ConfigError("phases = \"transfer\" needs a trained checkpoint: pass --from RUN_DIR_OR_CHECKPOINT");
   if (rc.run_train && !options.from_checkpoint.empty())
@@ -257,6 +262,7 @@ RunSummary run_option_critic(const io::Config& config, const RunOptions& options
   }
 
   const fs::path dir = baseline::create_run_dir(config, options.out_dir);
+  const baseline::StopSignals stop;
   const nlohmann::json config_json = config.to_json();
   const int max_tasks = std::max(train_tasks, test_tasks);
   const int m = rc.model.options;
@@ -332,12 +338,19 @@ RunSummary run_option_critic(const io::Config& config, const RunOptions& options
                                           {"eval", std::isnan(last_eval) ? "-" : fmt::format("{:.2f}", last_eval)},
                                           {"fps", fmt::format("{:.0f}", fps)}});
       }
+      if (const int sig = stop.pending()) {
+        save(io::checkpoint_file_name(plan.name, u + 1), plan.name, u + 1);
+        throw Interrupted(sig, fmt::format("{} phase stopped by signal {} after update {}; metrics and checkpoint are in "
+                                           "{} ({} runs cannot be resumed yet)", plan.name, sig, u + 1,
+                                           dir.string(), config.get_string("algo")));
+      }
     }
     if (progress) progress->finish();
     save(plan.name + "-final.ckpt", plan.name, updates);
     PhaseSummary s;
     s.final_eval_return = final_eval.mean_return;
     s.final_eval_task_returns = final_eval.task_returns;
+    s.eval_optimal_return = final_eval.optimal_return;
     s.updates = updates;
     s.frames_per_task = updates * per_update;
     s.seconds = elapsed();

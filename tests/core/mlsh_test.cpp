@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <csignal>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -12,6 +13,7 @@
 #include "algos/mlsh.h"
 #include "envs/task_family.h"
 #include "io/config.h"
+#include "train/baseline_run.h"
 #include "train/mlsh_trainer.h"
 #include "train/run_config.h"
 #include "train/trainer.h"
@@ -369,6 +371,19 @@ TEST(MlshRun, OneSeedFixesTheRun) {
     fs::remove_all(dir);
   }
   EXPECT_EQ(returns[0], returns[1]);
+}
+
+extern "C" void count_signal(int) {}
+
+TEST(MlshRun, StopSignalsAreCaughtWhileABaselineRunsAndTheOldHandlersComeBack) {
+  auto* before = std::signal(SIGTERM, count_signal);
+  {
+    const train::baseline::StopSignals stop;
+    EXPECT_EQ(stop.pending(), 0);
+    std::raise(SIGTERM);
+    EXPECT_EQ(stop.pending(), SIGTERM);
+  }
+  EXPECT_EQ(std::signal(SIGTERM, before), &count_signal);
 }
 
 // CI-sized learning test (fixed seed, a few seconds): with short rollouts, a 2 + 2 schedule and a faster
