@@ -42,6 +42,8 @@ target_include_directories(msol_core PUBLIC src)
 # Torch headers trip -Wshadow/-Wconversion; keep ours strict but silence theirs via SYSTEM includes.
 target_include_directories(msol_core SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
 target_compile_options(msol_core PRIVATE ${MSOL_WARNINGS})
+# <torch/torch.h> alone costs about 13 s of compile time per file on this machine: parse it once.
+target_precompile_headers(msol_core PRIVATE <torch/torch.h>)
 target_link_libraries(msol_core PUBLIC msol_envs ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json
   tomlplusplus::tomlplusplus fmt::fmt ZLIB::ZLIB Threads::Threads ${CMAKE_DL_LIBS})
 
@@ -64,6 +66,7 @@ if(MSOL_BUILD_TESTS)
   file(GLOB MSOL_CORE_TESTS CONFIGURE_DEPENDS tests/core/*.cpp tests/io/*.cpp)
   add_executable(msol_core_tests ${MSOL_CORE_TESTS})
   target_link_libraries(msol_core_tests PRIVATE msol_core GTest::gtest_main)
+  target_precompile_headers(msol_core_tests PRIVATE <torch/torch.h> <gtest/gtest.h>)
   target_compile_options(msol_core_tests PRIVATE ${MSOL_WARNINGS})
   target_compile_definitions(msol_core_tests PRIVATE MSOL_SOURCE_DIR="${CMAKE_SOURCE_DIR}" MSOL_BINARY="$<TARGET_FILE:msol>")
   add_dependencies(msol_core_tests msol)

@@ -25,6 +25,7 @@
 #include "train/checkpoint.h"
 #include "train/evaluate.h"
 #include "train/obs.h"
+#include "train/option_goals.h"
 #include "train/run_config.h"
 #include "train/schedule.h"
 
@@ -232,6 +233,12 @@ torch::Tensor PhaseRunner::rollout() {
 }
 
 void PhaseRunner::checkpoint(const std::string& file, int64_t update, double elapsed) {
+  // Never replace a good checkpoint with a diverged one: the losses only show a step's damage one update later.
+  for (const auto& p : policy_->parameters())
+    if (!torch::isfinite(p).all().item<bool>())
+      throw std::runtime_error(fmt::format("{} phase: non-finite parameters at update {}; the last good checkpoint "
+                                           "is kept in {}; lower the learning rate or check the config",
+                                           spec_.name, update, (run_dir_ / "checkpoints").string()));
   TrainingState st;
   st.phase = spec_.name;
   st.update = update;
@@ -642,6 +649,12 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
   j["fps"] = seconds > 0 ? env_frames / seconds : 0.0;
   j["phases"] = {{"train", phases.value("train", nlohmann::json(nullptr))},
                  {"transfer", phases.value("transfer", nlohmann::json(nullptr))}};
+  if (rc.env.family == "moving-bandits" && summary.train) {
+    // Which goal each option's prior reaches alone: the same episodes as MLSH's diagnostic (stream 200).
+    j["option_goals"] = option_goals_json(moving_bandits_option_goals(
+        msol_prior_actor(*policy), rc.model.options, 100, rc.env.family_settings.time_limit,
+        rc.env.family_settings.plus_action, rc.seed, 200));
+  }
   j["seed"] = rc.seed;
   j["algo"] = config.get_string("algo");
   j["env"] = rc.env.family;

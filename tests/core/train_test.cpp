@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "envs/task_family.h"
+#include "io/checkpoint_file.h"
 #include "io/config.h"
 #include "io/metrics.h"
 #include "train/checkpoint.h"
@@ -153,6 +154,29 @@ TEST(Transfer, FromATrainedCheckpointRunsOnTheTestTasks) {
   EXPECT_THROW(train::run(config_with(sets), o), std::runtime_error);
   fs::remove_all(trained);
   fs::remove_all(transfer);
+}
+
+TEST(Train, NonFiniteLossesStopTheRunWithAMessageAndKeepTheLastGoodCheckpoint) {
+  const fs::path dir = fresh_dir("nonfinite");
+  train::RunOptions o;
+  o.quiet = true;
+  o.out_dir = dir.string();
+  // A learning rate of 10 with no effective clipping blows the parameters up within a few hundred updates.
+  const io::Config c = config_with({"phases=train", "train.frames_per_task=15000", "train.lr=10",
+                                    "optim.max_grad_norm=1e9", "log.interval_frames=15",
+                                    "log.checkpoint_interval_frames=15", "eval.interval_frames=100000",
+                                    "log.keep_checkpoints=2"});
+  try {
+    train::run(c, o);
+    FAIL() << "the run finished although its parameters should have diverged";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("non-finite"), std::string::npos) << e.what();
+  }
+  const auto ckpts = io::list_checkpoints((dir / "checkpoints").string(), "train");
+  ASSERT_FALSE(ckpts.empty());
+  const train::CheckpointContents last = train::load_checkpoint(ckpts.back());
+  for (const auto& p : last.policy->parameters()) EXPECT_TRUE(torch::isfinite(p).all().item<bool>());
+  fs::remove_all(dir);
 }
 
 // CI-sized learning test (fixed seed, about 20 s): MSOL on the 12 Taxi tasks goes from the random policy's
