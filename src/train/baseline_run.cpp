@@ -82,14 +82,15 @@ std::vector<io::CsvCell> metric_row(const MetricRow& m, const std::vector<envs::
   return row;
 }
 
-namespace {
-nlohmann::json phase_json(const std::optional<PhaseSummary>& p) {
-  if (!p) return nullptr;
-  return {{"eval_return", p->final_eval_return}, {"eval_task_returns", p->final_eval_task_returns},
+nlohmann::json phase_summary_json(const PhaseSummary& p) {
+  return {{"eval_return", p.final_eval_return}, {"eval_task_returns", p.final_eval_task_returns},
           {"eval_optimal_return",
-           std::isnan(p->eval_optimal_return) ? nlohmann::json(nullptr) : nlohmann::json(p->eval_optimal_return)},
-          {"frames_per_task", p->frames_per_task}, {"updates", p->updates}, {"fps", p->fps}, {"seconds", p->seconds}};
+           std::isnan(p.eval_optimal_return) ? nlohmann::json(nullptr) : nlohmann::json(p.eval_optimal_return)},
+          {"frames_per_task", p.frames_per_task}, {"updates", p.updates}, {"fps", p.fps}, {"seconds", p.seconds}};
 }
+
+namespace {
+nlohmann::json phase_json(const std::optional<PhaseSummary>& p) { return p ? phase_summary_json(*p) : nullptr; }
 }  // namespace
 
 void write_summary(const fs::path& dir, const io::Config& config, const RunConfig& rc, const RunSummary& summary,

@@ -36,6 +36,9 @@ struct MetricRow {
 // Training returns are the means of the episodes finished since the last row (NaN for a task with none).
 std::vector<io::CsvCell> metric_row(const MetricRow& row, const std::vector<envs::TaskEpisodeStats>& stats, int max_tasks);
 
+// One phase's entry of summary.json's "phases" (also carried in checkpoints of resumable runs).
+nlohmann::json phase_summary_json(const PhaseSummary& p);
+
 // summary.json: train_return, transfer_return (null if a phase did not run), frames_per_task, fps, phases,
 // seed, algo, env, and the method's own entries from `extra`.
 void write_summary(const std::filesystem::path& dir, const io::Config& config, const RunConfig& rc,

@@ -21,6 +21,7 @@
 #include "io/metrics.h"
 #include "io/progress.h"
 #include "train/act.h"
+#include "train/baseline_run.h"
 #include "train/baselines.h"
 #include "train/checkpoint.h"
 #include "train/evaluate.h"
@@ -48,13 +49,11 @@ struct PhaseSpec {
   uint64_t engine_stream, eval_stream;
 };
 
-std::vector<std::string> metric_columns(int max_tasks) {
-  std::vector<std::string> c = {"step", "phase", "update", "frames_per_task", "train_return"};
-  for (int k = 0; k < max_tasks; ++k) c.push_back(fmt::format("task_return_{}", k));
-  for (const char* s : {"eval_return", "value_loss", "policy_loss", "prior_loss", "entropy", "kl_option",
-                        "kl_termination", "termination_rate", "beta", "entropy_coef", "fps", "elapsed_s"})
-    c.push_back(s);
-  return c;
+// MSOL's own metrics columns, between eval_return and fps (baseline_run.h lays out the rest).
+const std::vector<std::string>& msol_metric_columns() {
+  static const std::vector<std::string> columns = {"value_loss", "policy_loss", "prior_loss", "entropy", "kl_option",
+                                                   "kl_termination", "termination_rate", "beta", "entropy_coef"};
+  return columns;
 }
 
 // Sums over the updates since the last metrics row, kept as one tensor to avoid per-update reads.
@@ -78,11 +77,6 @@ void reset_optimizer_rows(torch::optim::RMSprop& opt, const std::vector<torch::T
   }
 }
 
-nlohmann::json phase_json(const PhaseSummary& p) {
-  return {{"eval_return", p.final_eval_return}, {"eval_task_returns", p.final_eval_task_returns},
-          {"eval_optimal_return", std::isnan(p.eval_optimal_return) ? nlohmann::json(nullptr) : nlohmann::json(p.eval_optimal_return)},
-          {"frames_per_task", p.frames_per_task}, {"updates", p.updates}, {"fps", p.fps}, {"seconds", p.seconds}};
-}
 
 // Where a phase stands between updates: everything besides the model, optimiser, RNG and engine that the
 // loop needs to continue exactly (saved in checkpoints' "extra").
@@ -263,32 +257,21 @@ void PhaseRunner::ensure_finite(int64_t update) const {
 
 void PhaseRunner::log_row(int64_t update, double eval_return, double fps, double elapsed) {
   ensure_finite(update);
-  const std::vector<envs::TaskEpisodeStats> stats = env_.take_stats();
-  std::vector<io::CsvCell> row;
-  row.emplace_back(step_offset_ + update);
-  row.emplace_back(spec_.name);
-  row.emplace_back(update);
-  row.emplace_back(update * rc_.env.envs_per_task * rc_.optim.n_steps);
-  double sum = 0.0;
-  int with_episodes = 0;
-  for (const auto& s : stats)
-    if (s.episodes > 0) {
-      sum += s.mean_return();
-      ++with_episodes;
-    }
-  row.emplace_back(with_episodes ? sum / with_episodes : kNaN);
-  for (int k = 0; k < max_tasks_; ++k)
-    row.emplace_back(k < int(stats.size()) && stats[size_t(k)].episodes > 0 ? stats[size_t(k)].mean_return() : kNaN);
-  row.emplace_back(eval_return);
+  baseline::MetricRow m;
+  m.step = step_offset_ + update;
+  m.phase = spec_.name;
+  m.update = update;
+  m.frames_per_task = update * rc_.env.envs_per_task * rc_.optim.n_steps;
+  m.eval_return = eval_return;
   const auto* v = window_.data_ptr<double>();
   const double updates = double(std::max<int64_t>(loop_.window_updates, 1));
-  for (int64_t s : {kValue, kPolicy, kPrior, kEntropy, kKlOption, kKlTermination}) row.emplace_back(v[s] / updates);
-  row.emplace_back(v[kDecisions] > 0 ? v[kTerminations] / v[kDecisions] : kNaN);
-  row.emplace_back(beta_);
-  row.emplace_back(entropy_coef_);
-  row.emplace_back(fps);
-  row.emplace_back(elapsed);
-  csv_->write_row(row);
+  for (int64_t s : {kValue, kPolicy, kPrior, kEntropy, kKlOption, kKlTermination}) m.extra.push_back(v[s] / updates);
+  m.extra.push_back(v[kDecisions] > 0 ? v[kTerminations] / v[kDecisions] : kNaN);
+  m.extra.push_back(beta_);
+  m.extra.push_back(entropy_coef_);
+  m.fps = fps;
+  m.elapsed = elapsed;
+  csv_->write_row(baseline::metric_row(m, env_.take_stats(), max_tasks_));
   window_.zero_();
   loop_.window_updates = 0;
 }
@@ -455,7 +438,7 @@ PhaseSummary PhaseRunner::run(const CheckpointContents* resume, int64_t stop_aft
   s.frames_per_task = total_updates_ * frames_per_update;
   s.seconds = elapsed();
   s.fps = double(s.frames_per_task) * tasks / std::max(s.seconds, 1e-9);
-  summary_so_far_[spec_.name] = phase_json(s);
+  summary_so_far_[spec_.name] = baseline::phase_summary_json(s);
   ensure_finite(total_updates_);
   checkpoint(spec_.name + "-final.ckpt", total_updates_, s.seconds);
   return s;
@@ -600,8 +583,8 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
   else if (resume.trained)
     resumed_step = train_updates;
   io::CsvWriter csv = options.resume ? io::CsvWriter::open_for_resume((dir / "metrics.csv").string(),
-                                                                      metric_columns(max_tasks), "step", double(resumed_step))
-                                     : io::CsvWriter((dir / "metrics.csv").string(), metric_columns(max_tasks));
+                                                                      baseline::metric_columns(max_tasks, msol_metric_columns()), "step", double(resumed_step))
+                                     : io::CsvWriter((dir / "metrics.csv").string(), baseline::metric_columns(max_tasks, msol_metric_columns()));
 
   nlohmann::json phases = nlohmann::json::object();
   if (start) phases = start->state.extra.value("summary_so_far", nlohmann::json::object());
@@ -614,7 +597,7 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
     const int64_t first = resume.checkpoint ? resume.checkpoint->state.update : 0;
     summary.train = runner.run(resume.checkpoint ? &*resume.checkpoint : nullptr, stop_after, phases);
     if (stop_after >= 0) stop_after = std::max<int64_t>(stop_after - (summary.train->updates - first), 0);
-    phases["train"] = phase_json(*summary.train);
+    phases["train"] = baseline::phase_summary_json(*summary.train);
   } else if (phases.contains("train")) {
     summary.train = phase_from_json(phases.at("train"));
   }
@@ -631,34 +614,17 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
     PhaseRunner runner(rc, config_json, *family, policy, structure, spec, dir, &csv, max_tasks, transfer_offset,
                        options.quiet);
     summary.transfer = runner.run(resuming_transfer ? &*resume.checkpoint : nullptr, stop_after == 0 ? -1 : stop_after, phases);
-    phases["transfer"] = phase_json(*summary.transfer);
+    phases["transfer"] = baseline::phase_summary_json(*summary.transfer);
   }
 
-  nlohmann::json j;
-  j["train_return"] = summary.train ? nlohmann::json(summary.train->final_eval_return) : nlohmann::json(nullptr);
-  j["transfer_return"] = summary.transfer ? nlohmann::json(summary.transfer->final_eval_return) : nlohmann::json(nullptr);
-  int64_t frames = 0;
-  double env_frames = 0.0, seconds = 0.0;
-  for (const auto* p : {&summary.train, &summary.transfer})
-    if (*p) {
-      frames += (*p)->frames_per_task;
-      env_frames += (*p)->fps * (*p)->seconds;
-      seconds += (*p)->seconds;
-    }
-  j["frames_per_task"] = frames;
-  j["fps"] = seconds > 0 ? env_frames / seconds : 0.0;
-  j["phases"] = {{"train", phases.value("train", nlohmann::json(nullptr))},
-                 {"transfer", phases.value("transfer", nlohmann::json(nullptr))}};
+  nlohmann::json extra = nlohmann::json::object();
   if (rc.env.family == "moving-bandits" && summary.train) {
     // Which goal each option's prior reaches alone: the same episodes as MLSH's diagnostic (stream 200).
-    j["option_goals"] = option_goals_json(moving_bandits_option_goals(
+    extra["option_goals"] = option_goals_json(moving_bandits_option_goals(
         msol_prior_actor(*policy), rc.model.options, 100, rc.env.family_settings.time_limit,
         rc.env.family_settings.plus_action, rc.seed, 200));
   }
-  j["seed"] = rc.seed;
-  j["algo"] = config.get_string("algo");
-  j["env"] = rc.env.family;
-  io::write_json_atomic((dir / "summary.json").string(), j);
+  baseline::write_summary(dir, config, rc, summary, extra);
   return summary;
 }
 
