@@ -17,22 +17,16 @@
 #include "train/mlsh_trainer.h"
 #include "train/run_config.h"
 #include "train/trainer.h"
+#include "test_support.h"
 
 namespace msol {
 namespace {
 namespace fs = std::filesystem;
 
-fs::path fresh_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("msol_test_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  return p;
-}
+using testing::fresh_dir;
 
 io::Config bandits_config(const std::vector<std::string>& sets) {
-  io::Config c(train::run_config_schema());
-  c.merge_file(std::string(MSOL_SOURCE_DIR) + "/configs/moving-bandits-mlsh.toml");
-  for (const auto& s : sets) c.set(s);
-  return c;
+  return testing::config_from("moving-bandits-mlsh.toml", sets);
 }
 
 // A linear (no hidden layer) MLSH policy with zero weights: every output is its bias.

@@ -14,28 +14,20 @@
 #include "train/checkpoint.h"
 #include "train/run_config.h"
 #include "train/trainer.h"
+#include "test_support.h"
 
 namespace msol {
 namespace {
 namespace fs = std::filesystem;
 
-fs::path fresh(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("msol_resume_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  return p;
-}
+fs::path fresh(const std::string& name) { return testing::fresh_dir("resume_" + name); }
 
 const std::vector<std::string> kSmall = {
     "train.frames_per_task=1500", "transfer.frames_per_task=900", "log.interval_frames=150", "eval.interval_frames=300",
     "log.checkpoint_interval_frames=300", "model.hidden=64", "model.hidden2=32", "model.features=64",
     "model.option_embed=16", "eval.episodes_per_task=2", "train.task_reset_interval=30"};
 
-io::Config small_config() {
-  io::Config c(train::run_config_schema());
-  c.merge_file(std::string(MSOL_SOURCE_DIR) + "/configs/taxi-msol.toml");
-  for (const auto& s : kSmall) c.set(s);
-  return c;
-}
+io::Config small_config() { return testing::config_from("taxi-msol.toml", kSmall); }
 
 // The metrics without the timing columns (fps, elapsed_s), which no two runs share.
 std::string metrics_without_timing(const fs::path& dir) {

@@ -13,41 +13,16 @@
 #include "train/checkpoint.h"
 #include "train/run_config.h"
 #include "train/trainer.h"
+#include "test_support.h"
 
 namespace msol {
 namespace {
 namespace fs = std::filesystem;
 
-fs::path fresh_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("msol_test_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  return p;
-}
+using testing::fresh_dir;
+using testing::read_csv;
 
-io::Config config_with(const std::vector<std::string>& sets) {
-  io::Config c(train::run_config_schema());
-  c.merge_file(std::string(MSOL_SOURCE_DIR) + "/configs/taxi-msol.toml");
-  for (const auto& s : sets) c.set(s);
-  return c;
-}
-
-std::vector<std::map<std::string, std::string>> read_csv(const fs::path& p) {
-  std::ifstream f(p);
-  std::string line;
-  std::getline(f, line);
-  std::vector<std::string> header;
-  std::stringstream hs(line);
-  for (std::string cell; std::getline(hs, cell, ',');) header.push_back(cell);
-  std::vector<std::map<std::string, std::string>> rows;
-  while (std::getline(f, line)) {
-    std::stringstream ls(line);
-    std::map<std::string, std::string> row;
-    size_t i = 0;
-    for (std::string cell; std::getline(ls, cell, ',');) row[header.at(i++)] = cell;
-    rows.push_back(row);
-  }
-  return rows;
-}
+io::Config config_with(const std::vector<std::string>& sets) { return testing::config_from("taxi-msol.toml", sets); }
 
 TEST(Train, RunDirectoryHoldsResolvedConfigMetricsCheckpointsAndSummary) {
   const fs::path dir = fresh_dir("rundir");
