@@ -444,18 +444,6 @@ PhaseSummary PhaseRunner::run(const CheckpointContents* resume, int64_t stop_aft
   return s;
 }
 
-std::string resolve_checkpoint_path(const std::string& from) {
-  const fs::path p(from);
-  if (fs::is_directory(p)) {
-    const fs::path f = p / "checkpoints" / "train-final.ckpt";
-    if (!fs::exists(f))
-      throw std::runtime_error(fmt::format("--from {}: no checkpoints/train-final.ckpt in this run directory; "
-                                           "pass a checkpoint file or a finished training run", from));
-    return f.string();
-  }
-  return from;
-}
-
 PhaseSummary phase_from_json(const nlohmann::json& j) {
   PhaseSummary s;
   s.final_eval_return = j.at("eval_return");
@@ -551,7 +539,7 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
     structure = start->structure;
     policy = start->policy;
   } else if (!from.empty()) {
-    CheckpointContents c = load_checkpoint(resolve_checkpoint_path(from));
+    CheckpointContents c = load_checkpoint(baseline::resolve_from(from));
     if (c.structure.transfer_prepared || c.state.phase != "train")
       throw std::runtime_error(fmt::format("--from {}: this checkpoint is from a {} phase; transfer starts from a "
                                            "training checkpoint", from, c.state.phase));
