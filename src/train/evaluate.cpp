@@ -3,8 +3,8 @@
 
 #include <limits>
 
-#include "envs/taxi_oracle.h"
 #include "envs/vec_env.h"
+#include "train/baseline_run.h"
 #include "train/obs.h"
 
 namespace msol::train {
@@ -16,12 +16,7 @@ EvalResult evaluate(models::HierarchicalPolicyImpl& policy, const envs::TaskFami
   envs::VecEnv env(family, phase, episodes_per_task, seed, stream);
   env.reset();
   const int n = env.num_envs();
-  double optimum = 0.0;
-  for (int i = 0; i < n; ++i) {
-    const auto* taxi = dynamic_cast<const envs::TaxiEnv*>(&env.env(i));
-    optimum += taxi && !taxi->config().directional ? envs::taxi_optimal_return(*taxi) / n
-                                                    : std::numeric_limits<double>::quiet_NaN();
-  }
+  const double optimum = baseline::optimal_start_return(env);
   const int m = policy.config().num_options;
   std::vector<double> returns(size_t(n), 0.0);
   std::vector<char> finished(size_t(n), 0);
