@@ -174,6 +174,19 @@ std::string resolve_from(const std::string& from) {
   return from;
 }
 
+std::vector<std::pair<std::string, std::string>> progress_fields(const envs::VecEnv& env, double last_eval, double fps) {
+  double recent = 0.0;
+  int count = 0;
+  for (double ret : env.last_returns())
+    if (!std::isnan(ret)) {
+      recent += ret;
+      ++count;
+    }
+  return {{"return", count ? fmt::format("{:.2f}", recent / count) : "-"},
+          {"eval", std::isnan(last_eval) ? "-" : fmt::format("{:.2f}", last_eval)},
+          {"fps", fmt::format("{:.0f}", fps)}};
+}
+
 double optimal_start_return(const envs::VecEnv& env) {
   double optimum = 0.0;
   const int n = env.num_envs();

@@ -88,6 +88,10 @@ struct Cadence {
 // other families, as in MSOL's evaluation.
 double optimal_start_return(const envs::VecEnv& env);
 
+// The fields of a training progress line: mean return of each env's most recent episode, the last
+// deterministic evaluation (NaN: none yet) and frames/s; "-" where there is nothing yet.
+std::vector<std::pair<std::string, std::string>> progress_fields(const envs::VecEnv& env, double last_eval, double fps);
+
 // Dense observations of every env ([N, obs_dim] floats), also for one-hot envs.
 void write_dense_obs(const envs::VecEnv& env, float* out);
 // The dense last observation of env i's episode that ended at the last step.

@@ -327,16 +327,7 @@ RunSummary run_option_critic(const io::Config& config, const RunOptions& options
         io::prune_checkpoints((dir / "checkpoints").string(), plan.name, size_t(rc.keep_checkpoints));
       }
       if (progress) {
-        double recent = 0.0;
-        int count = 0;
-        for (double ret : learner.engine().last_returns())
-          if (!std::isnan(ret)) {
-            recent += ret;
-            ++count;
-          }
-        progress->update(double(frames), {{"return", count ? fmt::format("{:.2f}", recent / count) : "-"},
-                                          {"eval", std::isnan(last_eval) ? "-" : fmt::format("{:.2f}", last_eval)},
-                                          {"fps", fmt::format("{:.0f}", fps)}});
+        progress->update(double(frames), baseline::progress_fields(learner.engine(), last_eval, fps));
       }
       if (const int sig = stop.pending()) {
         save(io::checkpoint_file_name(plan.name, u + 1), plan.name, u + 1);

@@ -416,16 +416,7 @@ PhaseSummary PhaseRunner::run(const CheckpointContents* resume, int64_t stop_aft
                                                  spec_.name, stop_signal, u + 1, run_dir_.string()));
     }
     if (progress) {
-      double recent = 0.0;
-      int count = 0;
-      for (double ret : env_.last_returns())
-        if (!std::isnan(ret)) {
-          recent += ret;
-          ++count;
-        }
-      progress->update(double(frames), {{"return", count ? fmt::format("{:.2f}", recent / count) : "-"},
-                                        {"eval", std::isnan(loop_.last_eval) ? "-" : fmt::format("{:.2f}", loop_.last_eval)},
-                                        {"fps", fmt::format("{:.0f}", fps)}});
+      progress->update(double(frames), baseline::progress_fields(env_, loop_.last_eval, fps));
     }
   }
   if (progress) progress->finish();
