@@ -40,29 +40,36 @@ torch::Tensor n_step_returns(const torch::Tensor& rewards, const torch::Tensor& 
   return out;
 }
 
-MsolLoss msol_loss(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c) {
-  MsolLoss out;
-  const torch::Tensor value = pass.value(batch.z_prev);
-  const torch::Tensor advantage = batch.returns - value;
-  const torch::Tensor adv = advantage.detach();
-
+MsolTerms msol_terms(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c) {
+  MsolTerms t;
+  t.value = pass.value(batch.z_prev);
   const torch::Tensor logq_l = pass.action_logp(batch.z);
-  torch::Tensor log_q = pick(logq_l, batch.a);
-  torch::Tensor entropy = entropy_of(logq_l);
+  t.log_q = pick(logq_l, batch.a);
+  t.entropy = entropy_of(logq_l);
   if (c.hierarchical) {
     const torch::Tensor logq_h = pass.master_logp();
     const torch::Tensor logq_t = pass.termination_logp(batch.z_prev);
-    log_q = log_q + pick(logq_h, batch.z) * batch.b + pick(logq_t, batch.b.to(torch::kInt64)) * batch.mask;
-    entropy = entropy + entropy_of(logq_t) * batch.mask + entropy_of(logq_h) * batch.b;
+    t.log_q = t.log_q + pick(logq_h, batch.z) * batch.b + pick(logq_t, batch.b.to(torch::kInt64)) * batch.mask;
+    t.entropy = t.entropy + entropy_of(logq_t) * batch.mask + entropy_of(logq_h) * batch.b;
   }
+  if (c.learn_priors) {
+    t.prior_nll = -pick(pass.prior_action_logp(batch.z), batch.a);
+    if (c.hierarchical)
+      t.prior_nll = t.prior_nll - pick(pass.prior_termination_logp(batch.z_prev), batch.b_tilde) * batch.mask;
+  }
+  return t;
+}
+
+MsolLoss msol_loss(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c) {
+  const MsolTerms t = msol_terms(pass, batch, c);
+  MsolLoss out;
+  const torch::Tensor advantage = batch.returns - t.value;
   out.value = 0.5 * advantage.pow(2).mean();
-  out.policy = -(adv * log_q).mean();
-  out.entropy = entropy.mean();
+  out.policy = -(advantage.detach() * t.log_q).mean();
+  out.entropy = t.entropy.mean();
   out.total = 2.0 * c.value * out.value + out.policy - c.entropy * out.entropy;
   if (c.learn_priors) {
-    torch::Tensor prior_nll = -pick(pass.prior_action_logp(batch.z), batch.a);
-    if (c.hierarchical) prior_nll = prior_nll - pick(pass.prior_termination_logp(batch.z_prev), batch.b_tilde) * batch.mask;
-    out.prior = prior_nll.mean();
+    out.prior = t.prior_nll.mean();
     out.total = out.total + c.prior * out.prior;
   } else {
     out.prior = torch::zeros({});

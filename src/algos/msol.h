@@ -57,6 +57,15 @@ struct MsolLoss {
   torch::Tensor entropy;         // mean (H_a + mask H_b + b H_z)
 };
 
+// Per-row pieces of the loss, shared by the A2C loss below and the PPO update (algos/msol_ppo.h).
+struct MsolTerms {
+  torch::Tensor value;      // V(s_t, z_{t-1})                                   [B]
+  torch::Tensor log_q;      // ln q^L(a|s,z) + b ln q^H(z|s) + mask ln q^T(b|s,z_prev): the sample's log-probability
+  torch::Tensor entropy;    // H_a + mask H_b + b H_z (per sample, masked per sample)
+  torch::Tensor prior_nll;  // -(ln p^L(a|s,z) + mask ln p^T(b~|s,z_prev)); undefined unless learn_priors
+};
+MsolTerms msol_terms(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c);
+
 // Appendix B: L = lambda_V A^2 - A^- (ln q^L + b ln q^H + mask ln q^T)
 //               + lambda_P (-ln p^L(a) - mask ln p^T(b~)) - lambda_H (H_a + mask H_b + b H_z),
 // averaged over tasks, steps and envs. Entropies are per sample and masked per sample.

@@ -1,6 +1,9 @@
 // Encoder, per-task heads and the hierarchical policy's forward pieces.
 #include "models/hierarchical_policy.h"
 
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -119,6 +122,23 @@ EncodedState EncoderImpl::forward_all_states() {
   return out;
 }
 
+void EncoderImpl::copy_master_view(EncoderImpl& from) {
+  if (config_.num_options != 1) throw std::invalid_argument("copy_master_view: the target encoder must have one option");
+  torch::NoGradGuard g;
+  auto src = from.named_parameters(true);
+  for (auto& p : named_parameters(true)) {
+    if (p.key() == "option_embed.weight") {
+      p.value().zero_();  // c_0 = W_o (0 + b_E), the source's no-option vector
+      continue;
+    }
+    const torch::Tensor& s = src[p.key()];
+    if (!s.sizes().equals(p.value().sizes()))
+      throw std::invalid_argument(fmt::format("copy_master_view: layer {} is {} in the trained encoder and {} here",
+                                              p.key(), fmt::join(s.sizes(), "x"), fmt::join(p.value().sizes(), "x")));
+    p.value().copy_(s);
+  }
+}
+
 torch::Tensor EncoderImpl::features(const EncodedState& enc, const torch::Tensor& option) {
   return torch::relu(enc.state_part + enc.option_part.index_select(0, option));
 }
@@ -183,7 +203,10 @@ void HierarchicalPolicyImpl::reset_task(int task) {
 
 void HierarchicalPolicyImpl::prepare_transfer(const TransferSetup& s) {
   if (num_encoders() != 1) throw std::logic_error("prepare_transfer: the policy has already been prepared for transfer");
+  if (s.primitives && !s.tie_posteriors)
+    throw std::logic_error("prepare_transfer: primitive actions are offered beside hard (tied) options only");
   config_.num_tasks = s.num_tasks;
+  config_.num_primitives = s.primitives ? config_.num_actions : 0;
   tie_posteriors_ = s.tie_posteriors;
   // Hard options need an encoder the master can train without moving the options: never share it then.
   const bool split = s.split_encoders || s.tie_posteriors;
@@ -198,7 +221,8 @@ void HierarchicalPolicyImpl::prepare_transfer(const TransferSetup& s) {
     if (s.tie_posteriors)
       for (auto& p : encoders_[1]->parameters()) p.set_requires_grad(false);  // unused copy: keep it out of the optimiser
   }
-  master_ = replace_module("master", TaskHeads(s.num_tasks, config_.features, config_.num_options, kPolicyGain));
+  master_ = replace_module("master", TaskHeads(s.num_tasks, config_.features, config_.num_options + config_.num_primitives,
+                                                kPolicyGain));
   termination_ = replace_module("termination", TaskHeads(s.num_tasks, config_.features, 2, kPolicyGain));
   option_policy_ = replace_module("option_policy", TaskHeads(s.num_tasks, config_.features, config_.num_actions, kPolicyGain));
   value_ = replace_module("value", TaskHeads(s.num_tasks, config_.features, 1, kValueGain));
@@ -244,17 +268,45 @@ torch::Tensor PolicyPass::features(Role role, const torch::Tensor& option) {
   return cache_.back().features;
 }
 
+torch::Tensor PolicyPass::option_index(const torch::Tensor& z_prev) {
+  if (policy_.config().num_primitives == 0) return z_prev;
+  for (const auto& [from, to] : mapped_)
+    if (from.data_ptr() == z_prev.data_ptr()) return to;
+  mapped_.emplace_back(z_prev, z_prev.clamp_max(policy_.config().num_options));
+  return mapped_.back().second;
+}
+
+torch::Tensor PolicyPass::option_only(const torch::Tensor& z) {
+  if (policy_.config().num_primitives == 0) return z;
+  for (const auto& [from, to] : mapped_options_)
+    if (from.data_ptr() == z.data_ptr()) return to;
+  const int m = policy_.config().num_options;
+  mapped_options_.emplace_back(z, torch::where(z >= m, torch::zeros_like(z), z));
+  return mapped_options_.back().second;
+}
+
+torch::Tensor PolicyPass::with_primitives(const torch::Tensor& logp, const torch::Tensor& z) {
+  const int m = policy_.config().num_options;
+  if (policy_.config().num_primitives == 0) return logp;
+  // A point mass as log-probabilities: 0 on the primitive's action, a large negative (not -inf, so that
+  // p ln p is 0 rather than NaN) elsewhere.
+  const torch::Tensor primitive = z >= m;
+  const torch::Tensor action = torch::where(primitive, z - m, torch::zeros_like(z));
+  const torch::Tensor point = torch::full_like(logp, -1e30f).scatter_(1, action.unsqueeze(1), 0.0);
+  return torch::where(primitive.unsqueeze(1), point, logp);
+}
+
 torch::Tensor PolicyPass::master_logp() {
   return torch::log_softmax(policy_.master_->forward(features(Role::Master, no_option_)), -1);
 }
 
 torch::Tensor PolicyPass::termination_logp(const torch::Tensor& z_prev) {
   if (policy_.tied()) return prior_termination_logp(z_prev);
-  return torch::log_softmax(policy_.termination_->forward(features(Role::Option, z_prev)), -1);
+  return torch::log_softmax(policy_.termination_->forward(features(Role::Option, option_index(z_prev))), -1);
 }
 
 torch::Tensor PolicyPass::value(const torch::Tensor& z_prev) {
-  return policy_.value_->forward(features(Role::Master, z_prev)).squeeze(-1);
+  return policy_.value_->forward(features(Role::Master, option_index(z_prev))).squeeze(-1);
 }
 
 torch::Tensor PolicyPass::action_logp(const torch::Tensor& z) {
@@ -263,11 +315,12 @@ torch::Tensor PolicyPass::action_logp(const torch::Tensor& z) {
 }
 
 torch::Tensor PolicyPass::prior_action_logp(const torch::Tensor& z) {
-  return torch::log_softmax(policy_.prior_policy_->forward(features(Role::Prior, z)), -1);
+  const torch::Tensor logp = torch::log_softmax(policy_.prior_policy_->forward(features(Role::Prior, option_only(z))), -1);
+  return with_primitives(logp, z);
 }
 
 torch::Tensor PolicyPass::prior_termination_logp(const torch::Tensor& z_prev) {
-  return torch::log_softmax(policy_.prior_termination_->forward(features(Role::Prior, z_prev)), -1);
+  return torch::log_softmax(policy_.prior_termination_->forward(features(Role::Prior, option_index(z_prev))), -1);
 }
 
 bool tabulation_pays(const PolicyConfig& config, int64_t rows) {

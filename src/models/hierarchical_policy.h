@@ -13,6 +13,7 @@
 
 #include <array>
 #include <optional>
+#include <utility>
 #include <vector>
 
 namespace msol::models {
@@ -27,6 +28,9 @@ struct PolicyConfig {
   int hidden2 = 256;    // second state layer (0: none)
   int option_embed = 128;
   int features = 512;   // last hidden layer, on [state embedding, option embedding]
+  // Hard options + primitive actions (set by prepare_transfer): the master chooses among the m options and
+  // these primitive "options" m .. m+P-1; primitive j takes action j for one step (see PolicyPass).
+  int num_primitives = 0;
 };
 
 // The state-dependent part of the last hidden layer and the option vectors c_0..c_m (row m: no option).
@@ -47,6 +51,10 @@ class EncoderImpl : public torch::nn::Module {
   // relu(state_part + c_option) for an int64 option per row ([B], values 0..m).
   static torch::Tensor features(const EncodedState& enc, const torch::Tensor& option);
   void reset_parameters();
+  // Flat policies on a trained encoder: this one-option encoder becomes `from` as its master sees states (every
+  // layer copied; the option vector c_0 set to from's no-option vector c_m), so features(s, 0) here equal
+  // from's features(s, m). Throws std::invalid_argument when the layer widths differ.
+  void copy_master_view(EncoderImpl& from);
 
  private:
   torch::Tensor state_part(const torch::Tensor& obs);  // [B, F] without de-duplication
@@ -87,11 +95,13 @@ class HierarchicalPolicyImpl : public torch::nn::Module {
   // Transfer to new tasks: new task heads, q^L and q^T copied from the priors, fresh master and value heads,
   // priors frozen. split_encoders: separate prior (frozen), option and master encoders; reinit_master: the
   // master copy is re-initialised. tie_posteriors: q^L = p^L and q^T = p^T exactly (hard/frozen options).
+  // primitives: the master also chooses among the |A| primitive actions (needs tie_posteriors).
   struct TransferSetup {
     int num_tasks = 1;
     bool split_encoders = true;
     bool reinit_master_encoder = true;
     bool tie_posteriors = false;
+    bool primitives = false;
   };
   void prepare_transfer(const TransferSetup& setup);
   // Task reset during option learning: fresh master and value heads, posteriors copied from the priors.
@@ -121,6 +131,11 @@ TORCH_MODULE(HierarchicalPolicy);
 // One forward evaluation of the policy on a batch of observations laid out task-major (rows of task t are
 // t*R .. t*R+R-1). Each encoder runs once; each (encoder, option) feature map is computed once and reused.
 // All log-probabilities are log-softmax outputs over the last dimension.
+//
+// With primitives (config().num_primitives = P > 0), choices z in [m, m+P) are primitive actions: the master
+// has m+P outputs, q^L(a|s,z) and p^L(a|s,z) are the point mass on a = z-m, and a primitive always ends after
+// its one step, so V(s, z_prev) and q^T(b|s, z_prev) of a primitive z_prev are those of "no option" (index m),
+// exactly as at an episode start (the decision that follows does not depend on it).
 // Encodings of every state, one per encoder, valid while the parameters do not change (one rollout).
 struct StateTables {
   std::vector<EncodedState> per_encoder;
@@ -130,6 +145,7 @@ class PolicyPass {
  public:
   // With tables (from tabulate_states), obs must be [B, 1] state indices and no encoder runs.
   PolicyPass(HierarchicalPolicyImpl& policy, const torch::Tensor& obs, const StateTables* tables = nullptr);
+  const PolicyConfig& config() const { return policy_.config(); }
   torch::Tensor master_logp();                                   // log q^H(z|s)          [B, m]
   torch::Tensor termination_logp(const torch::Tensor& z_prev);   // log q^T(b|s,z_{t-1})  [B, 2]
   torch::Tensor value(const torch::Tensor& z_prev);              // V(s, z_{t-1})         [B]
@@ -139,6 +155,9 @@ class PolicyPass {
 
  private:
   torch::Tensor features(Role role, const torch::Tensor& option);
+  torch::Tensor option_index(const torch::Tensor& z_prev);  // primitives -> m ("no option")
+  torch::Tensor with_primitives(const torch::Tensor& logp, const torch::Tensor& z);  // point masses for z >= m
+  torch::Tensor option_only(const torch::Tensor& z);  // primitives -> option 0 (overwritten by with_primitives)
   HierarchicalPolicyImpl& policy_;
   std::vector<std::optional<EncodedState>> encoded_;
   struct Cached {
@@ -148,6 +167,8 @@ class PolicyPass {
   };
   std::vector<Cached> cache_;
   std::vector<torch::Tensor> keep_alive_;
+  // option_index and option_only results by input tensor (so that the feature cache sees one tensor per input).
+  std::vector<std::pair<torch::Tensor, torch::Tensor>> mapped_, mapped_options_;
   torch::Tensor no_option_;
   torch::Tensor obs_;
   const StateTables* tables_;

@@ -17,26 +17,44 @@ torch::Tensor choose(const torch::Tensor& logp, bool greedy, at::Generator& gen)
   return greedy ? logp.argmax(-1) : models::sample_categorical(logp, gen);
 }
 
+// ln p^T(b): the fixed Bernoulli prior during option learning, the learned p^T_theta at transfer.
+torch::Tensor termination_prior_logp(models::PolicyPass& pass, const torch::Tensor& z_prev, const torch::Tensor& b,
+                                     const ActOptions& o) {
+  return o.fixed_termination_prior ? algos::fixed_termination_prior_logp(b, o.termination_alpha)
+                                   : pick(pass.prior_termination_logp(z_prev), b.to(torch::kInt64));
+}
+
 }  // namespace
+
+LogRatios log_ratios(models::PolicyPass& pass, const torch::Tensor& z_prev, const torch::Tensor& b,
+                     const torch::Tensor& z, const torch::Tensor& a, const torch::Tensor& mask, const ActOptions& o) {
+  LogRatios r;
+  r.action = pick(pass.prior_action_logp(z), a) - pick(pass.action_logp(z), a);
+  r.termination = o.hierarchical ? (termination_prior_logp(pass, z_prev, b, o) -
+                                    pick(pass.termination_logp(z_prev), b.to(torch::kInt64))) * mask
+                                 : torch::zeros_like(mask);
+  return r;
+}
 
 Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev,
                 const torch::Tensor& start, const ActOptions& o, at::Generator& gen) {
   Decision d;
   const int64_t n = z_prev.size(0);
-  d.mask = 1.0 - start;
+  const int m = pass.config().num_options;
+  const bool primitives = pass.config().num_primitives > 0;
+  // The previous choice ends for certain at an episode start and after a primitive action's one step.
+  const torch::Tensor forced = primitives ? torch::maximum(start, (z_prev >= m).to(torch::kFloat)) : start;
+  d.mask = 1.0 - forced;
   if (o.hierarchical) {
     const torch::Tensor logq_t = pass.termination_logp(z_prev);
-    d.b = torch::maximum(choose(logq_t, o.greedy, gen).to(torch::kFloat), start);
+    d.b = torch::maximum(choose(logq_t, o.greedy, gen).to(torch::kFloat), forced);
     const torch::Tensor logq_h = pass.master_logp();
     const torch::Tensor z_master = choose(logq_h, o.greedy, gen);
     d.z = torch::where(d.b > 0.5, z_master, z_prev);
     // The termination prior learns whether the master would have switched, from a fresh sample.
     d.b_tilde = (models::sample_categorical(logq_h, gen) != z_prev).to(torch::kInt64);
-    const torch::Tensor b_index = d.b.to(torch::kInt64);
-    const torch::Tensor log_prior_t = o.fixed_termination_prior
-                                          ? algos::fixed_termination_prior_logp(d.b, o.termination_alpha)
-                                          : pick(pass.prior_termination_logp(z_prev), b_index);
-    d.termination_log_ratio = (log_prior_t - pick(logq_t, b_index)) * d.mask;
+    d.termination_log_ratio =
+        (termination_prior_logp(pass, z_prev, d.b, o) - pick(logq_t, d.b.to(torch::kInt64))) * d.mask;
   } else {
     d.b = torch::ones({n});
     d.z = torch::zeros({n}, torch::kInt64);
@@ -45,6 +63,7 @@ Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev,
   }
   const torch::Tensor logq_l = pass.action_logp(d.z);
   d.a = choose(logq_l, o.greedy, gen);
+  if (primitives) d.a = torch::where(d.z >= m, d.z - m, d.a);  // the point mass, whatever the sampler's rounding
   d.action_log_ratio = pick(pass.prior_action_logp(d.z), d.a) - pick(logq_l, d.a);
   return d;
 }

@@ -31,6 +31,15 @@ struct Decision {
 Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev,
                 const torch::Tensor& start, const ActOptions& options, at::Generator& gen);
 
+// The regularised reward's log-ratios for steps already taken (b, z, a given), under the policy's current
+// parameters: what decide() computed at sampling time, re-computed between PPO epochs.
+struct LogRatios {
+  torch::Tensor action;       // ln p^L(a|s,z) - ln q^L(a|s,z)
+  torch::Tensor termination;  // (ln p^T(b) - ln q^T(b|s,z_prev)) * mask; 0 without hierarchy
+};
+LogRatios log_ratios(models::PolicyPass& pass, const torch::Tensor& z_prev, const torch::Tensor& b,
+                     const torch::Tensor& z, const torch::Tensor& a, const torch::Tensor& mask, const ActOptions& options);
+
 // Threads of the learner: LibTorch's intra-op pool, OpenMP and OpenBLAS's own pool (at::set_num_threads does
 // not reach OpenBLAS's pthreads pool); also keeps freed memory in the process (see act.cpp).
 void pin_threads(int threads);

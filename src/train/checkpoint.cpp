@@ -60,7 +60,7 @@ nlohmann::json structure_to_json(const PolicyStructure& s) {
           {"option_embed", c.option_embed}, {"features", c.features}, {"transfer_prepared", s.transfer_prepared},
           {"transfer", {{"num_tasks", s.transfer.num_tasks}, {"split_encoders", s.transfer.split_encoders},
                         {"reinit_master_encoder", s.transfer.reinit_master_encoder},
-                        {"tie_posteriors", s.transfer.tie_posteriors}}}};
+                        {"tie_posteriors", s.transfer.tie_posteriors}, {"primitives", s.transfer.primitives}}}};
 }
 
 PolicyStructure structure_from_json(const nlohmann::json& j) {
@@ -81,6 +81,7 @@ PolicyStructure structure_from_json(const nlohmann::json& j) {
   s.transfer.split_encoders = t.at("split_encoders");
   s.transfer.reinit_master_encoder = t.at("reinit_master_encoder");
   s.transfer.tie_posteriors = t.at("tie_posteriors");
+  s.transfer.primitives = t.value("primitives", false);  // absent in checkpoints written before primitives existed
   return s;
 }
 

@@ -15,8 +15,9 @@ const io::ConfigSchema& run_config_schema() {
     s.add_int("seed", 1, "run seed: fixes environments, initialisation and sampling", 0);
     s.add_int("threads", 1, "intra-op threads of this learner (OpenBLAS and OpenMP are pinned to it)", 1, 64);
     s.add_string("algo", "msol",
-                 "method: msol (hierarchical soft options), distral (one option, no hierarchy), mlsh, option-critic",
-                 {"msol", "distral", "mlsh", "option-critic"});
+                 "method: msol (hierarchical soft options), distral (one option, no hierarchy), mlsh, option-critic, "
+                 "flat (A2C on the transfer tasks alone)",
+                 {"msol", "distral", "mlsh", "option-critic", "flat"});
     s.add_string("phases", "train+transfer", "which phases to run", {"train", "transfer", "train+transfer"});
 
     s.add_string("env.family", "taxi", "environment family (see `msol envs`)",
@@ -49,6 +50,17 @@ const io::ConfigSchema& run_config_schema() {
     s.add_bool("optim.truncation_bootstrap", true,
                "bootstrap on time-limit truncation (false: the authors' truncation-is-terminal)");
 
+    s.add_string("optim.method", "a2c", "a2c: n-step returns and RMSprop (the paper's runs); ppo: clipped-surrogate epochs "
+                 "with GAE and Adam, the regularised reward re-computed before every epoch (msol, distral, flat)",
+                 {"a2c", "ppo"});
+    s.add_int("ppo.epochs", 4, "optim.method = ppo: epochs over each rollout", 1, 1000);
+    s.add_int("ppo.minibatches", 4, "optim.method = ppo: minibatches per epoch (each holds every task's share)", 1,
+              1000000);
+    s.add_float("ppo.clip", 0.2, "optim.method = ppo: epsilon of the clipped surrogate", 0.0, 10.0, true);
+    s.add_float("ppo.gae_lambda", 0.95, "optim.method = ppo: lambda of the advantage estimate", 0.0, 1.0);
+    s.add_float("ppo.adam_eps", 1e-5, "optim.method = ppo: Adam epsilon", 0.0, 1.0, true);
+    s.add_bool("ppo.normalize_advantages", true, "optim.method = ppo: standardise advantages over each rollout");
+
     s.add_int("train.frames_per_task", 1400000, "training-phase budget in frames per task", 0);
     s.add_float("train.lr", 1e-3, "learning rate", 0.0, 10.0, true);
     s.add_float("train.beta_start", 0.02, "beta at the first update (linear schedule)", 0.0, 1e3);
@@ -60,13 +72,17 @@ const io::ConfigSchema& run_config_schema() {
 
     s.add_int("transfer.frames_per_task", 200000, "transfer-phase budget in frames per task", 0);
     s.add_string("transfer.mode", "soft", "soft: fine-tune posteriors under the KL to the priors (MSOL); "
-                 "frozen: options are the priors, only master and value learn (MSOL(frozen))", {"soft", "frozen"});
+                 "frozen: options are the priors, only master and value learn (MSOL(frozen), hard options); "
+                 "frozen-primitives: the same, and the master may also pick any primitive action for one step",
+                 {"soft", "frozen", "frozen-primitives"});
     s.add_float("transfer.lr", 1e-3, "learning rate", 0.0, 10.0, true);
     s.add_float("transfer.beta", 0.1, "beta during transfer (constant)", 0.0, 1e3);
     s.add_float("transfer.entropy", 0.05, "lambda_H during transfer (constant)", 0.0, 1e3);
     s.add_string("transfer.encoder", "split", "split: frozen prior copy, fine-tuned option copy, separate master "
                  "copy (the authors'); shared: one encoder fine-tuned", {"split", "shared"});
     s.add_bool("transfer.reinit_master_encoder", true, "re-initialise the master/value encoder copy");
+    s.add_string("flat.encoder", "scratch", "algo = flat: scratch = a fresh network; pretrained = start from the "
+                 "encoder of the trained run given with --from (as its master sees states)", {"scratch", "pretrained"});
 
     s.add_int("eval.interval_frames", 20000, "frames per task between deterministic evaluations", 1);
     s.add_int("eval.episodes_per_task", 10, "episodes per task of each deterministic evaluation", 1, 100000);
@@ -88,7 +104,11 @@ RunConfig resolve_run_config(const io::Config& c) {
   r.seed = static_cast<uint64_t>(c.get_int("seed"));
   r.threads = as_int(c.get_int("threads"));
   const std::string& algo = c.get_string("algo");
-  r.algo = algo == "distral" ? Algo::Distral : algo == "mlsh" ? Algo::Mlsh : algo == "option-critic" ? Algo::OptionCritic : Algo::Msol;
+  r.algo = algo == "distral"         ? Algo::Distral
+           : algo == "mlsh"          ? Algo::Mlsh
+           : algo == "option-critic" ? Algo::OptionCritic
+           : algo == "flat"          ? Algo::Flat
+                                     : Algo::Msol;
   const std::string& phases = c.get_string("phases");
   r.run_train = phases != "transfer";
   r.run_transfer = phases != "train";
@@ -107,9 +127,9 @@ RunConfig resolve_run_config(const io::Config& c) {
   r.model.hidden2 = as_int(c.get_int("model.hidden2"));
   r.model.option_embed = as_int(c.get_int("model.option_embed"));
   r.model.features = as_int(c.get_int("model.features"));
-  if (r.algo == Algo::Distral && r.model.options != 1)
-    throw io::ConfigError(fmt::format("model.options = {}: algo = \"distral\" uses exactly one option; set model.options = 1",
-                                      r.model.options));
+  if ((r.algo == Algo::Distral || r.algo == Algo::Flat) && r.model.options != 1)
+    throw io::ConfigError(fmt::format("model.options = {}: algo = \"{}\" uses exactly one option; set model.options = 1",
+                                      r.model.options, algo));
 
   r.optim.n_steps = as_int(c.get_int("optim.n_steps"));
   r.optim.gamma = c.get_float("optim.gamma");
@@ -120,6 +140,21 @@ RunConfig resolve_run_config(const io::Config& c) {
   r.optim.prior_coef = c.get_float("optim.prior_coef");
   r.optim.termination_alpha = c.get_float("optim.termination_alpha");
   r.optim.truncation_bootstrap = c.get_bool("optim.truncation_bootstrap");
+
+  r.ppo.enabled = c.get_string("optim.method") == "ppo";
+  r.ppo.epochs = as_int(c.get_int("ppo.epochs"));
+  r.ppo.minibatches = as_int(c.get_int("ppo.minibatches"));
+  r.ppo.clip = c.get_float("ppo.clip");
+  r.ppo.gae_lambda = c.get_float("ppo.gae_lambda");
+  r.ppo.adam_eps = c.get_float("ppo.adam_eps");
+  r.ppo.normalize_advantages = c.get_bool("ppo.normalize_advantages");
+  if (r.ppo.enabled && (r.algo == Algo::Mlsh || r.algo == Algo::OptionCritic))
+    throw io::ConfigError(fmt::format("optim.method = \"ppo\" applies to msol, distral and flat; algo = \"{}\" has "
+                                      "its own optimiser settings: remove optim.method", algo));
+  if (r.ppo.enabled && int64_t(r.ppo.minibatches) > int64_t(r.optim.n_steps) * r.env.envs_per_task)
+    throw io::ConfigError(fmt::format("ppo.minibatches = {} exceeds the {} rows per task of a rollout "
+                                      "(optim.n_steps x env.envs_per_task); lower it or lengthen optim.n_steps",
+                                      r.ppo.minibatches, int64_t(r.optim.n_steps) * r.env.envs_per_task));
 
   r.train.frames_per_task = c.get_int("train.frames_per_task");
   r.train.lr = c.get_float("train.lr");
@@ -134,7 +169,27 @@ RunConfig resolve_run_config(const io::Config& c) {
   r.transfer.lr = c.get_float("transfer.lr");
   r.transfer.beta_start = r.transfer.beta_end = c.get_float("transfer.beta");
   r.transfer.entropy_start = r.transfer.entropy_end = c.get_float("transfer.entropy");
-  r.transfer_setup.mode = c.get_string("transfer.mode") == "frozen" ? TransferMode::Frozen : TransferMode::Soft;
+  const std::string& mode = c.get_string("transfer.mode");
+  r.transfer_setup.mode = mode == "frozen"              ? TransferMode::Frozen
+                          : mode == "frozen-primitives" ? TransferMode::FrozenPrimitives
+                                                        : TransferMode::Soft;
+  if (r.transfer_setup.mode == TransferMode::FrozenPrimitives && r.algo != Algo::Msol)
+    throw io::ConfigError(fmt::format("transfer.mode = \"frozen-primitives\" gives the master of hard options primitive "
+                                      "actions too; it needs algo = \"msol\", not \"{}\"", algo));
+  r.flat.pretrained_encoder = c.get_string("flat.encoder") == "pretrained";
+  if (r.algo == Algo::Flat) {
+    if (r.run_train)
+      throw io::ConfigError("algo = \"flat\" learns the transfer tasks alone, without a training phase; set "
+                            "phases = \"transfer\"");
+    if (r.transfer.beta_start != 0.0)
+      throw io::ConfigError(fmt::format("transfer.beta = {}: algo = \"flat\" has no prior to regularise towards; set "
+                                        "transfer.beta = 0", r.transfer.beta_start));
+    if (r.transfer_setup.mode != TransferMode::Soft)
+      throw io::ConfigError(fmt::format("transfer.mode = \"{}\" transfers options; algo = \"flat\" has none: remove it",
+                                        mode));
+  } else if (r.flat.pretrained_encoder) {
+    throw io::ConfigError(fmt::format("flat.encoder = \"pretrained\" applies to algo = \"flat\", not \"{}\"", algo));
+  }
   r.transfer_setup.split_encoders = c.get_string("transfer.encoder") == "split";
   r.transfer_setup.reinit_master_encoder = c.get_bool("transfer.reinit_master_encoder");
 

@@ -10,8 +10,10 @@
 
 namespace msol::train {
 
-enum class Algo { Msol, Distral, Mlsh, OptionCritic };
-enum class TransferMode { Soft, Frozen };
+enum class Algo { Msol, Distral, Mlsh, OptionCritic, Flat };
+// soft: MSOL fine-tuning; frozen: hard options (the priors, fixed); frozen-primitives: hard options and the
+// |A| primitive actions, all chosen by the master.
+enum class TransferMode { Soft, Frozen, FrozenPrimitives };
 
 struct EnvSettings {
   std::string family;
@@ -33,6 +35,14 @@ struct OptimSettings {
   bool truncation_bootstrap = true;
 };
 
+// optim.method = "ppo": PPO instead of A2C for the MSOL/Distral/flat phase loop (train/msol_ppo.h), with Adam.
+struct PpoRunSettings {
+  bool enabled = false;
+  int epochs = 4, minibatches = 4;
+  double clip = 0.2, gae_lambda = 0.95, adam_eps = 1e-5;
+  bool normalize_advantages = true;
+};
+
 struct PhaseSettings {
   int64_t frames_per_task = 0;
   double lr = 1e-3;
@@ -48,6 +58,12 @@ struct TransferSettings {
   bool reinit_master_encoder = true;
 };
 
+// Flat A2C (algo = "flat"): one policy per transfer task, learnt from scratch or on the encoder of a trained
+// MSOL run (the encoder as the master sees it, with no option input).
+struct FlatSettings {
+  bool pretrained_encoder = false;
+};
+
 struct RunConfig {
   uint64_t seed = 1;
   int threads = 1;
@@ -56,8 +72,10 @@ struct RunConfig {
   EnvSettings env;
   ModelSettings model;
   OptimSettings optim;
+  PpoRunSettings ppo;
   PhaseSettings train, transfer;
   TransferSettings transfer_setup;
+  FlatSettings flat;
   int64_t eval_interval_frames = 20000;
   int eval_episodes_per_task = 10;
   int64_t log_interval_frames = 5000;

@@ -26,6 +26,7 @@
 #include "train/checkpoint.h"
 #include "train/evaluate.h"
 #include "train/obs.h"
+#include "train/msol_ppo.h"
 #include "train/option_goals.h"
 #include "train/run_config.h"
 #include "train/schedule.h"
@@ -63,17 +64,22 @@ enum WindowSlot : int64_t {
 constexpr const char* kSlotNames[kSlots] = {"value_loss", "policy_loss", "prior_loss", "entropy", "kl_option",
                                            "kl_termination", "terminations", "decisions", "gradient norm"};
 
-// Zeroes the RMSprop statistics of task `task` in per-task head parameters (a reset task starts afresh).
-void reset_optimizer_rows(torch::optim::RMSprop& opt, const std::vector<torch::Tensor>& params, int task) {
+// Zeroes the optimiser statistics (RMSprop's or Adam's) of task `task` in per-task head parameters (a reset
+// task starts afresh).
+void reset_optimizer_rows(torch::optim::Optimizer& opt, const std::vector<torch::Tensor>& params, int task) {
   auto& states = opt.state();
+  torch::NoGradGuard g;
+  auto zero_row = [task](const torch::Tensor& t) {
+    if (t.defined()) t[task].zero_();
+  };
   for (const auto& p : params) {
     auto it = states.find(c10::guts::to_string(p.unsafeGetTensorImpl()));
     if (it == states.end()) continue;
-    auto& st = static_cast<torch::optim::RMSpropParamState&>(*it->second);
-    torch::NoGradGuard g;
-    st.square_avg()[task].zero_();
-    if (st.momentum_buffer().defined()) st.momentum_buffer()[task].zero_();
-    if (st.grad_avg().defined()) st.grad_avg()[task].zero_();
+    if (auto* rms = dynamic_cast<torch::optim::RMSpropParamState*>(it->second.get())) {
+      for (const auto& t : {rms->square_avg(), rms->momentum_buffer(), rms->grad_avg()}) zero_row(t);
+    } else if (auto* adam = dynamic_cast<torch::optim::AdamParamState*>(it->second.get())) {
+      for (const auto& t : {adam->exp_avg(), adam->exp_avg_sq(), adam->max_exp_avg_sq()}) zero_row(t);
+    }
   }
 }
 
@@ -147,7 +153,8 @@ class PhaseRunner {
   bool quiet_;
   envs::VecEnv env_;
   at::Generator gen_;
-  std::unique_ptr<torch::optim::RMSprop> opt_;
+  std::unique_ptr<torch::optim::Optimizer> opt_;  // RMSprop (A2C) or Adam (PPO)
+  MsolPpoOptions ppo_;
   std::vector<torch::Tensor> params_;
   int64_t total_updates_ = 0;
   LinearSchedule beta_schedule_, entropy_schedule_;
@@ -159,6 +166,8 @@ class PhaseRunner {
 
   // Rollout storage, [S, N, ...].
   torch::Tensor obs_, z_prev_, z_, a_, b_tilde_, b_, mask_, reward_, done_, kl_option_, kl_termination_;
+  torch::Tensor env_reward_;             // the environment's reward (+ truncation bootstrap), for PPO's re-computation
+  torch::Tensor last_obs_, last_z_prev_;  // the state after the rollout
   torch::Tensor z_cur_;  // option of the last step per env
   torch::Tensor window_;  // sums since the last metrics row, [kSlots] float64
 };
@@ -197,8 +206,7 @@ torch::Tensor PhaseRunner::rollout() {
     const torch::Tensor a = d.a.contiguous();
     env_.step(a.data_ptr<int64_t>());
 
-    const torch::Tensor r = torch::from_blob(const_cast<float*>(env_.rewards()), {n}, torch::kFloat);
-    torch::Tensor reward = algos::regularised_reward(r, d.action_log_ratio, d.termination_log_ratio, d.mask, beta_);
+    torch::Tensor r = torch::from_blob(const_cast<float*>(env_.rewards()), {n}, torch::kFloat);
     const torch::Tensor truncated = flags_view(env_.truncated(), n);
     const torch::Tensor done = torch::maximum(flags_view(env_.terminated(), n), truncated);
     bool any_truncated = false;
@@ -206,8 +214,10 @@ torch::Tensor PhaseRunner::rollout() {
     if (rc_.optim.truncation_bootstrap && any_truncated) {
       // A truncated state is not terminal: fold gamma V(s_T, z_{T-1}) into the last reward.
       models::PolicyPass final_pass(*policy_, final_obs_view(env_), table);
-      reward = algos::bootstrap_truncated(reward, final_pass.value(d.z), truncated, rc_.optim.gamma);
+      r = algos::bootstrap_truncated(r, final_pass.value(d.z), truncated, rc_.optim.gamma);
     }
+    if (rc_.ppo.enabled) env_reward_[t].copy_(r);
+    const torch::Tensor reward = algos::regularised_reward(r, d.action_log_ratio, d.termination_log_ratio, d.mask, beta_);
     z_prev_[t].copy_(z_prev);
     z_[t].copy_(d.z);
     a_[t].copy_(a);
@@ -221,9 +231,10 @@ torch::Tensor PhaseRunner::rollout() {
     z_cur_ = d.z;
   }
   const torch::Tensor start = flags_view(env_.episode_start(), n);
-  const torch::Tensor z_prev = torch::where(start > 0.5, torch::full_like(z_cur_, m), z_cur_);
-  models::PolicyPass pass(*policy_, obs_view(env_), table);
-  return pass.value(z_prev);
+  last_z_prev_ = torch::where(start > 0.5, torch::full_like(z_cur_, m), z_cur_);
+  last_obs_ = obs_view(env_).clone();
+  models::PolicyPass pass(*policy_, last_obs_, table);
+  return pass.value(last_z_prev_);
 }
 
 void PhaseRunner::checkpoint(const std::string& file, int64_t update, double elapsed) {
@@ -284,8 +295,11 @@ void PhaseRunner::setup() {
   const bool hierarchical = rc_.algo == Algo::Msol;
 
   params_ = policy_->trainable_parameters();
-  opt_ = std::make_unique<torch::optim::RMSprop>(
-      params_, torch::optim::RMSpropOptions(spec_.settings.lr).alpha(rc_.optim.rms_alpha).eps(rc_.optim.rms_eps));
+  if (rc_.ppo.enabled)
+    opt_ = std::make_unique<torch::optim::Adam>(params_, torch::optim::AdamOptions(spec_.settings.lr).eps(rc_.ppo.adam_eps));
+  else
+    opt_ = std::make_unique<torch::optim::RMSprop>(
+        params_, torch::optim::RMSpropOptions(spec_.settings.lr).alpha(rc_.optim.rms_alpha).eps(rc_.optim.rms_eps));
   act_.hierarchical = hierarchical;
   act_.fixed_termination_prior = spec_.fixed_termination_prior;
   act_.termination_alpha = rc_.optim.termination_alpha;
@@ -295,11 +309,20 @@ void PhaseRunner::setup() {
   coef_.prior = rc_.optim.prior_coef;
   coef_.hierarchical = hierarchical;
   coef_.learn_priors = spec_.learn_priors;
+  ppo_.ppo.clip = rc_.ppo.clip;
+  ppo_.ppo.epochs = rc_.ppo.epochs;
+  ppo_.ppo.minibatches = rc_.ppo.minibatches;
+  ppo_.ppo.value_coef = rc_.optim.value_coef;
+  ppo_.ppo.normalize_advantages = rc_.ppo.normalize_advantages;
+  ppo_.ppo.max_grad_norm = rc_.optim.max_grad_norm;
+  ppo_.gamma = rc_.optim.gamma;
+  ppo_.gae_lambda = rc_.ppo.gae_lambda;
 
   const envs::EnvSpec& es = env_.spec();
   obs_ = env_.one_hot() ? torch::zeros({steps, n, es.obs_active}, torch::kInt64) : torch::zeros({steps, n, es.obs_dim});
   for (torch::Tensor* t : {&z_prev_, &z_, &a_, &b_tilde_}) *t = torch::zeros({steps, n}, torch::kInt64);
-  for (torch::Tensor* t : {&b_, &mask_, &reward_, &done_, &kl_option_, &kl_termination_}) *t = torch::zeros({steps, n});
+  for (torch::Tensor* t : {&b_, &mask_, &reward_, &done_, &kl_option_, &kl_termination_, &env_reward_})
+    *t = torch::zeros({steps, n});
   z_cur_ = torch::full({n}, policy_->config().num_options, torch::kInt64);
   window_ = torch::zeros({kSlots}, torch::kFloat64);
   loop_ = LoopState{};
@@ -309,12 +332,9 @@ void PhaseRunner::setup() {
   env_.reset();
 }
 
-// One A2C update: rollout of n_steps, k-step returns bootstrapped with V(s_{t+k}, z_{t+k-1}), the MSOL loss,
-// a clipped RMSprop step.
+// One update: a rollout of n_steps, then either A2C (k-step returns bootstrapped with V(s_{t+k}, z_{t+k-1}),
+// the MSOL loss, a clipped RMSprop step) or PPO epochs (train/msol_ppo.h).
 void PhaseRunner::update(int64_t u) {
-  const int tasks = env_.num_tasks();
-  const int steps = rc_.optim.n_steps;
-  const int per_task = rc_.env.envs_per_task;
   beta_ = beta_schedule_.at(u);
   entropy_coef_ = entropy_schedule_.at(u);
   coef_.entropy = entropy_coef_;
@@ -323,29 +343,32 @@ void PhaseRunner::update(int64_t u) {
     reset_tasks();
 
   const torch::Tensor bootstrap = rollout();
-  const torch::Tensor returns = algos::n_step_returns(reward_, done_, bootstrap, rc_.optim.gamma);
-  // Task-major batch: [S, T*E, ...] -> [T*S*E, ...], so that per-task heads see contiguous rows.
-  auto task_major = [&](const torch::Tensor& x) {
-    std::vector<int64_t> shape = {steps, tasks, per_task};
-    std::vector<int64_t> flat = {int64_t(tasks) * steps * per_task};
-    for (int64_t d = 2; d < x.dim(); ++d) {
-      shape.push_back(x.size(d));
-      flat.push_back(x.size(d));
-    }
-    return x.view(shape).transpose(0, 1).reshape(flat);
-  };
-  algos::MsolBatch batch{task_major(obs_), task_major(z_prev_),   task_major(b_),    task_major(z_),
-                         task_major(a_),   task_major(b_tilde_), task_major(mask_), task_major(returns)};
-  models::PolicyPass pass(*policy_, batch.obs);
-  const algos::MsolLoss loss = algos::msol_loss(pass, batch, coef_);
-  opt_->zero_grad();
-  loss.total.backward();
-  const torch::Tensor grad_norm = torch::nn::utils::clip_grad_norm_(params_, rc_.optim.max_grad_norm) * torch::ones({});
-  opt_->step();
+  const MsolRollout rollout{env_.num_tasks(), obs_, z_prev_, z_, a_, b_tilde_, b_, mask_,
+                            rc_.ppo.enabled ? env_reward_ : reward_, done_, last_obs_, last_z_prev_};
+  torch::Tensor value, policy, prior, entropy, grad_norm;
+  if (rc_.ppo.enabled) {
+    ppo_.beta = beta_;
+    ppo_.entropy_coef = entropy_coef_;
+    ppo_.coef = coef_;
+    ppo_.act = act_;
+    const MsolPpoStats st = msol_ppo_update(*policy_, rollout, ppo_, *opt_, params_, gen_);
+    value = st.value, policy = st.policy, prior = st.prior, entropy = st.entropy, grad_norm = st.grad_norm;
+  } else {
+    algos::MsolBatch batch = task_major_rows(rollout);  // per-task heads need each task's rows contiguous
+    batch.returns = to_task_major(algos::n_step_returns(reward_, done_, bootstrap, rc_.optim.gamma), rollout.tasks);
+    models::PolicyPass pass(*policy_, batch.obs);
+    const algos::MsolLoss loss = algos::msol_loss(pass, batch, coef_);
+    opt_->zero_grad();
+    loss.total.backward();
+    grad_norm = torch::nn::utils::clip_grad_norm_(params_, rc_.optim.max_grad_norm) * torch::ones({});
+    opt_->step();
+    value = loss.value.detach(), policy = loss.policy.detach(), prior = loss.prior.detach();
+    entropy = loss.entropy.detach();
+  }
   torch::NoGradGuard no_grad;
-  window_ += torch::stack({loss.value.detach(), loss.policy.detach(), loss.prior.detach(), loss.entropy.detach(),
-                           kl_option_.mean(), (kl_termination_ * mask_).sum() / mask_.sum().clamp_min(1.0),
-                           (b_ * mask_).sum(), mask_.sum(), grad_norm})
+  window_ += torch::stack({value, policy, prior, entropy, kl_option_.mean(),
+                           (kl_termination_ * mask_).sum() / mask_.sum().clamp_min(1.0), (b_ * mask_).sum(),
+                           mask_.sum(), grad_norm})
                  .to(torch::kFloat64);
   ++loop_.window_updates;
 }
@@ -474,6 +497,14 @@ ResumePoint find_resume_point(const fs::path& dir, const RunConfig& rc) {
   return r;
 }
 
+// A new policy for `tasks` tasks with the config's layer widths.
+PolicyStructure fresh_structure(const RunConfig& rc, const envs::EnvSpec& es, int tasks) {
+  PolicyStructure s;
+  s.config = models::PolicyConfig{es.obs_dim,       es.obs_active,       es.num_actions,    rc.model.options, tasks,
+                                  rc.model.hidden,  rc.model.hidden2,    rc.model.option_embed, rc.model.features};
+  return s;
+}
+
 void check_fits(const std::string& what, const PolicyStructure& st, const envs::EnvSpec& es, const RunConfig& rc) {
   const auto& pc = st.config;
   if (pc.obs_dim != es.obs_dim || pc.obs_active != es.obs_active || pc.num_actions != es.num_actions ||
@@ -501,7 +532,13 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
     std::ifstream f(dir / "run.json");
     if (f) from = nlohmann::json::parse(f).value("from", std::string());
   }
-  if (!rc.run_train && from.empty())
+  const bool flat = rc.algo == Algo::Flat;
+  if (flat && rc.flat.pretrained_encoder && from.empty())
+    throw io::ConfigError("flat.encoder = \"pretrained\" starts from a trained run's encoder: pass --from RUN_DIR_OR_CHECKPOINT");
+  if (flat && !rc.flat.pretrained_encoder && !from.empty())
+    throw io::ConfigError("--from gives algo = \"flat\" a trained encoder: set flat.encoder = \"pretrained\" "
+                          "(--set flat.encoder=pretrained), or drop --from to learn from scratch");
+  if (!flat && !rc.run_train && from.empty())
     throw io::ConfigError("phases = \"transfer\" needs a trained checkpoint: pass --from RUN_DIR_OR_CHECKPOINT");
   if (rc.run_train && !from.empty())
     throw io::ConfigError("--from starts the transfer from a trained checkpoint: set phases = \"transfer\" (--set phases=transfer)");
@@ -529,6 +566,27 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
     check_fits("--resume " + dir.string(), start->structure, es, rc);
     structure = start->structure;
     policy = start->policy;
+  } else if (flat) {
+    structure = fresh_structure(rc, es, test_tasks);
+    structure.transfer_prepared = true;  // one encoder, task heads for the transfer tasks, unused priors frozen
+    structure.transfer = {test_tasks, false, false, false, false};
+    policy = build_policy(structure);
+    if (rc.flat.pretrained_encoder) {
+      CheckpointContents c = load_checkpoint(baseline::resolve_from(from));
+      if (c.structure.transfer_prepared || c.state.phase != "train")
+        throw std::runtime_error(fmt::format("--from {}: this checkpoint is from a {} phase; the flat policy starts "
+                                             "from a training checkpoint's encoder", from, c.state.phase));
+      const auto& pc = c.structure.config;
+      const auto& fc = structure.config;
+      if (pc.obs_dim != fc.obs_dim || pc.obs_active != fc.obs_active || pc.hidden != fc.hidden ||
+          pc.hidden2 != fc.hidden2 || pc.option_embed != fc.option_embed || pc.features != fc.features)
+        throw std::runtime_error(fmt::format(
+            "--from {}: the trained encoder (obs_dim {}, layers {}-{}-{}, option embedding {}) does not fit this "
+            "config (obs_dim {}, layers {}-{}-{}, option embedding {}); set model.* as in the trained run",
+            from, pc.obs_dim, pc.hidden, pc.hidden2, pc.features, pc.option_embed, fc.obs_dim, fc.hidden, fc.hidden2,
+            fc.features, fc.option_embed));
+      policy->encoder(0)->copy_master_view(*c.policy->encoder(0));
+    }
   } else if (!from.empty()) {
     CheckpointContents c = load_checkpoint(baseline::resolve_from(from));
     if (c.structure.transfer_prepared || c.state.phase != "train")
@@ -538,9 +596,7 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
     structure = c.structure;
     policy = c.policy;
   } else {
-    structure.config = models::PolicyConfig{es.obs_dim,       es.obs_active,    es.num_actions,
-                                            rc.model.options, train_tasks,      rc.model.hidden,
-                                            rc.model.hidden2, rc.model.option_embed, rc.model.features};
+    structure = fresh_structure(rc, es, train_tasks);
     policy = build_policy(structure);
   }
 
@@ -581,10 +637,11 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
     summary.train = phase_from_json(phases.at("train"));
   }
   if (rc.run_transfer) {
-    if (!resuming_transfer) {
+    if (!resuming_transfer && !structure.transfer_prepared) {
+      const TransferMode mode = rc.transfer_setup.mode;
       structure.transfer_prepared = true;
       structure.transfer = {test_tasks, rc.transfer_setup.split_encoders, rc.transfer_setup.reinit_master_encoder,
-                            rc.transfer_setup.mode == TransferMode::Frozen};
+                            mode != TransferMode::Soft, mode == TransferMode::FrozenPrimitives};
       // Fresh heads are drawn from a seed of their own, so a resumed run draws the same ones.
       torch::manual_seed(envs::derive_seed(rc.seed, 4242));
       policy->prepare_transfer(structure.transfer);
@@ -612,11 +669,7 @@ double measure_training_fps(const io::Config& config, int64_t warmup_updates, in
   pin_threads(rc.threads);
   torch::manual_seed(rc.seed);
   const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
-  PolicyStructure structure;
-  const envs::EnvSpec& es = family->spec();
-  structure.config = models::PolicyConfig{es.obs_dim,       es.obs_active,  es.num_actions,
-                                          rc.model.options, int(family->tasks(envs::Phase::Train).size()),
-                                          rc.model.hidden,  rc.model.hidden2, rc.model.option_embed, rc.model.features};
+  const PolicyStructure structure = fresh_structure(rc, family->spec(), int(family->tasks(envs::Phase::Train).size()));
   const nlohmann::json config_json = config.to_json();
   PhaseSpec spec{"train", envs::Phase::Train, rc.train, true, true, 0, 100};
   PhaseRunner runner(rc, config_json, *family, build_policy(structure), structure, spec, fs::path(), nullptr, 0, 0, true);
