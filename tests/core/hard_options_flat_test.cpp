@@ -21,27 +21,8 @@ using testing::config_from;
 using testing::fresh_dir;
 using testing::read_csv;
 
-models::PolicyConfig tiny(int options = 2) {
-  models::PolicyConfig c;
-  c.obs_dim = 7;
-  c.obs_active = 1;
-  c.num_actions = 3;
-  c.num_options = options;
-  c.num_tasks = 2;
-  c.hidden = 6;
-  c.hidden2 = 5;
-  c.option_embed = 3;
-  c.features = 4;
-  return c;
-}
-
-models::HierarchicalPolicy random_policy(const models::PolicyConfig& c, uint64_t seed) {
-  torch::manual_seed(seed);
-  models::HierarchicalPolicy p(c);
-  torch::NoGradGuard g;
-  for (auto& t : p->parameters()) t.copy_(torch::randn_like(t));
-  return p;
-}
+models::PolicyConfig tiny(int options = 2) { return testing::tiny_policy_config(1, 2, options); }
+using testing::random_policy;
 
 torch::Tensor states(int64_t rows) { return torch::randint(0, 7, {rows, 1}, torch::kInt64); }
 

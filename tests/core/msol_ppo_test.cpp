@@ -17,21 +17,7 @@ namespace fs = std::filesystem;
 constexpr int kTasks = 2, kSteps = 4, kEnvs = 3, kOptions = 2;  // N = kTasks * kEnvs columns
 
 models::HierarchicalPolicy random_policy(uint64_t seed) {
-  models::PolicyConfig c;
-  c.obs_dim = 7;
-  c.obs_active = 1;
-  c.num_actions = 3;
-  c.num_options = kOptions;
-  c.num_tasks = kTasks;
-  c.hidden = 6;
-  c.hidden2 = 5;
-  c.option_embed = 3;
-  c.features = 4;
-  torch::manual_seed(seed);
-  models::HierarchicalPolicy p(c);
-  torch::NoGradGuard g;
-  for (auto& t : p->parameters()) t.copy_(0.5 * torch::randn_like(t));
-  return p;
+  return testing::random_policy(testing::tiny_policy_config(1, kTasks, kOptions), seed, 0.5);
 }
 
 // A consistent rollout: b = 1 wherever z_prev is "no option" (episode start), z = z_prev unless b = 1.

@@ -2,22 +2,13 @@
 #include <gtest/gtest.h>
 
 #include "reference_policy.h"
+#include "test_support.h"
 
 namespace msol {
 namespace {
 
 models::PolicyConfig tiny(int obs_active = 1, int tasks = 3, int options = 2) {
-  models::PolicyConfig c;
-  c.obs_dim = obs_active > 0 ? 7 : 4;
-  c.obs_active = obs_active;
-  c.num_actions = 3;
-  c.num_options = options;
-  c.num_tasks = tasks;
-  c.hidden = 6;
-  c.hidden2 = 5;
-  c.option_embed = 3;
-  c.features = 4;
-  return c;
+  return testing::tiny_policy_config(obs_active, tasks, options);
 }
 
 // Valid one-hot index lists: like the environments' (state, last action) layout, the hot entries of a row lie in

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "io/config.h"
+#include "models/hierarchical_policy.h"
 #include "train/run_config.h"
 
 namespace msol::testing {
@@ -20,6 +21,30 @@ inline std::filesystem::path fresh_dir(const std::string& name) {
   const std::filesystem::path p =
       std::filesystem::temp_directory_path() / ("msol_test_" + name + "_" + std::to_string(::getpid()));
   std::filesystem::remove_all(p);
+  return p;
+}
+
+// A small policy: 7 one-hot states (or 4 dense inputs), 3 actions, layers 6-5 and 4 features, option embedding 3.
+inline models::PolicyConfig tiny_policy_config(int obs_active = 1, int tasks = 3, int options = 2) {
+  models::PolicyConfig c;
+  c.obs_dim = obs_active > 0 ? 7 : 4;
+  c.obs_active = obs_active;
+  c.num_actions = 3;
+  c.num_options = options;
+  c.num_tasks = tasks;
+  c.hidden = 6;
+  c.hidden2 = 5;
+  c.option_embed = 3;
+  c.features = 4;
+  return c;
+}
+
+// A policy whose every parameter is scale * N(0, 1): far from the initialisation, so all heads differ.
+inline models::HierarchicalPolicy random_policy(const models::PolicyConfig& c, uint64_t seed, double scale = 1.0) {
+  torch::manual_seed(seed);
+  models::HierarchicalPolicy p(c);
+  torch::NoGradGuard g;
+  for (auto& t : p->parameters()) t.copy_(scale * torch::randn_like(t));
   return p;
 }
 
