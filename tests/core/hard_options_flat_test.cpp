@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <map>
 
 #include "io/config.h"
 #include "io/checkpoint_file.h"
@@ -227,6 +228,43 @@ TEST(Flat, RunsOnTheTransferTasksAloneFromScratchOrATrainedEncoder) {
   EXPECT_THROW(train::run(config_from("taxi-flat-encoder.toml", with({"transfer.frames_per_task=15", "model.hidden=64"})), o),
                std::runtime_error);
   for (const auto& d : {trained, scratch, pretrained}) fs::remove_all(d);
+}
+
+// CI-sized learning tests (fixed seed, about 10 s each) on Moving Bandits' fresh transfer tasks, where the
+// random policy earns about 2 per episode and the best about 45.
+TEST(Learning, FlatA2cOnMovingBanditsLearnsFromScratch) {
+  const fs::path dir = fresh_dir("learn_flat");
+  train::RunOptions o;
+  o.quiet = true;
+  o.out_dir = dir.string();
+  const train::RunSummary s =
+      train::run(config_from("moving-bandits-flat.toml", {"transfer.frames_per_task=30000"}), o);
+  const auto rows = read_csv(dir / "metrics.csv");
+  EXPECT_LT(std::stod(rows.front().at("train_return")), 3.0);
+  EXPECT_GT(s.transfer->final_eval_return, 5.0);
+  fs::remove_all(dir);
+}
+
+// With options that have barely been trained, hard options alone cannot solve the new tasks; given the
+// primitive actions too, the master learns to use those instead.
+TEST(Learning, HardOptionsWithPrimitivesLearnWhereUntrainedHardOptionsCannot) {
+  const fs::path dir = fresh_dir("learn_primitives");
+  train::RunOptions o;
+  o.quiet = true;
+  o.out_dir = (dir / "options").string();
+  train::run(config_from("moving-bandits-msol.toml", {"phases=train", "train.frames_per_task=300"}), o);
+  o.from_checkpoint = o.out_dir;
+  std::map<std::string, double> eval;
+  for (const std::string mode : {"frozen", "frozen-primitives"}) {
+    o.out_dir = (dir / mode).string();
+    eval[mode] = train::run(config_from("moving-bandits-msol.toml", {"phases=transfer", "transfer.mode=" + mode,
+                                                                    "transfer.frames_per_task=30000"}),
+                            o)
+                     .transfer->final_eval_return;
+  }
+  EXPECT_LT(eval["frozen"], 5.0);
+  EXPECT_GT(eval["frozen-primitives"], 10.0);
+  fs::remove_all(dir);
 }
 
 }  // namespace
