@@ -62,26 +62,40 @@ TEST(Determinism, SameSeedAndThreadCountGiveBitwiseIdenticalMetricsAndParameters
   fs::remove_all(b);
 }
 
-TEST(Resume, StoppedTwiceAndResumedEndsBitwiseLikeTheUninterruptedRun) {
-  const fs::path a = fresh("stop_a"), b = fresh("stop_b");
+// A config and where to stop it: `first` updates into the run, then `second` more after resuming.
+struct StopCase {
+  std::string name, file;
+  std::vector<std::string> sets;
+  int64_t first, second;
+  bool trains;
+};
+
+class ResumeStopped : public ::testing::TestWithParam<StopCase> {};
+
+TEST_P(ResumeStopped, StoppedTwiceAndResumedEndsBitwiseLikeTheUninterruptedRun) {
+  const StopCase& c = GetParam();
+  std::vector<std::string> sets = kSmall;
+  sets.insert(sets.end(), c.sets.begin(), c.sets.end());
+  const io::Config config = testing::config_from(c.file, sets);
+  const fs::path a = fresh("stop_a_" + c.name), b = fresh("stop_b_" + c.name);
   train::RunOptions o;
   o.quiet = true;
   o.out_dir = a.string();
-  train::run(small_config(), o);
+  train::run(config, o);
 
   o.out_dir = b.string();
-  o.stop_after_updates = 37;  // mid-training, between checkpoints
-  EXPECT_THROW(train::run(small_config(), o), train::Interrupted);
+  o.stop_after_updates = c.first;
+  EXPECT_THROW(train::run(config, o), train::Interrupted);
   io::Config resumed(train::run_config_schema());
   resumed.merge_file((b / "config.toml").string());
   o.resume = true;
-  o.stop_after_updates = 80;  // past the end of training, into the transfer
+  o.stop_after_updates = c.second;
   EXPECT_THROW(train::run(resumed, o), train::Interrupted);
   o.stop_after_updates = -1;
   train::run(resumed, o);
 
   EXPECT_EQ(metrics_without_timing(a), metrics_without_timing(b));
-  expect_same_parameters(a, b, "train-final.ckpt");
+  if (c.trains) expect_same_parameters(a, b, "train-final.ckpt");
   expect_same_parameters(a, b, "transfer-final.ckpt");
   std::ifstream sa(a / "summary.json"), sb(b / "summary.json");
   const auto ja = nlohmann::json::parse(sa), jb = nlohmann::json::parse(sb);
@@ -90,6 +104,17 @@ TEST(Resume, StoppedTwiceAndResumedEndsBitwiseLikeTheUninterruptedRun) {
   fs::remove_all(a);
   fs::remove_all(b);
 }
+
+// MSOL with A2C: stopped mid-training, between checkpoints, then past the end of training into the transfer
+// (100 train updates). With PPO (25 train updates of 20 steps; Adam and the minibatch shuffles must resume too,
+// and a task reset zeroes Adam's rows). Flat A2C: the transfer phase alone (60 updates).
+INSTANTIATE_TEST_SUITE_P(
+    Methods, ResumeStopped,
+    ::testing::Values(StopCase{"msol_a2c", "taxi-msol.toml", {}, 37, 80, true},
+                      StopCase{"msol_ppo", "taxi-msol-ppo.toml", {"train.task_reset_interval=8", "ppo.epochs=2"}, 11,
+                               20, true},
+                      StopCase{"flat", "taxi-flat.toml", {}, 23, 25, false}),
+    [](const ::testing::TestParamInfo<StopCase>& p) { return p.param.name; });
 
 bool io_no_ckpt(const fs::path& run) {
   const fs::path ck = run / "checkpoints";
