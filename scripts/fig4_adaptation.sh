@@ -6,13 +6,13 @@
 # figure's caption requires.
 #
 # Usage: scripts/fig4_adaptation.sh [--grid small|large] [--shift 1|2] [--seeds "1 2 3"] [--train-frames N]
-#                                   [--transfer-frames N] [--out DIR]
+#                                   [--transfer-frames N] [--eval-frames N] [--out DIR]
 # Writes DIR/seed<S>/{train,msol,hard,hard-primitives,flat,flat-encoder}/ (run directories) and DIR/fig4.png.
 # Re-running skips the runs that have finished and resumes the ones that were interrupted.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-grid=small shift=1 seeds="1" train_frames=1400000 transfer_frames=200000 out=""
+grid=small shift=1 seeds="1" train_frames=1400000 transfer_frames=200000 eval_frames=5000 out=""
 while (($#)); do
   case "$1" in
     --grid) grid="$2"; shift 2 ;;
@@ -20,6 +20,7 @@ while (($#)); do
     --seeds) seeds="$2"; shift 2 ;;
     --train-frames) train_frames="$2"; shift 2 ;;
     --transfer-frames) transfer_frames="$2"; shift 2 ;;
+    --eval-frames) eval_frames="$2"; shift 2 ;;
     --out) out="$2"; shift 2 ;;
     -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
     *) echo "fig4_adaptation: unknown argument '$1' (see --help)" >&2; exit 2 ;;
@@ -37,7 +38,8 @@ run() {
   if [ -d "$dir" ]; then "$msol" train --resume "$dir" --quiet; else "$msol" train "$@" --out "$dir" --quiet; fi
 }
 
-env_sets=(--set "env.family=$family" --set "env.shift=$shift" --set "transfer.frames_per_task=$transfer_frames")
+env_sets=(--set "env.family=$family" --set "env.shift=$shift" --set "transfer.frames_per_task=$transfer_frames"
+          --set "eval.interval_frames=$eval_frames")
 plots=()
 declare -A curves
 for s in $seeds; do
