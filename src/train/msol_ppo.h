@@ -23,7 +23,8 @@ struct MsolRollout {
   int tasks = 1;
   torch::Tensor obs;                     // [S, N, K] int64 indices or [S, N, D] float
   torch::Tensor z_prev, z, a, b_tilde;   // int64 [S, N]
-  torch::Tensor b, mask, reward, done;   // float [S, N]; reward: the environment's (+ truncation bootstrap)
+  torch::Tensor b, mask, reward, done;   // float [S, N]; reward: the environment's, + gamma V(s_T) at truncations
+                                         // (valued when sampled; not re-computed)
   torch::Tensor last_obs, last_z_prev;   // the state after the rollout and its z_prev: [N, ...], [N]
 };
 
