@@ -1,18 +1,16 @@
 // MLSH's training run: option learning on the training tasks with the master re-initialised every task
 // iteration (W warm-up rollouts, U joint rollouts), then transfer to the test tasks with frozen sub-policies
-// and fresh masters; the same run directory, metrics, evaluation and checkpoints as MSOL.
+// and fresh masters; the same run directory, metrics, evaluation, checkpoints and --resume as MSOL (the loop
+// around the learner is baseline::BaselineRun's).
 #include "train/mlsh_trainer.h"
 
 #include <fmt/format.h>
 
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <limits>
 #include <nlohmann/json.hpp>
 
-#include "io/checkpoint_file.h"
-#include "io/progress.h"
 #include "models/hierarchical_policy.h"
 #include "train/act.h"
 #include "train/baseline_run.h"
@@ -84,7 +82,7 @@ MlshLearner::MlshLearner(algos::MlshPolicy policy, const envs::TaskFamily& famil
   const int n = env_.num_envs();
   rollout_.allocate(settings_.rollout_steps, n, env_.spec().obs_dim);
   z_cur_ = torch::zeros({n}, torch::kInt64);
-  steps_left_.assign(size_t(n), 0);
+  steps_left_ = torch::zeros({n}, torch::kInt64);
   new_master_optimizer();
   subpolicy_opt_ = std::make_unique<torch::optim::Adam>(
       policy_->subpolicy_parameters(), torch::optim::AdamOptions(settings_.subpolicy_lr).eps(kAdamEps));
@@ -94,6 +92,11 @@ MlshLearner::MlshLearner(algos::MlshPolicy policy, const envs::TaskFamily& famil
 void MlshLearner::new_master_optimizer() {
   master_opt_ = std::make_unique<torch::optim::Adam>(policy_->master_parameters(),
                                                       torch::optim::AdamOptions(settings_.master_lr).eps(kAdamEps));
+}
+
+baseline::LearnerState MlshLearner::state() {
+  return {{{"master", master_opt_.get()}, {"subpolicy", subpolicy_opt_.get()}}, &env_,
+          {{"subpolicy", &z_cur_}, {"steps_left", &steps_left_}}};
 }
 
 void MlshLearner::collect() {
@@ -110,6 +113,7 @@ void MlshLearner::collect() {
   int64_t* z_store = rollout_.z.data_ptr<int64_t>();
   int64_t* a_store = rollout_.a.data_ptr<int64_t>();
   int64_t* z = z_cur_.data_ptr<int64_t>();
+  int64_t* left = steps_left_.data_ptr<int64_t>();
   for (int64_t t = 0; t < steps; ++t) {
     const int64_t row0 = t * n;
     baseline::write_dense_obs(env_, obs + row0 * dim);
@@ -117,20 +121,20 @@ void MlshLearner::collect() {
     // The master chooses at every episode start and then every `duration` steps: a fixed option duration.
     const uint8_t* start = env_.episode_start();
     bool any = false;
-    for (int64_t i = 0; i < n; ++i) any |= start[i] || steps_left_[size_t(i)] <= 0;
+    for (int64_t i = 0; i < n; ++i) any |= start[i] || left[i] <= 0;
     if (any) {
       const torch::Tensor choice =
           algos::choose_subpolicies(policy_->master_logp(obs_t), settings_.epsilon, false, gen_).contiguous();
       const int64_t* c = choice.data_ptr<int64_t>();
       for (int64_t i = 0; i < n; ++i)
-        if (start[i] || steps_left_[size_t(i)] <= 0) {
+        if (start[i] || left[i] <= 0) {
           z[i] = c[i];
-          steps_left_[size_t(i)] = settings_.duration;
+          left[i] = settings_.duration;
           decision[row0 + i] = 1.0f;
         }
     }
     for (int64_t i = 0; i < n; ++i) {
-      --steps_left_[size_t(i)];
+      --left[i];
       z_store[row0 + i] = z[i];
     }
     const torch::Tensor a =
@@ -222,15 +226,6 @@ EvalResult evaluate_mlsh(algos::MlshPolicyImpl& policy, const envs::TaskFamily& 
 
 namespace {
 
-struct PhasePlan {
-  std::string name;
-  envs::Phase env_phase;
-  int64_t frames_per_task;
-  bool transfer;
-  uint64_t engine_stream, eval_stream;
-  int64_t step_offset;
-};
-
 // The extra metrics columns: five PPO terms per level, the number of master re-initialisations, then usage.
 enum Column : size_t { kMasterTerms = 0, kSubTerms = 5, kMastersReset = 10, kUsage = 11 };
 std::vector<std::string> extra_columns(int m) {
@@ -242,19 +237,22 @@ std::vector<std::string> extra_columns(int m) {
 }
 
 // Means over the rollouts since the last metrics row; a level that did not update in the window logs NaN.
+// Float64 tensors, so that checkpoints carry them exactly.
 struct Window {
-  std::vector<double> sums;
-  std::vector<int> counts;
-  explicit Window(size_t width) : sums(width, 0.0), counts(width, 0) {}
+  torch::Tensor sums, counts;
+  explicit Window(size_t width)
+      : sums(torch::zeros({int64_t(width)}, torch::kFloat64)), counts(torch::zeros({int64_t(width)}, torch::kFloat64)) {}
   void add(size_t i, double v) {
-    sums[i] += v;
-    ++counts[i];
+    sums.data_ptr<double>()[i] += v;
+    counts.data_ptr<double>()[i] += 1.0;
   }
   std::vector<double> take() {
-    std::vector<double> out(sums.size());
-    for (size_t i = 0; i < sums.size(); ++i) out[i] = counts[i] ? sums[i] / counts[i] : kNaN;
-    std::fill(sums.begin(), sums.end(), 0.0);
-    std::fill(counts.begin(), counts.end(), 0);
+    const double* s = sums.data_ptr<double>();
+    const double* c = counts.data_ptr<double>();
+    std::vector<double> out(size_t(sums.numel()));
+    for (size_t i = 0; i < out.size(); ++i) out[i] = c[i] > 0 ? s[i] / c[i] : kNaN;
+    sums.zero_();
+    counts.zero_();
     return out;
   }
 };
@@ -266,8 +264,8 @@ void add_report(Window& w, const MlshLearner::Report& r) {
   };
   add_ppo(kMasterTerms, r.master);
   add_ppo(kSubTerms, r.subpolicy);
-  w.sums[kMastersReset] += r.step.reset_masters ? 1.0 : 0.0;  // a count over the window, not a mean
-  w.counts[kMastersReset] = 1;
+  w.sums.data_ptr<double>()[kMastersReset] += r.step.reset_masters ? 1.0 : 0.0;  // a count over the window, not a mean
+  w.counts.data_ptr<double>()[kMastersReset] = 1.0;
   for (size_t k = 0; k < r.usage.size(); ++k) w.add(kUsage + k, r.usage[k]);
 }
 
@@ -276,13 +274,6 @@ void add_report(Window& w, const MlshLearner::Report& r) {
 RunSummary run_mlsh(const io::Config& config, const RunOptions& options) {
   const RunConfig rc = resolve_run_config(config);
   const MlshSettings ms = mlsh_settings(config);
-  if (options.resume)
-    throw io::ConfigError(fmt::format("--resume is not available for algo = \"{}\" yet; start a new run directory",
-                                      config.get_string("algo")));
-  if (!rc.run_train && options.from_checkpoint.empty())
-    throw io::ConfigError("phases = \"transfer\" needs a trained checkpoint: pass --from RUN_DIR_OR_CHECKPOINT");
-  if (rc.run_train && !options.from_checkpoint.empty())
-    throw io::ConfigError("--from starts the transfer from a trained checkpoint: set phases = \"transfer\" (--set phases=transfer)");
   const int64_t frames_per_rollout = int64_t(rc.env.envs_per_task) * ms.rollout_steps;
   for (const auto& [name, frames, on] : {std::tuple{"train", rc.train.frames_per_task, rc.run_train},
                                          std::tuple{"transfer", rc.transfer.frames_per_task, rc.run_transfer}})
@@ -290,6 +281,7 @@ RunSummary run_mlsh(const io::Config& config, const RunOptions& options) {
       throw io::ConfigError(fmt::format("{}.frames_per_task = {} is less than one MLSH rollout ({} frames per task = "
                                         "env.envs_per_task x mlsh.rollout_steps); raise it", name, frames,
                                         frames_per_rollout));
+  baseline::BaselineRun run(config, rc, options, kCheckpointKind);
   pin_threads(rc.threads);
   torch::manual_seed(rc.seed);
   at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(rc.seed, 7919));
@@ -301,115 +293,69 @@ RunSummary run_mlsh(const io::Config& config, const RunOptions& options) {
 
   algos::MlshNetConfig net{es.obs_dim, es.num_actions, ms.subpolicies, train_tasks, ms.hidden, ms.layers};
   algos::MlshPolicy policy{nullptr};
-  if (!options.from_checkpoint.empty()) {
-    const std::string path = baseline::resolve_from(options.from_checkpoint);
-    const baseline::ModuleCheckpoint c = baseline::read_module_checkpoint(path, kCheckpointKind);
-    if (c.meta.value("phase", std::string()) != "train")
-      throw std::runtime_error(fmt::format("--from {}: transfer starts from a training checkpoint", options.from_checkpoint));
-    const algos::MlshNetConfig saved = structure_from_json(c.meta.at("structure"));
+  if (const baseline::ModuleCheckpoint* c = run.start()) {
+    const algos::MlshNetConfig saved = structure_from_json(c->meta.at("structure"));
     if (saved.obs_dim != net.obs_dim || saved.num_actions != net.num_actions || saved.num_subpolicies != net.num_subpolicies ||
         saved.hidden != net.hidden || saved.layers != net.layers)
-      throw std::runtime_error(fmt::format("--from {}: the checkpoint's networks (obs_dim {}, actions {}, sub-policies {}, "
-                                           "{}x{}) do not fit this config", options.from_checkpoint, saved.obs_dim,
+      throw std::runtime_error(fmt::format("{}: the checkpoint's networks (obs_dim {}, actions {}, sub-policies {}, "
+                                           "{}x{}) do not fit this config", run.start_label(), saved.obs_dim,
                                            saved.num_actions, saved.num_subpolicies, saved.layers, saved.hidden));
     policy = algos::MlshPolicy(saved, gen);
-    baseline::load_module(*policy, c);
+    baseline::load_module(*policy, *c);
   } else {
     policy = algos::MlshPolicy(net, gen);
   }
+  run.restore_rng(gen);
+  const int64_t train_rollouts = rc.train.frames_per_task / frames_per_rollout;
+  run.open(extra_columns(ms.subpolicies), std::max(train_tasks, test_tasks), train_rollouts);
 
-  const fs::path dir = baseline::create_run_dir(config, options.out_dir);
-  const baseline::StopSignals stop;
-  const nlohmann::json config_json = config.to_json();
-  const int max_tasks = std::max(train_tasks, test_tasks);
-  io::CsvWriter csv((dir / "metrics.csv").string(), baseline::metric_columns(max_tasks, extra_columns(ms.subpolicies)));
-
-  auto save = [&](const std::string& file, const std::string& phase, int64_t rollout) {
-    nlohmann::json meta = {{"structure", structure_json(policy->config())}, {"phase", phase}, {"update", rollout},
-                           {"config", config_json}};
-    baseline::save_module_checkpoint((dir / "checkpoints" / file).string(), kCheckpointKind, *policy, meta, &gen);
-  };
-
-  auto run_phase = [&](const PhasePlan& plan) {
+  auto run_phase = [&](const baseline::PhasePlan& plan) {
     MlshLearner learner(policy, *family, plan.env_phase, rc.env.envs_per_task, ms, plan.transfer, rc.seed,
                         plan.engine_stream, gen);
-    const int64_t rollouts = plan.frames_per_task / frames_per_rollout;
-    std::unique_ptr<io::Progress> progress;
-    if (!options.quiet) progress = std::make_unique<io::Progress>(plan.name, double(rollouts * frames_per_rollout));
-    const auto t0 = std::chrono::steady_clock::now();
-    auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
-    baseline::Cadence log_every(rc.log_interval_frames), eval_every(rc.eval_interval_frames),
-        ckpt_every(rc.checkpoint_interval_frames);
     Window window(extra_columns(ms.subpolicies).size());
-    EvalResult final_eval;
-    double last_eval = kNaN;
-    for (int64_t r = 0; r < rollouts; ++r) {
-      add_report(window, learner.iterate(r));
-      const int64_t frames = (r + 1) * frames_per_rollout;
-      const bool last = r + 1 == rollouts;
-      const double fps = double(frames) * learner.engine().num_tasks() / std::max(elapsed(), 1e-9);
-      double eval_return = kNaN;
-      if (eval_every.due(frames) || last) {
-        final_eval = evaluate_mlsh(*policy, *family, plan.env_phase, rc.eval_episodes_per_task, ms.duration, rc.seed,
-                                   plan.eval_stream);
-        eval_return = last_eval = final_eval.mean_return;
-      }
-      if (log_every.due(frames) || last || !std::isnan(eval_return)) {
-        baseline::MetricRow row{plan.step_offset + r + 1, plan.name, r + 1, frames, eval_return, window.take(), fps,
-                                elapsed()};
-        csv.write_row(baseline::metric_row(row, learner.engine().take_stats(), max_tasks));
-      }
-      if (ckpt_every.due(frames) && !last) {
-        save(io::checkpoint_file_name(plan.name, r + 1), plan.name, r + 1);
-        io::prune_checkpoints((dir / "checkpoints").string(), plan.name, size_t(rc.keep_checkpoints));
-      }
-      if (progress) {
-        progress->update(double(frames), baseline::progress_fields(learner.engine(), last_eval, fps));
-      }
-      if (const int sig = stop.pending()) {
-        save(io::checkpoint_file_name(plan.name, r + 1), plan.name, r + 1);
-        throw Interrupted(sig, fmt::format("{} phase stopped by signal {} after rollout {}; metrics and checkpoint are in "
-                                           "{} ({} runs cannot be resumed yet)", plan.name, sig, r + 1,
-                                           dir.string(), config.get_string("algo")));
-      }
-    }
-    if (progress) progress->finish();
-    save(plan.name + "-final.ckpt", plan.name, rollouts);
-    PhaseSummary s;
-    s.final_eval_return = final_eval.mean_return;
-    s.final_eval_task_returns = final_eval.task_returns;
-    s.eval_optimal_return = final_eval.optimal_return;
-    s.updates = rollouts;
-    s.frames_per_task = rollouts * frames_per_rollout;
-    s.seconds = elapsed();
-    s.fps = double(s.frames_per_task) * learner.engine().num_tasks() / std::max(s.seconds, 1e-9);
-    return s;
+    auto state = [&] {  // rebuilt at each save: a master re-initialisation replaces the masters' optimiser
+      baseline::LearnerState st = learner.state();
+      st.tensors.insert(st.tensors.end(), {{"window_sums", &window.sums}, {"window_counts", &window.counts}});
+      return st;
+    };
+    if (const baseline::ModuleCheckpoint* c = run.resume_of(plan.name)) baseline::load_learner_state(*c, state());
+    baseline::PhaseHooks hooks;
+    hooks.update = [&](int64_t r) { add_report(window, learner.iterate(r)); };
+    hooks.take_window = [&](int64_t, int64_t) { return window.take(); };
+    hooks.evaluate = [&] {
+      return evaluate_mlsh(*policy, *family, plan.env_phase, rc.eval_episodes_per_task, ms.duration, rc.seed,
+                           plan.eval_stream);
+    };
+    hooks.save = [&](const std::string& path, nlohmann::json meta) {
+      meta["structure"] = structure_json(policy->config());
+      const baseline::LearnerState st = state();
+      baseline::save_module_checkpoint(path, kCheckpointKind, *policy, meta, &gen, &st);
+    };
+    run.run_phase(plan, learner.engine(), plan.frames_per_task / frames_per_rollout, frames_per_rollout, "rollout",
+                  hooks);
   };
 
-  RunSummary summary;
+  if (run.runs("train")) run_phase({"train", envs::Phase::Train, rc.train.frames_per_task, false, 0, 100, 0});
   nlohmann::json extra;
   extra["subpolicy_goals"] = nullptr;
-  int64_t train_rollouts = 0;
-  if (rc.run_train) {
-    summary.train = run_phase({"train", envs::Phase::Train, rc.train.frames_per_task, false, 0, 100, 0});
-    train_rollouts = summary.train->updates;
+  if (const auto& train = run.summary().train) {
     const int64_t per_iteration = ms.schedule.warmup + ms.schedule.joint;
-    extra["train_iterations"] = double(train_rollouts) / double(per_iteration);
-    extra["train_ends_at_iteration_position"] = train_rollouts % per_iteration;
+    extra["train_iterations"] = double(train->updates) / double(per_iteration);
+    extra["train_ends_at_iteration_position"] = train->updates % per_iteration;
   }
+  // Sub-policies never change at transfer, so a run resumed there reports the same goals.
   if (rc.env.family == "moving-bandits")
     extra["subpolicy_goals"] = option_goals_json(moving_bandits_option_goals(
         mlsh_subpolicy_actor(*policy), ms.subpolicies, ms.diagnostic_episodes, rc.env.family_settings.time_limit,
         rc.env.family_settings.plus_action, rc.seed, 200));
-  if (rc.run_transfer) {
+  if (run.runs("transfer")) {
     // Hard options: the sub-policies are kept as they are; fresh masters learn the test tasks.
-    policy->replace_masters(test_tasks, gen);
-    summary.transfer = run_phase({"transfer", envs::Phase::Test, rc.transfer.frames_per_task, true, 1, 101, train_rollouts});
+    if (!run.resume_of("transfer")) policy->replace_masters(test_tasks, gen);
+    run_phase({"transfer", envs::Phase::Test, rc.transfer.frames_per_task, true, 1, 101, rc.run_train ? train_rollouts : 0});
   }
   extra["mlsh"] = {{"subpolicies", ms.subpolicies}, {"duration", ms.duration}, {"rollout_steps", ms.rollout_steps},
                    {"frames_per_rollout", frames_per_rollout}, {"warmup", ms.schedule.warmup}, {"joint", ms.schedule.joint}};
-  baseline::write_summary(dir, config, rc, summary, extra);
-  return summary;
+  return run.finish(extra);
 }
 
 }  // namespace msol::train

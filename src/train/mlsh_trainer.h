@@ -13,6 +13,7 @@
 #include "envs/task_family.h"
 #include "envs/vec_env.h"
 #include "io/config.h"
+#include "train/baseline_run.h"
 #include "train/evaluate.h"
 
 namespace msol::train {
@@ -52,6 +53,9 @@ class MlshLearner {
   const algos::MlshRollout& rollout() const { return rollout_; }
   envs::VecEnv& engine() { return env_; }
   int64_t frames_per_rollout() const { return int64_t(env_.envs_per_task()) * settings_.rollout_steps; }
+  // Both optimisers (the masters' one since their last re-initialisation), the engine and each env's active
+  // sub-policy and steps to its next choice: what a checkpoint needs to continue the phase exactly.
+  baseline::LearnerState state();
 
  private:
   void new_master_optimizer();
@@ -62,8 +66,8 @@ class MlshLearner {
   envs::VecEnv env_;
   at::Generator& gen_;
   algos::MlshRollout rollout_;
-  torch::Tensor z_cur_;          // int64 [N]: the active sub-policy
-  std::vector<int> steps_left_;  // steps until the master chooses again
+  torch::Tensor z_cur_;       // int64 [N]: the active sub-policy
+  torch::Tensor steps_left_;  // int64 [N]: steps until the master chooses again
   std::unique_ptr<torch::optim::Adam> master_opt_, subpolicy_opt_;
 };
 

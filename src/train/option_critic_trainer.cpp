@@ -1,20 +1,17 @@
 // Option-Critic's training run: A2C-style option learning on the training tasks with the task id as input, then
-// training on the test tasks (new task-id slots for unseen tasks); the same run directory, metrics, evaluation
-// and checkpoints as MSOL.
+// training on the test tasks (new task-id slots for unseen tasks); the same run directory, metrics, evaluation,
+// checkpoints and --resume as MSOL (the loop around the learner is baseline::BaselineRun's).
 #include "train/option_critic_trainer.h"
 
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <limits>
 #include <nlohmann/json.hpp>
 
 #include "algos/msol.h"
-#include "io/checkpoint_file.h"
-#include "io/progress.h"
 #include "train/act.h"
 #include "train/baseline_run.h"
 #include "train/baselines.h"
@@ -89,6 +86,10 @@ OptionCriticLearner::OptionCriticLearner(models::OptionCriticNet net, const envs
       net_->parameters(),
       torch::optim::RMSpropOptions(settings_.lr).alpha(settings_.rms_alpha).eps(settings_.rms_eps));
   env_.reset();
+}
+
+baseline::LearnerState OptionCriticLearner::state() {
+  return {{{"rmsprop", opt_.get()}}, &env_, {{"option", &z_cur_}, {"final_obs", &final_obs_buf_}}};
 }
 
 void OptionCriticLearner::rollout() {
@@ -229,13 +230,7 @@ std::vector<double> window_row(const torch::Tensor& window, int64_t updates, int
 
 RunSummary run_option_critic(const io::Config& config, const RunOptions& options) {
   const RunConfig rc = resolve_run_config(config);
-  if (options.resume)
-    throw io::ConfigError(fmt::format("--resume is not available for algo = \"{}\" yet; start a new run directory",
-                                      config.get_string("algo")));
-  if (!rc.run_train && options.from_checkpoint.empty())
-    throw io::ConfigError("phases = \"transfer\" needs a trained checkpoint: pass --from RUN_DIR_OR_CHECKPOINT");
-  if (rc.run_train && !options.from_checkpoint.empty())
-    throw io::ConfigError("--from starts the transfer from a trained checkpoint: set phases = \"transfer\" (--set phases=transfer)");
+  baseline::BaselineRun run(config, rc, options, kCheckpointKind);
   pin_threads(rc.threads);
   torch::manual_seed(rc.seed);
   at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(rc.seed, 7919));
@@ -246,121 +241,55 @@ RunSummary run_option_critic(const io::Config& config, const RunOptions& options
   const int train_tasks = int(slots.train.size()), test_tasks = int(slots.test.size());
   const models::OptionCriticNetConfig net_config{es.obs_dim, slots.count(), rc.model.options, es.num_actions,
                                                  rc.model.hidden, rc.model.hidden2};
-  models::OptionCriticNet net{nullptr};
-  if (!options.from_checkpoint.empty()) {
-    const std::string path = baseline::resolve_from(options.from_checkpoint);
-    const baseline::ModuleCheckpoint c = baseline::read_module_checkpoint(path, kCheckpointKind);
-    if (c.meta.value("phase", std::string()) != "train")
-      throw std::runtime_error(fmt::format("--from {}: transfer starts from a training checkpoint", options.from_checkpoint));
-    if (c.meta.at("structure") != structure_json(net_config, slots))
-      throw std::runtime_error(fmt::format("--from {}: the checkpoint's network or task slots {} do not fit this config",
-                                           options.from_checkpoint, c.meta.at("structure").dump()));
-    net = models::OptionCriticNet(net_config, gen);
-    baseline::load_module(*net, c);
-  } else {
-    net = models::OptionCriticNet(net_config, gen);
+  models::OptionCriticNet net(net_config, gen);
+  if (const baseline::ModuleCheckpoint* c = run.start()) {
+    if (c->meta.at("structure") != structure_json(net_config, slots))
+      throw std::runtime_error(fmt::format("{}: the checkpoint's network or task slots {} do not fit this config",
+                                           run.start_label(), c->meta.at("structure").dump()));
+    baseline::load_module(*net, *c);
   }
-
-  const fs::path dir = baseline::create_run_dir(config, options.out_dir);
-  const baseline::StopSignals stop;
-  const nlohmann::json config_json = config.to_json();
-  const int max_tasks = std::max(train_tasks, test_tasks);
+  run.restore_rng(gen);
   const int m = rc.model.options;
-  io::CsvWriter csv((dir / "metrics.csv").string(), baseline::metric_columns(max_tasks, extra_columns(m)));
+  const int64_t per_update = int64_t(rc.env.envs_per_task) * rc.optim.n_steps;
+  const int64_t train_updates = rc.train.frames_per_task / per_update;
+  run.open(extra_columns(m), std::max(train_tasks, test_tasks), train_updates);
 
-  auto save = [&](const std::string& file, const std::string& phase, int64_t update) {
-    nlohmann::json meta = {{"structure", structure_json(net_config, slots)}, {"phase", phase}, {"update", update},
-                           {"config", config_json}};
-    baseline::save_module_checkpoint((dir / "checkpoints" / file).string(), kCheckpointKind, *net, meta, &gen);
-  };
-
-  struct PhasePlan {
-    std::string name;
-    envs::Phase env_phase;
-    int64_t frames_per_task;
-    bool transfer;
-    uint64_t engine_stream, eval_stream;
-    int64_t step_offset;
-  };
-  auto run_phase = [&](const PhasePlan& plan) {
+  auto run_phase = [&](const baseline::PhasePlan& plan) {
     const std::vector<int64_t>& phase_slots = plan.transfer ? slots.test : slots.train;
     OptionCriticLearner learner(net, *family, plan.env_phase, rc.env.envs_per_task, phase_slots,
                                 option_critic_settings(config, rc, plan.transfer), rc.seed, plan.engine_stream, gen);
-    const int64_t per_update = learner.frames_per_update();
-    const int64_t updates = plan.frames_per_task / per_update;
-    std::unique_ptr<io::Progress> progress;
-    if (!options.quiet) progress = std::make_unique<io::Progress>(plan.name, double(updates * per_update));
-    const auto t0 = std::chrono::steady_clock::now();
-    auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
-    baseline::Cadence log_every(rc.log_interval_frames), eval_every(rc.eval_interval_frames),
-        ckpt_every(rc.checkpoint_interval_frames);
     torch::Tensor window = torch::zeros({OptionCriticLearner::kStatSlots + m}, torch::kFloat64);
-    int64_t window_updates = 0;
-    EvalResult final_eval;
-    double last_eval = kNaN;
-    for (int64_t u = 0; u < updates; ++u) {
-      window += learner.update();
-      ++window_updates;
-      const int64_t frames = (u + 1) * per_update;
-      const bool last = u + 1 == updates;
-      const double fps = double(frames) * learner.engine().num_tasks() / std::max(elapsed(), 1e-9);
-      double eval_return = kNaN;
-      if (eval_every.due(frames) || last) {
-        final_eval = evaluate_option_critic(*net, *family, plan.env_phase, phase_slots, rc.eval_episodes_per_task,
-                                            rc.seed, plan.eval_stream);
-        eval_return = last_eval = final_eval.mean_return;
-      }
-      if (log_every.due(frames) || last || !std::isnan(eval_return)) {
-        std::vector<double> extra = window_row(window, window_updates, m);
-        for (size_t k = 0; k < 4; ++k)
-          if (!std::isfinite(extra[k]))
-            throw std::runtime_error(fmt::format("{} phase: non-finite {} at update {}; lower the learning rate or "
-                                                 "check the config", plan.name, extra_columns(m)[k], u + 1));
-        baseline::MetricRow row{plan.step_offset + u + 1, plan.name, u + 1, frames, eval_return, std::move(extra), fps,
-                                elapsed()};
-        csv.write_row(baseline::metric_row(row, learner.engine().take_stats(), max_tasks));
-        window.zero_();
-        window_updates = 0;
-      }
-      if (ckpt_every.due(frames) && !last) {
-        save(io::checkpoint_file_name(plan.name, u + 1), plan.name, u + 1);
-        io::prune_checkpoints((dir / "checkpoints").string(), plan.name, size_t(rc.keep_checkpoints));
-      }
-      if (progress) {
-        progress->update(double(frames), baseline::progress_fields(learner.engine(), last_eval, fps));
-      }
-      if (const int sig = stop.pending()) {
-        save(io::checkpoint_file_name(plan.name, u + 1), plan.name, u + 1);
-        throw Interrupted(sig, fmt::format("{} phase stopped by signal {} after update {}; metrics and checkpoint are in "
-                                           "{} ({} runs cannot be resumed yet)", plan.name, sig, u + 1,
-                                           dir.string(), config.get_string("algo")));
-      }
-    }
-    if (progress) progress->finish();
-    save(plan.name + "-final.ckpt", plan.name, updates);
-    PhaseSummary s;
-    s.final_eval_return = final_eval.mean_return;
-    s.final_eval_task_returns = final_eval.task_returns;
-    s.eval_optimal_return = final_eval.optimal_return;
-    s.updates = updates;
-    s.frames_per_task = updates * per_update;
-    s.seconds = elapsed();
-    s.fps = double(s.frames_per_task) * learner.engine().num_tasks() / std::max(s.seconds, 1e-9);
-    return s;
+    baseline::LearnerState state = learner.state();
+    state.tensors.push_back({"window", &window});
+    if (const baseline::ModuleCheckpoint* c = run.resume_of(plan.name)) baseline::load_learner_state(*c, state);
+    baseline::PhaseHooks hooks;
+    hooks.update = [&](int64_t) { window += learner.update(); };
+    hooks.take_window = [&](int64_t update, int64_t window_updates) {
+      std::vector<double> row = window_row(window, window_updates, m);
+      for (size_t k = 0; k < 4; ++k)
+        if (!std::isfinite(row[k]))
+          throw std::runtime_error(fmt::format("{} phase: non-finite {} at update {}; lower the learning rate or "
+                                               "check the config", plan.name, extra_columns(m)[k], update));
+      window.zero_();
+      return row;
+    };
+    hooks.evaluate = [&] {
+      return evaluate_option_critic(*net, *family, plan.env_phase, phase_slots, rc.eval_episodes_per_task, rc.seed,
+                                    plan.eval_stream);
+    };
+    hooks.save = [&](const std::string& path, nlohmann::json meta) {
+      meta["structure"] = structure_json(net_config, slots);
+      baseline::save_module_checkpoint(path, kCheckpointKind, *net, meta, &gen, &state);
+    };
+    run.run_phase(plan, learner.engine(), plan.frames_per_task / per_update, per_update, "update", hooks);
   };
 
-  RunSummary summary;
-  int64_t train_updates = 0;
-  if (rc.run_train) {
-    summary.train = run_phase({"train", envs::Phase::Train, rc.train.frames_per_task, false, 0, 100, 0});
-    train_updates = summary.train->updates;
-  }
-  if (rc.run_transfer)
-    summary.transfer = run_phase({"transfer", envs::Phase::Test, rc.transfer.frames_per_task, true, 1, 101, train_updates});
+  if (run.runs("train")) run_phase({"train", envs::Phase::Train, rc.train.frames_per_task, false, 0, 100, 0});
+  if (run.runs("transfer"))
+    run_phase({"transfer", envs::Phase::Test, rc.transfer.frames_per_task, true, 1, 101, rc.run_train ? train_updates : 0});
   nlohmann::json extra;
   extra["task_slots"] = {{"names", slots.names}, {"train", slots.train}, {"transfer", slots.test}};
-  baseline::write_summary(dir, config, rc, summary, extra);
-  return summary;
+  return run.finish(extra);
 }
 
 }  // namespace msol::train

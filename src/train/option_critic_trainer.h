@@ -13,6 +13,7 @@
 #include "envs/vec_env.h"
 #include "io/config.h"
 #include "models/mlp.h"
+#include "train/baseline_run.h"
 #include "train/evaluate.h"
 #include "train/run_config.h"
 
@@ -53,6 +54,9 @@ class OptionCriticLearner {
   torch::Tensor update();
   envs::VecEnv& engine() { return env_; }
   int64_t frames_per_update() const { return int64_t(env_.envs_per_task()) * settings_.n_steps; }
+  // The optimiser, the engine, each env's current option and the last truncated observations: what a checkpoint
+  // needs to continue the phase exactly.
+  baseline::LearnerState state();
 
  private:
   void rollout();
