@@ -40,11 +40,15 @@ MsolTargets msol_targets(models::HierarchicalPolicyImpl& policy, const MsolRollo
   torch::NoGradGuard no_grad;
   const int64_t steps = r.reward.size(0);
   models::PolicyPass pass(policy, rows.obs);
+  algos::MsolCoefficients c = o.coef;
+  c.learn_priors = false;
+  const algos::MsolTerms terms = algos::msol_terms(pass, rows, c);
   const LogRatios lr = log_ratios(pass, rows.z_prev, rows.b, rows.z, rows.a, rows.mask, o.act);
-  const torch::Tensor values = to_time_major(pass.value(rows.z_prev), r.tasks, steps);
+  const torch::Tensor values = to_time_major(terms.value, r.tasks, steps);
   models::PolicyPass last(policy, r.last_obs);
   const torch::Tensor bootstrap = last.value(r.last_z_prev);
   MsolTargets t;
+  t.log_q = terms.log_q;
   t.regularised_reward = algos::regularised_reward(r.reward, to_time_major(lr.action, r.tasks, steps),
                                                    to_time_major(lr.termination, r.tasks, steps), r.mask, o.beta);
   const algos::Advantages adv = algos::gae(t.regularised_reward, values, algos::shifted_values(values, bootstrap),
@@ -60,14 +64,7 @@ MsolPpoStats msol_ppo_update(models::HierarchicalPolicyImpl& policy, const MsolR
   if (r.reward.size(1) % r.tasks != 0) throw std::invalid_argument("msol_ppo_update: columns must divide into tasks");
   algos::MsolBatch rows = task_major_rows(r);
   const int64_t total = rows.z.size(0), per_task = total / r.tasks;
-  torch::Tensor old_logp;
-  {
-    torch::NoGradGuard no_grad;
-    models::PolicyPass pass(policy, rows.obs);
-    algos::MsolCoefficients c = o.coef;
-    c.learn_priors = false;
-    old_logp = algos::msol_terms(pass, rows, c).log_q;
-  }
+  torch::Tensor old_logp;  // under the parameters that sampled the rollout: from the first epoch's targets
   const std::vector<int64_t> counts(size_t(r.tasks), per_task);
   const int count = algos::minibatch_count(counts, o.ppo);
   const torch::Tensor task_offset = (torch::arange(r.tasks, torch::kInt64) * per_task).unsqueeze(1);
@@ -75,6 +72,7 @@ MsolPpoStats msol_ppo_update(models::HierarchicalPolicyImpl& policy, const MsolR
   int64_t steps = 0;
   for (int e = 0; e < o.ppo.epochs; ++e) {
     const MsolTargets t = msol_targets(policy, r, rows, o);
+    if (e == 0) old_logp = t.log_q;
     if (o.on_epoch) o.on_epoch(e, t.regularised_reward);
     torch::Tensor advantages = t.advantages;
     if (o.ppo.normalize_advantages)

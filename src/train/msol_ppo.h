@@ -47,8 +47,9 @@ struct MsolPpoStats {
 
 // Advantages and lambda-returns under the policy's current parameters, task-major [T*S*E] rows.
 struct MsolTargets {
-  torch::Tensor regularised_reward;  // [S, N]
+  torch::Tensor regularised_reward;   // [S, N]
   torch::Tensor advantages, returns;  // task-major rows
+  torch::Tensor log_q;                // the samples' log-probabilities (before the first epoch: PPO's old ones)
 };
 MsolTargets msol_targets(models::HierarchicalPolicyImpl& policy, const MsolRollout& rollout,
                          const algos::MsolBatch& rows, const MsolPpoOptions& options);
