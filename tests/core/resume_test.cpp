@@ -70,6 +70,8 @@ struct StopCase {
   bool trains;
 };
 
+void PrintTo(const StopCase& c, std::ostream* os) { *os << c.name; }
+
 class ResumeStopped : public ::testing::TestWithParam<StopCase> {};
 
 TEST_P(ResumeStopped, StoppedTwiceAndResumedEndsBitwiseLikeTheUninterruptedRun) {
