@@ -10,7 +10,7 @@
 #include "io/checkpoint_file.h"
 #include "io/config.h"
 #include "train/run_config.h"
-#include "train/trainer.h"
+#include "train/run_loop.h"
 
 namespace msol::apps {
 namespace {
@@ -61,7 +61,6 @@ int run_train(const TrainArgs& args) {
   } else {
     options.out_dir = args.out;
   }
-  train::install_stop_handlers();
   try {
     const train::RunSummary s = train::run(config, options);
     std::printf("run directory: %s\n", options.out_dir.c_str());
@@ -79,6 +78,9 @@ int run_train(const TrainArgs& args) {
   } catch (const train::Interrupted& e) {
     std::fprintf(stderr, "msol: %s\n", e.what());
     return 128 + e.signal;
+  } catch (const train::RunStopped& e) {
+    std::fprintf(stderr, "msol: error: %s\n", e.what());
+    return 1;
   }
   return 0;
 }

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <stdexcept>
 
+#include "models/categorical.h"
 #include "models/hierarchical_policy.h"
 
 namespace msol::algos {

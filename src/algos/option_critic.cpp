@@ -1,6 +1,7 @@
 // Option-Critic: option values, decisions and the A2C-style loss.
 #include "algos/option_critic.h"
 
+#include "models/categorical.h"
 #include "models/hierarchical_policy.h"
 
 namespace msol::algos {

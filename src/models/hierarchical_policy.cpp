@@ -333,11 +333,4 @@ StateTables tabulate_states(HierarchicalPolicyImpl& policy) {
   return t;
 }
 
-torch::Tensor sample_categorical(const torch::Tensor& logp, at::Generator& gen) {
-  const int64_t k = logp.size(-1);
-  torch::Tensor cdf = logp.exp().cumsum(-1);
-  torch::Tensor u = torch::rand({logp.size(0), 1}, gen, torch::kFloat);
-  return (cdf < u).sum(-1).clamp_max(k - 1);
-}
-
 }  // namespace msol::models

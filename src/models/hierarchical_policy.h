@@ -179,6 +179,5 @@ bool tabulation_pays(const PolicyConfig& config, int64_t rows);
 StateTables tabulate_states(HierarchicalPolicyImpl& policy);
 
 // Samples one category per row from log-probabilities [B, k] with the given generator.
-torch::Tensor sample_categorical(const torch::Tensor& logp, at::Generator& gen);
 
 }  // namespace msol::models

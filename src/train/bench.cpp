@@ -15,8 +15,8 @@
 #include "envs/task_family.h"
 #include "envs/vec_env.h"
 #include "io/config.h"
-#include "train/act.h"
-#include "train/trainer.h"
+#include "train/run_loop.h"
+#include "train/threads.h"
 
 namespace msol::train {
 namespace {
@@ -151,7 +151,7 @@ ConfigBench bench_config(const BenchConfigSpec& spec, const BenchOptions& option
 }  // namespace
 
 TrainingShape training_shape(const RunConfig& rc) {
-  if (rc.algo != Algo::Msol && rc.algo != Algo::Distral)
+  if (rc.algo != "msol" && rc.algo != "distral")
     throw std::invalid_argument("bench: the FLOP count models the msol and distral training loops only");
   const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
   const envs::EnvSpec& es = family->spec();
@@ -159,7 +159,7 @@ TrainingShape training_shape(const RunConfig& rc) {
   TrainingShape s;
   s.policy = models::PolicyConfig{es.obs_dim,       es.obs_active,    es.num_actions,         rc.model.options, tasks,
                                   rc.model.hidden,  rc.model.hidden2, rc.model.option_embed, rc.model.features};
-  s.hierarchical = rc.algo == Algo::Msol;
+  s.hierarchical = rc.algo == "msol";
   s.envs = tasks * rc.env.envs_per_task;
   s.n_steps = rc.optim.n_steps;
   return s;
@@ -170,7 +170,7 @@ std::vector<Gemm> training_gemms(const TrainingShape& s) {
   const int64_t tasks = p.num_tasks, envs = s.envs, steps = s.n_steps, rows = envs * steps, f = p.features;
   GemmList g;
 
-  // Rollout: one PolicyPass per step, no gradients (trainer.cpp rollout, act.cpp decide).
+  // Rollout: one PolicyPass per step, no gradients (msol_method.cpp rollout, algos/msol_act.cpp decide).
   add_encoder(g, "rollout", p, envs, steps, Pass::Inference);
   if (s.hierarchical) {
     g.heads("rollout termination", tasks, envs, f, 2, steps, Pass::Inference);

@@ -1,10 +1,11 @@
-// Checkpoint (de)serialisation: structure and bookkeeping as JSON metadata, tensors as a torch archive.
+// The checkpoint payload: metadata as JSON in the envelope, everything else in one torch archive with the
+// sections "model", "rng", "optimizers", "tensors" and "engine".
 #include "train/checkpoint.h"
 
 #include <fmt/format.h>
 
-#include <cmath>
-#include <limits>
+#include <cstring>
+#include <filesystem>
 #include <sstream>
 #include <stdexcept>
 
@@ -13,157 +14,230 @@
 namespace msol::train {
 namespace {
 
-constexpr const char* kKind = "msol-run";
-
-nlohmann::json nan_safe(const std::vector<double>& v) {
-  nlohmann::json a = nlohmann::json::array();
-  for (double x : v) a.push_back(std::isnan(x) ? nlohmann::json(nullptr) : nlohmann::json(x));
-  return a;
+torch::Tensor doubles_tensor(const std::vector<double>& v) {
+  torch::Tensor t = torch::empty({int64_t(v.size())}, torch::kFloat64);
+  if (!v.empty()) std::memcpy(t.data_ptr<double>(), v.data(), v.size() * sizeof(double));
+  return t;
 }
 
-std::vector<double> nan_safe_read(const nlohmann::json& a) {
-  std::vector<double> v;
-  for (const auto& x : a) v.push_back(x.is_null() ? std::numeric_limits<double>::quiet_NaN() : x.get<double>());
-  return v;
+std::vector<double> tensor_doubles(const torch::Tensor& t) {
+  const torch::Tensor c = t.to(torch::kFloat64).contiguous();
+  return std::vector<double>(c.data_ptr<double>(), c.data_ptr<double>() + c.numel());
 }
 
-nlohmann::json engine_to_json(const envs::VecEnv::State& s) {
-  nlohmann::json stats = nlohmann::json::array();
-  for (const auto& t : s.stats) stats.push_back({t.episodes, t.return_sum, t.length_sum});
-  return {{"env_states", s.env_states}, {"rngs", s.rngs}, {"running_return", nan_safe(s.running_return)},
-          {"last_return", nan_safe(s.last_return)}, {"stats", stats}, {"episode_start", s.episode_start}};
+std::vector<int64_t> tensor_ints(const torch::Tensor& t) {
+  const torch::Tensor c = t.to(torch::kInt64).contiguous();
+  return std::vector<int64_t>(c.data_ptr<int64_t>(), c.data_ptr<int64_t>() + c.numel());
 }
 
-envs::VecEnv::State engine_from_json(const nlohmann::json& j) {
+// The engine's state as exact tensors (NaN-safe: running returns are NaN before a first episode), its RNG
+// streams as text.
+void write_engine(torch::serialize::OutputArchive& ar, const envs::VecEnv::State& s) {
+  std::vector<double> values, return_sums, length_sums;
+  std::vector<int64_t> sizes, episodes;
+  for (const auto& e : s.env_states) {
+    values.insert(values.end(), e.begin(), e.end());
+    sizes.push_back(int64_t(e.size()));
+  }
+  for (const envs::TaskEpisodeStats& t : s.stats) {
+    episodes.push_back(t.episodes);
+    return_sums.push_back(t.return_sum);
+    length_sums.push_back(t.length_sum);
+  }
+  ar.write("env_values", doubles_tensor(values));
+  ar.write("env_sizes", torch::tensor(sizes, torch::kInt64));
+  ar.write("rngs", c10::IValue(c10::List<std::string>(s.rngs)));
+  ar.write("running_return", doubles_tensor(s.running_return));
+  ar.write("last_return", doubles_tensor(s.last_return));
+  ar.write("episodes", torch::tensor(episodes, torch::kInt64));
+  ar.write("return_sums", doubles_tensor(return_sums));
+  ar.write("length_sums", doubles_tensor(length_sums));
+  ar.write("episode_start",
+           torch::tensor(std::vector<int64_t>(s.episode_start.begin(), s.episode_start.end()), torch::kInt64));
+}
+
+envs::VecEnv::State read_engine(torch::serialize::InputArchive& ar) {
+  auto read = [&ar](const char* key) {
+    torch::Tensor t;
+    ar.read(key, t);
+    return t;
+  };
   envs::VecEnv::State s;
-  s.env_states = j.at("env_states").get<std::vector<std::vector<double>>>();
-  s.rngs = j.at("rngs").get<std::vector<std::string>>();
-  s.running_return = nan_safe_read(j.at("running_return"));
-  s.last_return = nan_safe_read(j.at("last_return"));
-  for (const auto& t : j.at("stats")) s.stats.push_back({t.at(0).get<int64_t>(), t.at(1).get<double>(), t.at(2).get<double>()});
-  s.episode_start = j.at("episode_start").get<std::vector<uint8_t>>();
+  const std::vector<double> values = tensor_doubles(read("env_values"));
+  size_t at = 0;
+  for (int64_t size : tensor_ints(read("env_sizes"))) {
+    if (size < 0 || at + size_t(size) > values.size()) throw std::runtime_error("engine state: env sizes exceed the values");
+    s.env_states.emplace_back(values.begin() + int64_t(at), values.begin() + int64_t(at + size_t(size)));
+    at += size_t(size);
+  }
+  c10::IValue rngs;
+  ar.read("rngs", rngs);
+  for (const c10::IValue& r : rngs.toListRef()) s.rngs.push_back(r.toStringRef());
+  s.running_return = tensor_doubles(read("running_return"));
+  s.last_return = tensor_doubles(read("last_return"));
+  const std::vector<int64_t> episodes = tensor_ints(read("episodes"));
+  const std::vector<double> return_sums = tensor_doubles(read("return_sums"));
+  const std::vector<double> length_sums = tensor_doubles(read("length_sums"));
+  if (return_sums.size() != episodes.size() || length_sums.size() != episodes.size())
+    throw std::runtime_error("engine state: episode statistics of different lengths");
+  for (size_t k = 0; k < episodes.size(); ++k) s.stats.push_back({episodes[k], return_sums[k], length_sums[k]});
+  for (int64_t v : tensor_ints(read("episode_start"))) s.episode_start.push_back(uint8_t(v));
   return s;
-}
-
-std::string archive_bytes(torch::serialize::OutputArchive& ar) {
-  std::ostringstream os;
-  ar.save_to(os);
-  return os.str();
 }
 
 }  // namespace
 
-nlohmann::json structure_to_json(const PolicyStructure& s) {
-  const auto& c = s.config;
-  return {{"obs_dim", c.obs_dim}, {"obs_active", c.obs_active}, {"num_actions", c.num_actions},
-          {"num_options", c.num_options}, {"num_tasks", c.num_tasks}, {"hidden", c.hidden}, {"hidden2", c.hidden2},
-          {"option_embed", c.option_embed}, {"features", c.features}, {"transfer_prepared", s.transfer_prepared},
-          {"transfer", {{"num_tasks", s.transfer.num_tasks}, {"split_encoders", s.transfer.split_encoders},
-                        {"reinit_master_encoder", s.transfer.reinit_master_encoder},
-                        {"tie_posteriors", s.transfer.tie_posteriors}, {"primitives", s.transfer.primitives}}}};
+void CheckpointWriter::model(torch::nn::Module& module) {
+  module.save(model_);
+  has_model_ = true;
 }
 
-PolicyStructure structure_from_json(const nlohmann::json& j) {
-  PolicyStructure s;
-  auto& c = s.config;
-  c.obs_dim = j.at("obs_dim");
-  c.obs_active = j.at("obs_active");
-  c.num_actions = j.at("num_actions");
-  c.num_options = j.at("num_options");
-  c.num_tasks = j.at("num_tasks");
-  c.hidden = j.at("hidden");
-  c.hidden2 = j.at("hidden2");
-  c.option_embed = j.at("option_embed");
-  c.features = j.at("features");
-  s.transfer_prepared = j.at("transfer_prepared");
-  const auto& t = j.at("transfer");
-  s.transfer.num_tasks = t.at("num_tasks");
-  s.transfer.split_encoders = t.at("split_encoders");
-  s.transfer.reinit_master_encoder = t.at("reinit_master_encoder");
-  s.transfer.tie_posteriors = t.at("tie_posteriors");
-  s.transfer.primitives = t.value("primitives", false);  // absent in checkpoints written before primitives existed
-  return s;
+void CheckpointWriter::rng(const at::Generator& gen) { rng_ = gen.get_state(); }
+
+void CheckpointWriter::optimizer(const std::string& name, torch::optim::Optimizer& optimizer) {
+  torch::serialize::OutputArchive one;
+  optimizer.save(one);
+  optimizers_.write(name, one);
+  optimizer_names_.push_back(name);
 }
 
-models::HierarchicalPolicy build_policy(const PolicyStructure& s) {
-  models::HierarchicalPolicy p(s.config);
-  if (s.transfer_prepared) p->prepare_transfer(s.transfer);
-  return p;
+void CheckpointWriter::tensor(const std::string& name, const torch::Tensor& tensor) {
+  tensors_.write(name, tensor);
+  tensor_names_.push_back(name);
 }
 
-void save_checkpoint(const std::string& path, const PolicyStructure& structure, models::HierarchicalPolicyImpl& policy,
-                     const TrainingState& state, const nlohmann::json& config, torch::optim::Optimizer* optimizer,
-                     at::Generator* gen, const envs::VecEnv* engine, const torch::Tensor* z_prev) {
-  torch::serialize::OutputArchive ar, policy_ar;
-  policy.save(policy_ar);
-  ar.write("policy", policy_ar);
-  if (gen) ar.write("rng", gen->get_state());
-  if (z_prev) ar.write("z_prev", *z_prev);
+void CheckpointWriter::engine(const envs::VecEnv& engine) {
+  write_engine(engine_, engine.save_state());
+  has_engine_ = true;
+}
+
+void CheckpointWriter::write(const std::string& path) {
+  torch::serialize::OutputArchive ar;
+  if (has_model_) ar.write("model", model_);
+  if (rng_) ar.write("rng", *rng_);
+  ar.write("optimizers", optimizers_);
+  ar.write("tensors", tensors_);
+  if (has_engine_) ar.write("engine", engine_);
+  std::ostringstream os;
+  ar.save_to(os);
   io::CheckpointBlob blob;
-  blob.kind = kKind;
-  blob.meta = {{"structure", structure_to_json(structure)}, {"phase", state.phase}, {"update", state.update},
-               {"extra", state.extra}, {"config", config}, {"has_rng", gen != nullptr}, {"has_z_prev", z_prev != nullptr}};
-  if (engine) blob.meta["engine"] = engine_to_json(engine->save_state());
-  if (optimizer) {
-    torch::serialize::OutputArchive opt_ar;
-    optimizer->save(opt_ar);
-    blob.meta["optimizer_bytes"] = true;
-    // The optimiser archive is a second torch archive appended after the model archive's length.
-    const std::string model = archive_bytes(ar);
-    const std::string opt = archive_bytes(opt_ar);
-    blob.meta["model_bytes"] = model.size();
-    blob.payload = model + opt;
-  } else {
-    blob.payload = archive_bytes(ar);
-    blob.meta["model_bytes"] = blob.payload.size();
-  }
+  blob.kind = kCheckpointKind;
+  blob.meta = meta_;
+  blob.meta["layout"] = kCheckpointLayout;
+  blob.meta["has_rng"] = rng_.has_value();
+  blob.meta["has_engine"] = has_engine_;
+  blob.meta["optimizers"] = optimizer_names_;
+  blob.meta["tensors"] = tensor_names_;
+  blob.payload = os.str();
   io::write_checkpoint_atomic(path, blob);
 }
 
-CheckpointContents load_checkpoint(const std::string& path) {
-  const io::CheckpointBlob blob = io::read_checkpoint(path);
-  if (blob.kind != kKind)
+Checkpoint Checkpoint::read(const std::string& path) {
+  io::CheckpointBlob blob = io::read_checkpoint(path);
+  if (blob.kind == "msol-run" || blob.kind == "msol-mlsh" || blob.kind == "msol-option-critic")
+    throw std::runtime_error(fmt::format("checkpoint '{}' has layout 1 ('{}', written before msol 0.2); this build "
+                                         "reads layout {}: train it again with this build", path, blob.kind,
+                                         kCheckpointLayout));
+  if (blob.kind != kCheckpointKind)
     throw std::runtime_error(fmt::format("checkpoint '{}' holds '{}', not a msol run checkpoint", path, blob.kind));
-  CheckpointContents c;
-  try {
-    c.structure = structure_from_json(blob.meta.at("structure"));
-    c.state.phase = blob.meta.at("phase");
-    c.state.update = blob.meta.at("update");
-    c.state.extra = blob.meta.at("extra");
-    c.config = blob.meta.at("config");
-    const size_t model_bytes = blob.meta.at("model_bytes");
-    if (model_bytes > blob.payload.size()) throw std::runtime_error("model archive length exceeds the payload");
-    c.policy = build_policy(c.structure);
-    torch::serialize::InputArchive ar, policy_ar;
-    std::istringstream is(blob.payload.substr(0, model_bytes));
-    ar.load_from(is);
-    ar.read("policy", policy_ar);
-    c.policy->load(policy_ar);
-    if (blob.meta.at("has_rng")) {
-      torch::Tensor t;
-      ar.read("rng", t);
-      c.rng_state = t;
-    }
-    if (blob.meta.at("has_z_prev")) {
-      torch::Tensor t;
-      ar.read("z_prev", t);
-      c.z_prev = t;
-    }
-    c.optimizer = blob.payload.substr(model_bytes);
-    if (blob.meta.contains("engine")) c.engine = engine_from_json(blob.meta.at("engine"));
-  } catch (const io::CheckpointError&) {
-    throw;
-  } catch (const std::exception& e) {
-    throw std::runtime_error(fmt::format("checkpoint '{}' does not match this build's model layout: {}", path, e.what()));
-  }
+  if (blob.meta.value("layout", 0) != kCheckpointLayout)
+    throw std::runtime_error(fmt::format("checkpoint '{}' has layout {}; this build reads layout {}", path,
+                                         blob.meta.value("layout", 0), kCheckpointLayout));
+  for (const char* key : {"method", "phase", "update", "structure"})
+    if (!blob.meta.contains(key))
+      throw std::runtime_error(fmt::format("checkpoint '{}' lacks its '{}' entry", path, key));
+  Checkpoint c;
+  c.path_ = path;
+  c.meta_ = std::move(blob.meta);
+  c.payload_ = std::move(blob.payload);
+  c.archive("model");  // fails here, naming the file, if the payload is not a readable archive
   return c;
 }
 
-void load_optimizer(torch::optim::Optimizer& optimizer, const std::string& archive) {
-  torch::serialize::InputArchive ar;
-  std::istringstream is(archive);
-  ar.load_from(is);
-  optimizer.load(ar);
+torch::serialize::InputArchive Checkpoint::archive(const char* section) const {
+  try {
+    torch::serialize::InputArchive root, child;
+    std::istringstream is(payload_);
+    root.load_from(is);
+    root.read(section, child);
+    return child;
+  } catch (const std::exception& e) {
+    throw std::runtime_error(fmt::format("checkpoint '{}': its {} section is unreadable: {}", path_, section, e.what()));
+  }
+}
+
+void Checkpoint::load_model(torch::nn::Module& module) const {
+  torch::serialize::InputArchive ar = archive("model");
+  try {
+    module.load(ar);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(fmt::format("checkpoint '{}': its networks do not fit this run: {}", path_, e.what()));
+  }
+}
+
+void Checkpoint::load_rng(at::Generator& gen) const {
+  if (!has_rng()) throw std::runtime_error(fmt::format("checkpoint '{}' holds no sampling RNG; it cannot resume a run", path_));
+  try {
+    torch::serialize::InputArchive root;
+    std::istringstream is(payload_);
+    root.load_from(is);
+    torch::Tensor t;
+    root.read("rng", t);
+    gen.set_state(t);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(fmt::format("checkpoint '{}': its RNG state is unreadable: {}", path_, e.what()));
+  }
+}
+
+void Checkpoint::load_optimizer(const std::string& name, torch::optim::Optimizer& optimizer) const {
+  torch::serialize::InputArchive all = archive("optimizers");
+  try {
+    torch::serialize::InputArchive one;
+    all.read(name, one);
+    optimizer.load(one);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(fmt::format("checkpoint '{}': optimiser '{}' does not fit this run: {}", path_, name, e.what()));
+  }
+}
+
+void Checkpoint::load_tensor(const std::string& name, torch::Tensor& tensor) const {
+  torch::serialize::InputArchive all = archive("tensors");
+  torch::Tensor saved;
+  try {
+    all.read(name, saved);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(fmt::format("checkpoint '{}' holds no tensor '{}': {}", path_, name, e.what()));
+  }
+  if (saved.sizes() != tensor.sizes() || saved.scalar_type() != tensor.scalar_type())
+    throw std::runtime_error(fmt::format("checkpoint '{}': '{}' is {} {} where this run has {} {}", path_, name,
+                                         c10::toString(saved.scalar_type()), c10::str(saved.sizes()),
+                                         c10::toString(tensor.scalar_type()), c10::str(tensor.sizes())));
+  torch::NoGradGuard no_grad;
+  tensor.copy_(saved);
+}
+
+void Checkpoint::load_engine(envs::VecEnv& engine) const {
+  if (!meta_.value("has_engine", false))
+    throw std::runtime_error(fmt::format("checkpoint '{}' holds no engine state; it cannot resume a run", path_));
+  torch::serialize::InputArchive ar = archive("engine");
+  try {
+    engine.load_state(read_engine(ar));
+  } catch (const std::exception& e) {
+    throw std::runtime_error(fmt::format("checkpoint '{}': its engine state does not fit this run: {}", path_, e.what()));
+  }
+}
+
+std::string resolve_from(const std::string& from) {
+  namespace fs = std::filesystem;
+  const fs::path p(from);
+  if (fs::is_directory(p)) {
+    const fs::path f = p / "checkpoints" / "train-final.ckpt";
+    if (!fs::exists(f))
+      throw std::runtime_error(fmt::format("--from {}: no checkpoints/train-final.ckpt in this run directory; "
+                                           "pass a checkpoint file or a finished training run", from));
+    return f.string();
+  }
+  return from;
 }
 
 }  // namespace msol::train

@@ -1,26 +1,38 @@
-// Deterministic evaluation: fresh environments, one episode each, argmax for b, z and a.
+// The one deterministic evaluation of every method: one episode per env on fresh environments, each method's
+// greedy policy behind a small actor interface, per-task mean returns and the optimum of the same starts.
 #pragma once
 
 #include <cstdint>
 #include <vector>
 
 #include "envs/task_family.h"
-#include "models/hierarchical_policy.h"
-#include "train/act.h"
+#include "envs/vec_env.h"
 
 namespace msol::train {
 
 struct EvalResult {
   double mean_return = 0.0;
   std::vector<double> task_returns;  // mean over the task's episodes
-  double termination_rate = 0.0;     // fraction of non-initial steps with b = 1
-  // Plain Taxi: the mean optimal return from the same start states (envs/taxi_oracle.h); NaN otherwise.
+  // Of the steps where the policy could have kept its option, the fraction where it ended (or the master chose).
+  double termination_rate = 0.0;
+  // The mean optimal return from the same start states (the family's oracle); NaN where it has none.
   double optimal_return = 0.0;
 };
 
-// Runs episodes_per_task episodes per task on fresh environments seeded from (seed, stream).
-EvalResult evaluate(models::HierarchicalPolicyImpl& policy, const envs::TaskFamily& family, envs::Phase phase,
-                    int episodes_per_task, uint64_t seed, uint64_t stream, ActOptions options);
+// One greedy step of a method's policy for every env of an engine.
+class EvalActor {
+ public:
+  virtual ~EvalActor() = default;
+  // Writes one action per env. decision[i] = 1 where env i could have kept its option at this step, and
+  // ended[i] = 1 where it did not (its option terminated, or its master chose again).
+  virtual void act(const envs::VecEnv& env, int64_t* actions, float* decision, float* ended) = 0;
+};
 
+// Runs episodes_per_task episodes per task on fresh environments seeded from (seed, stream).
+EvalResult evaluate(EvalActor& actor, const envs::TaskFamily& family, envs::Phase phase, int episodes_per_task,
+                    uint64_t seed, uint64_t stream);
+
+// The mean optimal return from the engine's current (start) states; NaN for a family with no oracle.
+double optimal_start_return(const envs::TaskFamily& family, const envs::VecEnv& env);
 
 }  // namespace msol::train

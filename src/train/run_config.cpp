@@ -5,7 +5,7 @@
 
 #include <limits>
 
-#include "train/baselines.h"
+#include "train/registry.h"
 
 namespace msol::train {
 
@@ -14,10 +14,10 @@ const io::ConfigSchema& run_config_schema() {
     io::ConfigSchema s;
     s.add_int("seed", 1, "run seed: fixes environments, initialisation and sampling", 0);
     s.add_int("threads", 1, "intra-op threads of this learner (OpenBLAS and OpenMP are pinned to it)", 1, 64);
-    s.add_string("algo", "msol",
-                 "method: msol (hierarchical soft options), distral (one option, no hierarchy), mlsh, option-critic, "
-                 "flat (A2C on the transfer tasks alone)",
-                 {"msol", "distral", "mlsh", "option-critic", "flat"});
+    std::string methods_doc = "method:";
+    for (const MethodInfo& m : methods()) methods_doc += fmt::format(" {} ({}),", m.name, m.description);
+    methods_doc.pop_back();
+    s.add_string("algo", "msol", methods_doc, method_names());
     s.add_string("phases", "train+transfer", "which phases to run", {"train", "transfer", "train+transfer"});
 
     s.add_string("env.family", "taxi", "environment family (see `msol envs`)",
@@ -89,7 +89,8 @@ const io::ConfigSchema& run_config_schema() {
     s.add_int("log.interval_frames", 5000, "frames per task between metrics rows", 1);
     s.add_int("log.checkpoint_interval_frames", 100000, "frames per task between periodic checkpoints", 1);
     s.add_int("log.keep_checkpoints", 3, "periodic checkpoints kept per phase", 1, 1000);
-    add_baseline_keys(s);
+    for (const MethodInfo& m : methods())
+      if (m.add_keys) m.add_keys(s);
     return s;
   }();
   return schema;
@@ -103,12 +104,7 @@ RunConfig resolve_run_config(const io::Config& c) {
   RunConfig r;
   r.seed = static_cast<uint64_t>(c.get_int("seed"));
   r.threads = as_int(c.get_int("threads"));
-  const std::string& algo = c.get_string("algo");
-  r.algo = algo == "distral"         ? Algo::Distral
-           : algo == "mlsh"          ? Algo::Mlsh
-           : algo == "option-critic" ? Algo::OptionCritic
-           : algo == "flat"          ? Algo::Flat
-                                     : Algo::Msol;
+  r.algo = c.get_string("algo");
   const std::string& phases = c.get_string("phases");
   r.run_train = phases != "transfer";
   r.run_transfer = phases != "train";
@@ -127,9 +123,6 @@ RunConfig resolve_run_config(const io::Config& c) {
   r.model.hidden2 = as_int(c.get_int("model.hidden2"));
   r.model.option_embed = as_int(c.get_int("model.option_embed"));
   r.model.features = as_int(c.get_int("model.features"));
-  if ((r.algo == Algo::Distral || r.algo == Algo::Flat) && r.model.options != 1)
-    throw io::ConfigError(fmt::format("model.options = {}: algo = \"{}\" uses exactly one option; set model.options = 1",
-                                      r.model.options, algo));
 
   r.optim.n_steps = as_int(c.get_int("optim.n_steps"));
   r.optim.gamma = c.get_float("optim.gamma");
@@ -148,9 +141,6 @@ RunConfig resolve_run_config(const io::Config& c) {
   r.ppo.gae_lambda = c.get_float("ppo.gae_lambda");
   r.ppo.adam_eps = c.get_float("ppo.adam_eps");
   r.ppo.normalize_advantages = c.get_bool("ppo.normalize_advantages");
-  if (r.ppo.enabled && (r.algo == Algo::Mlsh || r.algo == Algo::OptionCritic))
-    throw io::ConfigError(fmt::format("optim.method = \"ppo\" applies to msol, distral and flat; algo = \"{}\" has "
-                                      "its own optimiser settings: remove optim.method", algo));
   if (r.ppo.enabled && int64_t(r.ppo.minibatches) > int64_t(r.optim.n_steps) * r.env.envs_per_task)
     throw io::ConfigError(fmt::format("ppo.minibatches = {} exceeds the {} rows per task of a rollout "
                                       "(optim.n_steps x env.envs_per_task); lower it or lengthen optim.n_steps",
@@ -173,23 +163,7 @@ RunConfig resolve_run_config(const io::Config& c) {
   r.transfer_setup.mode = mode == "frozen"              ? TransferMode::Frozen
                           : mode == "frozen-primitives" ? TransferMode::FrozenPrimitives
                                                         : TransferMode::Soft;
-  if (r.transfer_setup.mode == TransferMode::FrozenPrimitives && r.algo != Algo::Msol)
-    throw io::ConfigError(fmt::format("transfer.mode = \"frozen-primitives\" gives the master of hard options primitive "
-                                      "actions too; it needs algo = \"msol\", not \"{}\"", algo));
   r.flat.pretrained_encoder = c.get_string("flat.encoder") == "pretrained";
-  if (r.algo == Algo::Flat) {
-    if (r.run_train)
-      throw io::ConfigError("algo = \"flat\" learns the transfer tasks alone, without a training phase; set "
-                            "phases = \"transfer\"");
-    if (r.transfer.beta_start != 0.0)
-      throw io::ConfigError(fmt::format("transfer.beta = {}: algo = \"flat\" has no prior to regularise towards; set "
-                                        "transfer.beta = 0", r.transfer.beta_start));
-    if (r.transfer_setup.mode != TransferMode::Soft)
-      throw io::ConfigError(fmt::format("transfer.mode = \"{}\" transfers options; algo = \"flat\" has none: remove it",
-                                        mode));
-  } else if (r.flat.pretrained_encoder) {
-    throw io::ConfigError(fmt::format("flat.encoder = \"pretrained\" applies to algo = \"flat\", not \"{}\"", algo));
-  }
   r.transfer_setup.split_encoders = c.get_string("transfer.encoder") == "split";
   r.transfer_setup.reinit_master_encoder = c.get_bool("transfer.reinit_master_encoder");
 
@@ -207,6 +181,7 @@ RunConfig resolve_run_config(const io::Config& c) {
                                         frames_per_update));
   }
   if (r.train.tasks_per_reset < 1) throw io::ConfigError("train.tasks_per_reset must be at least 1");
+  method_info(r.algo).check(c, r);
   // Family settings are validated by the family itself; report them as config errors.
   try {
     envs::make_family(r.env.family, r.env.family_settings);

@@ -10,7 +10,6 @@
 
 namespace msol::train {
 
-enum class Algo { Msol, Distral, Mlsh, OptionCritic, Flat };
 // soft: MSOL fine-tuning; frozen: hard options (the priors, fixed); frozen-primitives: hard options and the
 // |A| primitive actions, all chosen by the master.
 enum class TransferMode { Soft, Frozen, FrozenPrimitives };
@@ -67,7 +66,7 @@ struct FlatSettings {
 struct RunConfig {
   uint64_t seed = 1;
   int threads = 1;
-  Algo algo = Algo::Msol;
+  std::string algo = "msol";  // a name of train/registry.h
   bool run_train = true, run_transfer = true;
   EnvSettings env;
   ModelSettings model;

@@ -1,5 +1,6 @@
-// Option-Critic's phase loop pieces: task-id slots, the A2C-style learner (n-step rollouts over all tasks'
-// envs, one RMSprop step per rollout) and its deterministic evaluation.
+// Option-Critic as a method of the run loop: task-id slots, the A2C-style phase learner (n-step rollouts over
+// all tasks' envs, one RMSprop step per rollout), its greedy actor for the evaluation driver, and the registry
+// hooks.
 #pragma once
 
 #include <torch/torch.h>
@@ -13,8 +14,9 @@
 #include "envs/vec_env.h"
 #include "io/config.h"
 #include "models/mlp.h"
-#include "train/baseline_run.h"
+#include "train/checkpoint.h"
 #include "train/evaluate.h"
+#include "train/registry.h"
 #include "train/run_config.h"
 
 namespace msol::train {
@@ -55,8 +57,9 @@ class OptionCriticLearner {
   envs::VecEnv& engine() { return env_; }
   int64_t frames_per_update() const { return int64_t(env_.envs_per_task()) * settings_.n_steps; }
   // The optimiser, the engine, each env's current option and the last truncated observations: what a checkpoint
-  // needs to continue the phase exactly.
-  baseline::LearnerState state();
+  // needs to continue the phase exactly (the RNG is the run's, saved by the method's learner).
+  void save(CheckpointWriter& out);
+  void load(const Checkpoint& in);
 
  private:
   void rollout();
@@ -74,9 +77,13 @@ class OptionCriticLearner {
   torch::Tensor next_obs_;    // [N, D]
 };
 
-// Fresh environments, one episode each: b = [beta > 0.5], the option argmax Q (no epsilon), action argmax pi.
+// Greedy evaluation: b = [beta > 0.5], the option argmax Q (no epsilon), action argmax pi.
 EvalResult evaluate_option_critic(models::OptionCriticNetImpl& net, const envs::TaskFamily& family, envs::Phase phase,
                                   const std::vector<int64_t>& slots, int episodes_per_task, uint64_t seed,
                                   uint64_t stream);
+
+void add_option_critic_keys(io::ConfigSchema& schema);
+void check_option_critic(const io::Config& config, const RunConfig& rc);
+std::unique_ptr<Method> make_option_critic_method(const MethodContext& ctx);
 
 }  // namespace msol::train

@@ -5,9 +5,10 @@
 
 #include <torch/torch.h>
 
+#include "models/categorical.h"
 #include "models/hierarchical_policy.h"
 
-namespace msol::train {
+namespace msol::algos {
 
 struct ActOptions {
   bool hierarchical = true;     // false: Distral, one option and no termination
@@ -40,8 +41,5 @@ struct LogRatios {
 LogRatios log_ratios(models::PolicyPass& pass, const torch::Tensor& z_prev, const torch::Tensor& b,
                      const torch::Tensor& z, const torch::Tensor& a, const torch::Tensor& mask, const ActOptions& options);
 
-// Threads of the learner: LibTorch's intra-op pool, OpenMP and OpenBLAS's own pool (at::set_num_threads does
-// not reach OpenBLAS's pthreads pool); also keeps freed memory in the process (see act.cpp).
-void pin_threads(int threads);
 
-}  // namespace msol::train
+}  // namespace msol::algos

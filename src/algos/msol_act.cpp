@@ -1,12 +1,10 @@
-// Sampling order and regularised-reward terms of one step; thread pinning.
-#include "train/act.h"
+// Sampling order and regularised-reward terms of one step.
+#include "algos/msol_act.h"
 
-#include <dlfcn.h>
-#include <malloc.h>
 
 #include "algos/msol.h"
 
-namespace msol::train {
+namespace msol::algos {
 namespace {
 
 torch::Tensor pick(const torch::Tensor& logp, const torch::Tensor& index) {
@@ -20,7 +18,7 @@ torch::Tensor choose(const torch::Tensor& logp, bool greedy, at::Generator& gen)
 // ln p^T(b): the fixed Bernoulli prior during option learning, the learned p^T_theta at transfer.
 torch::Tensor termination_prior_logp(models::PolicyPass& pass, const torch::Tensor& z_prev, const torch::Tensor& b,
                                      const ActOptions& o) {
-  return o.fixed_termination_prior ? algos::fixed_termination_prior_logp(b, o.termination_alpha)
+  return o.fixed_termination_prior ? fixed_termination_prior_logp(b, o.termination_alpha)
                                    : pick(pass.prior_termination_logp(z_prev), b.to(torch::kInt64));
 }
 
@@ -68,14 +66,5 @@ Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev,
   return d;
 }
 
-void pin_threads(int threads) {
-  // The training loop frees and re-allocates the same tensor sizes every step; by default glibc hands large
-  // blocks back to the kernel and every re-allocation page-faults (15% of the time in the Taxi loop).
-  mallopt(M_MMAP_THRESHOLD, 64 << 20);
-  mallopt(M_TRIM_THRESHOLD, 256 << 20);
-  at::set_num_threads(threads);
-  using SetThreads = void (*)(int);
-  if (auto fn = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) fn(threads);
-}
 
-}  // namespace msol::train
+}  // namespace msol::algos

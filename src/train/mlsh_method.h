@@ -1,5 +1,6 @@
-// MLSH's phase loop pieces: settings from the mlsh.* keys, the learner (rollouts with fixed-duration sub-policy
-// choices, the warm-up / joint schedule, PPO for both levels) and its deterministic evaluation.
+// MLSH as a method of the run loop: settings from the mlsh.* keys, the phase learner (rollouts with
+// fixed-duration sub-policy choices, the warm-up / joint schedule, PPO for both levels), its greedy actor for
+// the evaluation driver, and the registry hooks.
 #pragma once
 
 #include <torch/torch.h>
@@ -13,8 +14,9 @@
 #include "envs/task_family.h"
 #include "envs/vec_env.h"
 #include "io/config.h"
-#include "train/baseline_run.h"
+#include "train/checkpoint.h"
 #include "train/evaluate.h"
+#include "train/registry.h"
 
 namespace msol::train {
 
@@ -54,8 +56,10 @@ class MlshLearner {
   envs::VecEnv& engine() { return env_; }
   int64_t frames_per_rollout() const { return int64_t(env_.envs_per_task()) * settings_.rollout_steps; }
   // Both optimisers (the masters' one since their last re-initialisation), the engine and each env's active
-  // sub-policy and steps to its next choice: what a checkpoint needs to continue the phase exactly.
-  baseline::LearnerState state();
+  // sub-policy and steps to its next choice: what a checkpoint needs to continue the phase exactly (the RNG is
+  // the run's, saved by the method's learner).
+  void save(CheckpointWriter& out);
+  void load(const Checkpoint& in);
 
  private:
   void new_master_optimizer();
@@ -71,9 +75,13 @@ class MlshLearner {
   std::unique_ptr<torch::optim::Adam> master_opt_, subpolicy_opt_;
 };
 
-// Fresh environments, one episode each: greedy master every `duration` steps (no epsilon), greedy actions.
-// termination_rate is the fraction of non-initial steps where the master chose.
+// Greedy evaluation: the master (no epsilon) every `duration` steps, greedy actions. termination_rate is the
+// fraction of non-initial steps where the master chose.
 EvalResult evaluate_mlsh(algos::MlshPolicyImpl& policy, const envs::TaskFamily& family, envs::Phase phase,
                          int episodes_per_task, int duration, uint64_t seed, uint64_t stream);
+
+void add_mlsh_keys(io::ConfigSchema& schema);
+void check_mlsh(const io::Config& config, const RunConfig& rc);
+std::unique_ptr<Method> make_mlsh_method(const MethodContext& ctx);
 
 }  // namespace msol::train

@@ -12,11 +12,11 @@
 #include <vector>
 
 #include "algos/msol.h"
+#include "algos/msol_act.h"
 #include "algos/ppo.h"
 #include "models/hierarchical_policy.h"
-#include "train/act.h"
 
-namespace msol::train {
+namespace msol::algos {
 
 // One rollout of the phase loop, time-major [S, N]; the N columns are task-major (task t owns N/T of them).
 struct MsolRollout {
@@ -29,11 +29,11 @@ struct MsolRollout {
 };
 
 struct MsolPpoOptions {
-  algos::PpoSettings ppo;          // clip, epochs, minibatches, value_coef (c_V), normalize_advantages, max_grad_norm
+  PpoSettings ppo;          // clip, epochs, minibatches, value_coef (c_V), normalize_advantages, max_grad_norm
   double gamma = 0.95, gae_lambda = 0.95;
   double beta = 0.0;               // of the regularised reward
   double entropy_coef = 0.0;       // lambda_H
-  algos::MsolCoefficients coef;    // hierarchical, learn_priors, prior (lambda_P)
+  MsolCoefficients coef;    // hierarchical, learn_priors, prior (lambda_P)
   ActOptions act;                  // which termination prior the reward uses
   // Test seam: called before each epoch's minibatches with the regularised reward [S, N] it is based on.
   std::function<void(int epoch, const torch::Tensor& regularised_reward)> on_epoch;
@@ -52,15 +52,15 @@ struct MsolTargets {
   torch::Tensor log_q;                // the samples' log-probabilities (before the first epoch: PPO's old ones)
 };
 MsolTargets msol_targets(models::HierarchicalPolicyImpl& policy, const MsolRollout& rollout,
-                         const algos::MsolBatch& rows, const MsolPpoOptions& options);
+                         const MsolBatch& rows, const MsolPpoOptions& options);
 
 // [S, T*E, ...] -> [T*S*E, ...]: the rows of a task contiguous, as the per-task heads need.
 torch::Tensor to_task_major(const torch::Tensor& x, int tasks);
 // The rollout's rows laid out task-major (returns left undefined).
-algos::MsolBatch task_major_rows(const MsolRollout& rollout);
+MsolBatch task_major_rows(const MsolRollout& rollout);
 
 MsolPpoStats msol_ppo_update(models::HierarchicalPolicyImpl& policy, const MsolRollout& rollout,
                              const MsolPpoOptions& options, torch::optim::Optimizer& optimizer,
                              const std::vector<torch::Tensor>& params, at::Generator& gen);
 
-}  // namespace msol::train
+}  // namespace msol::algos

@@ -1,9 +1,9 @@
 // MSOL's PPO update: regularised reward, GAE and targets re-computed per epoch; task-balanced minibatches.
-#include "train/msol_ppo.h"
+#include "algos/msol_ppo.h"
 
 #include <stdexcept>
 
-namespace msol::train {
+namespace msol::algos {
 torch::Tensor to_task_major(const torch::Tensor& x, int tasks) {
   const int64_t steps = x.size(0), per_task = x.size(1) / tasks;
   std::vector<int64_t> shape = {steps, tasks, per_task};
@@ -22,7 +22,7 @@ torch::Tensor to_time_major(const torch::Tensor& rows, int tasks, int64_t steps)
   return rows.reshape({tasks, steps, per_task}).transpose(0, 1).reshape({steps, tasks * per_task});
 }
 
-algos::MsolBatch select_rows(const algos::MsolBatch& b, const torch::Tensor& rows) {
+MsolBatch select_rows(const MsolBatch& b, const torch::Tensor& rows) {
   return {b.obs.index_select(0, rows),     b.z_prev.index_select(0, rows), b.b.index_select(0, rows),
           b.z.index_select(0, rows),       b.a.index_select(0, rows),      b.b_tilde.index_select(0, rows),
           b.mask.index_select(0, rows),    b.returns.index_select(0, rows)};
@@ -30,28 +30,28 @@ algos::MsolBatch select_rows(const algos::MsolBatch& b, const torch::Tensor& row
 
 }  // namespace
 
-algos::MsolBatch task_major_rows(const MsolRollout& r) {
+MsolBatch task_major_rows(const MsolRollout& r) {
   auto tm = [&](const torch::Tensor& x) { return to_task_major(x, r.tasks); };
   return {tm(r.obs), tm(r.z_prev), tm(r.b), tm(r.z), tm(r.a), tm(r.b_tilde), tm(r.mask), torch::Tensor()};
 }
 
-MsolTargets msol_targets(models::HierarchicalPolicyImpl& policy, const MsolRollout& r, const algos::MsolBatch& rows,
+MsolTargets msol_targets(models::HierarchicalPolicyImpl& policy, const MsolRollout& r, const MsolBatch& rows,
                          const MsolPpoOptions& o) {
   torch::NoGradGuard no_grad;
   const int64_t steps = r.reward.size(0);
   models::PolicyPass pass(policy, rows.obs);
-  algos::MsolCoefficients c = o.coef;
+  MsolCoefficients c = o.coef;
   c.learn_priors = false;
-  const algos::MsolTerms terms = algos::msol_terms(pass, rows, c);
+  const MsolTerms terms = msol_terms(pass, rows, c);
   const LogRatios lr = log_ratios(pass, rows.z_prev, rows.b, rows.z, rows.a, rows.mask, o.act);
   const torch::Tensor values = to_time_major(terms.value, r.tasks, steps);
   models::PolicyPass last(policy, r.last_obs);
   const torch::Tensor bootstrap = last.value(r.last_z_prev);
   MsolTargets t;
   t.log_q = terms.log_q;
-  t.regularised_reward = algos::regularised_reward(r.reward, to_time_major(lr.action, r.tasks, steps),
+  t.regularised_reward = regularised_reward(r.reward, to_time_major(lr.action, r.tasks, steps),
                                                    to_time_major(lr.termination, r.tasks, steps), r.mask, o.beta);
-  const algos::Advantages adv = algos::gae(t.regularised_reward, values, algos::shifted_values(values, bootstrap),
+  const Advantages adv = gae(t.regularised_reward, values, shifted_values(values, bootstrap),
                                            r.done, o.gamma, o.gae_lambda);
   t.advantages = to_task_major(adv.advantages, r.tasks);
   t.returns = to_task_major(adv.returns, r.tasks);
@@ -62,11 +62,11 @@ MsolPpoStats msol_ppo_update(models::HierarchicalPolicyImpl& policy, const MsolR
                              torch::optim::Optimizer& optimizer, const std::vector<torch::Tensor>& params,
                              at::Generator& gen) {
   if (r.reward.size(1) % r.tasks != 0) throw std::invalid_argument("msol_ppo_update: columns must divide into tasks");
-  algos::MsolBatch rows = task_major_rows(r);
+  MsolBatch rows = task_major_rows(r);
   const int64_t total = rows.z.size(0), per_task = total / r.tasks;
   torch::Tensor old_logp;  // under the parameters that sampled the rollout: from the first epoch's targets
   const std::vector<int64_t> counts(size_t(r.tasks), per_task);
-  const int count = algos::minibatch_count(counts, o.ppo);
+  const int count = minibatch_count(counts, o.ppo);
   const torch::Tensor task_offset = (torch::arange(r.tasks, torch::kInt64) * per_task).unsqueeze(1);
   torch::Tensor sums = torch::zeros({7}, torch::kFloat64);
   int64_t steps = 0;
@@ -78,13 +78,13 @@ MsolPpoStats msol_ppo_update(models::HierarchicalPolicyImpl& policy, const MsolR
     if (o.ppo.normalize_advantages)
       advantages = (advantages - advantages.mean()) / (advantages.std(/*unbiased=*/false) + 1e-8);
     rows.returns = t.returns;
-    for (const algos::Minibatch& mb : algos::epoch_minibatches(counts, count, gen)) {
+    for (const Minibatch& mb : epoch_minibatches(counts, count, gen)) {
       // Every task contributes the same number of rows (padding has weight 0): per-task heads see equal blocks.
       const torch::Tensor index = (task_offset + mb.position).reshape({-1});
-      const algos::MsolBatch batch = select_rows(rows, index);
+      const MsolBatch batch = select_rows(rows, index);
       models::PolicyPass pass(policy, batch.obs);
-      const algos::MsolTerms terms = algos::msol_terms(pass, batch, o.coef);
-      algos::PpoSamples s;
+      const MsolTerms terms = msol_terms(pass, batch, o.coef);
+      PpoSamples s;
       s.new_logp = terms.log_q;
       s.old_logp = old_logp.index_select(0, index);
       s.advantages = advantages.index_select(0, index);
@@ -92,9 +92,9 @@ MsolPpoStats msol_ppo_update(models::HierarchicalPolicyImpl& policy, const MsolR
       s.returns = batch.returns;
       s.entropy = terms.entropy;
       s.weight = mb.weight.reshape({-1}) / double(r.tasks);  // the mean over tasks of each task's mean
-      algos::PpoSettings settings = o.ppo;
+      PpoSettings settings = o.ppo;
       settings.entropy_coef = o.entropy_coef;
-      const algos::PpoLoss l = algos::ppo_loss(s, settings);
+      const PpoLoss l = ppo_loss(s, settings);
       torch::Tensor loss = l.total;
       torch::Tensor prior = torch::zeros({});
       if (o.coef.learn_priors) {
@@ -116,4 +116,4 @@ MsolPpoStats msol_ppo_update(models::HierarchicalPolicyImpl& policy, const MsolR
   return {sums[0], sums[1], sums[2], sums[3], sums[4], sums[5], sums[6]};
 }
 
-}  // namespace msol::train
+}  // namespace msol::algos

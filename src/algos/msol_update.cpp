@@ -1,0 +1,67 @@
+// The A2C and PPO update strategies of MSOL's learner.
+#include "algos/msol_update.h"
+
+namespace msol::algos {
+namespace {
+
+class A2cUpdater : public MsolUpdater {
+ public:
+  A2cUpdater(std::vector<torch::Tensor> params, const A2cSettings& s)
+      : params_(std::move(params)), settings_(s),
+        opt_(params_, torch::optim::RMSpropOptions(s.lr).alpha(s.rms_alpha).eps(s.rms_eps)) {}
+  torch::optim::Optimizer& optimizer() override { return opt_; }
+
+  MsolUpdateStats update(models::HierarchicalPolicyImpl& policy, const MsolRollout& rollout, const MsolStep& step,
+                         at::Generator&) override {
+    MsolBatch batch = task_major_rows(rollout);  // per-task heads need each task's rows contiguous
+    batch.returns = to_task_major(n_step_returns(step.regularised_reward, rollout.done, step.bootstrap, settings_.gamma),
+                                  rollout.tasks);
+    models::PolicyPass pass(policy, batch.obs);
+    const MsolLoss loss = msol_loss(pass, batch, step.coef);
+    opt_.zero_grad();
+    loss.total.backward();
+    const torch::Tensor grad_norm = torch::nn::utils::clip_grad_norm_(params_, settings_.max_grad_norm) * torch::ones({});
+    opt_.step();
+    return {loss.value.detach(), loss.policy.detach(), loss.prior.detach(), loss.entropy.detach(), grad_norm};
+  }
+
+ private:
+  std::vector<torch::Tensor> params_;
+  A2cSettings settings_;
+  torch::optim::RMSprop opt_;
+};
+
+class PpoUpdater : public MsolUpdater {
+ public:
+  PpoUpdater(std::vector<torch::Tensor> params, double lr, double adam_eps, const MsolPpoOptions& o)
+      : params_(std::move(params)), options_(o), opt_(params_, torch::optim::AdamOptions(lr).eps(adam_eps)) {}
+  torch::optim::Optimizer& optimizer() override { return opt_; }
+
+  MsolUpdateStats update(models::HierarchicalPolicyImpl& policy, const MsolRollout& rollout, const MsolStep& step,
+                         at::Generator& gen) override {
+    options_.beta = step.beta;
+    options_.entropy_coef = step.coef.entropy;
+    options_.coef = step.coef;
+    options_.act = step.act;
+    const MsolPpoStats s = msol_ppo_update(policy, rollout, options_, opt_, params_, gen);
+    return {s.value, s.policy, s.prior, s.entropy, s.grad_norm};
+  }
+
+ private:
+  std::vector<torch::Tensor> params_;
+  MsolPpoOptions options_;
+  torch::optim::Adam opt_;
+};
+
+}  // namespace
+
+std::unique_ptr<MsolUpdater> make_a2c_updater(std::vector<torch::Tensor> params, const A2cSettings& settings) {
+  return std::make_unique<A2cUpdater>(std::move(params), settings);
+}
+
+std::unique_ptr<MsolUpdater> make_ppo_updater(std::vector<torch::Tensor> params, double lr, double adam_eps,
+                                              const MsolPpoOptions& options) {
+  return std::make_unique<PpoUpdater>(std::move(params), lr, adam_eps, options);
+}
+
+}  // namespace msol::algos

@@ -1,0 +1,434 @@
+// MLSH's method: option learning on the training tasks with the masters re-initialised every task iteration
+// (W warm-up rollouts, U joint rollouts), then transfer to the test tasks with frozen sub-policies and fresh
+// masters; the run loop (train/run_loop.h) drives its learner.
+#include "train/mlsh_method.h"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <nlohmann/json.hpp>
+
+#include "models/categorical.h"
+#include "train/obs.h"
+#include "train/option_goals.h"
+#include "train/run_config.h"
+#include "train/run_loop.h"
+
+namespace msol::train {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kAdamEps = 1e-5;  // as the baselines' MPI Adam that MLSH used
+
+nlohmann::json structure_json(const algos::MlshNetConfig& c) {
+  return {{"obs_dim", c.obs_dim}, {"num_actions", c.num_actions}, {"num_subpolicies", c.num_subpolicies},
+          {"num_tasks", c.num_tasks}, {"hidden", c.hidden}, {"layers", c.layers}};
+}
+
+algos::MlshNetConfig structure_from_json(const nlohmann::json& j) {
+  algos::MlshNetConfig c;
+  c.obs_dim = j.at("obs_dim");
+  c.num_actions = j.at("num_actions");
+  c.num_subpolicies = j.at("num_subpolicies");
+  c.num_tasks = j.at("num_tasks");
+  c.hidden = j.at("hidden");
+  c.layers = j.at("layers");
+  return c;
+}
+
+// The greedy MLSH policy: the master chooses at episode starts and every `duration` steps.
+class MlshEvalActor : public EvalActor {
+ public:
+  MlshEvalActor(algos::MlshPolicyImpl& policy, int duration)
+      : policy_(policy), duration_(duration), unused_(at::make_generator<at::CPUGeneratorImpl>(0)) {}
+  void act(const envs::VecEnv& env, int64_t* actions, float* decision, float* ended) override {
+    torch::NoGradGuard no_grad;
+    const int n = env.num_envs(), dim = env.spec().obs_dim;
+    if (!obs_.defined()) {
+      obs_ = torch::zeros({n, dim});
+      z_ = torch::zeros({n}, torch::kInt64);
+      left_.assign(size_t(n), 0);
+    }
+    write_dense_obs(env, obs_.data_ptr<float>());
+    const torch::Tensor choice = algos::choose_subpolicies(policy_.master_logp(obs_), 0.0, true, unused_).contiguous();
+    int64_t* zp = z_.data_ptr<int64_t>();
+    for (int i = 0; i < n; ++i) {
+      const bool start = env.episode_start()[i] != 0;
+      const bool decide = start || left_[size_t(i)] <= 0;
+      if (decide) {
+        zp[i] = choice.data_ptr<int64_t>()[i];
+        left_[size_t(i)] = duration_;
+      }
+      decision[i] = start ? 0.0f : 1.0f;
+      ended[i] = decide ? 1.0f : 0.0f;
+      --left_[size_t(i)];
+    }
+    const torch::Tensor a = policy_.subpolicy_logp(obs_, z_).argmax(-1).contiguous();
+    std::memcpy(actions, a.data_ptr<int64_t>(), size_t(n) * sizeof(int64_t));
+  }
+
+ private:
+  algos::MlshPolicyImpl& policy_;
+  int duration_;
+  at::Generator unused_;
+  torch::Tensor obs_, z_;
+  std::vector<int> left_;
+};
+
+}  // namespace
+
+
+MlshSettings mlsh_settings(const io::Config& c) {
+  MlshSettings s;
+  s.subpolicies = int(c.get_int("model.options"));
+  s.duration = int(c.get_int("mlsh.duration"));
+  s.epsilon = c.get_float("mlsh.epsilon");
+  s.rollout_steps = int(c.get_int("mlsh.rollout_steps"));
+  s.hidden = int(c.get_int("mlsh.hidden"));
+  s.layers = int(c.get_int("mlsh.layers"));
+  s.schedule.warmup = int(c.get_int("mlsh.warmup"));
+  s.schedule.joint = int(c.get_int("mlsh.joint"));
+  for (algos::PpoSettings* p : {&s.master_ppo, &s.subpolicy_ppo}) {
+    p->clip = c.get_float("mlsh.clip");
+    p->epochs = int(c.get_int("mlsh.epochs"));
+    p->value_coef = c.get_float("mlsh.value_coef");
+    p->entropy_coef = c.get_float("mlsh.entropy");
+    p->normalize_advantages = true;
+    p->max_grad_norm = 0.0;
+  }
+  s.master_ppo.minibatch_rows = c.get_int("mlsh.master_minibatch");
+  s.subpolicy_ppo.minibatches = int(c.get_int("mlsh.subpolicy_minibatches"));
+  s.master_lr = c.get_float("mlsh.master_lr");
+  s.subpolicy_lr = c.get_float("mlsh.subpolicy_lr");
+  s.returns.gamma = c.get_float("mlsh.gamma");
+  s.returns.lambda = c.get_float("mlsh.gae_lambda");
+  s.returns.truncation_bootstrap = c.get_bool("optim.truncation_bootstrap");
+  s.diagnostic_episodes = int(c.get_int("mlsh.goal_episodes"));
+  return s;
+}
+
+MlshLearner::MlshLearner(algos::MlshPolicy policy, const envs::TaskFamily& family, envs::Phase phase, int envs_per_task,
+                         const MlshSettings& settings, bool transfer, uint64_t seed, uint64_t stream, at::Generator& gen)
+    : policy_(std::move(policy)), settings_(settings), transfer_(transfer),
+      env_(family, phase, envs_per_task, seed, stream), gen_(gen) {
+  if (policy_->config().num_tasks != env_.num_tasks())
+    throw std::logic_error("mlsh learner: the policy's masters do not match the engine's tasks");
+  const int n = env_.num_envs();
+  rollout_.allocate(settings_.rollout_steps, n, env_.spec().obs_dim);
+  z_cur_ = torch::zeros({n}, torch::kInt64);
+  steps_left_ = torch::zeros({n}, torch::kInt64);
+  new_master_optimizer();
+  subpolicy_opt_ = std::make_unique<torch::optim::Adam>(
+      policy_->subpolicy_parameters(), torch::optim::AdamOptions(settings_.subpolicy_lr).eps(kAdamEps));
+  env_.reset();
+}
+
+void MlshLearner::new_master_optimizer() {
+  master_opt_ = std::make_unique<torch::optim::Adam>(policy_->master_parameters(),
+                                                      torch::optim::AdamOptions(settings_.master_lr).eps(kAdamEps));
+}
+
+void MlshLearner::save(CheckpointWriter& out) {
+  out.optimizer("master", *master_opt_);
+  out.optimizer("subpolicy", *subpolicy_opt_);
+  out.engine(env_);
+  out.tensor("subpolicy", z_cur_);
+  out.tensor("steps_left", steps_left_);
+}
+
+void MlshLearner::load(const Checkpoint& in) {
+  in.load_optimizer("master", *master_opt_);
+  in.load_optimizer("subpolicy", *subpolicy_opt_);
+  in.load_engine(env_);
+  in.load_tensor("subpolicy", z_cur_);
+  in.load_tensor("steps_left", steps_left_);
+}
+
+void MlshLearner::collect() {
+  torch::NoGradGuard no_grad;
+  const int64_t n = env_.num_envs(), dim = env_.spec().obs_dim, steps = settings_.rollout_steps;
+  rollout_.decision.zero_();
+  rollout_.final_obs.zero_();
+  float* obs = rollout_.obs.data_ptr<float>();
+  float* final_obs = rollout_.final_obs.data_ptr<float>();
+  float* decision = rollout_.decision.data_ptr<float>();
+  float* reward = rollout_.reward.data_ptr<float>();
+  float* terminated = rollout_.terminated.data_ptr<float>();
+  float* truncated = rollout_.truncated.data_ptr<float>();
+  int64_t* z_store = rollout_.z.data_ptr<int64_t>();
+  int64_t* a_store = rollout_.a.data_ptr<int64_t>();
+  int64_t* z = z_cur_.data_ptr<int64_t>();
+  int64_t* left = steps_left_.data_ptr<int64_t>();
+  for (int64_t t = 0; t < steps; ++t) {
+    const int64_t row0 = t * n;
+    write_dense_obs(env_, obs + row0 * dim);
+    const torch::Tensor obs_t = rollout_.obs[t];
+    // The master chooses at every episode start and then every `duration` steps: a fixed option duration.
+    const uint8_t* start = env_.episode_start();
+    bool any = false;
+    for (int64_t i = 0; i < n; ++i) any |= start[i] || left[i] <= 0;
+    if (any) {
+      const torch::Tensor choice =
+          algos::choose_subpolicies(policy_->master_logp(obs_t), settings_.epsilon, false, gen_).contiguous();
+      const int64_t* c = choice.data_ptr<int64_t>();
+      for (int64_t i = 0; i < n; ++i)
+        if (start[i] || left[i] <= 0) {
+          z[i] = c[i];
+          left[i] = settings_.duration;
+          decision[row0 + i] = 1.0f;
+        }
+    }
+    for (int64_t i = 0; i < n; ++i) {
+      --left[i];
+      z_store[row0 + i] = z[i];
+    }
+    const torch::Tensor a =
+        models::sample_categorical(policy_->subpolicy_logp(obs_t, z_cur_), gen_).contiguous();
+    std::memcpy(a_store + row0, a.data_ptr<int64_t>(), size_t(n) * sizeof(int64_t));
+    env_.step(a_store + row0);
+    for (int64_t i = 0; i < n; ++i) {
+      reward[row0 + i] = env_.rewards()[i];
+      terminated[row0 + i] = env_.terminated()[i];
+      truncated[row0 + i] = env_.truncated()[i];
+      if (env_.truncated()[i]) write_dense_final_obs(env_, int(i), final_obs + (row0 + i) * dim);
+    }
+  }
+  write_dense_obs(env_, rollout_.next_obs.data_ptr<float>());
+}
+
+MlshLearner::Report MlshLearner::iterate(int64_t rollout) {
+  Report r;
+  r.step = settings_.schedule.at(rollout, transfer_);
+  if (r.step.reset_masters) {
+    policy_->reset_masters(gen_);
+    new_master_optimizer();
+  }
+  collect();
+  const algos::MlshTargets targets = algos::mlsh_targets(*policy_, rollout_, settings_.returns);
+  if (r.step.update_masters) r.master = algos::update_masters(*policy_, targets, settings_.master_ppo, *master_opt_, gen_);
+  if (r.step.update_subpolicies)
+    r.subpolicy = algos::update_subpolicies(*policy_, targets, settings_.subpolicy_ppo, *subpolicy_opt_, gen_);
+  torch::NoGradGuard no_grad;
+  const int m = policy_->config().num_subpolicies;
+  const torch::Tensor chosen =
+      (torch::one_hot(rollout_.z, m).to(torch::kFloat) * rollout_.decision.unsqueeze(-1)).flatten(0, 1).sum(0).to(torch::kFloat64);
+  const torch::Tensor usage = chosen / chosen.sum().clamp_min(1.0);
+  r.usage.assign(usage.data_ptr<double>(), usage.data_ptr<double>() + m);
+  return r;
+}
+
+EvalResult evaluate_mlsh(algos::MlshPolicyImpl& policy, const envs::TaskFamily& family, envs::Phase phase,
+                         int episodes_per_task, int duration, uint64_t seed, uint64_t stream) {
+  MlshEvalActor actor(policy, duration);
+  return evaluate(actor, family, phase, episodes_per_task, seed, stream);
+}
+
+namespace {
+
+// The extra metrics columns: five PPO terms per level, the number of master re-initialisations, then usage.
+enum Column : size_t { kMasterTerms = 0, kSubTerms = 5, kMastersReset = 10, kUsage = 11 };
+std::vector<std::string> extra_columns(int m) {
+  std::vector<std::string> c = {"master_policy_loss", "master_value_loss", "master_entropy", "master_clip_fraction",
+                                "master_approx_kl", "sub_policy_loss", "sub_value_loss", "sub_entropy",
+                                "sub_clip_fraction", "sub_approx_kl", "masters_reset"};
+  for (int k = 0; k < m; ++k) c.push_back(fmt::format("usage_{}", k));
+  return c;
+}
+
+// Means over the rollouts since the last metrics row; a level that did not update in the window logs NaN.
+// Float64 tensors, so that checkpoints carry them exactly.
+struct Window {
+  torch::Tensor sums, counts;
+  explicit Window(size_t width)
+      : sums(torch::zeros({int64_t(width)}, torch::kFloat64)), counts(torch::zeros({int64_t(width)}, torch::kFloat64)) {}
+  void add(size_t i, double v) {
+    sums.data_ptr<double>()[i] += v;
+    counts.data_ptr<double>()[i] += 1.0;
+  }
+  std::vector<double> take() {
+    const double* s = sums.data_ptr<double>();
+    const double* c = counts.data_ptr<double>();
+    std::vector<double> out(size_t(sums.numel()));
+    for (size_t i = 0; i < out.size(); ++i) out[i] = c[i] > 0 ? s[i] / c[i] : kNaN;
+    sums.zero_();
+    counts.zero_();
+    return out;
+  }
+};
+
+void add_report(Window& w, const MlshLearner::Report& r) {
+  auto add_ppo = [&](size_t at, const algos::PpoStats& s) {
+    if (s.steps == 0) return;  // this level did not learn on this rollout
+    for (double v : {s.policy, s.value, s.entropy, s.clip_fraction, s.approx_kl}) w.add(at++, v);
+  };
+  add_ppo(kMasterTerms, r.master);
+  add_ppo(kSubTerms, r.subpolicy);
+  w.sums.data_ptr<double>()[kMastersReset] += r.step.reset_masters ? 1.0 : 0.0;  // a count over the window, not a mean
+  w.counts.data_ptr<double>()[kMastersReset] = 1.0;
+  for (size_t k = 0; k < r.usage.size(); ++k) w.add(kUsage + k, r.usage[k]);
+}
+
+// One MLSH phase for the run loop: the phase engine above, its metrics window and the run's RNG.
+class MlshPhase : public Learner {
+ public:
+  MlshPhase(algos::MlshPolicy policy, const envs::TaskFamily& family, const RunConfig& rc, const MlshSettings& ms,
+            const PhasePlan& plan, at::Generator& gen)
+      : policy_(policy), family_(family), rc_(rc), ms_(ms), plan_(plan), gen_(gen),
+        learner_(policy, family, plan.env_phase, rc.env.envs_per_task, ms, plan.transfer, rc.seed, plan.engine_stream,
+                 gen),
+        window_(extra_columns(ms.subpolicies).size()) {}
+  envs::VecEnv& engine() override { return learner_.engine(); }
+  int64_t frames_per_update() const override { return int64_t(rc_.env.envs_per_task) * ms_.rollout_steps; }
+  void update(int64_t rollout) override { add_report(window_, learner_.iterate(rollout)); }
+  std::vector<double> take_window(int64_t) override { return window_.take(); }
+  std::string non_finite() const override {
+    const double* s = window_.sums.data_ptr<double>();
+    const std::vector<std::string> names = extra_columns(ms_.subpolicies);
+    for (size_t i = 0; i < names.size(); ++i)
+      if (!std::isfinite(s[i])) return names[i];
+    return "";
+  }
+  EvalResult evaluate() override {
+    return evaluate_mlsh(*policy_, family_, plan_.env_phase, rc_.eval_episodes_per_task, ms_.duration, rc_.seed,
+                         plan_.eval_stream);
+  }
+  void save(CheckpointWriter& out) override {
+    out.rng(gen_);
+    learner_.save(out);
+    out.tensor("window_sums", window_.sums);
+    out.tensor("window_counts", window_.counts);
+  }
+  void load(const Checkpoint& in) override {
+    learner_.load(in);
+    in.load_tensor("window_sums", window_.sums);
+    in.load_tensor("window_counts", window_.counts);
+  }
+
+ private:
+  algos::MlshPolicy policy_;
+  const envs::TaskFamily& family_;
+  const RunConfig& rc_;
+  const MlshSettings& ms_;
+  PhasePlan plan_;
+  at::Generator& gen_;
+  MlshLearner learner_;
+  Window window_;
+};
+
+class MlshMethod : public Method {
+ public:
+  explicit MlshMethod(const MethodContext& ctx)
+      : rc_(ctx.rc), family_(ctx.family), ms_(mlsh_settings(ctx.config)),
+        gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(ctx.rc.seed, 7919))) {}
+
+  std::vector<std::string> metric_columns() const override { return extra_columns(ms_.subpolicies); }
+  void check_from(bool has_from) const override { require_trained_for_transfer(rc_, has_from); }
+
+  void init(Start how, const Checkpoint* c, const std::string& label) override {
+    const envs::EnvSpec& es = family_.spec();
+    const int train_tasks = int(family_.tasks(envs::Phase::Train).size());
+    const algos::MlshNetConfig net{es.obs_dim, es.num_actions, ms_.subpolicies, train_tasks, ms_.hidden, ms_.layers};
+    if (how == Start::Fresh) {
+      policy_ = algos::MlshPolicy(net, gen_);
+      return;
+    }
+    algos::MlshNetConfig saved;
+    try {
+      saved = structure_from_json(c->structure());
+    } catch (const std::exception& e) {
+      throw std::runtime_error(fmt::format("{}: checkpoint '{}' is not an MLSH checkpoint: {}", label, c->path(), e.what()));
+    }
+    if (saved.obs_dim != net.obs_dim || saved.num_actions != net.num_actions ||
+        saved.num_subpolicies != net.num_subpolicies || saved.hidden != net.hidden || saved.layers != net.layers)
+      throw std::runtime_error(fmt::format("{}: the checkpoint's networks (obs_dim {}, actions {}, sub-policies {}, "
+                                           "{}x{}) do not fit this config", label, saved.obs_dim, saved.num_actions,
+                                           saved.num_subpolicies, saved.layers, saved.hidden));
+    policy_ = algos::MlshPolicy(saved, gen_);
+    c->load_model(*policy_);
+    if (how == Start::Resume) c->load_rng(gen_);  // the run's one RNG continues; --from keeps this run's
+  }
+
+  torch::nn::Module& model() override { return *policy_; }
+  nlohmann::json structure() const override { return structure_json(policy_->config()); }
+
+  // Hard options: the sub-policies are kept as they are; fresh masters learn the test tasks.
+  void before_transfer() override { policy_->replace_masters(int(family_.tasks(envs::Phase::Test).size()), gen_); }
+
+  std::unique_ptr<Learner> learner(const PhasePlan& plan) override {
+    return std::make_unique<MlshPhase>(policy_, family_, rc_, ms_, plan, gen_);
+  }
+  int64_t frames_per_update(const PhasePlan&) const override {
+    return int64_t(rc_.env.envs_per_task) * ms_.rollout_steps;
+  }
+
+  nlohmann::json summary_extra(const RunSummary& summary) override {
+    nlohmann::json extra;
+    extra["subpolicy_goals"] = nullptr;
+    if (summary.train) {
+      const int64_t per_iteration = ms_.schedule.warmup + ms_.schedule.joint;
+      extra["train_iterations"] = double(summary.train->updates) / double(per_iteration);
+      extra["train_ends_at_iteration_position"] = summary.train->updates % per_iteration;
+    }
+    // Sub-policies never change at transfer, so the goals after the run are those after option learning.
+    if (rc_.env.family == "moving-bandits")
+      extra["subpolicy_goals"] = option_goals_json(moving_bandits_option_goals(
+          mlsh_subpolicy_actor(*policy_), ms_.subpolicies, ms_.diagnostic_episodes, rc_.env.family_settings.time_limit,
+          rc_.env.family_settings.plus_action, rc_.seed, 200));
+    extra["mlsh"] = {{"subpolicies", ms_.subpolicies}, {"duration", ms_.duration}, {"rollout_steps", ms_.rollout_steps},
+                     {"frames_per_rollout", int64_t(rc_.env.envs_per_task) * ms_.rollout_steps},
+                     {"warmup", ms_.schedule.warmup}, {"joint", ms_.schedule.joint}};
+    return extra;
+  }
+
+ private:
+  const RunConfig& rc_;
+  const envs::TaskFamily& family_;
+  MlshSettings ms_;
+  at::Generator gen_;
+  algos::MlshPolicy policy_{nullptr};
+};
+
+}  // namespace
+
+void check_mlsh(const io::Config& config, const RunConfig& rc) {
+  if (rc.ppo.enabled)
+    throw io::ConfigError("optim.method = \"ppo\" applies to msol, distral and flat; algo = \"mlsh\" has its own "
+                          "optimiser settings: remove optim.method");
+  const int64_t frames_per_rollout = int64_t(rc.env.envs_per_task) * config.get_int("mlsh.rollout_steps");
+  for (const auto& [name, frames, on] : {std::tuple{"train", rc.train.frames_per_task, rc.run_train},
+                                         std::tuple{"transfer", rc.transfer.frames_per_task, rc.run_transfer}})
+    if (on && frames < frames_per_rollout)
+      throw io::ConfigError(fmt::format("{}.frames_per_task = {} is less than one MLSH rollout ({} frames per task = "
+                                        "env.envs_per_task x mlsh.rollout_steps); raise it", name, frames,
+                                        frames_per_rollout));
+}
+
+std::unique_ptr<Method> make_mlsh_method(const MethodContext& ctx) { return std::make_unique<MlshMethod>(ctx); }
+
+void add_mlsh_keys(io::ConfigSchema& s) {
+  // MLSH (Frans et al. 2018): sub-policies are model.options; PPO per level.
+  s.add_int("mlsh.duration", 10, "mlsh: N, steps between the master's sub-policy choices (fixed option duration)", 1,
+            100000);
+  s.add_float("mlsh.epsilon", 0.1, "mlsh: probability that a choice is a uniformly random sub-policy", 0.0, 1.0);
+  s.add_int("mlsh.rollout_steps", 2000, "mlsh: T, steps per env per rollout", 1, 1000000);
+  s.add_int("mlsh.warmup", 9, "mlsh: W, warm-up rollouts per task iteration (masters only)", 0, 1000000);
+  s.add_int("mlsh.joint", 1, "mlsh: U, joint rollouts per task iteration (masters and sub-policies)", 1, 1000000);
+  s.add_int("mlsh.hidden", 32, "mlsh: width of every network's hidden layers (tanh)", 1, 65536);
+  s.add_int("mlsh.layers", 2, "mlsh: hidden layers of every network", 0, 16);
+  s.add_float("mlsh.gamma", 0.99, "mlsh: discount (per step for sub-policies, per decision for masters)", 0.0, 1.0);
+  s.add_float("mlsh.gae_lambda", 0.98, "mlsh: GAE lambda", 0.0, 1.0);
+  s.add_float("mlsh.clip", 0.2, "mlsh: PPO clip epsilon", 0.0, 10.0, true);
+  s.add_int("mlsh.epochs", 10, "mlsh: PPO epochs per update", 1, 1000);
+  s.add_float("mlsh.master_lr", 1e-2, "mlsh: Adam learning rate of the masters", 0.0, 10.0, true);
+  s.add_int("mlsh.master_minibatch", 64, "mlsh: master decisions per task per PPO minibatch", 1, 1000000);
+  s.add_float("mlsh.subpolicy_lr", 3e-4, "mlsh: Adam learning rate of the sub-policies", 0.0, 10.0, true);
+  s.add_int("mlsh.subpolicy_minibatches", 15, "mlsh: PPO minibatches per epoch of each sub-policy", 1, 100000);
+  s.add_float("mlsh.value_coef", 1.0, "mlsh: weight of the value loss (V - R)^2", 0.0, 1e6);
+  s.add_float("mlsh.entropy", 0.0, "mlsh: PPO entropy bonus", 0.0, 1e3);
+  s.add_int("mlsh.goal_episodes", 100,
+            "mlsh on moving-bandits: episodes per sub-policy of the option-goal diagnostic in summary.json", 1, 100000);
+}
+
+}  // namespace msol::train

@@ -1,0 +1,353 @@
+// Option-Critic's method: A2C-style option learning on the training tasks with the task id as input, then
+// training on the test tasks (new task-id slots for unseen tasks); the run loop (train/run_loop.h) drives its
+// learner.
+#include "train/option_critic_method.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <nlohmann/json.hpp>
+
+#include "algos/msol.h"
+#include "train/obs.h"
+#include "train/run_loop.h"
+
+namespace msol::train {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+nlohmann::json structure_json(const models::OptionCriticNetConfig& c, const TaskSlots& slots) {
+  return {{"obs_dim", c.obs_dim}, {"task_slots", c.task_slots}, {"num_options", c.num_options},
+          {"num_actions", c.num_actions}, {"hidden", c.hidden}, {"hidden2", c.hidden2}, {"slot_names", slots.names}};
+}
+
+// The greedy Option-Critic policy with the task id of each env's task.
+class OptionCriticEvalActor : public EvalActor {
+ public:
+  OptionCriticEvalActor(models::OptionCriticNetImpl& net, const std::vector<int64_t>& slots)
+      : net_(net), slots_(slots), unused_(at::make_generator<at::CPUGeneratorImpl>(0)) {}
+  void act(const envs::VecEnv& env, int64_t* actions, float* decision, float* ended) override {
+    torch::NoGradGuard no_grad;
+    const int n = env.num_envs(), dim = env.spec().obs_dim, m = net_.config().num_options;
+    if (!obs_.defined()) {
+      std::vector<int64_t> per_env;
+      for (int i = 0; i < n; ++i) per_env.push_back(slots_[size_t(env.task_of(i))]);
+      slot_ = torch::tensor(per_env, torch::kInt64);
+      obs_ = torch::zeros({n, dim});
+      z_cur_ = torch::full({n}, m, torch::kInt64);
+    }
+    write_dense_obs(env, obs_.data_ptr<float>());
+    const torch::Tensor start = flags_view(env.episode_start(), n);
+    const torch::Tensor z_prev = torch::where(start > 0.5, torch::full_like(z_cur_, m), z_cur_);
+    const algos::OptionCriticDecision d =
+        algos::option_critic_decide(net_.forward(obs_, slot_), z_prev, start, 0.0, true, unused_);
+    std::memcpy(actions, d.a.contiguous().data_ptr<int64_t>(), size_t(n) * sizeof(int64_t));
+    const torch::Tensor b = d.b.contiguous();
+    for (int i = 0; i < n; ++i) {
+      decision[i] = env.episode_start()[i] ? 0.0f : 1.0f;
+      ended[i] = b.data_ptr<float>()[i];
+    }
+    z_cur_ = d.z;
+  }
+
+ private:
+  models::OptionCriticNetImpl& net_;
+  std::vector<int64_t> slots_;
+  at::Generator unused_;
+  torch::Tensor slot_, obs_, z_cur_;
+};
+
+}  // namespace
+
+TaskSlots task_slots(const envs::TaskFamily& family) {
+  TaskSlots s;
+  for (const std::string& name : family.tasks(envs::Phase::Train)) {
+    s.train.push_back(int64_t(s.names.size()));
+    s.names.push_back(name);
+  }
+  for (const std::string& name : family.tasks(envs::Phase::Test)) {
+    const auto it = std::find(s.names.begin(), s.names.begin() + int64_t(s.train.size()), name);
+    if (it != s.names.begin() + int64_t(s.train.size())) {
+      s.test.push_back(int64_t(it - s.names.begin()));
+    } else {
+      s.test.push_back(int64_t(s.names.size()));
+      s.names.push_back(name);
+    }
+  }
+  return s;
+}
+
+OptionCriticLearnerSettings option_critic_settings(const io::Config& c, const RunConfig& rc, bool transfer) {
+  OptionCriticLearnerSettings s;
+  s.oc.epsilon = c.get_float("oc.epsilon");
+  s.oc.xi = c.get_float("oc.xi");
+  s.oc.entropy = c.get_float("oc.entropy");
+  s.oc.value_coef = rc.optim.value_coef;
+  s.n_steps = rc.optim.n_steps;
+  s.gamma = rc.optim.gamma;
+  s.lr = transfer ? rc.transfer.lr : rc.train.lr;
+  s.rms_alpha = rc.optim.rms_alpha;
+  s.rms_eps = rc.optim.rms_eps;
+  s.max_grad_norm = rc.optim.max_grad_norm;
+  s.truncation_bootstrap = rc.optim.truncation_bootstrap;
+  return s;
+}
+
+OptionCriticLearner::OptionCriticLearner(models::OptionCriticNet net, const envs::TaskFamily& family, envs::Phase phase,
+                                         int envs_per_task, std::vector<int64_t> slots,
+                                         const OptionCriticLearnerSettings& settings, uint64_t seed, uint64_t stream,
+                                         at::Generator& gen)
+    : net_(std::move(net)), settings_(settings), env_(family, phase, envs_per_task, seed, stream), gen_(gen) {
+  if (int(slots.size()) != env_.num_tasks()) throw std::logic_error("option-critic learner: one slot per task");
+  const int64_t n = env_.num_envs(), steps = settings_.n_steps, dim = env_.spec().obs_dim;
+  std::vector<int64_t> per_env;
+  for (int64_t i = 0; i < n; ++i) per_env.push_back(slots[size_t(env_.task_of(int(i)))]);
+  slots_ = torch::tensor(per_env, torch::kInt64);
+  row_slots_ = slots_.repeat({steps});  // rows are time-major: row t*N + i
+  obs_ = torch::zeros({steps, n, dim});
+  final_obs_buf_ = torch::zeros({n, dim});
+  next_obs_ = torch::zeros({n, dim});
+  for (torch::Tensor* t : {&z_prev_, &z_, &a_}) *t = torch::zeros({steps, n}, torch::kInt64);
+  for (torch::Tensor* t : {&b_, &mask_, &reward_, &done_}) *t = torch::zeros({steps, n});
+  z_cur_ = torch::full({n}, net_->config().num_options, torch::kInt64);
+  opt_ = std::make_unique<torch::optim::RMSprop>(
+      net_->parameters(),
+      torch::optim::RMSpropOptions(settings_.lr).alpha(settings_.rms_alpha).eps(settings_.rms_eps));
+  env_.reset();
+}
+
+void OptionCriticLearner::save(CheckpointWriter& out) {
+  out.optimizer("rmsprop", *opt_);
+  out.engine(env_);
+  out.tensor("option", z_cur_);
+  out.tensor("final_obs", final_obs_buf_);
+}
+
+void OptionCriticLearner::load(const Checkpoint& in) {
+  in.load_optimizer("rmsprop", *opt_);
+  in.load_engine(env_);
+  in.load_tensor("option", z_cur_);
+  in.load_tensor("final_obs", final_obs_buf_);
+}
+
+void OptionCriticLearner::rollout() {
+  torch::NoGradGuard no_grad;
+  const int64_t n = env_.num_envs(), dim = env_.spec().obs_dim;
+  const int m = net_->config().num_options;
+  const double eps = settings_.oc.epsilon;
+  for (int64_t t = 0; t < settings_.n_steps; ++t) {
+    write_dense_obs(env_, obs_[t].data_ptr<float>());
+    const torch::Tensor start = flags_view(env_.episode_start(), n);
+    const torch::Tensor z_prev = torch::where(start > 0.5, torch::full_like(z_cur_, m), z_cur_);
+    const models::OptionCriticOutput out = net_->forward(obs_[t], slots_);
+    const algos::OptionCriticDecision d = algos::option_critic_decide(out, z_prev, start, eps, false, gen_);
+    const torch::Tensor a = d.a.contiguous();
+    env_.step(a.data_ptr<int64_t>());
+    torch::Tensor reward = torch::from_blob(const_cast<float*>(env_.rewards()), {n}, torch::kFloat).clone();
+    const torch::Tensor truncated = flags_view(env_.truncated(), n);
+    bool any_truncated = false;
+    for (int64_t i = 0; i < n; ++i)
+      if (env_.truncated()[i]) {
+        any_truncated = true;
+        write_dense_final_obs(env_, int(i), final_obs_buf_.data_ptr<float>() + i * dim);
+      }
+    if (settings_.truncation_bootstrap && any_truncated) {
+      // A time limit is not terminal: fold gamma U(s_T, o_T) of the truncated state into the last reward.
+      const models::OptionCriticOutput last = net_->forward(final_obs_buf_, slots_);
+      reward = algos::bootstrap_truncated(reward, algos::arrival_value(last, d.z, eps), truncated, settings_.gamma);
+    }
+    z_prev_[t].copy_(z_prev);
+    z_[t].copy_(d.z);
+    a_[t].copy_(a);
+    b_[t].copy_(d.b);
+    mask_[t].copy_(1.0 - start);
+    reward_[t].copy_(reward);
+    done_[t].copy_(torch::maximum(flags_view(env_.terminated(), n), truncated));
+    z_cur_ = d.z;
+  }
+  write_dense_obs(env_, next_obs_.data_ptr<float>());
+}
+
+torch::Tensor OptionCriticLearner::update() {
+  rollout();
+  const int64_t n = env_.num_envs(), steps = settings_.n_steps, dim = env_.spec().obs_dim;
+  const int m = net_->config().num_options;
+  torch::Tensor bootstrap;
+  {
+    torch::NoGradGuard no_grad;
+    // U(s_{t+n}, o_{t+n-1}); where s_{t+n} starts a new episode the last step is done and ignores it.
+    bootstrap = algos::arrival_value(net_->forward(next_obs_, slots_), z_cur_.clamp_max(m - 1), settings_.oc.epsilon);
+  }
+  const torch::Tensor returns = algos::n_step_returns(reward_, done_, bootstrap, settings_.gamma);
+  const models::OptionCriticOutput out = net_->forward(obs_.view({steps * n, dim}), row_slots_);
+  algos::OptionCriticBatch batch{z_prev_.view({-1}), z_.view({-1}), a_.view({-1}), mask_.view({-1}), returns.view({-1})};
+  const algos::OptionCriticLoss loss = algos::option_critic_loss(out, batch, settings_.oc);
+  opt_->zero_grad();
+  loss.total.backward();
+  torch::nn::utils::clip_grad_norm_(net_->parameters(), settings_.max_grad_norm);
+  opt_->step();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor head = torch::stack({loss.critic.detach(), loss.policy.detach(), loss.termination.detach(),
+                                           loss.entropy.detach(), (b_ * mask_).sum(), mask_.sum()});
+  return torch::cat({head.to(torch::kFloat64), torch::one_hot(z_.view({-1}), m).sum(0).to(torch::kFloat64)});
+}
+
+EvalResult evaluate_option_critic(models::OptionCriticNetImpl& net, const envs::TaskFamily& family, envs::Phase phase,
+                                  const std::vector<int64_t>& slots, int episodes_per_task, uint64_t seed,
+                                  uint64_t stream) {
+  OptionCriticEvalActor actor(net, slots);
+  return evaluate(actor, family, phase, episodes_per_task, seed, stream);
+}
+
+namespace {
+
+// Window sums (float64 [kStatSlots + m]) -> the extra columns.
+std::vector<double> window_row(const torch::Tensor& window, int64_t updates, int m) {
+  using L = OptionCriticLearner;
+  const double* v = window.data_ptr<double>();
+  const double u = double(std::max<int64_t>(updates, 1));
+  std::vector<double> row = {v[L::kCritic] / u, v[L::kPolicy] / u, v[L::kTermination] / u, v[L::kEntropy] / u,
+                             v[L::kDecisions] > 0 ? v[L::kTerminations] / v[L::kDecisions] : kNaN};
+  double steps = 0.0;
+  for (int k = 0; k < m; ++k) steps += v[L::kStatSlots + k];
+  for (int k = 0; k < m; ++k) row.push_back(steps > 0 ? v[L::kStatSlots + k] / steps : kNaN);
+  return row;
+}
+
+
+const std::vector<std::string>& window_names() {
+  static const std::vector<std::string> names = {"value_loss", "policy_loss", "termination_loss", "entropy",
+                                                 "terminations", "decisions"};
+  return names;
+}
+
+// One Option-Critic phase for the run loop: the phase engine above, its metrics window and the run's RNG.
+class OptionCriticPhase : public Learner {
+ public:
+  OptionCriticPhase(models::OptionCriticNet net, const envs::TaskFamily& family, const io::Config& config,
+                    const RunConfig& rc, const TaskSlots& slots, const PhasePlan& plan, at::Generator& gen)
+      : net_(net), family_(family), rc_(rc), plan_(plan), gen_(gen), slots_(plan.transfer ? slots.test : slots.train),
+        m_(rc.model.options),
+        learner_(net, family, plan.env_phase, rc.env.envs_per_task, slots_,
+                 option_critic_settings(config, rc, plan.transfer), rc.seed, plan.engine_stream, gen),
+        window_(torch::zeros({OptionCriticLearner::kStatSlots + m_}, torch::kFloat64)) {}
+  envs::VecEnv& engine() override { return learner_.engine(); }
+  int64_t frames_per_update() const override { return learner_.frames_per_update(); }
+  void update(int64_t) override { window_ += learner_.update(); }
+  std::vector<double> take_window(int64_t updates) override {
+    std::vector<double> row = window_row(window_, updates, m_);
+    window_.zero_();
+    return row;
+  }
+  std::string non_finite() const override {
+    const double* v = window_.data_ptr<double>();
+    for (int64_t k = 0; k < window_.numel(); ++k)
+      if (!std::isfinite(v[k]))
+        return k < OptionCriticLearner::kStatSlots ? window_names()[size_t(k)]
+                                                   : fmt::format("usage_{}", k - OptionCriticLearner::kStatSlots);
+    return "";
+  }
+  EvalResult evaluate() override {
+    return evaluate_option_critic(*net_, family_, plan_.env_phase, slots_, rc_.eval_episodes_per_task, rc_.seed,
+                                  plan_.eval_stream);
+  }
+  void save(CheckpointWriter& out) override {
+    out.rng(gen_);
+    learner_.save(out);
+    out.tensor("window", window_);
+  }
+  void load(const Checkpoint& in) override {
+    learner_.load(in);
+    in.load_tensor("window", window_);
+  }
+
+ private:
+  models::OptionCriticNet net_;
+  const envs::TaskFamily& family_;
+  const RunConfig& rc_;
+  PhasePlan plan_;
+  at::Generator& gen_;
+  std::vector<int64_t> slots_;
+  int m_;
+  OptionCriticLearner learner_;
+  torch::Tensor window_;
+};
+
+class OptionCriticMethod : public Method {
+ public:
+  explicit OptionCriticMethod(const MethodContext& ctx)
+      : config_(ctx.config), rc_(ctx.rc), family_(ctx.family), slots_(task_slots(ctx.family)),
+        gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(ctx.rc.seed, 7919))) {
+    const envs::EnvSpec& es = family_.spec();
+    net_config_ = {es.obs_dim, slots_.count(), rc_.model.options, es.num_actions, rc_.model.hidden, rc_.model.hidden2};
+  }
+
+  std::vector<std::string> metric_columns() const override {
+    std::vector<std::string> c = {"value_loss", "policy_loss", "termination_loss", "entropy", "termination_rate"};
+    for (int k = 0; k < rc_.model.options; ++k) c.push_back(fmt::format("usage_{}", k));
+    return c;
+  }
+  void check_from(bool has_from) const override { require_trained_for_transfer(rc_, has_from); }
+
+  void init(Start how, const Checkpoint* c, const std::string& label) override {
+    net_ = models::OptionCriticNet(net_config_, gen_);
+    if (how == Start::Fresh) return;
+    if (c->structure() != structure())
+      throw std::runtime_error(fmt::format("{}: the checkpoint's network or task slots {} do not fit this config",
+                                           label, c->structure().dump()));
+    c->load_model(*net_);
+    if (how == Start::Resume) c->load_rng(gen_);  // the run's one RNG continues; --from keeps this run's
+  }
+
+  torch::nn::Module& model() override { return *net_; }
+  nlohmann::json structure() const override { return structure_json(net_config_, slots_); }
+  void before_transfer() override {}  // the same network; the test tasks read their own task-id slots
+
+  std::unique_ptr<Learner> learner(const PhasePlan& plan) override {
+    return std::make_unique<OptionCriticPhase>(net_, family_, config_, rc_, slots_, plan, gen_);
+  }
+  int64_t frames_per_update(const PhasePlan&) const override {
+    return int64_t(rc_.env.envs_per_task) * rc_.optim.n_steps;
+  }
+  nlohmann::json summary_extra(const RunSummary&) override {
+    nlohmann::json extra;
+    extra["task_slots"] = {{"names", slots_.names}, {"train", slots_.train}, {"transfer", slots_.test}};
+    return extra;
+  }
+
+ private:
+  const io::Config& config_;
+  const RunConfig& rc_;
+  const envs::TaskFamily& family_;
+  TaskSlots slots_;
+  at::Generator gen_;
+  models::OptionCriticNetConfig net_config_;
+  models::OptionCriticNet net_{nullptr};
+};
+
+}  // namespace
+
+void check_option_critic(const io::Config&, const RunConfig& rc) {
+  if (rc.ppo.enabled)
+    throw io::ConfigError("optim.method = \"ppo\" applies to msol, distral and flat; algo = \"option-critic\" has its "
+                          "own optimiser settings: remove optim.method");
+}
+
+std::unique_ptr<Method> make_option_critic_method(const MethodContext& ctx) {
+  return std::make_unique<OptionCriticMethod>(ctx);
+}
+
+void add_option_critic_keys(io::ConfigSchema& s) {
+  // Option-Critic (Bacon et al. 2017), A2C style: optim.* (n_steps, gamma, RMSprop, clip, value_coef),
+  // train.lr / transfer.lr, model.options, model.hidden and model.hidden2 (relu trunk) are shared keys.
+  s.add_float("oc.epsilon", 0.1, "option-critic: epsilon-greedy over options (also in V = (1-eps) max Q + eps mean Q)",
+              0.0, 1.0);
+  s.add_float("oc.xi", 0.01, "option-critic: termination regulariser xi in beta (Q(s,o) - V(s) + xi)", 0.0, 1e3);
+  s.add_float("oc.entropy", 0.01, "option-critic: entropy bonus of the intra-option policies", 0.0, 1e3);
+}
+
+}  // namespace msol::train

@@ -1,0 +1,43 @@
+// The method registry: one line per method.
+#include "train/registry.h"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include "train/mlsh_method.h"
+#include "train/msol_method.h"
+#include "train/option_critic_method.h"
+#include "train/run_loop.h"
+
+namespace msol::train {
+
+const std::vector<MethodInfo>& methods() {
+  static const std::vector<MethodInfo> table = {
+      {"msol", "hierarchical soft options (MSOL)", add_msol_keys, check_msol, make_msol_method(MsolVariant::Msol)},
+      {"distral", "one option, no hierarchy (Distral)", nullptr, check_msol, make_msol_method(MsolVariant::Distral)},
+      {"mlsh", "shared hard sub-policies with a fixed duration (MLSH)", add_mlsh_keys, check_mlsh, make_mlsh_method},
+      {"option-critic", "Option-Critic with the task id as input", add_option_critic_keys, check_option_critic,
+       make_option_critic_method},
+      {"flat", "A2C on the transfer tasks alone", nullptr, check_msol, make_msol_method(MsolVariant::Flat)},
+  };
+  return table;
+}
+
+std::vector<std::string> method_names() {
+  std::vector<std::string> names;
+  for (const MethodInfo& m : methods()) names.push_back(m.name);
+  return names;
+}
+
+const MethodInfo& method_info(const std::string& name) {
+  for (const MethodInfo& m : methods())
+    if (m.name == name) return m;
+  throw io::ConfigError(fmt::format("algo = \"{}\" is not a method; known: {}", name, fmt::join(method_names(), ", ")));
+}
+
+void require_trained_for_transfer(const RunConfig& rc, bool has_from) {
+  if (!rc.run_train && !has_from)
+    throw io::ConfigError("phases = \"transfer\" needs a trained checkpoint: pass --from RUN_DIR_OR_CHECKPOINT");
+}
+
+}  // namespace msol::train

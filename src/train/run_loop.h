@@ -1,0 +1,139 @@
+// The one run loop of every method: it owns the run directory (config.toml, run.json, metrics.csv,
+// checkpoints/, summary.json), the phases (option learning on the training tasks, then transfer to the test
+// tasks), the cadences of logging, evaluation and checkpoints, the resume point, stop signals, the divergence
+// guard and failed writes, and drives a method's Learner one update at a time.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "envs/task_family.h"
+#include "envs/vec_env.h"
+#include "io/config.h"
+#include "train/checkpoint.h"
+#include "train/evaluate.h"
+#include "train/run_config.h"
+
+namespace msol::train {
+
+struct RunOptions {
+  std::string out_dir;          // the run directory (must not exist yet, unless resuming it)
+  std::string from_checkpoint;  // start the transfer from this trained checkpoint (or run directory)
+  bool quiet = false;           // no progress output
+  bool resume = false;          // continue the run in out_dir from its last checkpoint
+  // Testing hooks: behave as if SIGTERM arrived after this many updates of this invocation (< 0: never);
+  // overwrite the networks' first parameter with NaN after this many updates of this invocation (< 0: never).
+  int64_t stop_after_updates = -1;
+  int64_t poison_after_updates = -1;
+};
+
+// SIGINT/SIGTERM arrived: the current update was finished, a checkpoint written and the logs flushed.
+struct Interrupted : std::runtime_error {
+  Interrupted(int sig, const std::string& what) : std::runtime_error(what), signal(sig) {}
+  int signal;
+};
+
+// The run stopped before its end: a non-finite loss or parameter, or a file that could not be written. The
+// message names the cause, the path and what survives; the last good checkpoint is kept.
+struct RunStopped : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// While alive (run() holds one), SIGINT and SIGTERM ask the running phase to stop after its current update;
+// the previous handlers are restored on destruction.
+class StopSignals {
+ public:
+  StopSignals();
+  ~StopSignals();
+  StopSignals(const StopSignals&) = delete;
+  StopSignals& operator=(const StopSignals&) = delete;
+  int pending() const;  // the signal number, or 0
+
+ private:
+  void (*previous_int_)(int) = nullptr;
+  void (*previous_term_)(int) = nullptr;
+};
+
+struct PhaseSummary {
+  double final_eval_return = 0.0;
+  std::vector<double> final_eval_task_returns;
+  double eval_optimal_return = 0.0;  // the optimum of the evaluation's start states (NaN: no oracle)
+  int64_t frames_per_task = 0;
+  int64_t updates = 0;
+  double fps = 0.0;      // env frames per second, all tasks together
+  double seconds = 0.0;
+};
+
+struct RunSummary {
+  std::optional<PhaseSummary> train, transfer;
+};
+
+// One phase of a run: its name, tasks, budget, the engine and evaluation streams and the run step of its update 0.
+struct PhasePlan {
+  std::string name;  // "train" | "transfer"
+  envs::Phase env_phase = envs::Phase::Train;
+  bool transfer = false;
+  int64_t frames_per_task = 0;
+  uint64_t engine_stream = 0, eval_stream = 100;
+  int64_t step_offset = 0;
+};
+
+// A method's side of one phase: its engine, networks' optimisers and metrics window.
+class Learner {
+ public:
+  virtual ~Learner() = default;
+  virtual envs::VecEnv& engine() = 0;
+  // Frames per task of one update (the loop's unit).
+  virtual int64_t frames_per_update() const = 0;
+  virtual void update(int64_t update) = 0;  // update number `update` (from 0) of the phase, into the window
+  // The method's metrics columns for the `updates` updates since the last row; the window then starts afresh.
+  virtual std::vector<double> take_window(int64_t updates) = 0;
+  // The first quantity of the window that is not finite ("value_loss"), or empty: the divergence guard.
+  virtual std::string non_finite() const = 0;
+  virtual EvalResult evaluate() = 0;
+  // Everything besides the networks and the loop's own bookkeeping that continues the phase exactly.
+  virtual void save(CheckpointWriter& out) = 0;
+  virtual void load(const Checkpoint& in) = 0;
+};
+
+// How a run's networks start.
+enum class Start { Fresh, Resume, From };
+
+// A method for one run: its networks across phases, and a Learner per phase (train/registry.h makes them).
+class Method {
+ public:
+  virtual ~Method() = default;
+  // Extra metrics.csv columns, between eval_return and fps.
+  virtual std::vector<std::string> metric_columns() const = 0;
+  // Refuses (io::ConfigError) --from where the method cannot use it, or its absence where it needs one.
+  virtual void check_from(bool has_from) const;
+  // The networks: fresh, from a checkpoint of this run (Resume), or from a trained run (From, --from; for a
+  // method without a training phase, `checkpoint` may be null). Throws naming `label` when it does not fit.
+  virtual void init(Start how, const Checkpoint* checkpoint, const std::string& label) = 0;
+  virtual torch::nn::Module& model() = 0;
+  virtual nlohmann::json structure() const = 0;  // the networks' shapes, saved with every checkpoint
+  // Before a transfer phase that starts afresh (not when resuming inside it).
+  virtual void before_transfer() = 0;
+  virtual std::unique_ptr<Learner> learner(const PhasePlan& plan) = 0;
+  virtual int64_t frames_per_update(const PhasePlan& plan) const = 0;
+  // The method's own summary.json entries, after the last phase.
+  virtual nlohmann::json summary_extra(const RunSummary& summary) = 0;
+};
+
+// Runs the phases the config names with the method registered under `algo`; writes the run directory.
+// Throws io::ConfigError (inconsistent options), Interrupted, RunStopped, or std::runtime_error (a bad run
+// directory or checkpoint) with one line naming the problem.
+RunSummary run(const io::Config& config, const RunOptions& options);
+
+// Env frames per second (all tasks together) of the training phase's learner (rollout and update) after a
+// warm-up, with no logging, evaluation or checkpoints: what `msol bench` reports as train_fps.
+double measure_training_fps(const io::Config& config, int64_t warmup_updates, int64_t updates);
+
+}  // namespace msol::train
