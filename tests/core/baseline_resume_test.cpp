@@ -1,7 +1,7 @@
 // Interrupted baseline runs (MLSH on Moving Bandits, Option-Critic on Taxi): stopped as by SIGTERM, or killed
 // after a periodic checkpoint, and resumed, they end bitwise like an uninterrupted run of the same seed: the
 // metrics rows (but for fps and elapsed_s), the final parameters of both phases and summary.json (but for its
-// timings). Finished runs, other directories and checkpoints of older builds are refused by --resume.
+// timings). Finished runs, other directories and checkpoints of the earlier layout are refused by --from and --resume.
 #include <gtest/gtest.h>
 
 #include <csignal>
@@ -14,50 +14,28 @@
 #include <string>
 #include <vector>
 
-#include "algos/mlsh.h"
 #include "io/checkpoint_file.h"
 #include "io/config.h"
-#include "models/mlp.h"
-#include "train/baseline_run.h"
 #include "train/run_config.h"
-#include "train/trainer.h"
+#include "train/run_loop.h"
 #include "test_support.h"
 
 namespace msol {
 namespace {
 namespace fs = std::filesystem;
 
-using Builder = std::function<std::shared_ptr<torch::nn::Module>(const nlohmann::json& structure, at::Generator& gen)>;
 
 // A baseline with tiny budgets: several metrics rows, evaluations and periodic checkpoints per phase.
 struct Baseline {
   std::string config_file;
   std::vector<std::string> sets;
-  std::string kind;  // of its checkpoints
-  Builder build;     // a network of a checkpoint's structure
+  std::string name;
   io::Config config(const std::vector<std::string>& more = {}) const {
     std::vector<std::string> all = sets;
     all.insert(all.end(), more.begin(), more.end());
     return testing::config_from(config_file, all);
   }
 };
-
-// Networks of a checkpoint's structure, to load its parameters into.
-std::shared_ptr<torch::nn::Module> mlsh_network(const nlohmann::json& s, at::Generator& gen) {
-  auto i = [&s](const char* key) { return s.at(key).get<int>(); };
-  return algos::MlshPolicy(algos::MlshNetConfig{i("obs_dim"), i("num_actions"), i("num_subpolicies"), i("num_tasks"),
-                                                i("hidden"), i("layers")},
-                           gen)
-      .ptr();
-}
-
-std::shared_ptr<torch::nn::Module> option_critic_network(const nlohmann::json& s, at::Generator& gen) {
-  auto i = [&s](const char* key) { return s.at(key).get<int>(); };
-  return models::OptionCriticNet(models::OptionCriticNetConfig{i("obs_dim"), i("task_slots"), i("num_options"),
-                                                               i("num_actions"), i("hidden"), i("hidden2")},
-                                 gen)
-      .ptr();
-}
 
 // 9 training rollouts (3 task iterations of 2 warm-up + 1 joint) and 5 transfer rollouts of 45 steps (90 frames
 // per task): episodes of 50 steps and sub-policy choices every 10 run on across rollouts. A metrics row every 2
@@ -67,14 +45,14 @@ const Baseline kMlsh{"moving-bandits-mlsh.toml",
                       "env.envs_per_task=2", "mlsh.warmup=2", "mlsh.joint=1", "mlsh.epochs=1", "log.interval_frames=180",
                       "eval.interval_frames=270", "eval.episodes_per_task=2", "log.checkpoint_interval_frames=180",
                       "mlsh.goal_episodes=5"},
-                     "msol-mlsh", mlsh_network};
+                     "mlsh"};
 
 // 40 training and 20 transfer updates (15 frames per task each); a metrics row every 4, a checkpoint every 10.
 const Baseline kOptionCritic{"taxi-option-critic.toml",
                              {"train.frames_per_task=600", "transfer.frames_per_task=300", "log.interval_frames=60",
                               "eval.interval_frames=300", "eval.episodes_per_task=2",
                               "log.checkpoint_interval_frames=150", "model.hidden=32", "model.hidden2=16"},
-                             "msol-option-critic", option_critic_network};
+                             "option-critic"};
 
 fs::path fresh(const std::string& name) { return testing::fresh_dir("baseline_resume_" + name); }
 
@@ -140,22 +118,10 @@ nlohmann::json summary_without_timing(const fs::path& dir) {
   return j;
 }
 
-// Every parameter of a checkpoint's network, flattened into one tensor.
-torch::Tensor parameters(const Baseline& algo, const fs::path& dir, const std::string& file) {
-  const train::baseline::ModuleCheckpoint c =
-      train::baseline::read_module_checkpoint((dir / "checkpoints" / file).string(), algo.kind);
-  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(1);
-  const std::shared_ptr<torch::nn::Module> net = algo.build(c.meta.at("structure"), gen);
-  train::baseline::load_module(*net, c);
-  std::vector<torch::Tensor> flat;
-  for (const torch::Tensor& p : net->parameters()) flat.push_back(p.detach().flatten());
-  return torch::cat(flat);
-}
-
 void expect_same_run(const Baseline& algo, const fs::path& a, const fs::path& b) {
   EXPECT_EQ(rows_without_timing(a), rows_without_timing(b));
   for (const char* file : {"train-final.ckpt", "transfer-final.ckpt"})
-    EXPECT_TRUE(torch::equal(parameters(algo, a, file), parameters(algo, b, file))) << file;
+    EXPECT_TRUE(testing::same_networks(a / "checkpoints" / file, b / "checkpoints" / file)) << algo.name << " " << file;
   EXPECT_EQ(summary_without_timing(a), summary_without_timing(b));
 }
 
@@ -243,25 +209,32 @@ TEST(BaselineResume, DirectoriesThatAreNoRunAndFinishedTrainingOnlyRunsAreRefuse
   fs::remove_all(trained);
 }
 
-// A checkpoint as an older build wrote it: no learner state.
-void strip_learner_state(const fs::path& file) {
+// A checkpoint as the layout-1 builds wrote it (kind "msol-mlsh", the network under "module").
+void make_layout_1(const fs::path& file) {
   io::CheckpointBlob blob = io::read_checkpoint(file.string());
-  blob.meta.erase("has_learner");
+  blob.kind = "msol-mlsh";
+  blob.meta.erase("layout");
   io::write_checkpoint_atomic(file.string(), blob);
 }
 
-TEST(BaselineResume, OlderCheckpointsStillStartATransferButCannotResumeARun) {
+TEST(BaselineResume, CheckpointsOfTheEarlierLayoutAreRefusedNamingTheLayoutForFromAndResume) {
   const fs::path trained = fresh("old_trained"), moved = fresh("old_transfer");
-  const io::Config train_only = kMlsh.config({"phases=train"});
-  train::run(train_only, quiet_options(trained));
-  strip_learner_state(trained / "checkpoints" / "train-final.ckpt");
+  train::run(kMlsh.config({"phases=train"}), quiet_options(trained));
+  make_layout_1(trained / "checkpoints" / "train-final.ckpt");
   train::RunOptions o = quiet_options(moved);
   o.from_checkpoint = trained.string();
-  EXPECT_TRUE(train::run(kMlsh.config({"phases=transfer"}), o).transfer.has_value());
+  try {
+    train::run(kMlsh.config({"phases=transfer"}), o);
+    FAIL() << "a layout-1 checkpoint started a transfer";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("layout 1"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("train it again"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(moved)) << "a refused --from must not leave a run directory";
   // The same run, as if killed after its last periodic checkpoint.
   fs::remove(trained / "checkpoints" / "train-final.ckpt");
-  strip_learner_state(newest(trained, "train"));
-  EXPECT_NE(resume_error(trained).find("older build"), std::string::npos) << resume_error(trained);
+  make_layout_1(newest(trained, "train"));
+  EXPECT_NE(resume_error(trained).find("layout 1"), std::string::npos) << resume_error(trained);
   fs::remove_all(trained);
   fs::remove_all(moved);
 }

@@ -56,6 +56,8 @@ const std::vector<GoldenRun>& golden_runs() {
   return runs;
 }
 
+void PrintTo(const GoldenRun& run, std::ostream* os) { *os << run.name; }
+
 fs::path golden_dir() { return fs::path(MSOL_SOURCE_DIR) / "tests" / "data" / "golden"; }
 bool recording() { return std::getenv("MSOL_GOLDEN_RECORD") != nullptr; }
 // MSOL_GOLDEN_BINARY runs another build's binary (e.g. the one the golden files were recorded with).

@@ -10,10 +10,10 @@
 #include "io/checkpoint_file.h"
 #include "models/hierarchical_policy.h"
 #include "test_support.h"
-#include "train/act.h"
-#include "train/checkpoint.h"
+#include "algos/msol_act.h"
+#include "train/msol_method.h"
 #include "train/run_config.h"
-#include "train/trainer.h"
+#include "train/run_loop.h"
 
 namespace msol {
 namespace {
@@ -70,13 +70,13 @@ TEST(Primitives, DecideTakesThePrimitivesActionAndForcesTheNextTermination) {
     p->master_->bias_.select(1, 3).fill_(50.0);
   }
   at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(7);
-  train::ActOptions o;
+  algos::ActOptions o;
   o.fixed_termination_prior = false;
   const int64_t n = 8;
   models::PolicyPass pass(*p, states(n));
   // Rows 0-3 continue option 0 (b sampled), rows 4-7 follow a primitive (b forced, no termination decision).
   const torch::Tensor z_prev = torch::tensor({0, 0, 0, 0, 2, 3, 4, 3}, torch::kInt64);
-  const train::Decision d = train::decide(pass, z_prev, torch::zeros({n}), o, gen);
+  const algos::Decision d = algos::decide(pass, z_prev, torch::zeros({n}), o, gen);
   for (int64_t r = 4; r < n; ++r) {
     EXPECT_EQ(d.b[r].item<float>(), 1.0f) << "row " << r;
     EXPECT_EQ(d.mask[r].item<float>(), 0.0f) << "row " << r;
@@ -91,7 +91,7 @@ TEST(Primitives, DecideTakesThePrimitivesActionAndForcesTheNextTermination) {
     }
   }
   o.greedy = true;
-  const train::Decision g = train::decide(pass, z_prev, torch::ones({n}), o, gen);
+  const algos::Decision g = algos::decide(pass, z_prev, torch::ones({n}), o, gen);
   EXPECT_TRUE(torch::equal(g.a, torch::ones({n}, torch::kInt64)));
 }
 
@@ -124,10 +124,10 @@ TEST_P(HardOptions, NeverChangeTheOptionPoliciesWhileTheMasterLearns) {
     train::run(with({"phases=transfer", "transfer.frames_per_task=" + frames}), o);
   }
   auto final_of = [&](const std::string& run, const std::string& phase) {
-    return train::load_checkpoint((dir / run / "checkpoints" / (phase + "-final.ckpt")).string());
+    return train::load_msol_checkpoint((dir / run / "checkpoints" / (phase + "-final.ckpt")).string());
   };
-  train::CheckpointContents trained = final_of("trained", "train");
-  train::CheckpointContents early = final_of("15", "transfer"), late = final_of("600", "transfer");
+  train::MsolCheckpoint trained = final_of("trained", "train");
+  train::MsolCheckpoint early = final_of("15", "transfer"), late = final_of("600", "transfer");
   auto before = trained.policy->named_parameters(true);
   auto after = late.policy->named_parameters(true);
   for (const std::string key : {"prior_policy.weight", "prior_policy.bias", "prior_termination.weight",
@@ -217,8 +217,8 @@ TEST(Flat, RunsOnTheTransferTasksAloneFromScratchOrATrainedEncoder) {
   const train::RunSummary p = train::run(config_from("taxi-flat-encoder.toml", with({"transfer.frames_per_task=15"})), o);
   ASSERT_TRUE(p.transfer);
   // After one update the state layers are still within a small step of the trained encoder's.
-  train::CheckpointContents t = train::load_checkpoint((trained / "checkpoints" / "train-final.ckpt").string());
-  train::CheckpointContents f = train::load_checkpoint((pretrained / "checkpoints" / "transfer-final.ckpt").string());
+  train::MsolCheckpoint t = train::load_msol_checkpoint((trained / "checkpoints" / "train-final.ckpt").string());
+  train::MsolCheckpoint f = train::load_msol_checkpoint((pretrained / "checkpoints" / "transfer-final.ckpt").string());
   const torch::Tensor w0 = t.policy->encoder(0)->named_parameters(true)["first_weight"];
   const torch::Tensor w1 = f.policy->encoder(0)->named_parameters(true)["first_weight"];
   EXPECT_LT((w1 - w0).abs().max().item<float>(), 0.01f);

@@ -13,10 +13,9 @@
 #include "algos/mlsh.h"
 #include "envs/task_family.h"
 #include "io/config.h"
-#include "train/baseline_run.h"
-#include "train/mlsh_trainer.h"
+#include "train/mlsh_method.h"
 #include "train/run_config.h"
-#include "train/trainer.h"
+#include "train/run_loop.h"
 #include "test_support.h"
 
 namespace msol {
@@ -372,7 +371,7 @@ extern "C" void count_signal(int) {}
 TEST(MlshRun, StopSignalsAreCaughtWhileABaselineRunsAndTheOldHandlersComeBack) {
   auto* before = std::signal(SIGTERM, count_signal);
   {
-    const train::baseline::StopSignals stop;
+    const train::StopSignals stop;
     EXPECT_EQ(stop.pending(), 0);
     std::raise(SIGTERM);
     EXPECT_EQ(stop.pending(), SIGTERM);

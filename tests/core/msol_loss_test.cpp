@@ -6,7 +6,7 @@
 
 #include "algos/msol.h"
 #include "reference_policy.h"
-#include "train/act.h"
+#include "algos/msol_act.h"
 #include "train/schedule.h"
 
 namespace msol {
@@ -170,7 +170,7 @@ TEST(Decide, EpisodeStartForcesTerminationAndZeroesTheTerminationTerm) {
   const torch::Tensor start = torch::ones({4});
   const torch::Tensor z_prev = torch::full({4}, 2, torch::kInt64);
   for (int rep = 0; rep < 20; ++rep) {
-    const train::Decision d = train::decide(pass, z_prev, start, {}, gen);
+    const algos::Decision d = algos::decide(pass, z_prev, start, {}, gen);
     EXPECT_TRUE(torch::equal(d.b, torch::ones({4})));
     EXPECT_TRUE(torch::equal(d.mask, torch::zeros({4})));
     EXPECT_TRUE(torch::equal(d.termination_log_ratio, torch::zeros({4})));
@@ -188,7 +188,7 @@ TEST(Decide, NoTerminationKeepsThePreviousOption) {
   const torch::Tensor obs = torch::tensor({0, 1, 2, 3}, torch::kInt64).view({4, 1});
   models::PolicyPass pass(*f.p, obs);
   const torch::Tensor z_prev = torch::tensor({0, 1, 1, 0}, torch::kInt64);
-  const train::Decision d = train::decide(pass, z_prev, torch::zeros({4}), {}, gen);
+  const algos::Decision d = algos::decide(pass, z_prev, torch::zeros({4}), {}, gen);
   EXPECT_TRUE(torch::equal(d.b, torch::zeros({4})));
   EXPECT_TRUE(torch::equal(d.z, z_prev));
   // ln p^T(b=0) - ln q^T(b=0) = ln 0.95 - ln 1
@@ -206,7 +206,7 @@ TEST(Decide, DistillationTargetIsOneExactlyWhenAFreshMasterSampleDiffersFromTheP
   const torch::Tensor obs = torch::tensor({0, 1, 2, 3}, torch::kInt64).view({4, 1});
   models::PolicyPass pass(*f.p, obs);
   const torch::Tensor z_prev = torch::tensor({1, 0, 1, 0}, torch::kInt64);
-  const train::Decision d = train::decide(pass, z_prev, torch::zeros({4}), {}, gen);
+  const algos::Decision d = algos::decide(pass, z_prev, torch::zeros({4}), {}, gen);
   EXPECT_TRUE(torch::equal(d.b_tilde, torch::tensor({0, 1, 0, 1}, torch::kInt64)));
 }
 

@@ -7,8 +7,8 @@
 #include "algos/msol.h"
 #include "models/hierarchical_policy.h"
 #include "test_support.h"
-#include "train/msol_ppo.h"
-#include "train/trainer.h"
+#include "algos/msol_ppo.h"
+#include "train/run_loop.h"
 
 namespace msol {
 namespace {
@@ -21,10 +21,10 @@ models::HierarchicalPolicy random_policy(uint64_t seed) {
 }
 
 // A consistent rollout: b = 1 wherever z_prev is "no option" (episode start), z = z_prev unless b = 1.
-train::MsolRollout random_rollout(uint64_t seed) {
+algos::MsolRollout random_rollout(uint64_t seed) {
   torch::manual_seed(seed);
   const int64_t n = kTasks * kEnvs;
-  train::MsolRollout r;
+  algos::MsolRollout r;
   r.tasks = kTasks;
   r.obs = torch::randint(0, 7, {kSteps, n, 1}, torch::kInt64);
   r.z_prev = torch::randint(0, kOptions + 1, {kSteps, n}, torch::kInt64);
@@ -41,8 +41,8 @@ train::MsolRollout random_rollout(uint64_t seed) {
   return r;
 }
 
-train::MsolPpoOptions options() {
-  train::MsolPpoOptions o;
+algos::MsolPpoOptions options() {
+  algos::MsolPpoOptions o;
   o.ppo.epochs = 1;
   o.ppo.minibatches = 1;
   o.ppo.value_coef = 0.5;
@@ -63,20 +63,20 @@ train::MsolPpoOptions options() {
 // With one epoch, one minibatch, lambda = 1 and raw advantages, the PPO step is the A2C step: the ratio is 1,
 // the lambda-return is the k-step return, and the value, entropy and prior terms are the same.
 TEST(MsolPpo, FirstStepWithLambdaOneAndOneMinibatchEqualsTheA2cStep) {
-  const train::MsolRollout r = random_rollout(11);
-  const train::MsolPpoOptions o = options();
+  const algos::MsolRollout r = random_rollout(11);
+  const algos::MsolPpoOptions o = options();
   models::HierarchicalPolicy a2c = random_policy(5), ppo = random_policy(5);
 
   // A2C: the regularised reward under the current parameters, k-step returns, the MSOL loss.
-  algos::MsolBatch batch = train::task_major_rows(r);
-  const train::MsolTargets t = train::msol_targets(*a2c, r, batch, o);
+  algos::MsolBatch batch = algos::task_major_rows(r);
+  const algos::MsolTargets t = algos::msol_targets(*a2c, r, batch, o);
   torch::Tensor bootstrap;
   {
     torch::NoGradGuard g;
     models::PolicyPass last(*a2c, r.last_obs);
     bootstrap = last.value(r.last_z_prev);
   }
-  batch.returns = train::to_task_major(algos::n_step_returns(t.regularised_reward, r.done, bootstrap, o.gamma), kTasks);
+  batch.returns = algos::to_task_major(algos::n_step_returns(t.regularised_reward, r.done, bootstrap, o.gamma), kTasks);
   EXPECT_TRUE(torch::allclose(batch.returns, t.returns, 1e-5, 1e-5));  // GAE(lambda = 1) returns = k-step returns
   torch::optim::SGD sgd_a2c(a2c->parameters(), torch::optim::SGDOptions(0.1));
   models::PolicyPass pass(*a2c, batch.obs);
@@ -88,7 +88,7 @@ TEST(MsolPpo, FirstStepWithLambdaOneAndOneMinibatchEqualsTheA2cStep) {
   torch::optim::SGD sgd_ppo(ppo->parameters(), torch::optim::SGDOptions(0.1));
   at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(3);
   const auto params = ppo->parameters();
-  const train::MsolPpoStats st = train::msol_ppo_update(*ppo, r, o, sgd_ppo, params, gen);
+  const algos::MsolPpoStats st = algos::msol_ppo_update(*ppo, r, o, sgd_ppo, params, gen);
   // The surrogate's value at ratio 1 is -mean(A) (its gradient, -A grad ln q, is A2C's).
   EXPECT_NEAR(st.policy.item<double>(), -t.advantages.mean().item<double>(), 1e-5);
   EXPECT_NEAR(st.value.item<double>(), loss.value.item<double>(), 1e-5);
@@ -103,8 +103,8 @@ TEST(MsolPpo, FirstStepWithLambdaOneAndOneMinibatchEqualsTheA2cStep) {
 // Before every epoch the reward is r + beta [ln p^L(a) - ln q^L(a)] + beta [ln p^T(b) - ln q^T(b)] mask under the
 // parameters of that moment (computed here from the policy's heads directly), so it changes as they do.
 TEST(MsolPpo, RegularisedRewardIsRecomputedBeforeEveryEpoch) {
-  const train::MsolRollout r = random_rollout(12);
-  train::MsolPpoOptions o = options();
+  const algos::MsolRollout r = random_rollout(12);
+  algos::MsolPpoOptions o = options();
   o.ppo.epochs = 3;
   o.ppo.minibatches = 2;
   o.ppo.normalize_advantages = true;
@@ -115,7 +115,7 @@ TEST(MsolPpo, RegularisedRewardIsRecomputedBeforeEveryEpoch) {
     EXPECT_EQ(epoch, int(seen.size()));
     seen.push_back(reward.clone());
     torch::NoGradGuard g;
-    const algos::MsolBatch rows = train::task_major_rows(r);
+    const algos::MsolBatch rows = algos::task_major_rows(r);
     models::PolicyPass pass(*policy, rows.obs);
     auto pick = [](const torch::Tensor& logp, const torch::Tensor& i) { return logp.gather(1, i.unsqueeze(1)).squeeze(1); };
     const torch::Tensor b = rows.b.to(torch::kInt64);
@@ -123,13 +123,13 @@ TEST(MsolPpo, RegularisedRewardIsRecomputedBeforeEveryEpoch) {
                                                    torch::full({b.size(0)}, std::log(0.9)));
     const torch::Tensor ratios = pick(pass.prior_action_logp(rows.z), rows.a) - pick(pass.action_logp(rows.z), rows.a) +
                                  (log_prior_t - pick(pass.termination_logp(rows.z_prev), b)) * rows.mask;
-    const torch::Tensor expected = train::to_task_major(r.reward, kTasks) + o.beta * ratios;
-    EXPECT_TRUE(torch::allclose(train::to_task_major(reward, kTasks), expected, 1e-5, 1e-6)) << "epoch " << epoch;
+    const torch::Tensor expected = algos::to_task_major(r.reward, kTasks) + o.beta * ratios;
+    EXPECT_TRUE(torch::allclose(algos::to_task_major(reward, kTasks), expected, 1e-5, 1e-6)) << "epoch " << epoch;
   };
   torch::optim::Adam adam(policy->parameters(), torch::optim::AdamOptions(0.01));
   at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(4);
   const auto params = policy->parameters();
-  train::msol_ppo_update(*policy, r, o, adam, params, gen);
+  algos::msol_ppo_update(*policy, r, o, adam, params, gen);
   ASSERT_EQ(seen.size(), 3u);
   EXPECT_GT((seen[1] - seen[0]).abs().max().item<float>(), 1e-4f);
   EXPECT_GT((seen[2] - seen[1]).abs().max().item<float>(), 1e-4f);

@@ -12,9 +12,9 @@
 #include "envs/task_family.h"
 #include "io/config.h"
 #include "models/mlp.h"
-#include "train/option_critic_trainer.h"
+#include "train/option_critic_method.h"
 #include "train/run_config.h"
-#include "train/trainer.h"
+#include "train/run_loop.h"
 #include "test_support.h"
 
 namespace msol {

@@ -11,9 +11,8 @@
 #include <unistd.h>
 
 #include "io/config.h"
-#include "train/checkpoint.h"
 #include "train/run_config.h"
-#include "train/trainer.h"
+#include "train/run_loop.h"
 #include "test_support.h"
 
 namespace msol {
@@ -41,11 +40,7 @@ std::string metrics_without_timing(const fs::path& dir) {
 }
 
 void expect_same_parameters(const fs::path& a, const fs::path& b, const std::string& file) {
-  const auto ca = train::load_checkpoint((a / "checkpoints" / file).string());
-  const auto cb = train::load_checkpoint((b / "checkpoints" / file).string());
-  const auto pa = ca.policy->named_parameters(), pb = cb.policy->named_parameters();
-  ASSERT_EQ(pa.size(), pb.size());
-  for (const auto& item : pa) EXPECT_TRUE(torch::equal(item.value(), pb[item.key()])) << item.key();
+  EXPECT_TRUE(testing::same_networks(a / "checkpoints" / file, b / "checkpoints" / file)) << file;
 }
 
 TEST(Determinism, SameSeedAndThreadCountGiveBitwiseIdenticalMetricsAndParameters) {

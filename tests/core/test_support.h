@@ -10,8 +10,10 @@
 #include <string>
 #include <vector>
 
+#include "io/checkpoint_file.h"
 #include "io/config.h"
 #include "models/hierarchical_policy.h"
+#include "train/checkpoint.h"
 #include "train/run_config.h"
 
 namespace msol::testing {
@@ -73,6 +75,44 @@ inline std::vector<std::map<std::string, std::string>> read_csv(const std::files
     rows.push_back(row);
   }
   return rows;
+}
+
+// Every tensor of a checkpoint's networks by name ("encoder0/first_weight"), whatever the method.
+inline std::map<std::string, torch::Tensor> network_tensors(const std::filesystem::path& checkpoint) {
+  struct Walk {
+    static void into(torch::serialize::InputArchive& ar, const std::string& prefix,
+                     std::map<std::string, torch::Tensor>& out) {
+      for (const std::string& key : ar.keys()) {
+        torch::Tensor t;
+        if (ar.try_read(key, t) || ar.try_read(key, t, true)) {
+          out[prefix + key] = t;
+          continue;
+        }
+        torch::serialize::InputArchive child;
+        if (ar.try_read(key, child)) into(child, prefix + key + "/", out);
+      }
+    }
+  };
+  train::Checkpoint::read(checkpoint.string());  // the layout and checksum are checked first
+  std::map<std::string, torch::Tensor> out;
+  std::string bytes = msol::io::read_checkpoint(checkpoint.string()).payload;
+  torch::serialize::InputArchive root, model;
+  std::istringstream is(bytes);
+  root.load_from(is);
+  root.read("model", model);
+  Walk::into(model, "", out);
+  return out;
+}
+
+// The two checkpoints hold bitwise equal networks.
+inline bool same_networks(const std::filesystem::path& a, const std::filesystem::path& b) {
+  const auto na = network_tensors(a), nb = network_tensors(b);
+  if (na.size() != nb.size() || na.empty()) return false;
+  for (const auto& [name, t] : na) {
+    const auto it = nb.find(name);
+    if (it == nb.end() || !torch::equal(t, it->second)) return false;
+  }
+  return true;
 }
 
 }  // namespace msol::testing

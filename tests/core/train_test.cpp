@@ -11,8 +11,9 @@
 #include "io/config.h"
 #include "io/metrics.h"
 #include "train/checkpoint.h"
+#include "train/msol_method.h"
 #include "train/run_config.h"
-#include "train/trainer.h"
+#include "train/run_loop.h"
 #include "test_support.h"
 
 namespace msol {
@@ -85,14 +86,14 @@ TEST(Checkpoint, RoundTripReproducesTheSameActionDistributions) {
     torch::NoGradGuard g;
     for (auto& t : p->parameters()) t.copy_(torch::randn_like(t));
   }
-  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(9);
-  train::TrainingState state;
-  state.phase = "train";
-  state.update = 17;
   const std::string path = (dir / "a.ckpt").string();
-  train::save_checkpoint(path, st, *p, state, nlohmann::json{{"seed", 1}}, nullptr, &gen, nullptr, nullptr);
-  train::CheckpointContents c = train::load_checkpoint(path);
-  EXPECT_EQ(c.state.update, 17);
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(9);
+  train::CheckpointWriter w({{"method", "msol"}, {"phase", "train"}, {"update", 17}, {"structure", train::structure_to_json(st)}});
+  w.model(*p);
+  w.rng(gen);
+  w.write(path);
+  train::MsolCheckpoint c = train::load_msol_checkpoint(path);
+  EXPECT_EQ(c.update, 17);
   const torch::Tensor obs = torch::randint(0, 72, {12 * 2, 1}, torch::kInt64);
   const torch::Tensor z = torch::randint(0, 4, {24}, torch::kInt64);
   models::PolicyPass a(*p, obs), b(*c.policy, obs);
@@ -101,8 +102,9 @@ TEST(Checkpoint, RoundTripReproducesTheSameActionDistributions) {
   EXPECT_TRUE(torch::equal(a.termination_logp(z), b.termination_logp(z)));
   EXPECT_TRUE(torch::equal(a.prior_termination_logp(z), b.prior_termination_logp(z)));
   EXPECT_TRUE(torch::equal(a.value(z), b.value(z)));
-  ASSERT_TRUE(c.rng_state.has_value());
-  EXPECT_TRUE(torch::equal(*c.rng_state, gen.get_state()));
+  at::Generator restored = at::make_generator<at::CPUGeneratorImpl>(1);
+  train::Checkpoint::read(path).load_rng(restored);
+  EXPECT_TRUE(torch::equal(restored.get_state(), gen.get_state()));
   fs::remove_all(dir);
 }
 
@@ -149,7 +151,7 @@ TEST(Train, NonFiniteLossesStopTheRunWithAMessageAndKeepTheLastGoodCheckpoint) {
   }
   const auto ckpts = io::list_checkpoints((dir / "checkpoints").string(), "train");
   ASSERT_FALSE(ckpts.empty());
-  const train::CheckpointContents last = train::load_checkpoint(ckpts.back());
+  const train::MsolCheckpoint last = train::load_msol_checkpoint(ckpts.back());
   for (const auto& p : last.policy->parameters()) EXPECT_TRUE(torch::isfinite(p).all().item<bool>());
   fs::remove_all(dir);
 }
