@@ -10,8 +10,10 @@
 #include <atomic>
 #include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <memory>
+#include <string>
 #include <system_error>
 
 namespace msol::io {
@@ -48,7 +50,43 @@ class TempFile {
   bool committed_ = false;
 };
 
+struct InjectedFailure {
+  std::string part;
+  int skip = 0;
+  bool from_environment_read = false;
+};
+
+InjectedFailure& injected() {
+  static InjectedFailure f;
+  if (!f.from_environment_read) {
+    f.from_environment_read = true;
+    if (const char* spec = std::getenv("MSOL_INJECT_WRITE_FAILURE")) {
+      const std::string s(spec);
+      const size_t colon = s.rfind(':');
+      f.part = colon == std::string::npos ? s : s.substr(0, colon);
+      f.skip = colon == std::string::npos ? 0 : std::atoi(s.c_str() + colon + 1);
+    }
+  }
+  return f;
+}
+
 }  // namespace
+
+void inject_write_failure(const std::string& path_part, int skip) {
+  InjectedFailure& f = injected();
+  f.part = path_part;
+  f.skip = skip;
+}
+
+bool write_failure_injected(const std::string& path) {
+  InjectedFailure& f = injected();
+  if (f.part.empty() || path.find(f.part) == std::string::npos) return false;
+  if (f.skip > 0) {
+    --f.skip;
+    return false;
+  }
+  return true;
+}
 
 std::string read_file(const std::string& path, std::string_view what, uint64_t max_bytes) {
   std::error_code ec;
@@ -83,6 +121,9 @@ std::string read_file(const std::string& path, std::string_view what, uint64_t m
 void write_file_atomic(const std::string& path, std::string_view bytes) {
   static std::atomic<uint64_t> counter{0};
   // pid and counter keep concurrent writers (processes and threads) from sharing a temporary file.
+  if (write_failure_injected(path))
+    throw IoError(fmt::format("cannot write '{}': {} (injected for testing; the old file is untouched)", path,
+                              errno_message(ENOSPC)));
   const std::string tmp_path = fmt::format("{}.tmp.{}.{}", path, long(::getpid()), counter++);
   const int fd = ::open(tmp_path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
   if (fd < 0)

@@ -24,4 +24,12 @@ std::string read_file(const std::string& path, std::string_view what, uint64_t m
 // is thrown.
 void write_file_atomic(const std::string& path, std::string_view bytes);
 
+// Testing seam for failed writes: after `skip` more writes to paths containing `path_part`, every such write
+// fails as on a full disk (the atomic write before touching anything; a metrics row after half its bytes).
+// An empty path_part turns it off. The environment variable MSOL_INJECT_WRITE_FAILURE="PART[:SKIP]" sets it
+// for a whole process (e.g. the CLI in tests).
+void inject_write_failure(const std::string& path_part, int skip = 0);
+// Whether this write to `path` is to fail (counts the matching writes); throws nothing.
+bool write_failure_injected(const std::string& path);
+
 }  // namespace msol::io

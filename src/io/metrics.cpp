@@ -194,6 +194,11 @@ void CsvWriter::write_row(const std::vector<CsvCell>& row) {
 
 void CsvWriter::write_line(const std::string& line) {
   if (!file_) throw std::logic_error("CsvWriter: used after move");
+  if (write_failure_injected(path_)) {  // as a full disk: half the row reaches the file
+    std::fwrite(line.data(), 1, line.size() / 2, file_.get());
+    std::fflush(file_.get());
+    throw IoError(fmt::format("cannot write metrics file '{}': {} (injected for testing)", path_, errno_message(ENOSPC)));
+  }
   if (std::fwrite(line.data(), 1, line.size(), file_.get()) != line.size() || std::fflush(file_.get()) != 0)
     throw IoError(fmt::format("cannot write metrics file '{}': {}", path_, errno_message(errno)));
 }

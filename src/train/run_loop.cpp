@@ -372,7 +372,7 @@ void Run::guard(const PhasePlan& plan, Learner& learner, int64_t update, bool pa
 
 void Run::poison_model() {
   torch::NoGradGuard no_grad;
-  method_->model().parameters().front().fill_(std::numeric_limits<float>::quiet_NaN());
+  for (torch::Tensor& p : method_->model().parameters()) p.fill_(std::numeric_limits<float>::quiet_NaN());
 }
 
 void Run::save(const PhasePlan& plan, Learner& learner, const LoopState& loop, const std::string& file, int64_t update,

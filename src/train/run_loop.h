@@ -29,7 +29,7 @@ struct RunOptions {
   bool quiet = false;           // no progress output
   bool resume = false;          // continue the run in out_dir from its last checkpoint
   // Testing hooks: behave as if SIGTERM arrived after this many updates of this invocation (< 0: never);
-  // overwrite the networks' first parameter with NaN after this many updates of this invocation (< 0: never).
+  // overwrite every parameter of the networks with NaN after this many updates of this invocation (< 0: never).
   int64_t stop_after_updates = -1;
   int64_t poison_after_updates = -1;
 };
