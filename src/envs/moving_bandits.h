@@ -36,6 +36,10 @@ class MovingBanditsEnv final : public Env {
   void load_state(const std::vector<double>& state) override;
 
   void set_positions(double x, double y, double g0x, double g0y, double g1x, double g1y);
+  double x() const { return x_; }
+  double y() const { return y_; }
+  // Coordinate `axis` (0 x, 1 y) of goal g.
+  double goal(int g, int axis) const { return goals_[g][axis]; }
 
  private:
   MovingBanditsConfig config_;

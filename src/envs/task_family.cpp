@@ -1,17 +1,34 @@
-// The family registry: Taxi variants and Moving Bandits, with their task lists per phase.
+// The family registry: Taxi variants and Moving Bandits, with their task lists per phase, oracles, action
+// names, play keys and invariants.
 #include "envs/task_family.h"
 
 #include <fmt/format.h>
 
+#include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include "envs/grid_map.h"
 #include "envs/moving_bandits.h"
 #include "envs/taxi.h"
+#include "envs/taxi_oracle.h"
+#include "envs/vec_env.h"
 
 namespace msol::envs {
 
 const char* phase_name(Phase p) { return p == Phase::Train ? "train" : "test"; }
+
+double TaskFamily::optimal_start_return(const VecEnv& engine) const {
+  // Summed as the evaluation always did (each term divided by n, in env order), so results stay bitwise.
+  double optimum = 0.0;
+  const int n = engine.num_envs();
+  for (int i = 0; i < n; ++i) {
+    const double r = optimal_return(engine.env(i));
+    if (std::isnan(r)) return std::numeric_limits<double>::quiet_NaN();
+    optimum += r / n;
+  }
+  return optimum;
+}
 
 namespace {
 
@@ -81,7 +98,49 @@ class TaxiFamily final : public TaskFamily {
                        settings_.shift ? fmt::format(", test landmarks shifted by {}", settings_.shift) : "");
   }
 
+  double optimal_return(const Env& env) const override {
+    // The breadth-first oracle knows plain moves only; Directional Taxi has none.
+    if (directional_) return std::numeric_limits<double>::quiet_NaN();
+    return taxi_optimal_return(taxi_of(env));
+  }
+  std::vector<std::string> action_names() const override {
+    if (directional_) return {"noop", "forward", "turn rot+1", "turn rot-1", "pickup/dropoff"};
+    return {"noop", "up", "down", "right", "left", "pickup/dropoff"};
+  }
+  std::vector<KeyBinding> play_keys() const override {
+    if (directional_)
+      return {{'w', kForward}, {'d', kTurnNext}, {'a', kTurnPrev}, {' ', kDirPickDrop}, {'p', kDirPickDrop}};
+    return {{'w', kUp}, {'s', kDown}, {'d', kRight}, {'a', kLeft}, {' ', kPickDrop}, {'p', kPickDrop}};
+  }
+  std::string key_hints() const override {
+    if (directional_) return "w or up-arrow: forward; d: turn rot+1; a: turn rot-1; space or p: pickup/dropoff";
+    return "w/s/d/a or arrows: up/down/right/left; space or p: pickup/dropoff";
+  }
+  std::string state_violation(const Env& env, Phase phase) const override {
+    const TaxiEnv& taxi = taxi_of(env);
+    const Cell c = taxi.taxi();
+    if (taxi.config().map->blocked(c.x, c.y)) return fmt::format("taxi on the blocked cell ({},{})", c.x, c.y);
+    if (taxi.rot() < 0 || taxi.rot() > 3) return fmt::format("rot {} outside 0..3", taxi.rot());
+    if (phase == Phase::Test && env.elapsed_steps() == 0 && taxi.passenger())
+      return "passenger on board at the start of a test-phase episode";
+    return "";
+  }
+  std::string outcome_violation(const StepOutcome& out) const override {
+    // -0.1 per step, +2 instead on the dropoff, which is the only way to terminate.
+    if (out.reward != -0.1f && out.reward != 2.0f) return fmt::format("reward {} is neither -0.1 nor 2", out.reward);
+    if (out.terminated != (out.reward == 2.0f))
+      return fmt::format("terminated = {} with reward {}", out.terminated, out.reward);
+    return "";
+  }
+  bool can_terminate() const override { return true; }
+
  private:
+  const TaxiEnv& taxi_of(const Env& env) const {
+    const auto* taxi = dynamic_cast<const TaxiEnv*>(&env);
+    if (taxi == nullptr) throw std::invalid_argument(fmt::format("{}: the env is not a Taxi env", name_));
+    return *taxi;
+  }
+
   std::string name_, base_map_;
   bool directional_;
   FamilySettings settings_;
@@ -115,6 +174,32 @@ class MovingBanditsFamily final : public TaskFamily {
   }
   std::string description() const override { return "Moving Bandits: reach the unobserved correct one of two goals"; }
 
+  double optimal_return(const Env& /*env*/) const override { return std::numeric_limits<double>::quiet_NaN(); }
+  std::vector<std::string> action_names() const override { return {"noop", "x+20", "x-20", "y+20", "y-20"}; }
+  std::vector<KeyBinding> play_keys() const override { return {{'d', 1}, {'a', 2}, {'s', 3}, {'w', 4}}; }
+  std::string key_hints() const override { return "d/a: x+20/x-20; s/w: y+20/y-20 (arrows too)"; }
+  std::string state_violation(const Env& env, Phase /*phase*/) const override {
+    const auto* mb = dynamic_cast<const MovingBanditsEnv*>(&env);
+    if (mb == nullptr) return "the env is not a Moving Bandits env";
+    // The agent starts at (200,200) and moves exactly 20 along one axis per step, without clipping.
+    const double reach = MovingBanditsEnv::kStepSize * env.elapsed_steps();
+    const double dx = std::fabs(mb->x() - MovingBanditsEnv::kStart), dy = std::fabs(mb->y() - MovingBanditsEnv::kStart);
+    if (!(dx <= reach) || !(dy <= reach))
+      return fmt::format("agent at ({},{}) after {} steps", mb->x(), mb->y(), env.elapsed_steps());
+    for (int g = 0; g < 2; ++g)
+      for (int axis = 0; axis < 2; ++axis) {
+        const double v = mb->goal(g, axis);
+        if (!(v >= 0.0 && v <= MovingBanditsEnv::kArena)) return fmt::format("goal {} outside the arena: {}", g, v);
+      }
+    return "";
+  }
+  std::string outcome_violation(const StepOutcome& out) const override {
+    if (out.reward != 0.0f && out.reward != 1.0f) return fmt::format("reward {} is neither 0 nor 1", out.reward);
+    if (out.terminated) return "Moving Bandits episodes never terminate";
+    return "";
+  }
+  bool can_terminate() const override { return false; }
+
  private:
   std::string name_ = "moving-bandits";
   FamilySettings settings_;
@@ -123,13 +208,44 @@ class MovingBanditsFamily final : public TaskFamily {
 
 }  // namespace
 
-std::vector<std::string> family_names() { return {"taxi", "taxi-directional", "taxi-large", "moving-bandits"}; }
+namespace {
+
+// The one list of families: adding a family adds one line here.
+struct Registration {
+  const char* name;
+  std::unique_ptr<TaskFamily> (*make)(const std::string& name, const FamilySettings& settings);
+};
+
+const Registration kRegistry[] = {
+    {"taxi",
+     [](const std::string& n, const FamilySettings& s) -> std::unique_ptr<TaskFamily> {
+       return std::make_unique<TaxiFamily>(n, "small", false, s);
+     }},
+    {"taxi-directional",
+     [](const std::string& n, const FamilySettings& s) -> std::unique_ptr<TaskFamily> {
+       return std::make_unique<TaxiFamily>(n, "small", true, s);
+     }},
+    {"taxi-large",
+     [](const std::string& n, const FamilySettings& s) -> std::unique_ptr<TaskFamily> {
+       return std::make_unique<TaxiFamily>(n, "large", false, s);
+     }},
+    {"moving-bandits",
+     [](const std::string& /*n*/, const FamilySettings& s) -> std::unique_ptr<TaskFamily> {
+       return std::make_unique<MovingBanditsFamily>(s);
+     }},
+};
+
+}  // namespace
+
+std::vector<std::string> family_names() {
+  std::vector<std::string> out;
+  for (const Registration& r : kRegistry) out.emplace_back(r.name);
+  return out;
+}
 
 std::unique_ptr<TaskFamily> make_family(const std::string& name, const FamilySettings& settings) {
-  if (name == "taxi") return std::make_unique<TaxiFamily>(name, "small", false, settings);
-  if (name == "taxi-directional") return std::make_unique<TaxiFamily>(name, "small", true, settings);
-  if (name == "taxi-large") return std::make_unique<TaxiFamily>(name, "large", false, settings);
-  if (name == "moving-bandits") return std::make_unique<MovingBanditsFamily>(settings);
+  for (const Registration& r : kRegistry)
+    if (name == r.name) return r.make(name, settings);
   throw std::invalid_argument(
       fmt::format("unknown environment family '{}'; known families: {}", name, fmt::join(family_names(), ", ")));
 }

@@ -1,6 +1,15 @@
 // Task families: a named family gives the task list of the training and the test (transfer) phase and builds
 // the environment of task k. Variants are settings, not new families.
 //
+// What a family provides (everything a front end or a learner needs to know about its environments, so that
+// nobody outside src/envs/ has to dynamic_cast to a concrete Env):
+//   name, spec, tasks(phase), make_env(task, phase), description   what the family is and builds
+//   optimal_return(env), optimal_start_return(engine)              oracle return (NaN where there is none)
+//   action_names, play_keys, key_hints                              action meaning and `msol play` keys
+//   state_violation(env, phase), outcome_violation(outcome)         invariants, for conformance tests
+// Families are listed once, in the registry table of task_family.cpp (family_names() and make_family come
+// from it); docs/ENVIRONMENTS.md says how to add one.
+//
 // Families
 //   taxi              Taxi on the small 8x8 map, 12 tasks (pickup-dropoff pairs)
 //   taxi-directional  Directional Taxi on the small map
@@ -24,8 +33,16 @@
 
 namespace msol::envs {
 
+class VecEnv;
+
 enum class Phase { Train, Test };
 const char* phase_name(Phase p);
+
+// One key of `msol play` and the action it plays (the player's arrow keys arrive as w/s/d/a).
+struct KeyBinding {
+  char key;
+  int action;
+};
 
 struct FamilySettings {
   int shift = 0;
@@ -46,11 +63,36 @@ class TaskFamily {
   virtual std::unique_ptr<Env> make_env(int task, Phase phase) const = 0;
   // A one-line description for `msol envs`.
   virtual std::string description() const = 0;
+
+  // The return of an optimal policy from env's current state, env being one this family built; quiet NaN
+  // when the family has no oracle (only plain Taxi and taxi-large have one: envs/taxi_oracle.h).
+  virtual double optimal_return(const Env& env) const = 0;
+  // The mean of optimal_return over the engine's envs, summed as sum_i optimal_return(env i) / n in env order
+  // (the evaluation's "optimum" column); NaN if the family has no oracle. The engine's envs must be this
+  // family's (e.g. VecEnv(family, phase, ...)).
+  double optimal_start_return(const VecEnv& engine) const;
+
+  // The name of each action, indexed by action number (size spec().num_actions).
+  virtual std::vector<std::string> action_names() const = 0;
+  // The family's own keys of `msol play`. Digits (action number), '.' (noop) and q (quit) are generic and
+  // handled by the command, so no binding uses them; arrows arrive as w (up), s (down), d (right), a (left).
+  virtual std::vector<KeyBinding> play_keys() const = 0;
+  // One line describing play_keys(), e.g. "w/s/d/a or arrows: up/down/right/left; space or p: pickup/dropoff".
+  virtual std::string key_hints() const = 0;
+
+  // What the family guarantees, for conformance tests: an empty string if env's current state (an env of this
+  // family in phase `phase`) keeps every invariant, else a description of the first broken one.
+  virtual std::string state_violation(const Env& env, Phase phase) const = 0;
+  // The same for the outcome of one step (which rewards are possible, which of them terminate).
+  virtual std::string outcome_violation(const StepOutcome& out) const = 0;
+  // Whether an episode can end by termination, not only by truncation at the time limit.
+  virtual bool can_terminate() const = 0;
 };
 
-// Builds a family by name; throws std::invalid_argument naming the problem (unknown family, with the list of
-// known ones; a setting out of range, with what is allowed).
+// Builds a family by name (one of family_names()); throws std::invalid_argument naming the problem (unknown
+// family, with the list of known ones; a setting out of range, with what is allowed).
 std::unique_ptr<TaskFamily> make_family(const std::string& name, const FamilySettings& settings = {});
+// The names of the registry, in its order.
 std::vector<std::string> family_names();
 
 }  // namespace msol::envs

@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
@@ -111,6 +112,17 @@ void VecEnv::step(const int64_t* actions) {
 
 void VecEnv::write_dense_obs(float* out) const {
   for (size_t i = 0; i < envs_.size(); ++i) envs_[i]->write_obs(out + i * size_t(spec_.obs_dim));
+}
+
+void VecEnv::write_dense_final_obs(int env, float* out) const {
+  const size_t d = size_t(spec_.obs_dim), i = size_t(env);
+  if (!one_hot()) {
+    std::memcpy(out, &final_obs_[i * d], d * sizeof(float));
+    return;
+  }
+  std::memset(out, 0, d * sizeof(float));
+  const size_t k = size_t(spec_.obs_active);
+  for (size_t h = 0; h < k; ++h) out[size_t(final_obs_index_[i * k + h])] = 1.0f;
 }
 
 std::vector<TaskEpisodeStats> VecEnv::take_stats() {

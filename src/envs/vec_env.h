@@ -54,6 +54,10 @@ class VecEnv {
   const uint8_t* episode_start() const { return episode_start_.data(); }
   // Dense observations of every env (also for one-hot envs), [num_envs, obs_dim].
   void write_dense_obs(float* out) const;
+  // The dense last observation (obs_dim floats) of env's episode that ended at the last step: the one-hot
+  // expansion of final_obs_index() for one-hot envs, else a copy of final_obs(). Stale for an env whose
+  // episode did not end at the last step.
+  void write_dense_final_obs(int env, float* out) const;
 
   // Return of the most recent finished episode of each env (NaN before the first).
   const std::vector<double>& last_returns() const { return last_return_; }

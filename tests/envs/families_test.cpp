@@ -24,9 +24,12 @@ std::string task_name_of(const TaxiEnv& e) {
   return {kLandmarkLetters[size_t(e.config().pickup)], '-', kLandmarkLetters[size_t(e.config().dropoff)]};
 }
 
-TEST(Families, RegistryKnowsTheFourFamilies) {
-  EXPECT_EQ(family_names(), (std::vector<std::string>{"taxi", "taxi-directional", "taxi-large", "moving-bandits"}));
-  for (const std::string& name : family_names()) EXPECT_EQ(make_family(name)->name(), name);
+TEST(Families, FamilyNamesAreTheRegistryInItsOrderAndEachNameBuildsItsFamily) {
+  // The registry table's order (task_family.cpp); `msol envs` and `msol play --help` list families in it.
+  const std::vector<std::string> names = family_names();
+  EXPECT_EQ(names, (std::vector<std::string>{"taxi", "taxi-directional", "taxi-large", "moving-bandits"}));
+  EXPECT_EQ(std::set<std::string>(names.begin(), names.end()).size(), names.size()) << "a name is registered twice";
+  for (const std::string& name : names) EXPECT_EQ(make_family(name)->name(), name);
 }
 
 TEST(Families, UnknownFamilyIsRejectedListingTheKnownOnes) {
@@ -293,15 +296,17 @@ class RandomPlay : public ::testing::TestWithParam<PlayCase> {};
 
 TEST_P(RandomPlay, KeepsEveryInvariant) {
   const PlayCase& c = GetParam();
+  // Family-specific rules come from the family itself (state_violation, outcome_violation, can_terminate).
   const auto family = make_family(c.family, c.settings);
-  const bool taxi = c.family != "moving-bandits";
   VecEnv v(*family, c.phase, 3, 1234);
   v.reset();
   const EnvSpec spec = v.spec();
   const int n = v.num_envs(), d = spec.obs_dim, k = spec.obs_active;
   ASSERT_EQ(n, int(family->tasks(c.phase).size()) * 3);
-  ASSERT_EQ(v.one_hot(), taxi);
-  ASSERT_EQ(k, taxi ? (c.settings.plus_action ? 2 : 1) : 0);
+  ASSERT_EQ(v.one_hot(), k > 0);
+  if (v.one_hot()) {
+    ASSERT_EQ(k, c.settings.plus_action ? 2 : 1);  // the state's index, then the last action's
+  }
 
   std::vector<int> length(size_t(n), 0);
   std::vector<double> ret(size_t(n), 0.0);
@@ -313,7 +318,8 @@ TEST_P(RandomPlay, KeepsEveryInvariant) {
   int terminations = 0, truncations = 0;
 
   auto check_observation = [&](int i) {
-    if (taxi) {
+    ASSERT_EQ(family->state_violation(v.env(i), c.phase), "") << "env " << i;
+    if (v.one_hot()) {
       const int64_t* idx = v.obs_index() + i * k;
       const int state_dim = d - (c.settings.plus_action ? spec.num_actions : 0);
       ASSERT_GE(idx[0], 0);
@@ -330,20 +336,10 @@ TEST_P(RandomPlay, KeepsEveryInvariant) {
       }
       ASSERT_EQ(hot, k);
       for (int h = 0; h < k; ++h) ASSERT_EQ(dense[size_t(i * d + idx[h])], 1.0f);
-      const auto& e = dynamic_cast<const TaxiEnv&>(v.env(i));
-      ASSERT_FALSE(e.config().map->blocked(e.taxi().x, e.taxi().y));
-      if (v.episode_start()[i] && c.phase == Phase::Test) {
-        ASSERT_FALSE(e.passenger());
-      }
     } else {
       const float* o = v.obs() + i * d;
       for (int j = 0; j < d; ++j) ASSERT_TRUE(std::isfinite(o[j]));
       for (int j = 0; j < d; ++j) ASSERT_EQ(o[j], dense[size_t(i * d + j)]);
-      // The agent can drift at most 20 per step from (200,200).
-      const float reach = float(20 * spec.time_limit) / 400.0f;
-      ASSERT_LE(std::fabs(o[0] - 0.5f), reach + 1e-6f);
-      ASSERT_LE(std::fabs(o[1] - 0.5f), reach + 1e-6f);
-      for (int j = 2; j < 6; ++j) ASSERT_TRUE(o[j] >= 0.0f && o[j] <= 1.0f);
     }
   };
 
@@ -362,11 +358,8 @@ TEST_P(RandomPlay, KeepsEveryInvariant) {
     for (int i = 0; i < n; ++i) {
       const float r = v.rewards()[i];
       const bool term = v.terminated()[i] != 0, trunc = v.truncated()[i] != 0;
-      if (taxi) {
-        ASSERT_TRUE(r == -0.1f || r == 2.0f) << r;
-        ASSERT_EQ(term, r == 2.0f);
-      } else {
-        ASSERT_TRUE(r == 0.0f || r == 1.0f) << r;
+      ASSERT_EQ(family->outcome_violation(StepOutcome{r, term, trunc}), "") << "env " << i;
+      if (!family->can_terminate()) {
         ASSERT_FALSE(term);
       }
       ASSERT_FALSE(term && trunc);
@@ -394,8 +387,9 @@ TEST_P(RandomPlay, KeepsEveryInvariant) {
     EXPECT_NEAR(stats[task].return_sum, return_sum[task], 1e-6);
   }
   EXPECT_GT(truncations, 0);
-  if (taxi && c.phase == Phase::Train) {
-    EXPECT_GT(terminations, 0) << "random play should complete some deliveries";
+  // Training starts (e.g. Taxi's passenger on board half the time) make random play end some episodes.
+  if (family->can_terminate() && c.phase == Phase::Train) {
+    EXPECT_GT(terminations, 0) << "random play should end some episodes by termination";
   }
 }
 
