@@ -6,6 +6,7 @@
 #include <termios.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <iostream>
@@ -18,7 +19,6 @@
 
 #include "apps/commands.h"
 #include "envs/task_family.h"
-#include "envs/taxi.h"
 
 namespace msol::apps {
 namespace {
@@ -38,25 +38,8 @@ struct PlayOptions {
   bool json = false;
 };
 
-enum class Kind { Taxi, DirectionalTaxi, MovingBandits };
-
-Kind kind_of(const envs::Env& env) {
-  const auto* taxi = dynamic_cast<const envs::TaxiEnv*>(&env);
-  if (taxi == nullptr) return Kind::MovingBandits;
-  return taxi->config().directional ? Kind::DirectionalTaxi : Kind::Taxi;
-}
-
-std::vector<std::string> action_names(Kind kind) {
-  switch (kind) {
-    case Kind::Taxi: return {"noop", "up", "down", "right", "left", "pickup/dropoff"};
-    case Kind::DirectionalTaxi: return {"noop", "forward", "turn rot+1", "turn rot-1", "pickup/dropoff"};
-    case Kind::MovingBandits: return {"noop", "x+20", "x-20", "y+20", "y-20"};
-  }
-  return {};
-}
-
-std::string action_list(Kind kind) {
-  const std::vector<std::string> names = action_names(kind);
+// "0 noop, 1 up, ..." from the family's action names.
+std::string action_list(const std::vector<std::string>& names) {
   std::string out;
   for (size_t a = 0; a < names.size(); ++a) out += fmt::format("{}{} {}", a ? ", " : "", a, names[a]);
   return out;
@@ -80,7 +63,8 @@ int find_task(const envs::TaskFamily& family, envs::Phase phase, const std::stri
 }
 
 // Action numbers separated by whitespace and/or commas; each must be a valid action of the environment.
-std::vector<int> parse_actions(const std::string& text, int num_actions, Kind kind) {
+std::vector<int> parse_actions(const std::string& text, const std::vector<std::string>& action_names) {
+  const int num_actions = int(action_names.size());
   std::vector<int> out;
   size_t i = 0;
   auto is_sep = [](char c) { return c == ',' || c == ' ' || c == '\t' || c == '\n' || c == '\r'; };
@@ -98,7 +82,7 @@ std::vector<int> parse_actions(const std::string& text, int num_actions, Kind ki
       throw std::invalid_argument(fmt::format("action '{}' (number {}) is not an integer", token, out.size() + 1));
     if (value < 0 || value >= num_actions)
       throw std::invalid_argument(fmt::format("action {} (number {}) is out of range; actions are {}", value,
-                                              out.size() + 1, action_list(kind)));
+                                              out.size() + 1, action_list(action_names)));
     out.push_back(value);
     i = j;
   }
@@ -136,8 +120,13 @@ nlohmann::ordered_json step_json(const envs::Env& env, int t, std::optional<int>
 class Reporter {
  public:
   // footer: printed under every board (the key help when interactive); clear: redraw in place.
-  Reporter(bool json, bool show_board, Kind kind, std::string footer = "", bool clear = false)
-      : json_(json), show_board_(show_board), clear_(clear), kind_(kind), footer_(std::move(footer)) {}
+  Reporter(bool json, bool show_board, std::vector<std::string> action_names, std::string footer = "",
+           bool clear = false)
+      : json_(json),
+        show_board_(show_board),
+        clear_(clear),
+        action_names_(std::move(action_names)),
+        footer_(std::move(footer)) {}
 
   void reset(const envs::Env& env) {
     if (json_) std::cout << step_json(env, 0, std::nullopt, envs::StepOutcome{}).dump() << "\n";
@@ -149,7 +138,7 @@ class Reporter {
     episode_return_ += out.reward;
     if (json_) std::cout << step_json(env, t, action, out).dump() << "\n";
     if (show_board_) {
-      draw(fmt::format("t={} action {} ({}) reward {:g}{}{}\n", t, action, action_names(kind_)[size_t(action)],
+      draw(fmt::format("t={} action {} ({}) reward {:g}{}{}\n", t, action, action_names_[size_t(action)],
                        out.reward, out.terminated ? "  TERMINATED" : "", out.truncated ? "  TRUNCATED" : ""),
            env);
     }
@@ -176,7 +165,7 @@ class Reporter {
     std::cerr.flush();
   }
   bool json_, show_board_, clear_;
-  Kind kind_;
+  std::vector<std::string> action_names_;
   std::string footer_;
   double episode_return_ = 0.0;
 };
@@ -209,56 +198,22 @@ int read_key() {
   return read(STDIN_FILENO, &c, 1) == 1 ? int(c) : -1;
 }
 
-std::string key_help(Kind kind, int num_actions) {
-  const std::string digits = fmt::format("0-{} action number", num_actions - 1);
-  switch (kind) {
-    case Kind::Taxi:
-      return digits + "; w/s/d/a or arrows: up/down/right/left; space or p: pickup/dropoff; . noop; q quit";
-    case Kind::DirectionalTaxi:
-      return digits + "; w or up-arrow: forward; d: turn rot+1; a: turn rot-1; space or p: pickup/dropoff; . noop; "
-                      "q quit";
-    case Kind::MovingBandits:
-      return digits + "; d/a: x+20/x-20; s/w: y+20/y-20 (arrows too); . noop; q quit";
-  }
-  return digits;
+// The generic keys around the family's own.
+std::string key_help(const envs::TaskFamily& family, int num_actions) {
+  return fmt::format("0-{} action number; {}; . noop; q quit", num_actions - 1, family.key_hints());
 }
 
 constexpr int kQuit = -1;
 constexpr int kUnknownKey = -2;
 
 // Maps a key (after decoding arrow escape sequences to 'w', 's', 'd', 'a') to an action, kQuit or kUnknownKey.
-int action_for_key(int key, Kind kind, int num_actions) {
+int action_for_key(int key, const std::vector<envs::KeyBinding>& keys, int num_actions) {
   if (key == kUnknownKey) return kUnknownKey;
   if (key < 0 || key == 'q' || key == 'Q' || key == 3 || key == 4) return kQuit;  // EOF, q, Ctrl-C, Ctrl-D
   if (key >= '0' && key <= '9') return key - '0' < num_actions ? key - '0' : kUnknownKey;
   if (key == '.') return 0;
-  switch (kind) {
-    case Kind::Taxi:
-      switch (key) {
-        case 'w': return envs::kUp;
-        case 's': return envs::kDown;
-        case 'd': return envs::kRight;
-        case 'a': return envs::kLeft;
-        case ' ': case 'p': return envs::kPickDrop;
-        default: return kUnknownKey;
-      }
-    case Kind::DirectionalTaxi:
-      switch (key) {
-        case 'w': return envs::kForward;
-        case 'd': return envs::kTurnNext;
-        case 'a': return envs::kTurnPrev;
-        case ' ': case 'p': return envs::kDirPickDrop;
-        default: return kUnknownKey;
-      }
-    case Kind::MovingBandits:
-      switch (key) {
-        case 'd': return 1;
-        case 'a': return 2;
-        case 's': return 3;
-        case 'w': return 4;
-        default: return kUnknownKey;
-      }
-  }
+  for (const envs::KeyBinding& b : keys)
+    if (key == int(static_cast<unsigned char>(b.key))) return b.action;
   return kUnknownKey;
 }
 
@@ -289,16 +244,16 @@ int run_play(const PlayOptions& o) {
   const envs::Phase phase = parse_phase(o.phase);
   const int task = find_task(*family, phase, o.task);
   const std::unique_ptr<envs::Env> env = family->make_env(task, phase);
-  const Kind kind = kind_of(*env);
+  const std::vector<std::string> action_names = family->action_names();
   const int num_actions = env->spec().num_actions;
 
   const bool interactive = !o.actions_given && isatty(STDIN_FILENO) == 1;
   std::vector<int> script;
   if (o.actions_given) {
-    script = parse_actions(o.actions, num_actions, kind);
+    script = parse_actions(o.actions, action_names);
   } else if (!interactive) {
     const std::string text{std::istreambuf_iterator<char>(std::cin), std::istreambuf_iterator<char>()};
-    script = parse_actions(text, num_actions, kind);
+    script = parse_actions(text, action_names);
   }
 
   // The same stream the engine gives env 0 of a run with this seed.
@@ -306,18 +261,19 @@ int run_play(const PlayOptions& o) {
   env->reset(rng);
   const std::string footer =
       interactive ? fmt::format("{} {} ({} phase, seed {}). Keys: {}", family->name(), o.task, o.phase, o.seed,
-                                key_help(kind, num_actions))
+                                key_help(*family, num_actions))
                   : "";
   const bool clear = interactive && isatty(o.json ? STDERR_FILENO : STDOUT_FILENO) == 1;
-  Reporter report(o.json, interactive || !o.json, kind, footer, clear);
+  Reporter report(o.json, interactive || !o.json, action_names, footer, clear);
   report.reset(*env);
 
   int t = 0;
   bool ended = false;
   if (interactive) {
+    const std::vector<envs::KeyBinding> keys = family->play_keys();
     RawTerminal raw;
     while (!ended) {
-      const int action = action_for_key(read_player_key(), kind, num_actions);
+      const int action = action_for_key(read_player_key(), keys, num_actions);
       if (action == kQuit) break;
       if (action == kUnknownKey) {
         std::cerr << "not an action key\n";
@@ -341,18 +297,30 @@ int run_play(const PlayOptions& o) {
   return 0;
 }
 
+// The subcommand's help: the generic keys, then each registered family's keys (families with the same keys,
+// such as taxi and taxi-large, share a line).
+std::string play_help() {
+  std::vector<std::pair<std::vector<std::string>, std::string>> groups;  // (family names, key hints)
+  for (const std::string& name : envs::family_names()) {
+    const std::string hints = envs::make_family(name)->key_hints();
+    const auto same = std::find_if(groups.begin(), groups.end(), [&](const auto& g) { return g.second == hints; });
+    if (same == groups.end())
+      groups.push_back({{name}, hints});
+    else
+      same->first.push_back(name);
+  }
+  std::string out =
+      "Play one episode of one task. With --actions (or actions piped on stdin) the actions are applied in order\n"
+      "until the episode ends; with stdin a terminal, keys choose the actions:\n"
+      "  all families: digits = action number, '.' = noop, q (or Ctrl-C/Ctrl-D) = quit\n";
+  for (const auto& [names, hints] : groups) out += fmt::format("  {}: {}\n", fmt::join(names, ", "), hints);
+  return out + "Output: the rendering and reward after each step, or with --json one JSON object per line (reset first).";
+}
+
 }  // namespace
 
 void register_play(CLI::App& app) {
-  auto* sub = app.add_subcommand(
-      "play",
-      "Play one episode of one task. With --actions (or actions piped on stdin) the actions are applied in order\n"
-      "until the episode ends; with stdin a terminal, keys choose the actions:\n"
-      "  all families: digits = action number, '.' = noop, q (or Ctrl-C/Ctrl-D) = quit\n"
-      "  taxi, taxi-large: w/s/d/a or arrows = up/down/right/left, space or p = pickup/dropoff\n"
-      "  taxi-directional: w or up-arrow = forward, d = turn rot+1, a = turn rot-1, space or p = pickup/dropoff\n"
-      "  moving-bandits: d/a = x+20/x-20, s/w = y+20/y-20\n"
-      "Output: the rendering and reward after each step, or with --json one JSON object per line (reset first).");
+  auto* sub = app.add_subcommand("play", play_help());
   auto o = std::make_shared<PlayOptions>();
   sub->add_option("family", o->family, "Environment family (see `msol envs`)");
   sub->add_option("--task", o->task, "Task name, e.g. R-G (taxi) or goal0-0 (moving-bandits)");
