@@ -1,23 +1,9 @@
 // The evaluation driver: fresh engine, greedy actor, returns until every env has finished one episode.
 #include "train/evaluate.h"
 
-#include <limits>
-
-#include "envs/taxi.h"
-#include "envs/taxi_oracle.h"
+#include <vector>
 
 namespace msol::train {
-
-double optimal_start_return(const envs::TaskFamily&, const envs::VecEnv& env) {
-  double optimum = 0.0;
-  const int n = env.num_envs();
-  for (int i = 0; i < n; ++i) {
-    const auto* taxi = dynamic_cast<const envs::TaxiEnv*>(&env.env(i));
-    if (!taxi || taxi->config().directional) return std::numeric_limits<double>::quiet_NaN();
-    optimum += envs::taxi_optimal_return(*taxi) / n;
-  }
-  return optimum;
-}
 
 EvalResult evaluate(EvalActor& actor, const envs::TaskFamily& family, envs::Phase phase, int episodes_per_task,
                     uint64_t seed, uint64_t stream) {
@@ -25,7 +11,7 @@ EvalResult evaluate(EvalActor& actor, const envs::TaskFamily& family, envs::Phas
   env.reset();
   const int n = env.num_envs();
   EvalResult r;
-  r.optimal_return = optimal_start_return(family, env);
+  r.optimal_return = family.optimal_start_return(env);
   std::vector<double> returns(size_t(n), 0.0);
   std::vector<char> finished(size_t(n), 0);
   std::vector<int64_t> actions(size_t(n), 0);

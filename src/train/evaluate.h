@@ -32,7 +32,4 @@ class EvalActor {
 EvalResult evaluate(EvalActor& actor, const envs::TaskFamily& family, envs::Phase phase, int episodes_per_task,
                     uint64_t seed, uint64_t stream);
 
-// The mean optimal return from the engine's current (start) states; NaN for a family with no oracle.
-double optimal_start_return(const envs::TaskFamily& family, const envs::VecEnv& env);
-
 }  // namespace msol::train

@@ -51,7 +51,7 @@ class MlshEvalActor : public EvalActor {
       z_ = torch::zeros({n}, torch::kInt64);
       left_.assign(size_t(n), 0);
     }
-    write_dense_obs(env, obs_.data_ptr<float>());
+    env.write_dense_obs(obs_.data_ptr<float>());
     const torch::Tensor choice = algos::choose_subpolicies(policy_.master_logp(obs_), 0.0, true, unused_).contiguous();
     int64_t* zp = z_.data_ptr<int64_t>();
     for (int i = 0; i < n; ++i) {
@@ -163,7 +163,7 @@ void MlshLearner::collect() {
   int64_t* left = steps_left_.data_ptr<int64_t>();
   for (int64_t t = 0; t < steps; ++t) {
     const int64_t row0 = t * n;
-    write_dense_obs(env_, obs + row0 * dim);
+    env_.write_dense_obs(obs + row0 * dim);
     const torch::Tensor obs_t = rollout_.obs[t];
     // The master chooses at every episode start and then every `duration` steps: a fixed option duration.
     const uint8_t* start = env_.episode_start();
@@ -192,10 +192,10 @@ void MlshLearner::collect() {
       reward[row0 + i] = env_.rewards()[i];
       terminated[row0 + i] = env_.terminated()[i];
       truncated[row0 + i] = env_.truncated()[i];
-      if (env_.truncated()[i]) write_dense_final_obs(env_, int(i), final_obs + (row0 + i) * dim);
+      if (env_.truncated()[i]) env_.write_dense_final_obs(int(i), final_obs + (row0 + i) * dim);
     }
   }
-  write_dense_obs(env_, rollout_.next_obs.data_ptr<float>());
+  env_.write_dense_obs(rollout_.next_obs.data_ptr<float>());
 }
 
 MlshLearner::Report MlshLearner::iterate(int64_t rollout) {

@@ -40,7 +40,7 @@ class OptionCriticEvalActor : public EvalActor {
       obs_ = torch::zeros({n, dim});
       z_cur_ = torch::full({n}, m, torch::kInt64);
     }
-    write_dense_obs(env, obs_.data_ptr<float>());
+    env.write_dense_obs(obs_.data_ptr<float>());
     const torch::Tensor start = flags_view(env.episode_start(), n);
     const torch::Tensor z_prev = torch::where(start > 0.5, torch::full_like(z_cur_, m), z_cur_);
     const algos::OptionCriticDecision d =
@@ -140,7 +140,7 @@ void OptionCriticLearner::rollout() {
   const int m = net_->config().num_options;
   const double eps = settings_.oc.epsilon;
   for (int64_t t = 0; t < settings_.n_steps; ++t) {
-    write_dense_obs(env_, obs_[t].data_ptr<float>());
+    env_.write_dense_obs(obs_[t].data_ptr<float>());
     const torch::Tensor start = flags_view(env_.episode_start(), n);
     const torch::Tensor z_prev = torch::where(start > 0.5, torch::full_like(z_cur_, m), z_cur_);
     const models::OptionCriticOutput out = net_->forward(obs_[t], slots_);
@@ -153,7 +153,7 @@ void OptionCriticLearner::rollout() {
     for (int64_t i = 0; i < n; ++i)
       if (env_.truncated()[i]) {
         any_truncated = true;
-        write_dense_final_obs(env_, int(i), final_obs_buf_.data_ptr<float>() + i * dim);
+        env_.write_dense_final_obs(int(i), final_obs_buf_.data_ptr<float>() + i * dim);
       }
     if (settings_.truncation_bootstrap && any_truncated) {
       // A time limit is not terminal: fold gamma U(s_T, o_T) of the truncated state into the last reward.
@@ -169,7 +169,7 @@ void OptionCriticLearner::rollout() {
     done_[t].copy_(torch::maximum(flags_view(env_.terminated(), n), truncated));
     z_cur_ = d.z;
   }
-  write_dense_obs(env_, next_obs_.data_ptr<float>());
+  env_.write_dense_obs(next_obs_.data_ptr<float>());
 }
 
 torch::Tensor OptionCriticLearner::update() {
