@@ -5,7 +5,6 @@
 #include <stdexcept>
 
 #include "models/categorical.h"
-#include "models/hierarchical_policy.h"
 
 namespace msol::algos {
 namespace {

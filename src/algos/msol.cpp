@@ -23,23 +23,6 @@ torch::Tensor fixed_termination_prior_logp(const torch::Tensor& b, double alpha)
   return torch::where(b > 0.5, torch::full_like(b, std::log(1.0 - alpha)), torch::full_like(b, std::log(alpha)));
 }
 
-torch::Tensor bootstrap_truncated(const torch::Tensor& reward, const torch::Tensor& final_value,
-                                  const torch::Tensor& truncated, double gamma) {
-  return reward + gamma * final_value * truncated;
-}
-
-torch::Tensor n_step_returns(const torch::Tensor& rewards, const torch::Tensor& dones, const torch::Tensor& bootstrap,
-                             double gamma) {
-  const int64_t steps = rewards.size(0);
-  torch::Tensor out = torch::empty_like(rewards);
-  torch::Tensor g = bootstrap;
-  for (int64_t t = steps - 1; t >= 0; --t) {
-    g = rewards[t] + gamma * g * (1.0 - dones[t]);
-    out[t].copy_(g);
-  }
-  return out;
-}
-
 MsolTerms msol_terms(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c) {
   MsolTerms t;
   t.value = pass.value(batch.z_prev);

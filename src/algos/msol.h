@@ -5,6 +5,7 @@
 
 #include <torch/torch.h>
 
+#include "algos/returns.h"
 #include "models/hierarchical_policy.h"
 
 namespace msol::algos {
@@ -17,16 +18,6 @@ torch::Tensor regularised_reward(const torch::Tensor& reward, const torch::Tenso
 
 // ln p^T(b) of the fixed Bernoulli termination prior used during option learning: p^T(b=0) = alpha.
 torch::Tensor fixed_termination_prior_logp(const torch::Tensor& b, double alpha);
-
-// Time-limit truncation is not termination: fold gamma * V(s_T, z_{T-1}) of the truncated state into the last
-// reward, so that the return that then stops at the episode end still bootstraps (truncated: float 0/1).
-torch::Tensor bootstrap_truncated(const torch::Tensor& reward, const torch::Tensor& final_value,
-                                  const torch::Tensor& truncated, double gamma);
-
-// k-step returns (appendix B, eq. for A): G_t = R_t + gamma * G_{t+1} * (1 - done_t), G_S = bootstrap.
-// rewards, dones: [S, N]; bootstrap: [N]. Returns [S, N].
-torch::Tensor n_step_returns(const torch::Tensor& rewards, const torch::Tensor& dones, const torch::Tensor& bootstrap,
-                             double gamma);
 
 // One update's samples, rows task-major and aligned.
 struct MsolBatch {

@@ -2,7 +2,6 @@
 #include "algos/option_critic.h"
 
 #include "models/categorical.h"
-#include "models/hierarchical_policy.h"
 
 namespace msol::algos {
 namespace {

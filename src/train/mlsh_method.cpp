@@ -10,6 +10,7 @@
 #include <limits>
 #include <nlohmann/json.hpp>
 
+#include "io/bind.h"
 #include "models/categorical.h"
 #include "train/obs.h"
 #include "train/option_goals.h"
@@ -80,32 +81,66 @@ class MlshEvalActor : public EvalActor {
 }  // namespace
 
 
+namespace {
+
+using MlshBinding = io::Binding<MlshSettings>;
+template <class T>
+using MlshField = MlshBinding::Field<T>;
+
+// The mlsh.* keys, each bound once to its field (the default is the field's).
+const MlshBinding& mlsh_binding() {
+  static const MlshBinding bound = [] {
+    MlshBinding b;
+    b.add("mlsh.duration", &MlshSettings::duration,
+          "mlsh: N, steps between the master's sub-policy choices (fixed option duration)", 1, 100000);
+    b.add("mlsh.epsilon", &MlshSettings::epsilon, "mlsh: probability that a choice is a uniformly random sub-policy", 0.0,
+          1.0);
+    b.add("mlsh.rollout_steps", &MlshSettings::rollout_steps, "mlsh: T, steps per env per rollout", 1, 1000000);
+    b.add("mlsh.warmup", MlshField<int>([](MlshSettings& s) -> int& { return s.schedule.warmup; }),
+          "mlsh: W, warm-up rollouts per task iteration (masters only)", 0, 1000000);
+    b.add("mlsh.joint", MlshField<int>([](MlshSettings& s) -> int& { return s.schedule.joint; }),
+          "mlsh: U, joint rollouts per task iteration (masters and sub-policies)", 1, 1000000);
+    b.add("mlsh.hidden", &MlshSettings::hidden, "mlsh: width of every network's hidden layers (tanh)", 1, 65536);
+    b.add("mlsh.layers", &MlshSettings::layers, "mlsh: hidden layers of every network", 0, 16);
+    b.add("mlsh.gamma", MlshField<double>([](MlshSettings& s) -> double& { return s.returns.gamma; }),
+          "mlsh: discount (per step for sub-policies, per decision for masters)", 0.0, 1.0);
+    b.add("mlsh.gae_lambda", MlshField<double>([](MlshSettings& s) -> double& { return s.returns.lambda; }),
+          "mlsh: GAE lambda", 0.0, 1.0);
+    b.add("mlsh.clip", MlshField<double>([](MlshSettings& s) -> double& { return s.master_ppo.clip; }),
+          "mlsh: PPO clip epsilon", 0.0, 10.0, true);
+    b.add("mlsh.epochs", MlshField<int>([](MlshSettings& s) -> int& { return s.master_ppo.epochs; }),
+          "mlsh: PPO epochs per update", 1, 1000);
+    b.add("mlsh.master_lr", &MlshSettings::master_lr, "mlsh: Adam learning rate of the masters", 0.0, 10.0, true);
+    b.add("mlsh.master_minibatch", MlshField<int64_t>([](MlshSettings& s) -> int64_t& { return s.master_ppo.minibatch_rows; }),
+          "mlsh: master decisions per task per PPO minibatch", 1, 1000000);
+    b.add("mlsh.subpolicy_lr", &MlshSettings::subpolicy_lr, "mlsh: Adam learning rate of the sub-policies", 0.0, 10.0,
+          true);
+    b.add("mlsh.subpolicy_minibatches",
+          MlshField<int>([](MlshSettings& s) -> int& { return s.subpolicy_ppo.minibatches; }),
+          "mlsh: PPO minibatches per epoch of each sub-policy", 1, 100000);
+    b.add("mlsh.value_coef", MlshField<double>([](MlshSettings& s) -> double& { return s.master_ppo.value_coef; }),
+          "mlsh: weight of the value loss (V - R)^2", 0.0, 1e6);
+    b.add("mlsh.entropy", MlshField<double>([](MlshSettings& s) -> double& { return s.master_ppo.entropy_coef; }),
+          "mlsh: PPO entropy bonus", 0.0, 1e3);
+    b.add("mlsh.goal_episodes", &MlshSettings::diagnostic_episodes,
+          "mlsh on moving-bandits: episodes per sub-policy of the option-goal diagnostic in summary.json", 1, 100000);
+    b.then([](MlshSettings& s) {  // one key per PPO setting for both levels
+      s.subpolicy_ppo.clip = s.master_ppo.clip;
+      s.subpolicy_ppo.epochs = s.master_ppo.epochs;
+      s.subpolicy_ppo.value_coef = s.master_ppo.value_coef;
+      s.subpolicy_ppo.entropy_coef = s.master_ppo.entropy_coef;
+    });
+    return b;
+  }();
+  return bound;
+}
+
+}  // namespace
+
 MlshSettings mlsh_settings(const io::Config& c) {
-  MlshSettings s;
-  s.subpolicies = int(c.get_int("model.options"));
-  s.duration = int(c.get_int("mlsh.duration"));
-  s.epsilon = c.get_float("mlsh.epsilon");
-  s.rollout_steps = int(c.get_int("mlsh.rollout_steps"));
-  s.hidden = int(c.get_int("mlsh.hidden"));
-  s.layers = int(c.get_int("mlsh.layers"));
-  s.schedule.warmup = int(c.get_int("mlsh.warmup"));
-  s.schedule.joint = int(c.get_int("mlsh.joint"));
-  for (algos::PpoSettings* p : {&s.master_ppo, &s.subpolicy_ppo}) {
-    p->clip = c.get_float("mlsh.clip");
-    p->epochs = int(c.get_int("mlsh.epochs"));
-    p->value_coef = c.get_float("mlsh.value_coef");
-    p->entropy_coef = c.get_float("mlsh.entropy");
-    p->normalize_advantages = true;
-    p->max_grad_norm = 0.0;
-  }
-  s.master_ppo.minibatch_rows = c.get_int("mlsh.master_minibatch");
-  s.subpolicy_ppo.minibatches = int(c.get_int("mlsh.subpolicy_minibatches"));
-  s.master_lr = c.get_float("mlsh.master_lr");
-  s.subpolicy_lr = c.get_float("mlsh.subpolicy_lr");
-  s.returns.gamma = c.get_float("mlsh.gamma");
-  s.returns.lambda = c.get_float("mlsh.gae_lambda");
+  MlshSettings s = mlsh_binding().read(c);
+  s.subpolicies = int(c.get_int("model.options"));  // shared keys
   s.returns.truncation_bootstrap = c.get_bool("optim.truncation_bootstrap");
-  s.diagnostic_episodes = int(c.get_int("mlsh.goal_episodes"));
   return s;
 }
 
@@ -407,28 +442,6 @@ void check_mlsh(const io::Config& config, const RunConfig& rc) {
 
 std::unique_ptr<Method> make_mlsh_method(const MethodContext& ctx) { return std::make_unique<MlshMethod>(ctx); }
 
-void add_mlsh_keys(io::ConfigSchema& s) {
-  // MLSH (Frans et al. 2018): sub-policies are model.options; PPO per level.
-  s.add_int("mlsh.duration", 10, "mlsh: N, steps between the master's sub-policy choices (fixed option duration)", 1,
-            100000);
-  s.add_float("mlsh.epsilon", 0.1, "mlsh: probability that a choice is a uniformly random sub-policy", 0.0, 1.0);
-  s.add_int("mlsh.rollout_steps", 2000, "mlsh: T, steps per env per rollout", 1, 1000000);
-  s.add_int("mlsh.warmup", 9, "mlsh: W, warm-up rollouts per task iteration (masters only)", 0, 1000000);
-  s.add_int("mlsh.joint", 1, "mlsh: U, joint rollouts per task iteration (masters and sub-policies)", 1, 1000000);
-  s.add_int("mlsh.hidden", 32, "mlsh: width of every network's hidden layers (tanh)", 1, 65536);
-  s.add_int("mlsh.layers", 2, "mlsh: hidden layers of every network", 0, 16);
-  s.add_float("mlsh.gamma", 0.99, "mlsh: discount (per step for sub-policies, per decision for masters)", 0.0, 1.0);
-  s.add_float("mlsh.gae_lambda", 0.98, "mlsh: GAE lambda", 0.0, 1.0);
-  s.add_float("mlsh.clip", 0.2, "mlsh: PPO clip epsilon", 0.0, 10.0, true);
-  s.add_int("mlsh.epochs", 10, "mlsh: PPO epochs per update", 1, 1000);
-  s.add_float("mlsh.master_lr", 1e-2, "mlsh: Adam learning rate of the masters", 0.0, 10.0, true);
-  s.add_int("mlsh.master_minibatch", 64, "mlsh: master decisions per task per PPO minibatch", 1, 1000000);
-  s.add_float("mlsh.subpolicy_lr", 3e-4, "mlsh: Adam learning rate of the sub-policies", 0.0, 10.0, true);
-  s.add_int("mlsh.subpolicy_minibatches", 15, "mlsh: PPO minibatches per epoch of each sub-policy", 1, 100000);
-  s.add_float("mlsh.value_coef", 1.0, "mlsh: weight of the value loss (V - R)^2", 0.0, 1e6);
-  s.add_float("mlsh.entropy", 0.0, "mlsh: PPO entropy bonus", 0.0, 1e3);
-  s.add_int("mlsh.goal_episodes", 100,
-            "mlsh on moving-bandits: episodes per sub-policy of the option-goal diagnostic in summary.json", 1, 100000);
-}
+void add_mlsh_keys(io::ConfigSchema& schema) { mlsh_binding().add_to(schema); }
 
 }  // namespace msol::train

@@ -20,16 +20,20 @@
 
 namespace msol::train {
 
+// The defaults are the mlsh.* keys' (bound once in mlsh_method.cpp): the reference implementation's settings.
 struct MlshSettings {
   int subpolicies = 2;      // model.options
   int duration = 10;        // N: steps between the master's choices
   double epsilon = 0.1;     // probability of a uniformly random sub-policy instead of the master's choice
   int rollout_steps = 2000; // T: steps per env per rollout
   int hidden = 32, layers = 2;
-  algos::MlshSchedule schedule;
-  algos::PpoSettings master_ppo, subpolicy_ppo;
+  algos::MlshSchedule schedule;  // W = 9 warm-up, U = 1 joint rollouts
+  // Both levels share clip, epochs, value and entropy coefficients; masters step per 64 decisions per task,
+  // sub-policies in 15 minibatches per epoch; no gradient clipping.
+  algos::PpoSettings master_ppo{0.2, 10, 1, 64, 1.0, 0.0, true, 0.0};
+  algos::PpoSettings subpolicy_ppo{0.2, 10, 15, 0, 1.0, 0.0, true, 0.0};
   double master_lr = 1e-2, subpolicy_lr = 3e-4;
-  algos::MlshReturnSettings returns;
+  algos::MlshReturnSettings returns;  // gamma 0.99, GAE lambda 0.98
   int diagnostic_episodes = 100;
 };
 MlshSettings mlsh_settings(const io::Config& config);

@@ -11,7 +11,8 @@
 #include <limits>
 #include <nlohmann/json.hpp>
 
-#include "algos/msol.h"
+#include "algos/returns.h"
+#include "io/bind.h"
 #include "train/obs.h"
 #include "train/run_loop.h"
 
@@ -81,11 +82,27 @@ TaskSlots task_slots(const envs::TaskFamily& family) {
   return s;
 }
 
+namespace {
+
+// The oc.* keys, each bound once to its field of algos::OptionCriticSettings (the default is the field's).
+const io::Binding<algos::OptionCriticSettings>& oc_binding() {
+  using S = algos::OptionCriticSettings;
+  static const io::Binding<S> bound = [] {
+    io::Binding<S> b;
+    b.add("oc.epsilon", &S::epsilon,
+          "option-critic: epsilon-greedy over options (also in V = (1-eps) max Q + eps mean Q)", 0.0, 1.0);
+    b.add("oc.xi", &S::xi, "option-critic: termination regulariser xi in beta (Q(s,o) - V(s) + xi)", 0.0, 1e3);
+    b.add("oc.entropy", &S::entropy, "option-critic: entropy bonus of the intra-option policies", 0.0, 1e3);
+    return b;
+  }();
+  return bound;
+}
+
+}  // namespace
+
 OptionCriticLearnerSettings option_critic_settings(const io::Config& c, const RunConfig& rc, bool transfer) {
   OptionCriticLearnerSettings s;
-  s.oc.epsilon = c.get_float("oc.epsilon");
-  s.oc.xi = c.get_float("oc.xi");
-  s.oc.entropy = c.get_float("oc.entropy");
+  s.oc = oc_binding().read(c);
   s.oc.value_coef = rc.optim.value_coef;
   s.n_steps = rc.optim.n_steps;
   s.gamma = rc.optim.gamma;
@@ -341,13 +358,8 @@ std::unique_ptr<Method> make_option_critic_method(const MethodContext& ctx) {
   return std::make_unique<OptionCriticMethod>(ctx);
 }
 
-void add_option_critic_keys(io::ConfigSchema& s) {
-  // Option-Critic (Bacon et al. 2017), A2C style: optim.* (n_steps, gamma, RMSprop, clip, value_coef),
-  // train.lr / transfer.lr, model.options, model.hidden and model.hidden2 (relu trunk) are shared keys.
-  s.add_float("oc.epsilon", 0.1, "option-critic: epsilon-greedy over options (also in V = (1-eps) max Q + eps mean Q)",
-              0.0, 1.0);
-  s.add_float("oc.xi", 0.01, "option-critic: termination regulariser xi in beta (Q(s,o) - V(s) + xi)", 0.0, 1e3);
-  s.add_float("oc.entropy", 0.01, "option-critic: entropy bonus of the intra-option policies", 0.0, 1e3);
-}
+// Option-Critic (Bacon et al. 2017), A2C style: optim.* (n_steps, gamma, RMSprop, clip, value_coef),
+// train.lr / transfer.lr, model.options, model.hidden and model.hidden2 (relu trunk) are shared keys.
+void add_option_critic_keys(io::ConfigSchema& schema) { oc_binding().add_to(schema); }
 
 }  // namespace msol::train

@@ -13,9 +13,9 @@ namespace msol::train {
 
 const std::vector<MethodInfo>& methods() {
   static const std::vector<MethodInfo> table = {
-      {"msol", "hierarchical soft options (MSOL)", add_msol_keys, check_msol, make_msol_method(MsolVariant::Msol)},
-      {"distral", "one option, no hierarchy (Distral)", nullptr, check_msol, make_msol_method(MsolVariant::Distral)},
-      {"mlsh", "shared hard sub-policies with a fixed duration (MLSH)", add_mlsh_keys, check_mlsh, make_mlsh_method},
+      {"msol", "MSOL: hierarchical soft options", add_msol_keys, check_msol, make_msol_method(MsolVariant::Msol)},
+      {"distral", "Distral: one option, no hierarchy", nullptr, check_msol, make_msol_method(MsolVariant::Distral)},
+      {"mlsh", "MLSH: shared hard sub-policies of a fixed duration", add_mlsh_keys, check_mlsh, make_mlsh_method},
       {"option-critic", "Option-Critic with the task id as input", add_option_critic_keys, check_option_critic,
        make_option_critic_method},
       {"flat", "A2C on the transfer tasks alone", nullptr, check_msol, make_msol_method(MsolVariant::Flat)},

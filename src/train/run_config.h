@@ -15,7 +15,7 @@ namespace msol::train {
 enum class TransferMode { Soft, Frozen, FrozenPrimitives };
 
 struct EnvSettings {
-  std::string family;
+  std::string family = "taxi";
   envs::FamilySettings family_settings;
   int envs_per_task = 3;
 };
@@ -51,6 +51,8 @@ struct PhaseSettings {
   int tasks_per_reset = 2;
 };
 
+enum class PhaseSelection { Train, Transfer, Both };
+
 struct TransferSettings {
   TransferMode mode = TransferMode::Soft;
   bool split_encoders = true;
@@ -63,16 +65,20 @@ struct FlatSettings {
   bool pretrained_encoder = false;
 };
 
+// Every default here is the schema's (train/run_config.cpp binds each field to its key once): the paper's Taxi
+// MSOL settings.
 struct RunConfig {
   uint64_t seed = 1;
   int threads = 1;
   std::string algo = "msol";  // a name of train/registry.h
-  bool run_train = true, run_transfer = true;
+  PhaseSelection phases = PhaseSelection::Both;
+  bool run_train = true, run_transfer = true;  // from phases
   EnvSettings env;
   ModelSettings model;
   OptimSettings optim;
   PpoRunSettings ppo;
-  PhaseSettings train, transfer;
+  PhaseSettings train{1400000, 1e-3, 0.02, 0.1, 0.1, 0.05, 0, 2};
+  PhaseSettings transfer{200000, 1e-3, 0.1, 0.1, 0.05, 0.05, 0, 2};  // beta and entropy constant
   TransferSettings transfer_setup;
   FlatSettings flat;
   int64_t eval_interval_frames = 20000;
