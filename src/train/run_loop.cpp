@@ -230,8 +230,22 @@ class Run {
  private:
   static std::string from_of(const RunOptions& options);
   void start_networks();
+  // The phase being run: its learner, loop state, sizes, clock, progress line and last evaluation.
+  struct ActivePhase {
+    ActivePhase(std::unique_ptr<Learner> l, const RunConfig& rc) : learner(std::move(l)), loop(rc) {}
+    std::unique_ptr<Learner> learner;
+    LoopState loop;
+    int64_t per_update = 1, updates = 0;
+    int tasks = 1;
+    std::chrono::steady_clock::time_point t0;
+    std::unique_ptr<io::Progress> progress;
+    EvalResult final_eval;
+    double elapsed() const {
+      return loop.elapsed_before + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    }
+  };
   PhaseSummary run_phase(const PhasePlan& plan, const Checkpoint* resumed);
-  void step_phase(const PhasePlan& plan, Learner& learner, LoopState& loop, int64_t u, int64_t updates, double fps);
+  void after_update(const PhasePlan& plan, ActivePhase& p, int64_t done);
   void save(const PhasePlan& plan, Learner& learner, const LoopState& loop, const std::string& file, int64_t update,
             double seconds);
   void guard(const PhasePlan& plan, Learner& learner, int64_t update, bool parameters) const;
@@ -392,76 +406,75 @@ void Run::save(const PhasePlan& plan, Learner& learner, const LoopState& loop, c
 }
 
 PhaseSummary Run::run_phase(const PhasePlan& plan, const Checkpoint* resumed) {
-  const std::unique_ptr<Learner> learner = method_->learner(plan);
-  LoopState loop(rc_);
+  ActivePhase p(method_->learner(plan), rc_);
   int64_t first = 0;
   if (resumed) {
-    learner->load(*resumed);
-    loop = LoopState::from_json(resumed->meta().at("loop"), rc_);
+    p.learner->load(*resumed);
+    p.loop = LoopState::from_json(resumed->meta().at("loop"), rc_);
     first = resumed->update();
   }
-  const int64_t per_update = learner->frames_per_update();
-  const int64_t updates = plan.frames_per_task / per_update;
-  const int tasks = learner->engine().num_tasks();
-  std::unique_ptr<io::Progress> progress;
-  if (!options_.quiet) progress = std::make_unique<io::Progress>(plan.name, double(updates * per_update));
-  const auto t0 = std::chrono::steady_clock::now();
-  auto elapsed = [&] {
-    return loop.elapsed_before + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  };
-  EvalResult final_eval;
-  for (int64_t u = first; u < updates; ++u) {
-    learner->update(u);
+  p.per_update = p.learner->frames_per_update();
+  p.updates = plan.frames_per_task / p.per_update;
+  p.tasks = p.learner->engine().num_tasks();
+  if (!options_.quiet) p.progress = std::make_unique<io::Progress>(plan.name, double(p.updates * p.per_update));
+  p.t0 = std::chrono::steady_clock::now();
+  for (int64_t u = first; u < p.updates; ++u) {
+    p.learner->update(u);
     ++updates_here_;
-    ++loop.window_updates;
+    ++p.loop.window_updates;
     if (updates_here_ == poison_after_) poison_model();
-    const int64_t frames = (u + 1) * per_update;
-    const bool last = u + 1 == updates;
-    const double fps = double(frames) * tasks / std::max(elapsed(), 1e-9);
-    double eval_return = kNaN;
-    if (loop.eval.due(frames) || last) {
-      final_eval = learner->evaluate();
-      eval_return = loop.last_eval = final_eval.mean_return;
-    }
-    if (loop.log.due(frames) || last || !std::isnan(eval_return)) {
-      guard(plan, *learner, u + 1, false);
-      MetricRow row{plan.step_offset + u + 1, plan.name, u + 1, frames, eval_return,
-                    learner->take_window(loop.window_updates), fps, elapsed()};
-      try {
-        dir_.write_row(csv_row(row, learner->engine().take_stats(), max_tasks_));
-      } catch (const io::IoError& e) {
-        stop_on_write_failure(plan.name, u + 1, e, dir_.path());
-      }
-      loop.window_updates = 0;
-    }
-    const int signal = g_stop_signal.load() ? g_stop_signal.load() : (updates_here_ == stop_after_ ? SIGTERM : 0);
-    if ((loop.checkpoint.due(frames) || signal) && !last) {
-      guard(plan, *learner, u + 1, true);
-      save(plan, *learner, loop, io::checkpoint_file_name(plan.name, u + 1), u + 1, elapsed());
-      io::prune_checkpoints(dir_.checkpoints().string(), plan.name, size_t(rc_.keep_checkpoints));
-    }
-    if (signal && !last) {
-      if (progress) progress->finish();
-      throw Interrupted(signal, fmt::format("{} phase stopped by signal {} after update {}; checkpoint written; "
-                                            "continue with: msol train --resume {}",
-                                            plan.name, signal, u + 1, dir_.path().string()));
-    }
-    if (progress) progress->update(double(frames), progress_fields(learner->engine(), loop.last_eval, fps));
+    after_update(plan, p, u + 1);
   }
-  if (progress) progress->finish();
+  if (p.progress) p.progress->finish();
 
   PhaseSummary s;
-  s.final_eval_return = final_eval.mean_return;
-  s.final_eval_task_returns = final_eval.task_returns;
-  s.eval_optimal_return = final_eval.optimal_return;
-  s.updates = updates;
-  s.frames_per_task = updates * per_update;
-  s.seconds = elapsed();
-  s.fps = double(s.frames_per_task) * tasks / std::max(s.seconds, 1e-9);
+  s.final_eval_return = p.final_eval.mean_return;
+  s.final_eval_task_returns = p.final_eval.task_returns;
+  s.eval_optimal_return = p.final_eval.optimal_return;
+  s.updates = p.updates;
+  s.frames_per_task = p.updates * p.per_update;
+  s.seconds = p.elapsed();
+  s.fps = double(s.frames_per_task) * p.tasks / std::max(s.seconds, 1e-9);
   phases_[plan.name] = phase_summary_json(s);
-  guard(plan, *learner, updates, true);
-  save(plan, *learner, loop, plan.name + "-final.ckpt", updates, s.seconds);
+  guard(plan, *p.learner, p.updates, true);
+  save(plan, *p.learner, p.loop, plan.name + "-final.ckpt", p.updates, s.seconds);
   return s;
+}
+
+// After update number `done` (from 1): evaluation, metrics row, checkpoint and stop signal when due.
+void Run::after_update(const PhasePlan& plan, ActivePhase& p, int64_t done) {
+  const int64_t frames = done * p.per_update;
+  const bool last = done == p.updates;
+  const double fps = double(frames) * p.tasks / std::max(p.elapsed(), 1e-9);
+  double eval_return = kNaN;
+  if (p.loop.eval.due(frames) || last) {
+    p.final_eval = p.learner->evaluate();
+    eval_return = p.loop.last_eval = p.final_eval.mean_return;
+  }
+  if (p.loop.log.due(frames) || last || !std::isnan(eval_return)) {
+    guard(plan, *p.learner, done, false);
+    const MetricRow row{plan.step_offset + done, plan.name, done, frames, eval_return,
+                        p.learner->take_window(p.loop.window_updates), fps, p.elapsed()};
+    try {
+      dir_.write_row(csv_row(row, p.learner->engine().take_stats(), max_tasks_));
+    } catch (const io::IoError& e) {
+      stop_on_write_failure(plan.name, done, e, dir_.path());
+    }
+    p.loop.window_updates = 0;
+  }
+  const int signal = g_stop_signal.load() ? g_stop_signal.load() : (updates_here_ == stop_after_ ? SIGTERM : 0);
+  if ((p.loop.checkpoint.due(frames) || signal) && !last) {
+    guard(plan, *p.learner, done, true);
+    save(plan, *p.learner, p.loop, io::checkpoint_file_name(plan.name, done), done, p.elapsed());
+    io::prune_checkpoints(dir_.checkpoints().string(), plan.name, size_t(rc_.keep_checkpoints));
+  }
+  if (signal && !last) {
+    if (p.progress) p.progress->finish();
+    throw Interrupted(signal, fmt::format("{} phase stopped by signal {} after update {}; checkpoint written; "
+                                          "continue with: msol train --resume {}",
+                                          plan.name, signal, done, dir_.path().string()));
+  }
+  if (p.progress) p.progress->update(double(frames), progress_fields(p.learner->engine(), p.loop.last_eval, fps));
 }
 
 }  // namespace
