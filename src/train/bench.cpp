@@ -255,7 +255,7 @@ std::vector<std::string> bench_config_names() {
   return out;
 }
 
-std::vector<std::string> bench_family_names() { return {"taxi", "taxi-directional", "taxi-large", "moving-bandits"}; }
+std::vector<std::string> bench_family_names() { return envs::family_names(); }
 
 BenchReport run_bench(const BenchOptions& options) {
   std::vector<const BenchConfigSpec*> configs;

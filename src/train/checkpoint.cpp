@@ -150,7 +150,13 @@ Checkpoint Checkpoint::read(const std::string& path) {
   c.path_ = path;
   c.meta_ = std::move(blob.meta);
   c.payload_ = std::move(blob.payload);
-  c.archive("model");  // fails here, naming the file, if the payload is not a readable archive
+  try {  // fails here, naming the file, if the payload is not a readable archive
+    torch::serialize::InputArchive root;
+    std::istringstream is(c.payload_);
+    root.load_from(is);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(fmt::format("checkpoint '{}': its payload is unreadable: {}", path, e.what()));
+  }
   return c;
 }
 

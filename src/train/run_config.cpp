@@ -161,6 +161,10 @@ const io::ConfigSchema& run_config_schema() {
 
 RunConfig resolve_run_config(const io::Config& c) {
   const RunConfig r = binding().read(c);
+  if (r.ppo.enabled && int64_t(r.ppo.minibatches) > int64_t(r.optim.n_steps) * r.env.envs_per_task)
+    throw io::ConfigError(fmt::format("ppo.minibatches = {} exceeds the {} rows per task of a rollout "
+                                      "(optim.n_steps x env.envs_per_task); lower it or lengthen optim.n_steps",
+                                      r.ppo.minibatches, int64_t(r.optim.n_steps) * r.env.envs_per_task));
   const int64_t frames_per_update = int64_t(r.env.envs_per_task) * r.optim.n_steps;
   for (const auto& [name, phase, on] : {std::tuple{"train", &r.train, r.run_train}, std::tuple{"transfer", &r.transfer, r.run_transfer}}) {
     if (on && phase->frames_per_task < frames_per_update)

@@ -6,6 +6,7 @@
 #include <torch/torch.h>
 #include <zlib.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -13,7 +14,6 @@
 #include <string>
 #include <vector>
 
-#include "io/checkpoint_file.h"
 #include "test_support.h"
 
 namespace msol {
@@ -85,39 +85,13 @@ std::string metrics_without_timing(const fs::path& csv) {
   return out;
 }
 
-// Every tensor under the checkpoint's network archive, as "path dtype shape crc32-of-bytes", sorted by path.
-// Reads the torch archive directly, so it does not depend on how the trainer loads checkpoints.
-void walk(torch::serialize::InputArchive& ar, const std::string& prefix, std::vector<std::string>& out) {
-  for (const std::string& key : ar.keys()) {
-    torch::Tensor t;
-    if (ar.try_read(key, t) || ar.try_read(key, t, /*is_buffer=*/true)) {
-      const torch::Tensor c = t.contiguous();
-      const uLong crc = crc32(0L, static_cast<const Bytef*>(c.data_ptr()), uInt(c.numel() * c.element_size()));
-      out.push_back(prefix + key + " " + c10::toString(c.scalar_type()) + " " + c10::str(c.sizes()) + " " +
-                    std::to_string(crc));
-      continue;
-    }
-    torch::serialize::InputArchive child;
-    if (ar.try_read(key, child)) walk(child, prefix + key + "/", out);
-  }
-}
-
+// Every tensor of the checkpoint's networks as "path dtype shape crc32-of-bytes", sorted by path.
 std::string parameter_digest(const fs::path& checkpoint) {
-  const io::CheckpointBlob blob = io::read_checkpoint(checkpoint.string());
-  // Old layouts keep the network in the first torch archive of the payload ("policy" or "module");
-  // the run loop's payload keeps it under "model".
-  std::string payload = blob.payload;
-  if (blob.meta.contains("model_bytes")) payload = payload.substr(0, blob.meta.at("model_bytes").get<size_t>());
-  torch::serialize::InputArchive ar;
-  std::istringstream is(payload);
-  ar.load_from(is);
   std::vector<std::string> lines;
-  for (const char* root : {"model", "policy", "module"}) {
-    torch::serialize::InputArchive net;
-    if (ar.try_read(root, net)) {
-      walk(net, "", lines);
-      break;
-    }
+  for (const auto& [name, t] : testing::network_tensors(checkpoint)) {
+    const torch::Tensor c = t.contiguous();
+    const uLong crc = crc32(0L, static_cast<const Bytef*>(c.data_ptr()), uInt(c.numel() * c.element_size()));
+    lines.push_back(name + " " + c10::toString(c.scalar_type()) + " " + c10::str(c.sizes()) + " " + std::to_string(crc));
   }
   std::sort(lines.begin(), lines.end());
   std::string out;
