@@ -194,74 +194,100 @@ MacroSteps macro_steps(const torch::Tensor& decision, const torch::Tensor& rewar
   return m;
 }
 
-MlshTargets mlsh_targets(MlshPolicyImpl& policy, const MlshRollout& ro, const MlshReturnSettings& settings) {
-  torch::NoGradGuard no_grad;
-  const int64_t steps = ro.obs.size(0), n = ro.obs.size(1), dim = ro.obs.size(2), rows = steps * n;
-  const int m = policy.config().num_subpolicies, tasks = policy.config().num_tasks;
-  const int64_t per_task = n / tasks;
-  const torch::Tensor obs = ro.obs.view({rows, dim});
-  const torch::Tensor z = ro.z.reshape({rows}).contiguous();
-  const torch::Tensor done = torch::maximum(ro.terminated, ro.truncated);
-  const torch::Tensor truncated_rows = ro.truncated.reshape({rows}).nonzero().reshape({-1});
-  const bool fold = settings.truncation_bootstrap && truncated_rows.numel() > 0;
-  const torch::Tensor final_obs = fold ? ro.final_obs.view({rows, dim}).index_select(0, truncated_rows) : torch::Tensor();
-  MlshTargets t;
+namespace {
 
-  // Sub-policies: every step, grouped by the active sub-policy.
-  t.sub_rows = group_rows(z.data_ptr<int64_t>(), rows, m);
-  t.sub_obs = t.sub_rows.gather(obs);
-  t.sub_action = t.sub_rows.gather(ro.a.reshape({rows}));
+// A rollout's rows as both levels' targets read them.
+struct TargetRows {
+  int64_t steps, n, dim, rows, per_task;
+  int m, tasks;
+  torch::Tensor obs, z, done, truncated_rows, final_obs;
+  bool fold;  // fold gamma V(s_T) of truncated steps into their rewards
+};
+
+// Sub-policies: every step, grouped by the active sub-policy.
+void subpolicy_targets(MlshPolicyImpl& policy, const MlshRollout& ro, const MlshReturnSettings& settings,
+                       const TargetRows& r, MlshTargets& t) {
+  t.sub_rows = group_rows(r.z.data_ptr<int64_t>(), r.rows, r.m);
+  t.sub_obs = t.sub_rows.gather(r.obs);
+  t.sub_action = t.sub_rows.gather(ro.a.reshape({r.rows}));
   t.sub_old_logp = torch::log_softmax(policy.subpolicy_->forward(t.sub_obs), -1)
                        .gather(2, t.sub_action.unsqueeze(-1))
                        .squeeze(-1);
-  torch::Tensor sub_values = torch::zeros({rows});
+  torch::Tensor sub_values = torch::zeros({r.rows});
   t.sub_rows.scatter_into(sub_values, policy.subpolicy_value_->forward(t.sub_obs).squeeze(-1));
-  sub_values = sub_values.view({steps, n});
-  const torch::Tensor sub_bootstrap = policy.subpolicy_value(ro.next_obs, ro.z[steps - 1]);
+  sub_values = sub_values.view({r.steps, r.n});
+  const torch::Tensor sub_bootstrap = policy.subpolicy_value(ro.next_obs, ro.z[r.steps - 1]);
   torch::Tensor sub_reward = ro.reward.clone();
-  if (fold)  // r_T += gamma V_{z_T}(s_T): a time limit is not a terminal state
-    sub_reward.view({rows}).index_add_(
-        0, truncated_rows, settings.gamma * policy.subpolicy_value(final_obs, z.index_select(0, truncated_rows)));
-  const Advantages sub = gae(sub_reward, sub_values, shifted_values(sub_values, sub_bootstrap), done, settings.gamma,
+  if (r.fold)  // r_T += gamma V_{z_T}(s_T): a time limit is not a terminal state
+    sub_reward.view({r.rows}).index_add_(
+        0, r.truncated_rows,
+        settings.gamma * policy.subpolicy_value(r.final_obs, r.z.index_select(0, r.truncated_rows)));
+  const Advantages sub = gae(sub_reward, sub_values, shifted_values(sub_values, sub_bootstrap), r.done, settings.gamma,
                              settings.lambda);
   t.sub_step_advantages = sub.advantages;
   t.sub_step_returns = sub.returns;
-  t.sub_advantages = t.sub_rows.gather(sub.advantages.reshape({rows}));
-  t.sub_returns = t.sub_rows.gather(sub.returns.reshape({rows}));
+  t.sub_advantages = t.sub_rows.gather(sub.advantages.reshape({r.rows}));
+  t.sub_returns = t.sub_rows.gather(sub.returns.reshape({r.rows}));
+}
 
-  // Masters: decision rows, grouped by task.
-  std::vector<int64_t> task_of_row(size_t(rows), -1);
+// Masters: decision rows, grouped by task, with semi-MDP (macro-step) returns.
+void master_targets(MlshPolicyImpl& policy, const MlshRollout& ro, const MlshReturnSettings& settings,
+                    const TargetRows& r, MlshTargets& t) {
+  std::vector<int64_t> task_of_row(size_t(r.rows), -1);
   const torch::Tensor decision = ro.decision.contiguous();
   const float* dec = decision.data_ptr<float>();
-  for (int64_t r = 0; r < rows; ++r)
-    if (dec[r] > 0.5f) task_of_row[size_t(r)] = (r % n) / per_task;
-  t.master_rows = group_rows(task_of_row.data(), rows, tasks);
-  t.master_obs = t.master_rows.gather(obs);
-  t.master_choice = t.master_rows.gather(z);
+  for (int64_t row = 0; row < r.rows; ++row)
+    if (dec[row] > 0.5f) task_of_row[size_t(row)] = (row % r.n) / r.per_task;
+  t.master_rows = group_rows(task_of_row.data(), r.rows, r.tasks);
+  t.master_obs = t.master_rows.gather(r.obs);
+  t.master_choice = t.master_rows.gather(r.z);
   t.master_old_logp =
       torch::log_softmax(policy.master_->forward(t.master_obs), -1).gather(2, t.master_choice.unsqueeze(-1)).squeeze(-1);
-  torch::Tensor master_values = torch::zeros({rows});
+  torch::Tensor master_values = torch::zeros({r.rows});
   t.master_rows.scatter_into(master_values, policy.master_value_->forward(t.master_obs).squeeze(-1));
   torch::Tensor master_reward = ro.reward.clone();
-  if (fold) {
-    std::vector<int64_t> task_of_truncated(size_t(truncated_rows.numel()));
-    const int64_t* tr = truncated_rows.data_ptr<int64_t>();
-    for (size_t k = 0; k < task_of_truncated.size(); ++k) task_of_truncated[k] = (tr[k] % n) / per_task;
-    const GroupedRows by_task = group_rows(task_of_truncated.data(), int64_t(task_of_truncated.size()), tasks);
-    torch::Tensor final_values = torch::zeros({truncated_rows.numel()});
-    by_task.scatter_into(final_values, policy.master_value_->forward(by_task.gather(final_obs)).squeeze(-1));
-    master_reward.view({rows}).index_add_(0, truncated_rows, settings.gamma * final_values);
+  if (r.fold) {
+    std::vector<int64_t> task_of_truncated(size_t(r.truncated_rows.numel()));
+    const int64_t* tr = r.truncated_rows.data_ptr<int64_t>();
+    for (size_t k = 0; k < task_of_truncated.size(); ++k) task_of_truncated[k] = (tr[k] % r.n) / r.per_task;
+    const GroupedRows by_task = group_rows(task_of_truncated.data(), int64_t(task_of_truncated.size()), r.tasks);
+    torch::Tensor final_values = torch::zeros({r.truncated_rows.numel()});
+    by_task.scatter_into(final_values, policy.master_value_->forward(by_task.gather(r.final_obs)).squeeze(-1));
+    master_reward.view({r.rows}).index_add_(0, r.truncated_rows, settings.gamma * final_values);
   }
-  const MacroSteps macro = macro_steps(ro.decision, master_reward, done, master_values.view({steps, n}),
+  const MacroSteps macro = macro_steps(ro.decision, master_reward, r.done, master_values.view({r.steps, r.n}),
                                        policy.master_value(ro.next_obs));
   const Advantages master = gae(macro.reward, macro.value, macro.next_value, macro.done, settings.gamma, settings.lambda);
   const torch::Tensor valid = macro.row.reshape({-1}) >= 0;
   const torch::Tensor macro_rows = macro.row.reshape({-1}).masked_select(valid);
-  torch::Tensor adv = torch::zeros({rows}), ret = torch::zeros({rows});
+  torch::Tensor adv = torch::zeros({r.rows}), ret = torch::zeros({r.rows});
   adv.index_copy_(0, macro_rows, master.advantages.reshape({-1}).masked_select(valid));
   ret.index_copy_(0, macro_rows, master.returns.reshape({-1}).masked_select(valid));
   t.master_advantages = t.master_rows.gather(adv);
   t.master_returns = t.master_rows.gather(ret);
+}
+
+}  // namespace
+
+MlshTargets mlsh_targets(MlshPolicyImpl& policy, const MlshRollout& ro, const MlshReturnSettings& settings) {
+  torch::NoGradGuard no_grad;
+  TargetRows r;
+  r.steps = ro.obs.size(0);
+  r.n = ro.obs.size(1);
+  r.dim = ro.obs.size(2);
+  r.rows = r.steps * r.n;
+  r.m = policy.config().num_subpolicies;
+  r.tasks = policy.config().num_tasks;
+  r.per_task = r.n / r.tasks;
+  r.obs = ro.obs.view({r.rows, r.dim});
+  r.z = ro.z.reshape({r.rows}).contiguous();
+  r.done = torch::maximum(ro.terminated, ro.truncated);
+  r.truncated_rows = ro.truncated.reshape({r.rows}).nonzero().reshape({-1});
+  r.fold = settings.truncation_bootstrap && r.truncated_rows.numel() > 0;
+  if (r.fold) r.final_obs = ro.final_obs.view({r.rows, r.dim}).index_select(0, r.truncated_rows);
+  MlshTargets t;
+  subpolicy_targets(policy, ro, settings, r, t);
+  master_targets(policy, ro, settings, r, t);
   return t;
 }
 
