@@ -221,8 +221,8 @@ class RunDirectory {
 class Run {
  public:
   Run(const io::Config& config, const RunOptions& options)
-      : config_(config), rc_(resolve_run_config(config)), options_(options), from_(options.from_checkpoint),
-        dir_(config, options, from_of(options)), stop_after_(options.stop_after_updates),
+      : config_(config), rc_(resolve_run_config(config)), options_(options), from_(from_of(options)),
+        dir_(config, options, from_), stop_after_(options.stop_after_updates),
         poison_after_(options.poison_after_updates) {}
 
   RunSummary execute();
@@ -303,7 +303,6 @@ void Run::start_networks() {
 }
 
 RunSummary Run::execute() {
-  from_ = from_of(options_);
   const MethodInfo& info = method_info(config_.get_string("algo"));
   if (rc_.run_train && !from_.empty())
     throw io::ConfigError("--from starts the transfer from a trained checkpoint: set phases = \"transfer\" (--set phases=transfer)");
