@@ -135,6 +135,9 @@ const B& binding() {
     b.add("log.checkpoint_interval_frames", &RunConfig::checkpoint_interval_frames,
           "frames per task between periodic checkpoints", 1);
     b.add("log.keep_checkpoints", &RunConfig::keep_checkpoints, "periodic checkpoints kept per phase", 1, 1000);
+    b.add("log.tensorboard", &RunConfig::tensorboard,
+          "also write every metrics row as TensorBoard scalars (events.out.tfevents.* in the run directory; "
+          "charts/, losses/, options/)");
     b.then([](RunConfig& r) {
       r.run_train = r.phases != PhaseSelection::Transfer;
       r.run_transfer = r.phases != PhaseSelection::Train;

@@ -86,6 +86,7 @@ struct RunConfig {
   int64_t log_interval_frames = 5000;
   int64_t checkpoint_interval_frames = 100000;
   int keep_checkpoints = 3;
+  bool tensorboard = true;  // also write the metrics rows as TensorBoard scalars
 };
 
 // The schema of every key (defaults are the paper's Taxi MSOL settings).

@@ -15,6 +15,7 @@
 #include "io/checkpoint_file.h"
 #include "io/metrics.h"
 #include "io/progress.h"
+#include "io/tensorboard.h"
 #include "train/registry.h"
 #include "train/threads.h"
 
@@ -180,6 +181,17 @@ ResumePoint find_resume_point(const fs::path& dir, const RunConfig& rc) {
                                phase, update, e.what(), dir.string()));
 }
 
+// The TensorBoard group of a metrics column: losses/, options/ or charts/.
+std::string scalar_tag(const std::string& column) {
+  const auto has = [&column](const char* part) { return column.find(part) != std::string::npos; };
+  if (has("loss") || (has("entropy") && !has("entropy_coef")) || has("clip_fraction") || has("approx_kl"))
+    return "losses/" + column;
+  if (column.rfind("usage_", 0) == 0 || column.rfind("kl_", 0) == 0 || has("termination_rate") ||
+      has("masters_reset"))
+    return "options/" + column;
+  return "charts/" + column;
+}
+
 // The run directory and what the loop writes into it.
 class RunDirectory {
  public:
@@ -191,11 +203,13 @@ class RunDirectory {
 
   // Creates the directory (config.toml, run.json naming --from) or reopens it, dropping metrics rows written
   // after the resume point (run step `resumed_step`).
-  void open(const std::vector<std::string>& columns, int64_t resumed_step) {
+  void open(const std::vector<std::string>& columns, int64_t resumed_step, bool tensorboard) {
     const std::string metrics = (dir_ / "metrics.csv").string();
+    columns_ = columns;
     if (resume_) {
       fs::create_directories(checkpoints());
       csv_.emplace(io::CsvWriter::open_for_resume(metrics, columns, "step", double(resumed_step)));
+      if (tensorboard) events_.emplace(io::EventWriter::open(dir_.string(), resumed_step, true));
       return;
     }
     if (fs::exists(dir_) && !fs::is_empty(dir_))
@@ -205,16 +219,36 @@ class RunDirectory {
     io::write_file_atomic((dir_ / "config.toml").string(), config_.to_toml());
     if (!from_.empty()) io::write_json_atomic((dir_ / "run.json").string(), {{"from", fs::absolute(from_).string()}});
     csv_.emplace(metrics, columns);
+    if (tensorboard) events_.emplace(io::EventWriter::open(dir_.string(), 0, false));
   }
 
-  void write_row(const std::vector<io::CsvCell>& row) { csv_->write_row(row); }
+  // A metrics row, and the same numbers (but NaN) as TensorBoard scalars at the row's step.
+  void write_row(int64_t step, const std::vector<io::CsvCell>& row) {
+    csv_->write_row(row);
+    if (!events_) return;
+    std::vector<std::pair<std::string, float>> scalars;
+    for (size_t i = 0; i < row.size(); ++i) {
+      const std::string& c = columns_[i];
+      if (c == "step" || c == "phase" || c == "update") continue;
+      double v = 0.0;
+      if (const auto* x = std::get_if<double>(&row[i])) v = *x;
+      else if (const auto* f = std::get_if<float>(&row[i])) v = *f;
+      else if (const auto* n = std::get_if<int64_t>(&row[i])) v = double(*n);
+      else continue;
+      if (!std::isnan(v)) scalars.emplace_back(scalar_tag(c), float(v));
+    }
+    const double now = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+    events_->add_scalars(step, now, scalars);
+  }
 
  private:
   const io::Config& config_;
   fs::path dir_;
   bool resume_;
   std::string from_;
+  std::vector<std::string> columns_;
   std::optional<io::CsvWriter> csv_;
+  std::optional<io::EventWriter> events_;
 };
 
 // One run: the method, its start, the directory and the phases.
@@ -321,7 +355,7 @@ RunSummary Run::execute() {
     resumed_step = p.step_offset + (resume_.trained ? 0 : resume_.checkpoint->update());
   }
   try {
-    dir_.open(metric_columns(max_tasks_, method_->metric_columns()), resumed_step);
+    dir_.open(metric_columns(max_tasks_, method_->metric_columns()), resumed_step, rc_.tensorboard);
   } catch (const io::IoError& e) {
     throw RunStopped(fmt::format("cannot open the run directory: {}", e.what()));
   }
@@ -455,7 +489,7 @@ void Run::after_update(const PhasePlan& plan, ActivePhase& p, int64_t done) {
     const MetricRow row{plan.step_offset + done, plan.name, done, frames, eval_return,
                         p.learner->take_window(p.loop.window_updates), fps, p.elapsed()};
     try {
-      dir_.write_row(csv_row(row, p.learner->engine().take_stats(), max_tasks_));
+      dir_.write_row(row.step, csv_row(row, p.learner->engine().take_stats(), max_tasks_));
     } catch (const io::IoError& e) {
       stop_on_write_failure(plan.name, done, e, dir_.path());
     }
