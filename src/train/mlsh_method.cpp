@@ -315,7 +315,6 @@ class MlshPhase : public Learner {
                  gen),
         window_(extra_columns(ms.subpolicies).size()) {}
   envs::VecEnv& engine() override { return learner_.engine(); }
-  int64_t frames_per_update() const override { return int64_t(rc_.env.envs_per_task) * ms_.rollout_steps; }
   void update(int64_t rollout) override { add_report(window_, learner_.iterate(rollout)); }
   std::vector<double> take_window(int64_t) override { return window_.take(); }
   std::string non_finite() const override {

@@ -92,7 +92,6 @@ class MsolLearner : public Learner {
   }
 
   envs::VecEnv& engine() override { return env_; }
-  int64_t frames_per_update() const override { return int64_t(rc_.env.envs_per_task) * rc_.optim.n_steps; }
   void update(int64_t u) override;
   std::vector<double> take_window(int64_t updates) override;
   std::string non_finite() const override;
@@ -121,6 +120,7 @@ class MsolLearner : public Learner {
 
  private:
   void setup(bool hierarchical);
+  int64_t frames_per_update() const { return int64_t(rc_.env.envs_per_task) * rc_.optim.n_steps; }
   torch::Tensor rollout();  // returns the bootstrap value V(s_{t+k}, z_{t+k-1})
   void reset_tasks();
 

@@ -253,7 +253,6 @@ class OptionCriticPhase : public Learner {
                  option_critic_settings(config, rc, plan.transfer), rc.seed, plan.engine_stream, gen),
         window_(torch::zeros({OptionCriticLearner::kStatSlots + m_}, torch::kFloat64)) {}
   envs::VecEnv& engine() override { return learner_.engine(); }
-  int64_t frames_per_update() const override { return learner_.frames_per_update(); }
   void update(int64_t) override { window_ += learner_.update(); }
   std::vector<double> take_window(int64_t updates) override {
     std::vector<double> row = window_row(window_, updates, m_);

@@ -103,6 +103,11 @@ std::vector<std::pair<std::string, std::string>> progress_fields(const envs::Vec
           {"fps", fmt::format("{:.0f}", fps)}};
 }
 
+// The option-learning phase: training tasks, engine stream 0, evaluation stream 100, run steps from 0.
+PhasePlan train_plan(const RunConfig& rc) {
+  return {"train", envs::Phase::Train, false, rc.train.frames_per_task, 0, 100, 0};
+}
+
 // Fires once each time the frames counter passes another multiple of the interval.
 struct Cadence {
   int64_t interval = 1, next = 1;
@@ -309,7 +314,7 @@ std::string Run::from_of(const RunOptions& options) {
 }
 
 PhasePlan Run::plan_of(const std::string& phase) const {
-  if (phase == "train") return {"train", envs::Phase::Train, false, rc_.train.frames_per_task, 0, 100, 0};
+  if (phase == "train") return train_plan(rc_);
   PhasePlan p{"transfer", envs::Phase::Test, true, rc_.transfer.frames_per_task, 1, 101, 0};
   if (rc_.run_train) {
     const PhasePlan train = plan_of("train");
@@ -446,7 +451,7 @@ PhaseSummary Run::run_phase(const PhasePlan& plan, const Checkpoint* resumed) {
     p.loop = LoopState::from_json(resumed->meta().at("loop"), rc_);
     first = resumed->update();
   }
-  p.per_update = p.learner->frames_per_update();
+  p.per_update = method_->frames_per_update(plan);
   p.updates = plan.frames_per_task / p.per_update;
   p.tasks = p.learner->engine().num_tasks();
   if (!options_.quiet) p.progress = std::make_unique<io::Progress>(plan.name, double(p.updates * p.per_update));
@@ -525,8 +530,6 @@ StopSignals::~StopSignals() {
 
 int StopSignals::pending() const { return g_stop_signal.load(); }
 
-void Method::check_from(bool) const {}
-
 RunSummary run(const io::Config& config, const RunOptions& options) {
   const StopSignals stop;
   Run r(config, options);
@@ -540,13 +543,14 @@ double measure_training_fps(const io::Config& config, int64_t warmup_updates, in
   const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
   const std::unique_ptr<Method> method = method_info(config.get_string("algo")).make(MethodContext{config, rc, *family});
   method->init(Start::Fresh, nullptr, "");
-  const PhasePlan plan{"train", envs::Phase::Train, false, rc.train.frames_per_task, 0, 100, 0};
+  const PhasePlan plan = train_plan(rc);
   const std::unique_ptr<Learner> learner = method->learner(plan);
   for (int64_t u = 0; u < warmup_updates; ++u) learner->update(u);
   const auto t0 = std::chrono::steady_clock::now();
   for (int64_t u = 0; u < updates; ++u) learner->update(warmup_updates + u);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  return double(updates) * double(learner->frames_per_update()) * learner->engine().num_tasks() / std::max(seconds, 1e-9);
+  return double(updates) * double(method->frames_per_update(plan)) * learner->engine().num_tasks() /
+         std::max(seconds, 1e-9);
 }
 
 }  // namespace msol::train

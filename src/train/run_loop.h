@@ -90,8 +90,6 @@ class Learner {
  public:
   virtual ~Learner() = default;
   virtual envs::VecEnv& engine() = 0;
-  // Frames per task of one update (the loop's unit).
-  virtual int64_t frames_per_update() const = 0;
   virtual void update(int64_t update) = 0;  // update number `update` (from 0) of the phase, into the window
   // The method's metrics columns for the `updates` updates since the last row; the window then starts afresh.
   virtual std::vector<double> take_window(int64_t updates) = 0;
@@ -113,7 +111,7 @@ class Method {
   // Extra metrics.csv columns, between eval_return and fps.
   virtual std::vector<std::string> metric_columns() const = 0;
   // Refuses (io::ConfigError) --from where the method cannot use it, or its absence where it needs one.
-  virtual void check_from(bool has_from) const;
+  virtual void check_from(bool has_from) const = 0;
   // The networks: fresh, from a checkpoint of this run (Resume), or from a trained run (From, --from; for a
   // method without a training phase, `checkpoint` may be null). Throws naming `label` when it does not fit.
   virtual void init(Start how, const Checkpoint* checkpoint, const std::string& label) = 0;
@@ -122,6 +120,7 @@ class Method {
   // Before a transfer phase that starts afresh (not when resuming inside it).
   virtual void before_transfer() = 0;
   virtual std::unique_ptr<Learner> learner(const PhasePlan& plan) = 0;
+  // Frames per task of one update of the phase's learner (the loop's unit).
   virtual int64_t frames_per_update(const PhasePlan& plan) const = 0;
   // The method's own summary.json entries, after the last phase.
   virtual nlohmann::json summary_extra(const RunSummary& summary) = 0;
