@@ -47,11 +47,19 @@ target_precompile_headers(msol_core PRIVATE <torch/torch.h>)
 target_link_libraries(msol_core PUBLIC msol_envs ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json
   tomlplusplus::tomlplusplus fmt::fmt ZLIB::ZLIB Threads::Threads ${CMAKE_DL_LIBS})
 
+# Experiments: planning, the local launcher and aggregation (no torch in these files; they use the config and
+# the registry of msol_core).
+file(GLOB MSOL_EXP_SOURCES CONFIGURE_DEPENDS src/exp/*.cpp)
+add_library(msol_exp STATIC ${MSOL_EXP_SOURCES})
+target_compile_options(msol_exp PRIVATE ${MSOL_WARNINGS})
+target_link_libraries(msol_exp PUBLIC msol_core)
+
 file(GLOB MSOL_APP_SOURCES CONFIGURE_DEPENDS apps/*.cpp)
 add_executable(msol ${MSOL_APP_SOURCES})
 target_compile_options(msol PRIVATE ${MSOL_WARNINGS})
 target_include_directories(msol PRIVATE .)
-target_link_libraries(msol PRIVATE msol_core CLI11::CLI11)
+target_link_libraries(msol PRIVATE msol_exp msol_core CLI11::CLI11)
+target_compile_definitions(msol PRIVATE MSOL_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 if(MSOL_BUILD_TESTS)
   enable_testing()
@@ -71,6 +79,14 @@ if(MSOL_BUILD_TESTS)
   target_compile_definitions(msol_core_tests PRIVATE MSOL_SOURCE_DIR="${CMAKE_SOURCE_DIR}" MSOL_BINARY="$<TARGET_FILE:msol>")
   add_dependencies(msol_core_tests msol)
   gtest_discover_tests(msol_core_tests DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 600)
+
+  file(GLOB MSOL_EXP_TESTS CONFIGURE_DEPENDS tests/exp/*.cpp)
+  add_executable(msol_exp_tests ${MSOL_EXP_TESTS})
+  target_link_libraries(msol_exp_tests PRIVATE msol_exp GTest::gtest_main)
+  target_compile_options(msol_exp_tests PRIVATE ${MSOL_WARNINGS})
+  target_compile_definitions(msol_exp_tests PRIVATE MSOL_SOURCE_DIR="${CMAKE_SOURCE_DIR}" MSOL_BINARY="$<TARGET_FILE:msol>")
+  add_dependencies(msol_exp_tests msol)
+  gtest_discover_tests(msol_exp_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endif()
 
 if(MSOL_BUILD_BENCH)

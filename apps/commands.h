@@ -17,5 +17,7 @@ void register_envs(CLI::App& app);
 void register_play(CLI::App& app);
 void register_train(CLI::App& app);
 void register_bench(CLI::App& app);
+void register_experiment(CLI::App& app);
+void register_render_options(CLI::App& app);
 
 }  // namespace msol::apps

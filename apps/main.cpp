@@ -13,6 +13,8 @@ int main(int argc, char** argv) {
   msol::apps::register_play(app);
   msol::apps::register_train(app);
   msol::apps::register_bench(app);
+  msol::apps::register_experiment(app);
+  msol::apps::register_render_options(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -134,6 +134,16 @@ class TaxiFamily final : public TaskFamily {
   }
   bool can_terminate() const override { return true; }
 
+  const GridMap* grid_map(Phase phase) const override {
+    const bool shifted = phase == Phase::Test && settings_.shift > 0;
+    return &builtin_map(shifted ? fmt::format("{}-shift{}", base_map_, settings_.shift) : base_map_);
+  }
+  void place(Env& env, const Cell& cell, bool passenger, int rot) const override {
+    auto* taxi = dynamic_cast<TaxiEnv*>(&env);
+    if (taxi == nullptr) throw std::invalid_argument(fmt::format("{}: the env is not a Taxi env", name_));
+    taxi->set_state(cell, passenger, directional_ ? rot : 0);
+  }
+
  private:
   const TaxiEnv& taxi_of(const Env& env) const {
     const auto* taxi = dynamic_cast<const TaxiEnv*>(&env);
@@ -207,6 +217,10 @@ class MovingBanditsFamily final : public TaskFamily {
 };
 
 }  // namespace
+
+void TaskFamily::place(Env& /*env*/, const Cell& /*cell*/, bool /*passenger*/, int /*rot*/) const {
+  throw std::invalid_argument(fmt::format("{}: has no grid to place the agent on", name()));
+}
 
 namespace {
 

@@ -7,6 +7,7 @@
 //   optimal_return(env), optimal_start_return(engine)              oracle return (NaN where there is none)
 //   action_names, play_keys, key_hints                              action meaning and `msol play` keys
 //   state_violation(env, phase), outcome_violation(outcome)         invariants, for conformance tests
+//   grid_map(phase), place(env, cell, passenger, rot)               grid families: policy pictures per cell
 // Families are listed once, in the registry table of task_family.cpp (family_names() and make_family come
 // from it); docs/ENVIRONMENTS.md says how to add one.
 //
@@ -34,6 +35,8 @@
 namespace msol::envs {
 
 class VecEnv;
+class GridMap;
+struct Cell;
 
 enum class Phase { Train, Test };
 const char* phase_name(Phase p);
@@ -88,6 +91,13 @@ class TaskFamily {
   virtual std::string outcome_violation(const StepOutcome& out) const = 0;
   // Whether an episode can end by termination, not only by truncation at the time limit.
   virtual bool can_terminate() const = 0;
+
+  // Grid families (the Taxi ones): the map of a phase's tasks (nullptr for a family without a grid), and
+  // `place`, which puts an env this family built on `cell`, with or without the passenger, facing `rot`
+  // (Directional Taxi), at the start of an episode: what a picture of a policy per cell needs. place throws
+  // std::invalid_argument for a family without a grid or a cell that is not walkable.
+  virtual const GridMap* grid_map(Phase /*phase*/) const { return nullptr; }
+  virtual void place(Env& env, const Cell& cell, bool passenger, int rot) const;
 };
 
 // Builds a family by name (one of family_names()); throws std::invalid_argument naming the problem (unknown

@@ -32,7 +32,7 @@ struct MlshSettings {
   // sub-policies in 15 minibatches per epoch; no gradient clipping.
   algos::PpoSettings master_ppo{0.2, 10, 1, 64, 1.0, 0.0, true, 0.0};
   algos::PpoSettings subpolicy_ppo{0.2, 10, 15, 0, 1.0, 0.0, true, 0.0};
-  double master_lr = 1e-2, subpolicy_lr = 3e-4;
+  double master_lr = 1e-2, subpolicy_lr = 3e-5;  // openai/mlsh: master.py passes optim_stepsize=3e-5
   algos::MlshReturnSettings returns;  // gamma 0.99, GAE lambda 0.98
   int diagnostic_episodes = 100;
 };

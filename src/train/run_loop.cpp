@@ -108,6 +108,11 @@ PhasePlan train_plan(const RunConfig& rc) {
   return {"train", envs::Phase::Train, false, rc.train.frames_per_task, 0, 100, 0};
 }
 
+// The transfer phase: test tasks, engine stream 1, evaluation stream 101 (its step offset is the run's).
+PhasePlan transfer_plan(const RunConfig& rc) {
+  return {"transfer", envs::Phase::Test, true, rc.transfer.frames_per_task, 1, 101, 0};
+}
+
 // Fires once each time the frames counter passes another multiple of the interval.
 struct Cadence {
   int64_t interval = 1, next = 1;
@@ -315,7 +320,7 @@ std::string Run::from_of(const RunOptions& options) {
 
 PhasePlan Run::plan_of(const std::string& phase) const {
   if (phase == "train") return train_plan(rc_);
-  PhasePlan p{"transfer", envs::Phase::Test, true, rc_.transfer.frames_per_task, 1, 101, 0};
+  PhasePlan p = transfer_plan(rc_);
   if (rc_.run_train) {
     const PhasePlan train = plan_of("train");
     p.step_offset = train.frames_per_task / method_->frames_per_update(train);
@@ -551,6 +556,35 @@ double measure_training_fps(const io::Config& config, int64_t warmup_updates, in
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return double(updates) * double(method->frames_per_update(plan)) * learner->engine().num_tasks() /
          std::max(seconds, 1e-9);
+}
+
+PhaseSpeed measure_phase_speed(const io::Config& config, const std::string& phase, double min_seconds) {
+  const RunConfig rc = resolve_run_config(config);
+  pin_threads(rc.threads);
+  torch::manual_seed(rc.seed);
+  const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
+  const std::unique_ptr<Method> method = method_info(config.get_string("algo")).make(MethodContext{config, rc, *family});
+  method->init(Start::Fresh, nullptr, "");
+  PhasePlan plan = train_plan(rc);
+  if (phase == "transfer") {
+    plan = transfer_plan(rc);
+    method->before_transfer();
+  }
+  const std::unique_ptr<Learner> learner = method->learner(plan);
+  using Clock = std::chrono::steady_clock;
+  const auto seconds_since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
+  learner->update(0);
+  int64_t updates = 0;
+  const auto t0 = Clock::now();
+  do learner->update(1 + updates++);
+  while (seconds_since(t0) < min_seconds);
+  PhaseSpeed speed;
+  speed.fps = double(updates) * double(method->frames_per_update(plan)) * learner->engine().num_tasks() /
+              std::max(seconds_since(t0), 1e-9);
+  const auto t1 = Clock::now();
+  learner->evaluate();
+  speed.eval_seconds = seconds_since(t1);
+  return speed;
 }
 
 }  // namespace msol::train

@@ -135,4 +135,13 @@ RunSummary run(const io::Config& config, const RunOptions& options);
 // warm-up, with no logging, evaluation or checkpoints: what `msol bench` reports as train_fps.
 double measure_training_fps(const io::Config& config, int64_t warmup_updates, int64_t updates);
 
+// The speed of one phase of a config on this machine, for planning: env frames per second (all tasks) of its
+// learner after one warm-up update, over at least `min_seconds` (and at least one update), and the seconds of
+// one deterministic evaluation. A transfer phase is measured on fresh networks prepared as for a transfer.
+struct PhaseSpeed {
+  double fps = 0.0;
+  double eval_seconds = 0.0;
+};
+PhaseSpeed measure_phase_speed(const io::Config& config, const std::string& phase, double min_seconds);
+
 }  // namespace msol::train

@@ -1,0 +1,227 @@
+// `msol experiment NAME... [--seeds 1,2] [--jobs N] [--budget-scale X] [--out DIR] [--plan]` and
+// `msol experiment list`: plans, runs (parallel processes, one thread each) and aggregates the paper's figures,
+// defined as data in experiments/.
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <thread>
+
+#include "apps/commands.h"
+#include "exp/aggregate.h"
+#include "exp/experiment.h"
+#include "exp/launcher.h"
+#include "io/config.h"
+#include "io/fs.h"
+#include "train/option_maps.h"
+#include "train/run_config.h"
+#include "train/run_loop.h"
+
+namespace msol::apps {
+namespace fs = std::filesystem;
+namespace {
+
+struct ExperimentArgs {
+  std::vector<std::string> names;
+  std::string seeds;
+  int jobs = 0;
+  double budget_scale = 1.0;
+  std::string out = "runs/experiments";
+  std::string experiments_dir;
+  bool plan_only = false;
+  bool quiet = false;
+};
+
+// The experiments folder: --experiments, $MSOL_EXPERIMENTS, ./experiments, or the source tree's.
+fs::path experiments_dir(const ExperimentArgs& args) {
+  if (!args.experiments_dir.empty()) return args.experiments_dir;
+  if (const char* env = std::getenv("MSOL_EXPERIMENTS"); env && *env) return env;
+  if (fs::exists("experiments/runs.toml")) return "experiments";
+  return fs::path(MSOL_SOURCE_DIR) / "experiments";
+}
+
+std::vector<int> parse_seeds(const std::string& text) {
+  std::vector<int> seeds;
+  if (text.empty()) return seeds;
+  std::string item;
+  std::stringstream ss(text);
+  while (std::getline(ss, item, ',')) {
+    char* end = nullptr;
+    const long v = std::strtol(item.c_str(), &end, 10);
+    if (item.empty() || *end != '\0' || v < 0)
+      throw std::runtime_error(fmt::format("--seeds {}: expected integers >= 0 separated by commas (1,2,3)", text));
+    seeds.push_back(int(v));
+  }
+  return seeds;
+}
+
+std::string duration(double s) {
+  if (!std::isfinite(s)) return "?";
+  if (s < 90) return fmt::format("{:.0f} s", s);
+  if (s < 5400) return fmt::format("{:.0f} min", s / 60);
+  return fmt::format("{:.1f} h", s / 3600);
+}
+
+std::string frames_text(double f) {
+  if (f >= 1e6) return fmt::format("{:.1f}M", f / 1e6);
+  return fmt::format("{:.0f}k", f / 1e3);
+}
+
+// Frames per second and evaluation seconds per (config, phase), measured on this machine and cached in
+// OUT/speeds.json (runs of equal speed keys share one measurement).
+class SpeedBook {
+ public:
+  explicit SpeedBook(fs::path file) : file_(std::move(file)) {
+    std::ifstream f(file_);
+    if (f) {
+      try {
+        cache_ = nlohmann::json::parse(f);
+      } catch (const nlohmann::json::exception&) {
+        cache_ = nlohmann::json::object();
+      }
+    }
+  }
+  train::PhaseSpeed of(const exp::PlannedRun& run, const std::string& phase) {
+    const std::string key = fmt::format("{:016x}", std::hash<std::string>{}(phase + "\n" + run.speed_key));
+    if (cache_.contains(key)) return {cache_[key].at("fps").get<double>(), cache_[key].at("eval_seconds").get<double>()};
+    io::Config config(train::run_config_schema());
+    config.merge_string(run.config_toml, run.config_file.string());
+    std::fprintf(stderr, "measuring %s (%s phase) on this machine...\n", run.id.c_str(), phase.c_str());
+    const train::PhaseSpeed s = train::measure_phase_speed(config, phase, 1.0);
+    cache_[key] = {{"fps", s.fps}, {"eval_seconds", s.eval_seconds}, {"run", run.id}, {"phase", phase}};
+    fs::create_directories(file_.parent_path());
+    io::write_file_atomic(file_.string(), cache_.dump(2) + "\n");
+    return s;
+  }
+
+ private:
+  fs::path file_;
+  nlohmann::json cache_ = nlohmann::json::object();
+};
+
+double predicted_seconds(SpeedBook& speeds, const exp::PlannedRun& r) {
+  if (r.state == exp::RunState::Finished) return 0.0;
+  double s = 0.0;
+  for (const auto& [phase, budget] : {std::pair{"train", r.train}, std::pair{"transfer", r.transfer}}) {
+    if (!budget) continue;
+    const train::PhaseSpeed v = speeds.of(r, phase);
+    s += double(budget->frames()) / v.fps + double(budget->evaluations) * v.eval_seconds;
+  }
+  return s;
+}
+
+int print_plan(exp::Plan& plan, int jobs) {
+  SpeedBook speeds(plan.options.out / "speeds.json");
+  std::vector<double> seconds;
+  for (const auto& r : plan.runs) seconds.push_back(predicted_seconds(speeds, r));
+  std::printf("%-34s %5s %-14s %-17s %9s %9s %-12s %9s\n", "run", "seed", "algo", "family", "train", "transfer", "state",
+              "predicted");
+  double frames = 0, serial = 0;
+  for (size_t i = 0; i < plan.runs.size(); ++i) {
+    const auto& r = plan.runs[i];
+    std::printf("%-34s %5d %-14s %-17s %9s %9s %-12s %9s\n", r.id.c_str(), r.seed, r.algo.c_str(), r.family.c_str(),
+                r.train ? frames_text(double(r.train->frames())).c_str() : "-",
+                r.transfer ? frames_text(double(r.transfer->frames())).c_str() : "-", exp::run_state_name(r.state),
+                duration(seconds[i]).c_str());
+    if (r.state != exp::RunState::Finished) frames += double(r.frames()), serial += seconds[i];
+  }
+  std::printf("\n%zu runs, %s frames to run; one process: %s; with --jobs %d: %s (predicted on this machine from "
+              "measured frames/s and evaluation time, one thread per run)\n",
+              plan.runs.size(), frames_text(frames).c_str(), duration(serial).c_str(), jobs,
+              duration(exp::predict_wall_seconds(plan, seconds, jobs)).c_str());
+  return 0;
+}
+
+void render_fig3(const exp::Plan& plan, const exp::ExperimentDef& e, const fs::path& scripts) {
+  for (int seed : plan.seeds_of_experiment(e)) {
+    const int i = plan.index_of(e.render, seed);
+    if (i < 0 || plan.runs[size_t(i)].state != exp::RunState::Finished) continue;
+    const fs::path dir = plan.options.out / "results" / e.name / fmt::format("seed{}", seed);
+    train::OptionMapRequest req;
+    req.run_dir = plan.runs[size_t(i)].dir.string();
+    train::write_option_maps(train::option_maps(req), dir.string());
+    const std::string cmd =
+        fmt::format("/usr/bin/python3 '{}' '{}' >/dev/null 2>&1", (scripts / "plot_option_maps.py").string(), dir.string());
+    if (std::system(cmd.c_str()) != 0) std::fprintf(stderr, "msol experiment: could not draw %s\n", dir.c_str());
+  }
+}
+
+int run_experiment(const ExperimentArgs& args) {
+  const exp::Catalogue catalogue = exp::Catalogue::load(experiments_dir(args));
+  if (args.names.size() == 1 && args.names[0] == "list") {
+    for (const auto& e : catalogue.experiments) {
+      int runs = 0;
+      for (const auto& id : e.run_ids()) {
+        ++runs;
+        for (std::string f = catalogue.run(id).from; !f.empty(); f = catalogue.run(f).from) ++runs;
+      }
+      std::printf("%-7s %s (%zu seeds)\n        paper: %s\n", e.name.c_str(), e.title.c_str(), e.seeds.size(),
+                  e.claim.c_str());
+    }
+    return 0;
+  }
+  exp::PlanOptions options;
+  options.seeds = parse_seeds(args.seeds);
+  options.budget_scale = args.budget_scale;
+  options.out = fs::absolute(args.out);
+  exp::Plan plan = exp::make_plan(catalogue, args.names, options);
+  const int jobs = args.jobs > 0 ? args.jobs : int(std::max(1u, std::thread::hardware_concurrency()));
+  if (args.plan_only) return print_plan(plan, jobs);
+
+  exp::LaunchOptions launch;
+  launch.jobs = jobs;
+  launch.msol_binary = fs::canonical("/proc/self/exe");
+  launch.quiet = args.quiet;
+  const exp::LaunchResult result = exp::launch(plan, launch);
+  if (result.signal) {
+    std::fprintf(stderr, "msol experiment: stopped by signal %d; run the same command again to continue\n", result.signal);
+    return 128 + result.signal;
+  }
+  const fs::path scripts = fs::path(MSOL_SOURCE_DIR) / "scripts";  // the plotting scripts of this build
+  for (const exp::ExperimentDef* e : plan.experiments) {
+    const exp::ExperimentResult r = exp::aggregate_experiment(plan, *e);
+    if (!e->panels.empty()) {
+      const std::string md = exp::write_results(r);
+      if (const std::string why = exp::plot_results(r, "/usr/bin/python3", scripts / "plot_experiment.py"); !why.empty())
+        std::fprintf(stderr, "msol experiment: %s: %s\n", e->name.c_str(), why.c_str());
+      std::printf("%s", md.c_str());
+    }
+    if (!e->render.empty()) render_fig3(plan, *e, scripts);
+    std::printf("results: %s\n\n", r.dir.c_str());
+  }
+  std::printf("%d runs finished now, %d already finished, %d failed, %d not run\n", result.finished, result.skipped,
+              result.failed, result.not_run);
+  for (const auto& f : result.failures) std::fprintf(stderr, "msol experiment: failed: %s\n", f.c_str());
+  return result.failed > 0 || result.not_run > 0 ? 1 : 0;
+}
+
+}  // namespace
+
+void register_experiment(CLI::App& app) {
+  auto* sub = app.add_subcommand("experiment", "Run a figure of the paper (or `list` them): planned runs in parallel, "
+                                               "then curves, tables and plots");
+  auto args = std::make_shared<ExperimentArgs>();
+  sub->add_option("names", args->names, "fig2a fig2b fig2c fig3 fig4a fig4b fig4c fig5 fig6, all, or list")
+      ->required();
+  sub->add_option("--seeds", args->seeds, "Comma-separated seeds (default: each experiment's, the paper's 5)");
+  sub->add_option("--jobs", args->jobs, "Parallel runs, one thread each (default: the number of cores)")
+      ->check(CLI::Range(1, 1024));
+  sub->add_option("--budget-scale", args->budget_scale,
+                  "Multiply every budget (frames per task) and log/eval/checkpoint interval by this")
+      ->check(CLI::PositiveNumber);
+  sub->add_option("--out", args->out, "Output root: runs/, logs/, configs/, results/<name>/ (default runs/experiments)");
+  sub->add_option("--experiments", args->experiments_dir, "Folder of experiment files (default: experiments/)");
+  sub->add_flag("--plan", args->plan_only, "Print the runs, their frames and predicted time; run nothing");
+  sub->add_flag("--quiet", args->quiet, "No live progress line");
+  sub->callback([args] { select_command([args] { return run_experiment(*args); }); });
+}
+
+}  // namespace msol::apps

@@ -1,0 +1,112 @@
+#!/usr/bin/python3
+"""Draws the options of a trained run (written by `msol render-options`), as the paper's Fig. 3: per option,
+before (top) and after pickup (bottom), the most likely action per cell (an arrow whose length is its
+probability; a square for pickup/dropoff) and the termination probability per cell (shading). Walls are grey,
+landmarks lettered. Moving Bandits: per start layout, the two goals and where each option leads.
+Writes option-maps.png and option-maps.svg into the folder.
+
+Usage: plot_option_maps.py DIR
+"""
+import csv
+import json
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+
+ARROWS = {"up": (0, -1), "down": (0, 1), "right": (1, 0), "left": (-1, 0)}
+COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+
+
+def draw_map(ax, rows):
+    h, w = len(rows), len(rows[0])
+    for y in range(h):
+        for x in range(w):
+            ch = rows[y][x]
+            if ch == "#":
+                ax.add_patch(Rectangle((x - 0.5, y - 0.5), 1, 1, color="0.8", linewidth=0))
+            elif ch.isalpha():
+                ax.text(x, y, ch, ha="center", va="center", fontsize=13, color="0.6", weight="bold")
+    ax.set_xlim(-0.5, w - 0.5)
+    ax.set_ylim(h - 0.5, -0.5)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def grid_figure(meta, cells, out):
+    m = meta["num_options"]
+    fig, axes = plt.subplots(4, m, figsize=(2.4 * m, 9.6), squeeze=False)
+    for z in range(m):
+        for p in (0, 1):
+            ax_a, ax_t = axes[2 * p][z], axes[2 * p + 1][z]
+            draw_map(ax_a, meta["map"])
+            draw_map(ax_t, meta["map"])
+            for c in cells:
+                if c["option"] != z or c["passenger"] != p:
+                    continue
+                x, y, prob, name = c["x"], c["y"], c["action_prob"], c["action_name"]
+                colour = COLOURS[c["action"] % len(COLOURS)]
+                if name in ARROWS:
+                    dx, dy = ARROWS[name]
+                    ax_a.arrow(x - 0.35 * dx * prob, y - 0.35 * dy * prob, 0.7 * dx * prob, 0.7 * dy * prob,
+                               width=0.06, head_width=0.25, length_includes_head=True, color=colour)
+                elif name == "pickup/dropoff":
+                    s = 0.6 * prob
+                    ax_a.add_patch(Rectangle((x - s / 2, y - s / 2), s, s, color=colour))
+                else:
+                    ax_a.text(x, y, name[:2], ha="center", va="center", fontsize=7, color=colour)
+                ax_t.add_patch(Rectangle((x - 0.5, y - 0.5), 1, 1, color="tab:red", alpha=min(1.0, c["termination"]),
+                                         linewidth=0))
+            when = "after pickup" if p else "before pickup"
+            ax_a.set_title(f"option {z}: action, {when}", fontsize=8)
+            ax_t.set_title(f"option {z}: termination, {when}", fontsize=8)
+    fig.suptitle(f'{meta["family"]}: {meta["policy"]}', fontsize=10)
+    fig.tight_layout()
+    for ext in ("png", "svg"):
+        fig.savefig(out / f"option-maps.{ext}", dpi=120)
+
+
+def paths_figure(meta, rows, out):
+    layouts = meta["layouts"]
+    fig, axes = plt.subplots(1, len(layouts), figsize=(3.2 * len(layouts), 3.4), squeeze=False)
+    for l, (ax, layout) in enumerate(zip(axes[0], layouts)):
+        for g, (gx, gy) in enumerate(layout["goals"]):
+            ax.add_patch(plt.Circle((gx, gy), 50, color="0.85"))
+            ax.text(gx, gy, f"goal {g}", ha="center", va="center", fontsize=7)
+        for z in range(meta["num_options"]):
+            pts = [(float(r["x"]), float(r["y"])) for r in rows if int(r["layout"]) == l and int(r["option"]) == z]
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker=".", color=COLOURS[z % len(COLOURS)],
+                    label=f"option {z}")
+        ax.plot([200], [200], marker="s", color="black")
+        ax.set_xlim(-50, 450)
+        ax.set_ylim(450, -50)
+        ax.set_aspect("equal")
+        ax.set_title(f"start {l}", fontsize=9)
+        ax.legend(fontsize=7)
+    fig.suptitle(f'{meta["family"]}: {meta["policy"]}, most likely actions from the start', fontsize=10)
+    fig.tight_layout()
+    for ext in ("png", "svg"):
+        fig.savefig(out / f"option-maps.{ext}", dpi=120)
+
+
+def main(out: Path) -> None:
+    meta = json.loads((out / "option-maps.json").read_text())
+    if (out / "option-maps.csv").exists():
+        with open(out / "option-maps.csv", newline="") as f:
+            cells = [{k: (v if k == "action_name" else float(v) if "." in v else int(v)) for k, v in r.items()}
+                     for r in csv.DictReader(f)]
+        grid_figure(meta, cells, out)
+    else:
+        with open(out / "option-paths.csv", newline="") as f:
+            paths_figure(meta, list(csv.DictReader(f)), out)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 2:
+        sys.exit(__doc__)
+    main(Path(sys.argv[1]))

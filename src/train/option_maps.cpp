@@ -1,0 +1,192 @@
+// Per-cell pictures of trained options (msol render-options): see option_maps.h.
+#include "train/option_maps.h"
+
+#include <fmt/format.h>
+#include <torch/torch.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "envs/grid_map.h"
+#include "envs/task_family.h"
+#include "io/checkpoint_file.h"
+#include "io/config.h"
+#include "io/fs.h"
+#include "train/msol_method.h"
+#include "train/run_config.h"
+
+namespace msol::train {
+namespace fs = std::filesystem;
+namespace {
+
+// Observations of `envs_in` as the policy reads them, each repeated for every task (the pass is task-major).
+torch::Tensor observations(const std::vector<std::unique_ptr<envs::Env>>& envs_in, const envs::EnvSpec& spec,
+                           int tasks) {
+  const int64_t n = int64_t(envs_in.size());
+  torch::Tensor obs;
+  if (spec.obs_active > 0) {
+    obs = torch::empty({n, spec.obs_active}, torch::kInt64);
+    for (int64_t i = 0; i < n; ++i) envs_in[size_t(i)]->write_obs_index(obs[i].data_ptr<int64_t>());
+  } else {
+    obs = torch::empty({n, spec.obs_dim}, torch::kFloat);
+    for (int64_t i = 0; i < n; ++i) envs_in[size_t(i)]->write_obs(obs[i].data_ptr<float>());
+  }
+  return obs.repeat({tasks, 1});
+}
+
+struct Distributions {
+  torch::Tensor action_logp;       // [n, A] of the chosen rows
+  torch::Tensor terminate_prob;    // [n]
+};
+
+// The option's action distribution and termination probability on `obs` (task-major, n rows per task).
+Distributions option_distributions(models::HierarchicalPolicyImpl& policy, const torch::Tensor& obs, int64_t n, int z,
+                                   int task) {
+  models::PolicyPass pass(policy, obs);
+  const torch::Tensor option = torch::full({obs.size(0)}, int64_t(z), torch::kInt64);
+  const bool priors = task < 0;
+  const torch::Tensor a = priors ? pass.prior_action_logp(option) : pass.action_logp(option);
+  const torch::Tensor b = priors ? pass.prior_termination_logp(option) : pass.termination_logp(option);
+  const int64_t row = priors ? 0 : int64_t(task) * n;
+  return {a.slice(0, row, row + n), b.slice(0, row, row + n).select(1, 1).exp()};
+}
+
+}  // namespace
+
+OptionMaps option_maps(const OptionMapRequest& request) {
+  const fs::path dir(request.run_dir);
+  if (!fs::exists(dir / "config.toml"))
+    throw std::runtime_error(fmt::format("{}: not a run directory (no config.toml)", request.run_dir));
+  if (request.phase != "train" && request.phase != "transfer")
+    throw std::runtime_error(fmt::format("--phase {}: use train or transfer", request.phase));
+  io::Config config(run_config_schema());
+  config.merge_file((dir / "config.toml").string());
+  const RunConfig rc = resolve_run_config(config);
+  if (rc.algo != "msol" && rc.algo != "distral")
+    throw std::runtime_error(fmt::format("{} is an algo = \"{}\" run; render-options draws the options of msol and "
+                                         "distral runs", request.run_dir, rc.algo));
+  std::string checkpoint = (dir / "checkpoints" / (request.phase + "-final.ckpt")).string();
+  if (!fs::exists(checkpoint)) {
+    const auto periodic = io::list_checkpoints((dir / "checkpoints").string(), request.phase);
+    if (periodic.empty())
+      throw std::runtime_error(fmt::format("{} has no {} checkpoint yet (it has not run its {} phase)", request.run_dir,
+                                           request.phase, request.phase));
+    checkpoint = periodic.back();
+  }
+  MsolCheckpoint ck = load_msol_checkpoint(checkpoint);
+  models::HierarchicalPolicyImpl& policy = *ck.policy;
+  policy.eval();
+  torch::NoGradGuard no_grad;
+
+  const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
+  const envs::Phase phase = request.phase == "train" ? envs::Phase::Train : envs::Phase::Test;
+  const std::vector<std::string> tasks = family->tasks(phase);
+  const int num_tasks = policy.config().num_tasks;
+  if (request.task >= num_tasks || request.task >= int(tasks.size()))
+    throw std::runtime_error(fmt::format("--task {}: the {} phase has tasks 0..{}", request.task, request.phase,
+                                         std::min<int>(num_tasks, int(tasks.size())) - 1));
+  OptionMaps out;
+  out.family = rc.env.family;
+  out.checkpoint = checkpoint;
+  out.policy = request.task < 0 ? "priors" : fmt::format("task {} posteriors", tasks[size_t(request.task)]);
+  out.num_options = policy.config().num_options;
+  out.action_names = family->action_names();
+  const envs::EnvSpec& spec = family->spec();
+
+  if (const envs::GridMap* map = family->grid_map(phase)) {
+    std::string ascii = map->ascii();
+    for (size_t p = 0; (p = ascii.find('\n')) != std::string::npos;) {
+      out.map_rows.push_back(ascii.substr(0, p));
+      ascii.erase(0, p + 1);
+    }
+    if (!ascii.empty()) out.map_rows.push_back(ascii);
+    std::vector<std::unique_ptr<envs::Env>> cells;
+    std::vector<OptionCell> where;
+    for (bool passenger : {false, true})
+      for (int y = 1; y <= map->height(); ++y)
+        for (int x = 1; x <= map->width(); ++x) {
+          if (map->blocked(x, y)) continue;
+          cells.push_back(family->make_env(0, phase));
+          family->place(*cells.back(), envs::Cell{x, y}, passenger, 0);
+          OptionCell c;
+          c.passenger = passenger;
+          c.x = x;
+          c.y = y;
+          where.push_back(c);
+        }
+    const int64_t n = int64_t(cells.size());
+    const torch::Tensor obs = observations(cells, spec, num_tasks);
+    for (int z = 0; z < out.num_options; ++z) {
+      const Distributions d = option_distributions(policy, obs, n, z, request.task);
+      const auto [best, arg] = d.action_logp.max(1);
+      const auto best_a = best.exp().contiguous(), arg_a = arg.contiguous(), term = d.terminate_prob.contiguous();
+      for (int64_t i = 0; i < n; ++i) {
+        OptionCell c = where[size_t(i)];
+        c.option = z;
+        c.action = int(arg_a[i].item<int64_t>());
+        c.action_prob = best_a[i].item<float>();
+        c.termination = term[i].item<float>();
+        out.cells.push_back(c);
+      }
+    }
+    return out;
+  }
+  // No grid (Moving Bandits): follow each option's most likely action from a few starts.
+  for (uint64_t layout = 0; layout < 4; ++layout) {
+    envs::Rng rng(envs::derive_seed(rc.seed, 900 + layout));
+    auto start = family->make_env(0, phase);
+    start->reset(rng);
+    OptionPathLayout l;
+    const auto value = [](const envs::Env& e, const char* name) {
+      for (const auto& [k, v] : e.readable_state())
+        if (k == name) return v;
+      return 0.0;
+    };
+    l.goals[0] = {value(*start, "g0x"), value(*start, "g0y")};
+    l.goals[1] = {value(*start, "g1x"), value(*start, "g1y")};
+    for (int z = 0; z < out.num_options; ++z) {
+      std::vector<std::unique_ptr<envs::Env>> one;
+      one.push_back(family->make_env(0, phase));
+      one.back()->load_state(start->save_state());
+      std::vector<std::pair<double, double>> path = {{value(*one[0], "x"), value(*one[0], "y")}};
+      for (int t = 0; t < spec.time_limit; ++t) {
+        const Distributions d = option_distributions(policy, observations(one, spec, num_tasks), 1, z, request.task);
+        const auto out_of_step = one[0]->step(int(d.action_logp.argmax(1)[0].item<int64_t>()), rng);
+        path.emplace_back(value(*one[0], "x"), value(*one[0], "y"));
+        if (out_of_step.terminated || out_of_step.truncated) break;
+      }
+      l.paths.push_back(path);
+    }
+    out.layouts.push_back(l);
+  }
+  return out;
+}
+
+void write_option_maps(const OptionMaps& maps, const std::string& dir) {
+  fs::create_directories(dir);
+  nlohmann::json meta = {{"family", maps.family},       {"policy", maps.policy},
+                         {"checkpoint", maps.checkpoint}, {"num_options", maps.num_options},
+                         {"action_names", maps.action_names}, {"map", maps.map_rows}};
+  if (!maps.cells.empty()) {
+    std::string csv = "option,passenger,x,y,action,action_name,action_prob,termination\n";
+    for (const auto& c : maps.cells)
+      csv += fmt::format("{},{},{},{},{},{},{:.6f},{:.6f}\n", c.option, c.passenger ? 1 : 0, c.x, c.y, c.action,
+                         maps.action_names[size_t(c.action)], c.action_prob, c.termination);
+    io::write_file_atomic((fs::path(dir) / "option-maps.csv").string(), csv);
+  } else {
+    std::string csv = "layout,option,step,x,y\n";
+    nlohmann::json layouts = nlohmann::json::array();
+    for (size_t l = 0; l < maps.layouts.size(); ++l) {
+      const auto& L = maps.layouts[l];
+      layouts.push_back({{"goals", {{L.goals[0].first, L.goals[0].second}, {L.goals[1].first, L.goals[1].second}}}});
+      for (size_t z = 0; z < L.paths.size(); ++z)
+        for (size_t t = 0; t < L.paths[z].size(); ++t)
+          csv += fmt::format("{},{},{},{},{}\n", l, z, t, L.paths[z][t].first, L.paths[z][t].second);
+    }
+    meta["layouts"] = layouts;
+    io::write_file_atomic((fs::path(dir) / "option-paths.csv").string(), csv);
+  }
+  io::write_file_atomic((fs::path(dir) / "option-maps.json").string(), meta.dump(2) + "\n");
+}
+
+}  // namespace msol::train

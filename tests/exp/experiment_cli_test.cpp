@@ -1,0 +1,170 @@
+// `msol experiment` as a user runs it: a tiny experiment end to end (parallel runs, tables, figure), a rerun that
+// skips what has finished, and a launch killed mid-way whose rerun completes with the same tables as an
+// uninterrupted launch.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "exp_fixture.h"
+
+namespace msol::exp {
+namespace {
+namespace fs = std::filesystem;
+using io::testing::TempDir;
+using testing::write_tiny_experiments;
+
+struct Result {
+  int status = -1;
+  std::string out;
+};
+
+Result run(const std::string& args) {
+  Result r;
+  const std::string cmd = std::string(MSOL_BINARY) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::array<char, 4096> buf{};
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  const int st = pclose(p);
+  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return r;
+}
+
+std::string slurp(const fs::path& f) {
+  std::ifstream in(f);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+int count_lines(const std::string& s) { return int(std::count(s.begin(), s.end(), '\n')); }
+
+TEST(ExperimentCli, ATinyExperimentRunsItsSeedsInParallelAndWritesTablesAndAFigure) {
+  TempDir tmp;
+  const fs::path dir = write_tiny_experiments(tmp.path());
+  const fs::path out = tmp.path() / "out";
+  const std::string args = "experiment tiny --experiments " + dir.string() + " --out " + out.string() + " --jobs 2 --quiet";
+  const Result r = run(args);
+  ASSERT_EQ(r.status, 0) << r.out;
+  EXPECT_NE(r.out.find("8 runs finished now, 0 already finished, 0 failed"), std::string::npos) << r.out;
+  const fs::path results = out / "results" / "tiny";
+  const std::string table = slurp(results / "table.csv");
+  EXPECT_EQ(count_lines(table), 4) << table;  // header + soft, hard, flat
+  for (const char* m : {"\"soft\"", "\"hard\"", "\"flat\""}) {
+    const auto at = table.find(m);
+    ASSERT_NE(at, std::string::npos) << table;
+    EXPECT_NE(table.substr(at).find(",transfer,2,2,300,"), std::string::npos) << table;  // 2 of 2 seeds, 300 frames
+  }
+  EXPECT_GT(count_lines(slurp(results / "curves.csv")), 3);
+  EXPECT_NE(slurp(results / "table.md").find("| soft | 2/2 | 300 |"), std::string::npos) << slurp(results / "table.md");
+  if (std::system("/usr/bin/python3 -c 'import matplotlib' 2>/dev/null") == 0) {
+    EXPECT_GT(fs::file_size(results / "tiny.png"), 1000u);
+    EXPECT_GT(fs::file_size(results / "tiny.svg"), 1000u);
+  }
+  // The soft and hard transfers started from their seed's one training run.
+  EXPECT_NE(slurp(out / "runs" / "hard" / "seed2" / "run.json").find((out / "runs" / "train" / "seed2").string()),
+            std::string::npos);
+
+  const Result again = run(args);
+  ASSERT_EQ(again.status, 0) << again.out;
+  EXPECT_NE(again.out.find("0 runs finished now, 8 already finished"), std::string::npos) << again.out;
+  EXPECT_EQ(slurp(results / "table.csv"), table);
+}
+
+TEST(ExperimentCli, PlanPrintsEveryRunWithItsFramesAndPredictedTimeWithoutRunning) {
+  TempDir tmp;
+  const fs::path dir = write_tiny_experiments(tmp.path());
+  const fs::path out = tmp.path() / "out";
+  const Result r = run("experiment tiny --experiments " + dir.string() + " --out " + out.string() +
+                       " --seeds 3 --budget-scale 2 --plan");
+  ASSERT_EQ(r.status, 0) << r.out;
+  EXPECT_NE(r.out.find("4 runs, "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("with --jobs"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("train                                  3 msol"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("14k"), std::string::npos) << r.out;  // 1200 frames x 12 tasks of training
+  EXPECT_FALSE(fs::exists(out / "runs"));
+}
+
+TEST(ExperimentCli, BadArgumentsGetOneLineAndANonZeroExit) {
+  TempDir tmp;
+  const fs::path dir = write_tiny_experiments(tmp.path());
+  const std::string base = "experiment --experiments " + dir.string() + " --out " + (tmp.path() / "out").string() + " ";
+  Result r = run(base + "fig9");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.out.find("unknown experiment 'fig9' (known: tiny, tiny-train, all)"), std::string::npos) << r.out;
+  r = run(base + "tiny --seeds 1,x");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.out.find("--seeds 1,x"), std::string::npos) << r.out;
+  r = run(base + "tiny --budget-scale -1");
+  EXPECT_NE(r.status, 0);
+}
+
+// Pids of the processes whose command line mentions `needle`.
+std::vector<pid_t> processes_with(const std::string& needle) {
+  std::vector<pid_t> out;
+  for (const auto& e : fs::directory_iterator("/proc")) {
+    const std::string name = e.path().filename().string();
+    if (name.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::string cmd = slurp(e.path() / "cmdline");
+    std::replace(cmd.begin(), cmd.end(), '\0', ' ');
+    if (cmd.find(needle) != std::string::npos) out.push_back(pid_t(std::stoi(name)));
+  }
+  return out;
+}
+
+TEST(ExperimentCli, AKilledLaunchRerunCompletesWithTheTablesOfAnUninterruptedOne) {
+  TempDir tmp;
+  const fs::path dir = write_tiny_experiments(tmp.path());
+  // Ten times the tiny budgets: runs long enough to be killed in the middle.
+  const std::string common = "experiment tiny --experiments " + dir.string() + " --jobs 2 --quiet --budget-scale 10 --seeds 1 ";
+  const fs::path whole = tmp.path() / "whole", killed = tmp.path() / "killed";
+  const Result a = run(common + "--out " + whole.string());
+  ASSERT_EQ(a.status, 0) << a.out;
+
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const std::string cmd = std::string(MSOL_BINARY) + " " + common + "--out " + killed.string() + " >/dev/null 2>&1";
+    execl("/bin/sh", "sh", "-c", ("exec " + cmd).c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  // Kill the launcher once the training run has finished and a transfer is under way.
+  const fs::path train_done = killed / "runs" / "train" / "seed1" / "summary.json";
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::minutes(3);
+  bool transfer_started = false;
+  while (std::chrono::steady_clock::now() < deadline && !transfer_started) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    transfer_started = fs::exists(train_done) && (fs::exists(killed / "runs" / "soft" / "seed1" / "metrics.csv") ||
+                                                  fs::exists(killed / "runs" / "hard" / "seed1" / "metrics.csv"));
+  }
+  ASSERT_TRUE(transfer_started) << "the launch did not reach its transfers";
+  kill(pid, SIGKILL);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  // The children stop at their next update (SIGTERM from their dying parent) and keep a checkpoint.
+  for (int i = 0; i < 600 && !processes_with(killed.string()).empty(); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  ASSERT_TRUE(processes_with(killed.string()).empty());
+  int unfinished = 0;
+  for (const char* id : {"soft", "hard", "flat"})
+    if (!fs::exists(killed / "runs" / id / "seed1" / "summary.json")) ++unfinished;
+  ASSERT_GT(unfinished, 0) << "every run finished before the kill: nothing was interrupted";
+
+  const Result b = run(common + "--out " + killed.string());
+  ASSERT_EQ(b.status, 0) << b.out;
+  EXPECT_NE(b.out.find(std::to_string(unfinished) + " runs finished now, " + std::to_string(4 - unfinished) +
+                       " already finished"), std::string::npos) << b.out;
+  for (const char* f : {"table.csv", "curves.csv"})
+    EXPECT_EQ(slurp(killed / "results" / "tiny" / f), slurp(whole / "results" / "tiny" / f)) << f;
+}
+
+}  // namespace
+}  // namespace msol::exp
