@@ -141,10 +141,16 @@ io::Config resolve(const Catalogue& c, const RunDef& def, int seed, double scale
     for (const auto& s : def.sets) config.set(s);
     config.set_value("seed", int64_t(seed));
     if (scale != 1.0) {
-      for (const char* key : {"train.frames_per_task", "transfer.frames_per_task", "train.task_reset_interval"}) {
+      // MLSH learns in whole rollouts: a scaled budget keeps at least one.
+      const int64_t unit = config.get_string("algo") == "mlsh"
+                               ? config.get_int("env.envs_per_task") * config.get_int("mlsh.rollout_steps")
+                               : 1;
+      for (const char* key : {"train.frames_per_task", "transfer.frames_per_task"}) {
         const int64_t v = config.get_int(key);
-        config.set_value(key, v == 0 ? int64_t(0) : scaled(v, scale));
+        config.set_value(key, v == 0 ? int64_t(0) : std::max(unit, scaled(v, scale)));
       }
+      if (const int64_t v = config.get_int("train.task_reset_interval"); v > 0)
+        config.set_value("train.task_reset_interval", scaled(v, scale));
       for (const char* key : {"eval.interval_frames", "log.interval_frames", "log.checkpoint_interval_frames"})
         config.set_value(key, scaled(config.get_int(key), scale));
     }
