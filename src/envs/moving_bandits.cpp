@@ -49,6 +49,23 @@ StepOutcome MovingBanditsEnv::step(int action, Rng& /*rng*/) {
   return out;
 }
 
+double MovingBanditsEnv::optimal_return() const {
+  const double gx = goals_[config_.correct_goal][0], gy = goals_[config_.correct_goal][1];
+  // Positions after a moves in x and b in y (any order, no-ops fill the rest); the arena is 400 wide, so 40
+  // moves per axis cover every goal from any reachable start.
+  int fewest = -1;
+  for (int a = -40; a <= 40; ++a)
+    for (int b = -40; b <= 40; ++b) {
+      const int moves = std::abs(a) + std::abs(b);
+      if (fewest >= 0 && moves >= fewest) continue;
+      const double dx = x_ + a * kStepSize - gx, dy = y_ + b * kStepSize - gy;
+      if (dx * dx + dy * dy < kRadiusSquared) fewest = moves;
+    }
+  const int remaining = config_.time_limit - elapsed_;
+  if (fewest < 0 || fewest > remaining) return 0.0;
+  return fewest == 0 ? double(remaining) : double(remaining - fewest + 1);
+}
+
 void MovingBanditsEnv::write_obs_index(int64_t* /*out*/) const {
   throw std::logic_error("moving-bandits has dense observations; use write_obs");
 }

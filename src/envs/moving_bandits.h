@@ -40,6 +40,9 @@ class MovingBanditsEnv final : public Env {
   double y() const { return y_; }
   // Coordinate `axis` (0 x, 1 y) of goal g.
   double goal(int g, int axis) const { return goals_[g][axis]; }
+  // The best return from here to the time limit: reach the correct goal's disc in the fewest moves k (each moves
+  // 20 along one axis), then stay (no-op): a reward on every remaining step from the k-th move on.
+  double optimal_return() const;
 
  private:
   MovingBanditsConfig config_;

@@ -184,7 +184,11 @@ class MovingBanditsFamily final : public TaskFamily {
   }
   std::string description() const override { return "Moving Bandits: reach the unobserved correct one of two goals"; }
 
-  double optimal_return(const Env& /*env*/) const override { return std::numeric_limits<double>::quiet_NaN(); }
+  double optimal_return(const Env& env) const override {
+    const auto* mb = dynamic_cast<const MovingBanditsEnv*>(&env);
+    if (mb == nullptr) throw std::invalid_argument("moving-bandits: the env is not a Moving Bandits env");
+    return mb->optimal_return();
+  }
   std::vector<std::string> action_names() const override { return {"noop", "x+20", "x-20", "y+20", "y-20"}; }
   std::vector<KeyBinding> play_keys() const override { return {{'d', 1}, {'a', 2}, {'s', 3}, {'w', 4}}; }
   std::string key_hints() const override { return "d/a: x+20/x-20; s/w: y+20/y-20 (arrows too)"; }

@@ -69,7 +69,8 @@ class TaskFamily {
 
   // The return of an optimal policy from env's current state, env being one this family built (a family with
   // an oracle throws std::invalid_argument for another family's env); quiet NaN when the family has no oracle
-  // (only plain Taxi and taxi-large have one: envs/taxi_oracle.h).
+  // (Taxi and taxi-large have one, envs/taxi_oracle.h, and Moving Bandits, MovingBanditsEnv::optimal_return;
+  // Directional Taxi has none).
   virtual double optimal_return(const Env& env) const = 0;
   // The mean of optimal_return over the engine's envs, summed as sum_i optimal_return(env i) / n in env order
   // (the evaluation's "optimum" column); NaN if the family has no oracle. The engine's envs must be this

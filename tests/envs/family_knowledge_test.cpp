@@ -34,7 +34,7 @@ TEST(FamilyKnowledge, TaxiOptimalReturnIsTheOraclesOnEveryState) {
 }
 
 TEST(FamilyKnowledge, OptimalReturnIsNanWhereThereIsNoOracle) {
-  for (const std::string name : {"taxi-directional", "moving-bandits"}) {
+  for (const std::string name : {"taxi-directional"}) {
     SCOPED_TRACE(name);
     const auto family = make_family(name);
     VecEnv engine(*family, Phase::Train, 2, 9);

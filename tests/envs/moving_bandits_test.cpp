@@ -85,6 +85,49 @@ TEST(MovingBandits, RewardIsOneStrictlyInsideRadius50OfTheCorrectGoal) {
   }
 }
 
+TEST(MovingBandits, OptimalReturnCountsTheStepsFromTheFewestMovesIntoTheDiscToTheLimit) {
+  MovingBanditsEnv env = make_bandits(0);
+  Rng rng(1);
+  env.reset(rng);
+  struct Case {
+    double gx, gy, optimum;
+  };
+  const Case cases[] = {
+      {200, 200, 50},  // already inside: a no-op pays every step
+      {200, 260, 50},  // one move (y+20 to 40 away) pays from the first step
+      {300, 200, 48},  // three moves: 260 is 40 away; paid on steps 3..50
+      {330, 330, 41},  // 5 + 5 moves to (300, 300), 30^2 + 30^2 = 1800; fewer leave 2500 or more
+      {200, 900, 18},  // 33 moves to y = 860 (40 away): paid on steps 33..50
+  };
+  for (const Case& c : cases) {
+    env.set_positions(200, 200, c.gx, c.gy, 0, 0);
+    EXPECT_EQ(env.optimal_return(), c.optimum) << "goal (" << c.gx << "," << c.gy << ")";
+  }
+  // Mid-episode: only the remaining steps count.
+  env.set_positions(200, 200, 300, 200, 0, 0);
+  for (int t = 0; t < 40; ++t) env.step(0, rng);
+  EXPECT_EQ(env.optimal_return(), 8.0);  // 10 steps left, 3 moves: paid on the last 8
+}
+
+TEST(MovingBandits, OptimalReturnIsWhatTheStraightRouteEarns) {
+  // Axis-aligned goals: moving straight at the goal and then waiting is optimal; play it and compare.
+  for (double d : {0.0, 45.0, 70.0, 130.0, 199.0}) {
+    MovingBanditsEnv env = make_bandits(0);
+    Rng rng(2);
+    env.reset(rng);
+    env.set_positions(200, 200, 200 + d, 200, 0, 0);
+    const double oracle = env.optimal_return();
+    double earned = 0.0, x = 200.0;
+    for (int t = 0; t < 50; ++t) {
+      const bool inside = (x - (200 + d)) * (x - (200 + d)) < 2500.0;
+      const int action = inside ? 0 : 1;
+      if (action == 1) x += 20.0;
+      earned += env.step(action, rng).reward;
+    }
+    EXPECT_EQ(earned, oracle) << "goal at +" << d;
+  }
+}
+
 TEST(MovingBandits, RewardIsJudgedAfterTheMove) {
   MovingBanditsEnv env = make_bandits(0);
   Rng rng(1);
