@@ -82,3 +82,28 @@ if(MSOL_BUILD_BENCH)
     target_compile_options(msol_bench PRIVATE ${MSOL_WARNINGS})
   endif()
 endif()
+
+# Python API (issue 14): the _msol extension and the msol package, built into build/python/msol (python/).
+# Debian's Python 3 (python3-dev, with python3-numpy and python3-torch) is preferred over an interpreter on PATH.
+if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3)
+endif()
+find_package(Python3 COMPONENTS Interpreter Development.Module QUIET)
+find_package(pybind11 CONFIG QUIET)
+if(Python3_FOUND AND pybind11_FOUND)
+  set(MSOL_PYTHON_DEFAULT ON)
+else()
+  set(MSOL_PYTHON_DEFAULT OFF)
+endif()
+option(MSOL_PYTHON "Build the Python module (needs pybind11-dev and python3-dev)" ${MSOL_PYTHON_DEFAULT})
+if(MSOL_PYTHON)
+  if(NOT (Python3_FOUND AND pybind11_FOUND))
+    message(FATAL_ERROR "MSOL_PYTHON needs Python 3 (python3-dev) and pybind11 (pybind11-dev)")
+  endif()
+  # The extension is a shared object: the static libraries it links must be position independent. No symbol of
+  # ours is ever interposed, so keep the compiler's inlining as without -fPIC.
+  set_target_properties(msol_envs msol_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  target_compile_options(msol_envs PRIVATE -fno-semantic-interposition)
+  target_compile_options(msol_core PRIVATE -fno-semantic-interposition)
+  add_subdirectory(python)
+endif()

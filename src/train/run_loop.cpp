@@ -90,7 +90,7 @@ std::vector<io::CsvCell> csv_row(const MetricRow& m, const std::vector<envs::Tas
 
 // The fields of a training progress line: mean return of each env's most recent episode, the last
 // deterministic evaluation (NaN: none yet) and frames/s; "-" where there is nothing yet.
-std::vector<std::pair<std::string, std::string>> progress_fields(const envs::VecEnv& env, double last_eval, double fps) {
+double recent_return(const envs::VecEnv& env) {
   double recent = 0.0;
   int count = 0;
   for (double ret : env.last_returns())
@@ -98,7 +98,12 @@ std::vector<std::pair<std::string, std::string>> progress_fields(const envs::Vec
       recent += ret;
       ++count;
     }
-  return {{"return", count ? fmt::format("{:.2f}", recent / count) : "-"},
+  return count ? recent / count : kNaN;
+}
+
+std::vector<std::pair<std::string, std::string>> progress_fields(const envs::VecEnv& env, double last_eval, double fps) {
+  const double recent = recent_return(env);
+  return {{"return", std::isnan(recent) ? "-" : fmt::format("{:.2f}", recent)},
           {"eval", std::isnan(last_eval) ? "-" : fmt::format("{:.2f}", last_eval)},
           {"fps", fmt::format("{:.0f}", fps)}};
 }
@@ -500,7 +505,11 @@ void Run::after_update(const PhasePlan& plan, ActivePhase& p, int64_t done) {
     }
     p.loop.window_updates = 0;
   }
-  const int signal = g_stop_signal.load() ? g_stop_signal.load() : (updates_here_ == stop_after_ ? SIGTERM : 0);
+  const bool caller_stops =
+      options_.on_progress && !options_.on_progress({plan.name, done, p.updates, frames, p.updates * p.per_update,
+                                                     recent_return(p.learner->engine()), p.loop.last_eval, fps});
+  const int signal =
+      g_stop_signal.load() ? g_stop_signal.load() : (updates_here_ == stop_after_ || caller_stops ? SIGTERM : 0);
   if ((p.loop.checkpoint.due(frames) || signal) && !last) {
     guard(plan, *p.learner, done, true);
     save(plan, *p.learner, p.loop, io::checkpoint_file_name(plan.name, done), done, p.elapsed());

@@ -23,6 +23,16 @@
 
 namespace msol::train {
 
+// Where a phase stands after an update, for a caller's own progress display (the Python API's callback).
+struct ProgressReport {
+  std::string phase;                  // "train" | "transfer"
+  int64_t update = 0, updates = 0;    // updates done in the phase, and its total
+  int64_t frames_per_task = 0, total_frames_per_task = 0;
+  double recent_return = 0.0;         // mean return of each env's most recent episode (NaN before the first)
+  double eval_return = 0.0;           // the last deterministic evaluation (NaN before the first)
+  double fps = 0.0;                   // env frames/s of the phase, all tasks together
+};
+
 struct RunOptions {
   std::string out_dir;          // the run directory (must not exist yet, unless resuming it)
   std::string from_checkpoint;  // start the transfer from this trained checkpoint (or run directory)
@@ -32,6 +42,8 @@ struct RunOptions {
   // overwrite every parameter of the networks with NaN after this many updates of this invocation (< 0: never).
   int64_t stop_after_updates = -1;
   int64_t poison_after_updates = -1;
+  // Called after every update; returning false stops the run as SIGTERM does (checkpoint written, Interrupted).
+  std::function<bool(const ProgressReport&)> on_progress;
 };
 
 // SIGINT/SIGTERM arrived: the current update was finished, a checkpoint written and the logs flushed.

@@ -1,0 +1,48 @@
+#!/usr/bin/env python3
+"""Env steps/s of msol.VecEnv.step from Python (the binding's cost per batch step), for comparison with the
+C++ engine's (build/msol_bench --benchmark_filter=Taxi, or `msol bench`).
+
+    PYTHONPATH=build/python /usr/bin/python3 python/bench_vecenv.py [--family taxi] [--envs-per-task 3]
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+import msol
+
+
+def steps_per_second(family, envs_per_task, seconds, as_torch):
+    env = msol.VecEnv(family, "train", envs_per_task=envs_per_task, seed=1, as_torch=as_torch)
+    env.reset()
+    rng = np.random.default_rng(0)
+    actions = [rng.integers(0, env.num_actions, env.num_envs) for _ in range(1024)]
+    if as_torch:
+        import torch
+
+        actions = [torch.from_numpy(a) for a in actions]
+    batches = 0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for a in actions:
+            env.step(a)
+        batches += len(actions)
+    elapsed = time.perf_counter() - t0
+    return batches * env.num_envs / elapsed, elapsed / batches * 1e6, env.num_envs
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--family", default="taxi")
+    parser.add_argument("--envs-per-task", type=int, default=3)
+    parser.add_argument("--seconds", type=float, default=3.0)
+    args = parser.parse_args()
+    for as_torch in (False, True):
+        rate, per_batch, n = steps_per_second(args.family, args.envs_per_task, args.seconds, as_torch)
+        kind = "torch tensors" if as_torch else "NumPy arrays"
+        print(f"{args.family}, {n} envs, {kind}: {rate / 1e6:.2f} M env steps/s ({per_batch:.2f} us per batch step)")
+
+
+if __name__ == "__main__":
+    main()
