@@ -7,7 +7,7 @@ action p^L(a|s,z) until the option ends: the learnt termination prior p^T(b=1|s,
 picks up / drops off (action 5), or --steps steps pass. It prints where each option ends most often, and which
 option each task's master starts with.
 
-    PYTHONPATH=build/python /usr/bin/python3 examples/options_from_python.py [--frames 60000] [--out DIR]
+    PYTHONPATH=build/python /usr/bin/python3 examples/options_from_python.py [--frames 60000] [--out DIR | --run DIR]
 """
 
 import argparse
@@ -56,12 +56,13 @@ def follow_option(run, env, starts, option, max_steps):
     return ends, ended
 
 
-def describe(ends, ended):
+def destination(ends, ended):
+    """The most common end of an option (a landmark letter, "elsewhere" or "still driving") and a description."""
     counts = collections.Counter(LANDMARKS.get(cell, "elsewhere") if done else "still driving"
                                  for cell, done in zip(ends, ended))
     (where, k), = counts.most_common(1)
     rest = ", ".join(f"{w} {c}" for w, c in counts.most_common()[1:])
-    return f"{where} ({k}/{len(ends)} starts{'; ' + rest if rest else ''})"
+    return where, f"{where} ({k}/{len(ends)} starts{'; ' + rest if rest else ''})"
 
 
 def main():
@@ -69,16 +70,18 @@ def main():
     parser.add_argument("--frames", type=int, default=60000, help="frames per task of option learning")
     parser.add_argument("--steps", type=int, default=20, help="steps to follow an option at most")
     parser.add_argument("--out", help="keep the run in this directory (default: a temporary one)")
+    parser.add_argument("--run", help="inspect this trained Taxi MSOL run instead of training one")
     args = parser.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp:
-        out = Path(args.out) if args.out else Path(tmp) / "quick"
-        t0 = time.time()
-        summary = msol.train(ROOT / "configs" / "quick.toml", {"phases": "train", "train.frames_per_task": args.frames},
-                             out=out)
-        train = summary["phases"]["train"]
-        print(f"trained {args.frames} frames per task in {time.time() - t0:.0f} s: eval return "
-              f"{train['eval_return']:.3f} (optimum of the same starts {train['eval_optimal_return']:.3f})")
+        out = Path(args.run or args.out or Path(tmp) / "quick")
+        if not args.run:
+            t0 = time.time()
+            summary = msol.train(ROOT / "configs" / "quick.toml",
+                                 {"phases": "train", "train.frames_per_task": args.frames}, out=out)
+            train = summary["phases"]["train"]
+            print(f"trained {args.frames} frames per task in {time.time() - t0:.0f} s: eval return "
+                  f"{train['eval_return']:.3f} (optimum of the same starts {train['eval_optimal_return']:.3f})")
 
         run = msol.load_run(out, phase="train")
         policy = run.policy
@@ -86,19 +89,29 @@ def main():
         env = run.make_env("train", envs_per_task=len(starts) // policy.num_tasks, seed=0)
         half = len(starts) // 2
         print(f"\nwhere each option ends, following its prior's argmax from the {half} walkable cells:")
+        goes_to = {}  # (option, passenger on board) -> landmark
         for z in range(policy.num_options):
             ends, ended = follow_option(run, env, starts, z, args.steps)
-            print(f"  option {z}: passenger outside -> {describe(ends[:half], ended[:half])}")
-            print(f"            passenger on board -> {describe(ends[half:], ended[half:])}")
+            goes_to[z, 0], outside = destination(ends[:half], ended[:half])
+            goes_to[z, 1], on_board = destination(ends[half:], ended[half:])
+            print(f"  option {z}: passenger outside -> {outside}")
+            print(f"            passenger on board -> {on_board}")
 
-        print("\nthe option each task's master chooses first (most common over the start cells):")
+        print("\nthe option each task's master chooses first (most common over the start cells), and where it goes:")
         obs = np.array([[p * 36 + (y - 1) * 6 + (x - 1)] for (x, y, p) in starts], np.int64)
+        to_pickup = to_dropoff = 0
         tasks = msol.families()["taxi"]["tasks"]
         for t, name in enumerate(tasks):
+            pickup, dropoff = name.split("-")
             master = policy.distributions(obs, task=t).master.argmax(1)
             outside = collections.Counter(master[:half].tolist()).most_common(1)[0][0]
             on_board = collections.Counter(master[half:].tolist()).most_common(1)[0][0]
-            print(f"  {name}: passenger outside -> option {outside}, on board -> option {on_board}")
+            to_pickup += goes_to[outside, 0] == pickup
+            to_dropoff += goes_to[on_board, 1] == dropoff
+            print(f"  {name}: passenger outside -> option {outside} (to {goes_to[outside, 0]}), "
+                  f"on board -> option {on_board} (to {goes_to[on_board, 1]})")
+        print(f"\nthe masters' first option drives to the pickup in {to_pickup}/{len(tasks)} tasks and to the "
+              f"dropoff in {to_dropoff}/{len(tasks)}")
 
 
 if __name__ == "__main__":

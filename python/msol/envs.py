@@ -42,7 +42,10 @@ def _as_array(values):
     if isinstance(values, np.ndarray):
         return values
     if type(values).__module__.startswith("torch"):
-        return values.detach().cpu().numpy()
+        try:
+            return values.numpy()  # a CPU tensor without grad: shares its memory
+        except (RuntimeError, TypeError):
+            return values.detach().cpu().numpy()
     return np.asarray(values)
 
 

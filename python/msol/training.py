@@ -100,6 +100,8 @@ def train(config=None, overrides=None, out=None, *, from_run=None, resume=None, 
 
     Ctrl-C (or SIGTERM) finishes the current update, writes a checkpoint and raises ``msol.Interrupted``, a
     KeyboardInterrupt (``.signal`` is the signal's number); ``train(resume=out)`` continues the run.
+    The loop runs with the GIL released. As the CLI does, it sets the process's torch intra-op and OpenBLAS
+    threads to the config's ``threads`` (default 1), which the torch module shares.
     """
     if resume is not None:
         if config is not None or overrides or out is not None or from_run is not None:

@@ -88,8 +88,7 @@ std::vector<io::CsvCell> csv_row(const MetricRow& m, const std::vector<envs::Tas
   return row;
 }
 
-// The fields of a training progress line: mean return of each env's most recent episode, the last
-// deterministic evaluation (NaN: none yet) and frames/s; "-" where there is nothing yet.
+// The mean return of each env's most recent episode (NaN before the first episode ends).
 double recent_return(const envs::VecEnv& env) {
   double recent = 0.0;
   int count = 0;
@@ -101,6 +100,8 @@ double recent_return(const envs::VecEnv& env) {
   return count ? recent / count : kNaN;
 }
 
+// The fields of a training progress line: the recent return, the last deterministic evaluation (NaN: none yet)
+// and frames/s; "-" where there is nothing yet.
 std::vector<std::pair<std::string, std::string>> progress_fields(const envs::VecEnv& env, double last_eval, double fps) {
   const double recent = recent_return(env);
   return {{"return", std::isnan(recent) ? "-" : fmt::format("{:.2f}", recent)},

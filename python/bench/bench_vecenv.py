@@ -2,7 +2,7 @@
 """Env steps/s of msol.VecEnv.step from Python (the binding's cost per batch step), for comparison with the
 C++ engine's (build/msol_bench --benchmark_filter=Taxi, or `msol bench`).
 
-    PYTHONPATH=build/python /usr/bin/python3 python/bench_vecenv.py [--family taxi] [--envs-per-task 3]
+    PYTHONPATH=build/python /usr/bin/python3 python/bench/bench_vecenv.py [--family taxi] [--envs-per-task 3]
 """
 
 import argparse
@@ -23,13 +23,13 @@ def steps_per_second(family, envs_per_task, seconds, as_torch):
 
         actions = [torch.from_numpy(a) for a in actions]
     batches = 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     while time.perf_counter() - t0 < seconds:
         for a in actions:
             env.step(a)
         batches += len(actions)
-    elapsed = time.perf_counter() - t0
-    return batches * env.num_envs / elapsed, elapsed / batches * 1e6, env.num_envs
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return batches * env.num_envs / wall, wall / batches * 1e6, cpu / batches * 1e6, env.num_envs
 
 
 def main():
@@ -39,9 +39,10 @@ def main():
     parser.add_argument("--seconds", type=float, default=3.0)
     args = parser.parse_args()
     for as_torch in (False, True):
-        rate, per_batch, n = steps_per_second(args.family, args.envs_per_task, args.seconds, as_torch)
+        rate, wall, cpu, n = steps_per_second(args.family, args.envs_per_task, args.seconds, as_torch)
         kind = "torch tensors" if as_torch else "NumPy arrays"
-        print(f"{args.family}, {n} envs, {kind}: {rate / 1e6:.2f} M env steps/s ({per_batch:.2f} us per batch step)")
+        print(f"{args.family}, {n} envs, {kind}: {rate / 1e6:.2f} M env steps/s; per batch step {wall:.2f} us "
+              f"wall, {cpu:.2f} us CPU ({n / cpu:.1f} M env steps per CPU second)")
 
 
 if __name__ == "__main__":
