@@ -52,6 +52,12 @@ def test_train_writes_the_same_run_directory_as_the_cli(cli_run, tmp_path):
     assert sorted(p.name for p in (out / "checkpoints").iterdir()) == \
         sorted(p.name for p in (cli_run / "checkpoints").iterdir())
     assert summary["train_return"] is not None and summary["transfer_return"] is not None
+    # The same trained networks: every output on every Taxi state, bitwise.
+    states = [[k] for k in range(72)]
+    for phase in ("train", "transfer"):
+        ours, theirs = (msol.load_run(d, phase=phase).distributions(states, task=0) for d in (out, cli_run))
+        for field in ("master", "termination", "action", "action_prior", "termination_prior", "value"):
+            assert getattr(ours, field).equal(getattr(theirs, field)), (phase, field)
 
 
 def test_a_dict_config_equals_the_toml_file_it_spells(tmp_path):
