@@ -48,6 +48,7 @@ Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev,
     d.b = torch::maximum(choose(logq_t, o.greedy, gen).to(torch::kFloat), forced);
     const torch::Tensor logq_h = pass.master_logp();
     const torch::Tensor z_master = choose(logq_h, o.greedy, gen);
+    d.master_entropy = -(logq_h.exp() * logq_h).sum(-1);
     d.z = torch::where(d.b > 0.5, z_master, z_prev);
     // The termination prior learns whether the master would have switched, from a fresh sample.
     d.b_tilde = (models::sample_categorical(logq_h, gen) != z_prev).to(torch::kInt64);
@@ -58,6 +59,7 @@ Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev,
     d.z = torch::zeros({n}, torch::kInt64);
     d.b_tilde = torch::zeros({n}, torch::kInt64);
     d.termination_log_ratio = torch::zeros({n});
+    d.master_entropy = torch::zeros({n});
   }
   const torch::Tensor logq_l = pass.action_logp(d.z);
   d.a = choose(logq_l, o.greedy, gen);

@@ -25,6 +25,7 @@ struct Decision {
   torch::Tensor action_log_ratio;       // ln p^L(a|s,z) - ln q^L(a|s,z)
   torch::Tensor termination_log_ratio;  // ln p^T(b) - ln q^T(b|s,z_prev), 0 where masked
   torch::Tensor mask;                   // float [N]: 0 at episode starts
+  torch::Tensor master_entropy;         // H(q^H(.|s)) [N], for the diagnostics; 0 without hierarchy
 };
 
 // obs: the current observations (task-major rows); z_prev: int64 [N] with num_options at episode starts;

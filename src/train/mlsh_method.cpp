@@ -14,6 +14,7 @@
 #include "models/categorical.h"
 #include "train/obs.h"
 #include "train/option_goals.h"
+#include "train/option_stats.h"
 #include "train/run_config.h"
 #include "train/run_loop.h"
 
@@ -154,6 +155,7 @@ MlshLearner::MlshLearner(algos::MlshPolicy policy, const envs::TaskFamily& famil
   rollout_.allocate(settings_.rollout_steps, n, env_.spec().obs_dim);
   z_cur_ = torch::zeros({n}, torch::kInt64);
   steps_left_ = torch::zeros({n}, torch::kInt64);
+  master_entropy_ = torch::zeros({int64_t(settings_.rollout_steps) * n});
   new_master_optimizer();
   subpolicy_opt_ = std::make_unique<torch::optim::Adam>(
       policy_->subpolicy_parameters(), torch::optim::AdamOptions(settings_.subpolicy_lr).eps(kAdamEps));
@@ -186,6 +188,8 @@ void MlshLearner::collect() {
   const int64_t n = env_.num_envs(), dim = env_.spec().obs_dim, steps = settings_.rollout_steps;
   rollout_.decision.zero_();
   rollout_.final_obs.zero_();
+  master_entropy_.zero_();
+  float* master_entropy = master_entropy_.data_ptr<float>();
   float* obs = rollout_.obs.data_ptr<float>();
   float* final_obs = rollout_.final_obs.data_ptr<float>();
   float* decision = rollout_.decision.data_ptr<float>();
@@ -205,14 +209,18 @@ void MlshLearner::collect() {
     bool any = false;
     for (int64_t i = 0; i < n; ++i) any |= start[i] || left[i] <= 0;
     if (any) {
+      const torch::Tensor master_logp = policy_->master_logp(obs_t);
       const torch::Tensor choice =
-          algos::choose_subpolicies(policy_->master_logp(obs_t), settings_.epsilon, false, gen_).contiguous();
+          algos::choose_subpolicies(master_logp, settings_.epsilon, false, gen_).contiguous();
+      const torch::Tensor entropy = (-(master_logp.exp() * master_logp).sum(-1)).contiguous();
       const int64_t* c = choice.data_ptr<int64_t>();
+      const float* h = entropy.data_ptr<float>();
       for (int64_t i = 0; i < n; ++i)
         if (start[i] || left[i] <= 0) {
           z[i] = c[i];
           left[i] = settings_.duration;
           decision[row0 + i] = 1.0f;
+          master_entropy[row0 + i] = h[i];
         }
     }
     for (int64_t i = 0; i < n; ++i) {
@@ -262,13 +270,19 @@ EvalResult evaluate_mlsh(algos::MlshPolicyImpl& policy, const envs::TaskFamily& 
 
 namespace {
 
-// The extra metrics columns: five PPO terms per level, the number of master re-initialisations, then usage.
+// The option diagnostics of MLSH: no prior to take a KL to; the master is a stochastic policy.
+OptionColumnSet mlsh_option_columns(int m) { return {m, false, true}; }
+
+// The extra metrics columns: five PPO terms per level, the number of master re-initialisations, usage, then the
+// option diagnostics (not in the window: computed per rollout by OptionStats).
 enum Column : size_t { kMasterTerms = 0, kSubTerms = 5, kMastersReset = 10, kUsage = 11 };
 std::vector<std::string> extra_columns(int m) {
   std::vector<std::string> c = {"master_policy_loss", "master_value_loss", "master_entropy", "master_clip_fraction",
                                 "master_approx_kl", "sub_policy_loss", "sub_value_loss", "sub_entropy",
                                 "sub_clip_fraction", "sub_approx_kl", "masters_reset"};
   for (int k = 0; k < m; ++k) c.push_back(fmt::format("usage_{}", k));
+  const std::vector<std::string> options = option_columns(mlsh_option_columns(m));
+  c.insert(c.end(), options.begin(), options.end());
   return c;
 }
 
@@ -305,6 +319,18 @@ void add_report(Window& w, const MlshLearner::Report& r) {
   for (size_t k = 0; k < r.usage.size(); ++k) w.add(kUsage + k, r.usage[k]);
 }
 
+// The collapse measure of the sub-policies on the states of the last rollout.
+OptionPair closest_subpolicies(algos::MlshPolicyImpl& policy, const algos::MlshRollout& rollout) {
+  torch::NoGradGuard no_grad;
+  const int m = policy.config().num_subpolicies;
+  const torch::Tensor obs = rollout.obs.flatten(0, 1);
+  std::vector<torch::Tensor> probs;
+  for (int k = 0; k < m; ++k)
+    probs.push_back(policy.subpolicy_logp(obs, torch::full({obs.size(0)}, k, torch::kInt64)).exp());
+  const torch::Tensor p = torch::stack(probs, 1).contiguous();  // [rows, m, A]
+  return option_distances(p.data_ptr<float>(), p.size(0), m, int(p.size(2))).closest;
+}
+
 // One MLSH phase for the run loop: the phase engine above, its metrics window and the run's RNG.
 class MlshPhase : public Learner {
  public:
@@ -313,14 +339,28 @@ class MlshPhase : public Learner {
       : policy_(policy), family_(family), rc_(rc), ms_(ms), plan_(plan), gen_(gen),
         learner_(policy, family, plan.env_phase, rc.env.envs_per_task, ms, plan.transfer, rc.seed, plan.engine_stream,
                  gen),
-        window_(extra_columns(ms.subpolicies).size()) {}
+        window_(size_t(kUsage + ms.subpolicies)), option_stats_(ms.subpolicies, learner_.engine().num_envs()) {}
   envs::VecEnv& engine() override { return learner_.engine(); }
-  void update(int64_t rollout) override { add_report(window_, learner_.iterate(rollout)); }
-  std::vector<double> take_window(int64_t) override { return window_.take(); }
+  void update(int64_t rollout) override {
+    add_report(window_, learner_.iterate(rollout));
+    const algos::MlshRollout& r = learner_.rollout();
+    const torch::Tensor ended = torch::maximum(r.terminated, r.truncated).contiguous();
+    option_stats_.add({r.z.size(0), r.z.data_ptr<int64_t>(), r.decision.data_ptr<float>(), ended.data_ptr<float>(),
+                       nullptr, learner_.master_entropy().data_ptr<float>()});
+  }
+  std::vector<double> take_window(int64_t) override {
+    std::vector<double> row = window_.take();
+    report_ = {option_stats_.take(), closest_subpolicies(*policy_, learner_.rollout())};
+    const std::vector<double> options =
+        option_row(mlsh_option_columns(ms_.subpolicies), report_, rc_.collapse_threshold);
+    row.insert(row.end(), options.begin(), options.end());
+    return row;
+  }
+  const OptionReport* option_report() const override { return &report_; }
   std::string non_finite() const override {
     const double* s = window_.sums.data_ptr<double>();
     const std::vector<std::string> names = extra_columns(ms_.subpolicies);
-    for (size_t i = 0; i < names.size(); ++i)
+    for (size_t i = 0; i < size_t(window_.sums.numel()); ++i)
       if (!std::isfinite(s[i])) return names[i];
     return "";
   }
@@ -333,11 +373,15 @@ class MlshPhase : public Learner {
     learner_.save(out);
     out.tensor("window_sums", window_.sums);
     out.tensor("window_counts", window_.counts);
+    out.tensor("option_stats", torch::tensor(option_stats_.state(), torch::kFloat64));
   }
   void load(const Checkpoint& in) override {
     learner_.load(in);
     in.load_tensor("window_sums", window_.sums);
     in.load_tensor("window_counts", window_.counts);
+    torch::Tensor saved = torch::zeros({int64_t(option_stats_.state().size())}, torch::kFloat64);
+    in.load_tensor("option_stats", saved);
+    option_stats_.set_state({saved.data_ptr<double>(), saved.data_ptr<double>() + saved.numel()});
   }
 
  private:
@@ -349,6 +393,8 @@ class MlshPhase : public Learner {
   at::Generator& gen_;
   MlshLearner learner_;
   Window window_;
+  OptionStats option_stats_;
+  OptionReport report_;
 };
 
 class MlshMethod : public Method {

@@ -57,6 +57,8 @@ class MlshLearner {
   void collect();
 
   const algos::MlshRollout& rollout() const { return rollout_; }
+  // float [S*N]: the entropy of the master's distribution at the rollout's decision rows (0 elsewhere).
+  const torch::Tensor& master_entropy() const { return master_entropy_; }
   envs::VecEnv& engine() { return env_; }
   int64_t frames_per_rollout() const { return int64_t(env_.envs_per_task()) * settings_.rollout_steps; }
   // Both optimisers (the masters' one since their last re-initialisation), the engine and each env's active
@@ -76,6 +78,7 @@ class MlshLearner {
   algos::MlshRollout rollout_;
   torch::Tensor z_cur_;       // int64 [N]: the active sub-policy
   torch::Tensor steps_left_;  // int64 [N]: steps until the master chooses again
+  torch::Tensor master_entropy_;
   std::unique_ptr<torch::optim::Adam> master_opt_, subpolicy_opt_;
 };
 

@@ -16,6 +16,7 @@
 #include "train/checkpoint.h"
 #include "train/obs.h"
 #include "train/option_goals.h"
+#include "train/option_stats.h"
 #include "train/run_loop.h"
 #include "train/schedule.h"
 
@@ -91,6 +92,9 @@ class MsolLearner : public Learner {
     setup(hierarchical);
   }
 
+  // The option diagnostics' columns (MSOL only: Distral and flat A2C have one option that ends every step).
+  static OptionColumnSet option_column_set(int options) { return {options, true, true}; }
+
   envs::VecEnv& engine() override { return env_; }
   void update(int64_t u) override;
   std::vector<double> take_window(int64_t updates) override;
@@ -99,6 +103,7 @@ class MsolLearner : public Learner {
     MsolEvalActor actor(*policy_, step_.act);
     return train::evaluate(actor, family_, plan_.env_phase, rc_.eval_episodes_per_task, rc_.seed, plan_.eval_stream);
   }
+  const OptionReport* option_report() const override { return option_stats_ ? &option_report_ : nullptr; }
   void save(CheckpointWriter& out) override {
     out.rng(gen_);
     out.optimizer("optimizer", updater_->optimizer());
@@ -106,6 +111,7 @@ class MsolLearner : public Learner {
     out.tensor("option", z_cur_);
     out.tensor("window", window_);
     out.tensor("reset_round", torch::tensor({reset_round_}, torch::kInt64));
+    if (option_stats_) out.tensor("option_stats", torch::tensor(option_stats_->state(), torch::kFloat64));
   }
   void load(const Checkpoint& in) override {
     in.load_optimizer("optimizer", updater_->optimizer());
@@ -116,6 +122,12 @@ class MsolLearner : public Learner {
     torch::Tensor round = torch::zeros({1}, torch::kInt64);
     in.load_tensor("reset_round", round);
     reset_round_ = round.item<int64_t>();
+    if (option_stats_) {
+      const std::vector<double> state = option_stats_->state();
+      torch::Tensor saved = torch::zeros({int64_t(state.size())}, torch::kFloat64);
+      in.load_tensor("option_stats", saved);
+      option_stats_->set_state({saved.data_ptr<double>(), saved.data_ptr<double>() + saved.numel()});
+    }
   }
 
  private:
@@ -123,6 +135,7 @@ class MsolLearner : public Learner {
   int64_t frames_per_update() const { return int64_t(rc_.env.envs_per_task) * rc_.optim.n_steps; }
   torch::Tensor rollout();  // returns the bootstrap value V(s_{t+k}, z_{t+k-1})
   void reset_tasks();
+  OptionPair closest_options();  // the collapse measure of the priors on the last rollout's states
 
   const RunConfig& rc_;
   const envs::TaskFamily& family_;
@@ -141,6 +154,9 @@ class MsolLearner : public Learner {
   torch::Tensor last_obs_, last_z_prev_;  // the state after the rollout
   torch::Tensor z_cur_;                   // option of the last step per env
   torch::Tensor window_;                  // sums since the last metrics row, [kSlots] float64
+  torch::Tensor master_entropy_;          // [S, N]: H(q^H(.|s_t)), for the diagnostics
+  std::optional<OptionStats> option_stats_;  // MSOL only
+  OptionReport option_report_;
 };
 
 void MsolLearner::setup(bool hierarchical) {
@@ -180,6 +196,8 @@ void MsolLearner::setup(bool hierarchical) {
     *t = torch::zeros({steps, n});
   z_cur_ = torch::full({n}, policy_->config().num_options, torch::kInt64);
   window_ = torch::zeros({kSlots}, torch::kFloat64);
+  master_entropy_ = torch::zeros({steps, n});
+  if (hierarchical) option_stats_.emplace(policy_->config().num_options, n);
   env_.reset();
 }
 
@@ -238,6 +256,7 @@ torch::Tensor MsolLearner::rollout() {
     done_[t].copy_(done);
     kl_option_[t].copy_(-d.action_log_ratio);
     kl_termination_[t].copy_(-d.termination_log_ratio);
+    master_entropy_[t].copy_(d.master_entropy);
     z_cur_ = d.z;
   }
   const torch::Tensor start = flags_view(env_.episode_start(), n);
@@ -254,6 +273,9 @@ void MsolLearner::update(int64_t u) {
   if (!plan_.transfer && settings_.task_reset_interval > 0 && u > 0 && u % settings_.task_reset_interval == 0)
     reset_tasks();
   step_.bootstrap = rollout();
+  if (option_stats_)  // integer counters over the [S, N] buffers: no tensor reads per step
+    option_stats_->add({rc_.optim.n_steps, z_.data_ptr<int64_t>(), b_.data_ptr<float>(), done_.data_ptr<float>(),
+                        kl_option_.data_ptr<float>(), master_entropy_.data_ptr<float>()});
   step_.regularised_reward = reward_;
   const algos::MsolRollout rollout{env_.num_tasks(), obs_,        z_prev_,     z_,         a_,
                                    b_tilde_,         b_,          mask_,       env_reward_, done_,
@@ -275,7 +297,18 @@ std::vector<double> MsolLearner::take_window(int64_t window_updates) {
   row.push_back(step_.beta);
   row.push_back(step_.coef.entropy);
   window_.zero_();
+  if (option_stats_) {
+    option_report_ = {option_stats_->take(), closest_options()};
+    const std::vector<double> options =
+        option_row(option_column_set(option_stats_->options()), option_report_, rc_.collapse_threshold);
+    row.insert(row.end(), options.begin(), options.end());
+  }
   return row;
+}
+
+OptionPair MsolLearner::closest_options() {
+  const int64_t rows = obs_.size(0) * obs_.size(1);
+  return prior_option_distances(*policy_, obs_.view({rows, obs_.size(2)})).closest;
 }
 
 std::string MsolLearner::non_finite() const {
@@ -322,8 +355,13 @@ class MsolMethod : public Method {
       : rc_(ctx.rc), family_(ctx.family), variant_(variant) {}
 
   std::vector<std::string> metric_columns() const override {
-    return {"value_loss", "policy_loss", "prior_loss", "entropy", "kl_option", "kl_termination", "termination_rate",
-            "beta", "entropy_coef"};
+    std::vector<std::string> c = {"value_loss", "policy_loss", "prior_loss", "entropy", "kl_option",
+                                  "kl_termination", "termination_rate", "beta", "entropy_coef"};
+    if (variant_ == MsolVariant::Msol) {
+      const std::vector<std::string> options = option_columns(MsolLearner::option_column_set(rc_.model.options));
+      c.insert(c.end(), options.begin(), options.end());
+    }
+    return c;
   }
 
   void check_from(bool has_from) const override {
@@ -469,6 +507,21 @@ MsolCheckpoint load_msol_checkpoint(const std::string& path) {
   const Checkpoint c = Checkpoint::read(path);
   auto [s, p] = read_policy(c);
   return {s, p, c.phase(), c.update()};
+}
+
+OptionDistances prior_option_distances(models::HierarchicalPolicyImpl& policy, const torch::Tensor& obs) {
+  torch::NoGradGuard no_grad;
+  const int m = policy.config().num_options;
+  const int64_t rows = obs.size(0);
+  models::PolicyPass pass(policy, obs);
+  // The pass caches features by the option tensor's storage: every option tensor stays alive until the end.
+  std::vector<torch::Tensor> options, probs;
+  for (int k = 0; k < m; ++k) {
+    options.push_back(torch::full({rows}, k, torch::kInt64));
+    probs.push_back(pass.prior_action_logp(options.back()).exp());
+  }
+  const torch::Tensor p = torch::stack(probs, 1).contiguous();  // [rows, m, A]
+  return option_distances(p.data_ptr<float>(), rows, m, int(p.size(2)));
 }
 
 void add_msol_keys(io::ConfigSchema&) {}

@@ -11,6 +11,7 @@
 
 #include "io/config.h"
 #include "models/hierarchical_policy.h"
+#include "train/option_stats.h"
 #include "train/registry.h"
 
 namespace msol::train {
@@ -35,6 +36,9 @@ struct MsolCheckpoint {
   int64_t update = 0;
 };
 MsolCheckpoint load_msol_checkpoint(const std::string& path);
+
+// The collapse measure of the option priors p^L(.|s, z) at the observations `obs` (rows as PolicyPass takes them).
+OptionDistances prior_option_distances(models::HierarchicalPolicyImpl& policy, const torch::Tensor& obs);
 
 void add_msol_keys(io::ConfigSchema& schema);
 void check_msol(const io::Config& config, const RunConfig& rc);

@@ -14,6 +14,7 @@
 #include "algos/returns.h"
 #include "io/bind.h"
 #include "train/obs.h"
+#include "train/option_stats.h"
 #include "train/run_loop.h"
 
 namespace msol::train {
@@ -242,6 +243,17 @@ const std::vector<std::string>& window_names() {
   return names;
 }
 
+// The option diagnostics of Option-Critic: no prior to take a KL to; its epsilon-greedy choice over Q has no
+// entropy worth reporting.
+OptionColumnSet oc_option_columns(int m) { return {m, false, false}; }
+
+// The collapse measure of the intra-option policies on the states of the last rollout (with their task ids).
+OptionPair closest_intra_option_policies(models::OptionCriticNetImpl& net, const OptionCriticLearner::RolloutView& r) {
+  torch::NoGradGuard no_grad;
+  const torch::Tensor probs = net.forward(r.obs.flatten(0, 1), r.row_slots).action_logp.exp().contiguous();
+  return option_distances(probs.data_ptr<float>(), probs.size(0), int(probs.size(1)), int(probs.size(2))).closest;
+}
+
 // One Option-Critic phase for the run loop: the phase engine above, its metrics window and the run's RNG.
 class OptionCriticPhase : public Learner {
  public:
@@ -251,14 +263,24 @@ class OptionCriticPhase : public Learner {
         m_(rc.model.options),
         learner_(net, family, plan.env_phase, rc.env.envs_per_task, slots_,
                  option_critic_settings(config, rc, plan.transfer), rc.seed, plan.engine_stream, gen),
-        window_(torch::zeros({OptionCriticLearner::kStatSlots + m_}, torch::kFloat64)) {}
+        window_(torch::zeros({OptionCriticLearner::kStatSlots + m_}, torch::kFloat64)),
+        option_stats_(m_, learner_.engine().num_envs()) {}
   envs::VecEnv& engine() override { return learner_.engine(); }
-  void update(int64_t) override { window_ += learner_.update(); }
+  void update(int64_t) override {
+    window_ += learner_.update();
+    const OptionCriticLearner::RolloutView r = learner_.last_rollout();
+    option_stats_.add({r.z.size(0), r.z.data_ptr<int64_t>(), r.b.data_ptr<float>(), r.done.data_ptr<float>(), nullptr,
+                       nullptr});
+  }
   std::vector<double> take_window(int64_t updates) override {
     std::vector<double> row = window_row(window_, updates, m_);
     window_.zero_();
+    report_ = {option_stats_.take(), closest_intra_option_policies(*net_, learner_.last_rollout())};
+    const std::vector<double> options = option_row(oc_option_columns(m_), report_, rc_.collapse_threshold);
+    row.insert(row.end(), options.begin(), options.end());
     return row;
   }
+  const OptionReport* option_report() const override { return &report_; }
   std::string non_finite() const override {
     const double* v = window_.data_ptr<double>();
     for (int64_t k = 0; k < window_.numel(); ++k)
@@ -275,10 +297,14 @@ class OptionCriticPhase : public Learner {
     out.rng(gen_);
     learner_.save(out);
     out.tensor("window", window_);
+    out.tensor("option_stats", torch::tensor(option_stats_.state(), torch::kFloat64));
   }
   void load(const Checkpoint& in) override {
     learner_.load(in);
     in.load_tensor("window", window_);
+    torch::Tensor saved = torch::zeros({int64_t(option_stats_.state().size())}, torch::kFloat64);
+    in.load_tensor("option_stats", saved);
+    option_stats_.set_state({saved.data_ptr<double>(), saved.data_ptr<double>() + saved.numel()});
   }
 
  private:
@@ -291,6 +317,8 @@ class OptionCriticPhase : public Learner {
   int m_;
   OptionCriticLearner learner_;
   torch::Tensor window_;
+  OptionStats option_stats_;
+  OptionReport report_;
 };
 
 class OptionCriticMethod : public Method {
@@ -305,6 +333,8 @@ class OptionCriticMethod : public Method {
   std::vector<std::string> metric_columns() const override {
     std::vector<std::string> c = {"value_loss", "policy_loss", "termination_loss", "entropy", "termination_rate"};
     for (int k = 0; k < rc_.model.options; ++k) c.push_back(fmt::format("usage_{}", k));
+    const std::vector<std::string> options = option_columns(oc_option_columns(rc_.model.options));
+    c.insert(c.end(), options.begin(), options.end());
     return c;
   }
   void check_from(bool has_from) const override { require_trained_for_transfer(rc_, has_from); }

@@ -55,6 +55,12 @@ class OptionCriticLearner {
   // One rollout of n_steps per env and one gradient step.
   torch::Tensor update();
   envs::VecEnv& engine() { return env_; }
+  // The last rollout, time-major: observations [S, N, D], each row's task slot [S*N], options [S, N], b [S, N]
+  // (1 where an option was chosen) and done [S, N] (the episode ended with the step): for the option diagnostics.
+  struct RolloutView {
+    torch::Tensor obs, row_slots, z, b, done;
+  };
+  RolloutView last_rollout() const { return {obs_, row_slots_, z_, b_, done_}; }
   int64_t frames_per_update() const { return int64_t(env_.envs_per_task()) * settings_.n_steps; }
   // The optimiser, the engine, each env's current option and the last truncated observations: what a checkpoint
   // needs to continue the phase exactly (the RNG is the run's, saved by the method's learner).

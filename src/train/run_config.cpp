@@ -138,6 +138,10 @@ const B& binding() {
     b.add("log.tensorboard", &RunConfig::tensorboard,
           "also write every metrics row as TensorBoard scalars (events.out.tfevents.* in the run directory; "
           "charts/, losses/, options/)");
+    b.add("log.collapse_threshold", &RunConfig::collapse_threshold,
+          "option-collapse alarm: on when two options' action distributions (MSOL priors, MLSH sub-policies, "
+          "Option-Critic intra-option policies) are closer than this, by the mean total-variation distance over the "
+          "states of the last rollout (0: never; 1: always)", 0.0, 1.0);
     b.then([](RunConfig& r) {
       r.run_train = r.phases != PhaseSelection::Transfer;
       r.run_transfer = r.phases != PhaseSelection::Train;

@@ -33,7 +33,7 @@ double from_nullable(const nlohmann::json& j) { return j.is_null() ? kNaN : j.ge
 nlohmann::json phase_summary_json(const PhaseSummary& p) {
   return {{"eval_return", p.final_eval_return}, {"eval_task_returns", p.final_eval_task_returns},
           {"eval_optimal_return", nullable(p.eval_optimal_return)}, {"frames_per_task", p.frames_per_task},
-          {"updates", p.updates}, {"fps", p.fps}, {"seconds", p.seconds}};
+          {"updates", p.updates}, {"fps", p.fps}, {"seconds", p.seconds}, {"options", p.options}};
 }
 
 PhaseSummary phase_summary_from_json(const nlohmann::json& j) {
@@ -45,6 +45,7 @@ PhaseSummary phase_summary_from_json(const nlohmann::json& j) {
   j.at("updates").get_to(p.updates);
   j.at("fps").get_to(p.fps);
   j.at("seconds").get_to(p.seconds);
+  p.options = j.value("options", nlohmann::json(nullptr));
   return p;
 }
 
@@ -90,7 +91,9 @@ std::vector<io::CsvCell> csv_row(const MetricRow& m, const std::vector<envs::Tas
 
 // The fields of a training progress line: mean return of each env's most recent episode, the last
 // deterministic evaluation (NaN: none yet) and frames/s; "-" where there is nothing yet.
-std::vector<std::pair<std::string, std::string>> progress_fields(const envs::VecEnv& env, double last_eval, double fps) {
+// With options, the closest pair of options and its distance, flagged COLLAPSE when the alarm is on.
+std::vector<std::pair<std::string, std::string>> progress_fields(const envs::VecEnv& env, double last_eval, double fps,
+                                                                 const OptionReport* options, double threshold) {
   double recent = 0.0;
   int count = 0;
   for (double ret : env.last_returns())
@@ -98,9 +101,12 @@ std::vector<std::pair<std::string, std::string>> progress_fields(const envs::Vec
       recent += ret;
       ++count;
     }
-  return {{"return", count ? fmt::format("{:.2f}", recent / count) : "-"},
-          {"eval", std::isnan(last_eval) ? "-" : fmt::format("{:.2f}", last_eval)},
-          {"fps", fmt::format("{:.0f}", fps)}};
+  std::vector<std::pair<std::string, std::string>> fields = {
+      {"return", count ? fmt::format("{:.2f}", recent / count) : "-"},
+      {"eval", std::isnan(last_eval) ? "-" : fmt::format("{:.2f}", last_eval)},
+      {"fps", fmt::format("{:.0f}", fps)}};
+  if (options) fields.emplace_back("options", option_progress_text(options->closest, threshold));
+  return fields;
 }
 
 // The option-learning phase: training tasks, engine stream 0, evaluation stream 100, run steps from 0.
@@ -126,12 +132,14 @@ struct LoopState {
   int64_t window_updates = 0;
   double last_eval = kNaN;
   double elapsed_before = 0.0;
+  int64_t rows_collapsed = 0, rows_measured = 0;  // metrics rows of the phase with the collapse alarm on / measured
   explicit LoopState(const RunConfig& rc)
       : log(rc.log_interval_frames), eval(rc.eval_interval_frames), checkpoint(rc.checkpoint_interval_frames) {}
   nlohmann::json to_json() const {
     return {{"next_log", log.next},           {"next_eval", eval.next},
             {"next_checkpoint", checkpoint.next}, {"window_updates", window_updates},
-            {"last_eval", nullable(last_eval)}, {"elapsed_before", elapsed_before}};
+            {"last_eval", nullable(last_eval)}, {"elapsed_before", elapsed_before},
+            {"rows_collapsed", rows_collapsed}, {"rows_measured", rows_measured}};
   }
   static LoopState from_json(const nlohmann::json& j, const RunConfig& rc) {
     LoopState s(rc);
@@ -141,6 +149,8 @@ struct LoopState {
     j.at("window_updates").get_to(s.window_updates);
     s.last_eval = from_nullable(j.at("last_eval"));
     j.at("elapsed_before").get_to(s.elapsed_before);
+    s.rows_collapsed = j.value("rows_collapsed", int64_t(0));
+    s.rows_measured = j.value("rows_measured", int64_t(0));
     return s;
   }
 };
@@ -189,6 +199,7 @@ ResumePoint find_resume_point(const fs::path& dir, const RunConfig& rc) {
 // The TensorBoard group of a metrics column: losses/, options/ or charts/.
 std::string scalar_tag(const std::string& column) {
   const auto has = [&column](const char* part) { return column.find(part) != std::string::npos; };
+  if (column.rfind("option_", 0) == 0) return "options/" + column;  // the diagnostics, option_master_entropy too
   if (has("loss") || (has("entropy") && !has("entropy_coef")) || has("clip_fraction") || has("approx_kl"))
     return "losses/" + column;
   if (column.rfind("usage_", 0) == 0 || column.rfind("kl_", 0) == 0 || has("termination_rate") ||
@@ -473,6 +484,8 @@ PhaseSummary Run::run_phase(const PhasePlan& plan, const Checkpoint* resumed) {
   s.frames_per_task = p.updates * p.per_update;
   s.seconds = p.elapsed();
   s.fps = double(s.frames_per_task) * p.tasks / std::max(s.seconds, 1e-9);
+  if (const OptionReport* r = p.learner->option_report())
+    s.options = option_report_json(*r, rc_.collapse_threshold, p.loop.rows_collapsed, p.loop.rows_measured);
   phases_[plan.name] = phase_summary_json(s);
   guard(plan, *p.learner, p.updates, true);
   save(plan, *p.learner, p.loop, plan.name + "-final.ckpt", p.updates, s.seconds);
@@ -499,6 +512,10 @@ void Run::after_update(const PhasePlan& plan, ActivePhase& p, int64_t done) {
       stop_on_write_failure(plan.name, done, e, dir_.path());
     }
     p.loop.window_updates = 0;
+    if (const OptionReport* r = p.learner->option_report(); r && r->closest.a >= 0) {
+      ++p.loop.rows_measured;
+      if (collapsed(r->closest, rc_.collapse_threshold)) ++p.loop.rows_collapsed;
+    }
   }
   const int signal = g_stop_signal.load() ? g_stop_signal.load() : (updates_here_ == stop_after_ ? SIGTERM : 0);
   if ((p.loop.checkpoint.due(frames) || signal) && !last) {
@@ -512,7 +529,9 @@ void Run::after_update(const PhasePlan& plan, ActivePhase& p, int64_t done) {
                                           "continue with: msol train --resume {}",
                                           plan.name, signal, done, dir_.path().string()));
   }
-  if (p.progress) p.progress->update(double(frames), progress_fields(p.learner->engine(), p.loop.last_eval, fps));
+  if (p.progress)
+    p.progress->update(double(frames), progress_fields(p.learner->engine(), p.loop.last_eval, fps,
+                                                       p.learner->option_report(), rc_.collapse_threshold));
 }
 
 }  // namespace

@@ -19,6 +19,7 @@
 #include "io/config.h"
 #include "train/checkpoint.h"
 #include "train/evaluate.h"
+#include "train/option_stats.h"
 #include "train/run_config.h"
 
 namespace msol::train {
@@ -69,6 +70,7 @@ struct PhaseSummary {
   int64_t updates = 0;
   double fps = 0.0;      // env frames per second, all tasks together
   double seconds = 0.0;
+  nlohmann::json options;  // the option diagnostics of the phase's last metrics window and its alarm (null: none)
 };
 
 struct RunSummary {
@@ -96,6 +98,8 @@ class Learner {
   // The first quantity of the window that is not finite ("value_loss"), or empty: the divergence guard.
   virtual std::string non_finite() const = 0;
   virtual EvalResult evaluate() = 0;
+  // A method with options: the diagnostics of the window last taken (train/option_stats.h); null without options.
+  virtual const OptionReport* option_report() const { return nullptr; }
   // Everything besides the networks and the loop's own bookkeeping that continues the phase exactly.
   virtual void save(CheckpointWriter& out) = 0;
   virtual void load(const Checkpoint& in) = 0;

@@ -1,0 +1,186 @@
+// Option diagnostics: window sums over rollouts, the per-env open activations, the collapse measure and the
+// metrics columns and summary entries they become.
+#include "train/option_stats.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+
+namespace msol::train {
+namespace {
+
+double ratio(double num, double den) { return den > 0 ? num / den : kNoValue; }
+nlohmann::json nullable(double v) { return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v); }
+nlohmann::json nullable(const std::vector<double>& v) {
+  nlohmann::json j = nlohmann::json::array();
+  for (double x : v) j.push_back(nullable(x));
+  return j;
+}
+
+}  // namespace
+
+OptionStats::OptionStats(int options, int envs)
+    : options_(options), envs_(envs), sums_(size_t(options) * kSumsPerOption, 0.0), active_(size_t(envs), -1),
+      open_length_(size_t(envs), 0) {}
+
+void OptionStats::add(const OptionRollout& r) {
+  for (int64_t t = 0; t < r.steps; ++t) {
+    for (int i = 0; i < envs_; ++i) {
+      const int64_t row = t * envs_ + i;
+      const int64_t z = r.option[row];
+      const bool chosen = r.chosen[row] > 0.5f;
+      const bool is_option = z >= 0 && z < options_;
+      int64_t& active = active_[size_t(i)];
+      int64_t& length = open_length_[size_t(i)];
+      // An option active before this step could have continued: it did unless the master chose now.
+      if (active >= 0) {
+        sum(int(active), kCanContinue) += 1.0;
+        if (chosen) {
+          sum(int(active), kTerminations) += 1.0;
+          sum(int(active), kActivations) += 1.0;
+          sum(int(active), kDurationSum) += double(length);
+          active = -1;
+        }
+      }
+      all_steps_ += 1.0;
+      if (is_option) {
+        if (active < 0) {
+          active = z;
+          length = 0;
+        }
+        ++length;
+        sum(int(z), kSteps) += 1.0;
+        if (r.kl) sum(int(z), kKlSum) += double(r.kl[row]);
+      }
+      if (chosen && r.master_entropy) {
+        entropy_sum_ += double(r.master_entropy[row]);
+        entropy_count_ += 1.0;
+      }
+      if (r.ended[row] > 0.5f && active >= 0) {  // the episode's end ends the activation
+        sum(int(active), kActivations) += 1.0;
+        sum(int(active), kDurationSum) += double(length);
+        active = -1;
+      }
+    }
+  }
+}
+
+OptionWindow OptionStats::take() {
+  OptionWindow w;
+  for (int k = 0; k < options_; ++k) {
+    w.share.push_back(ratio(sum(k, kSteps), all_steps_));
+    w.duration.push_back(ratio(sum(k, kDurationSum), sum(k, kActivations)));
+    w.termination_rate.push_back(ratio(sum(k, kTerminations), sum(k, kCanContinue)));
+    w.kl.push_back(ratio(sum(k, kKlSum), sum(k, kSteps)));
+  }
+  w.master_entropy = ratio(entropy_sum_, entropy_count_);
+  std::fill(sums_.begin(), sums_.end(), 0.0);
+  all_steps_ = entropy_sum_ = entropy_count_ = 0.0;
+  return w;
+}
+
+std::vector<double> OptionStats::state() const {
+  std::vector<double> s = sums_;
+  s.insert(s.end(), {all_steps_, entropy_sum_, entropy_count_});
+  for (int i = 0; i < envs_; ++i) {
+    s.push_back(double(active_[size_t(i)]));
+    s.push_back(double(open_length_[size_t(i)]));
+  }
+  return s;
+}
+
+void OptionStats::set_state(const std::vector<double>& s) {
+  const size_t expected = sums_.size() + 3 + 2 * size_t(envs_);
+  if (s.size() != expected)
+    throw std::invalid_argument(fmt::format("option statistics: state of {} numbers where {} options and {} envs "
+                                            "need {}", s.size(), options_, envs_, expected));
+  std::copy(s.begin(), s.begin() + int64_t(sums_.size()), sums_.begin());
+  size_t at = sums_.size();
+  all_steps_ = s[at++];
+  entropy_sum_ = s[at++];
+  entropy_count_ = s[at++];
+  for (int i = 0; i < envs_; ++i) {
+    active_[size_t(i)] = int64_t(s[at++]);
+    open_length_[size_t(i)] = int64_t(s[at++]);
+  }
+}
+
+OptionDistances option_distances(const float* probs, int64_t rows, int options, int actions) {
+  OptionDistances d;
+  d.options = options;
+  d.mean_tv.assign(size_t(options) * size_t(options), 0.0);
+  if (rows <= 0 || options < 2) return d;
+  for (int64_t r = 0; r < rows; ++r) {
+    const float* p = probs + r * options * actions;
+    for (int i = 0; i < options; ++i)
+      for (int j = i + 1; j < options; ++j) {
+        double tv = 0.0;
+        for (int a = 0; a < actions; ++a) tv += std::fabs(double(p[i * actions + a]) - double(p[j * actions + a]));
+        d.mean_tv[size_t(i * options + j)] += 0.5 * tv;
+      }
+  }
+  for (int i = 0; i < options; ++i)
+    for (int j = i + 1; j < options; ++j) {
+      double& v = d.mean_tv[size_t(i * options + j)];
+      v /= double(rows);
+      d.mean_tv[size_t(j * options + i)] = v;
+      if (d.closest.a < 0 || v < d.closest.distance) d.closest = {i, j, v};
+    }
+  return d;
+}
+
+std::vector<std::string> option_columns(const OptionColumnSet& set) {
+  std::vector<std::string> c;
+  for (const char* what : {"share", "duration", "termination_rate"})
+    for (int k = 0; k < set.options; ++k) c.push_back(fmt::format("option_{}_{}", what, k));
+  if (set.kl)
+    for (int k = 0; k < set.options; ++k) c.push_back(fmt::format("option_kl_{}", k));
+  if (set.master_entropy) c.push_back("option_master_entropy");
+  for (const char* name : {"option_distance_min", "option_closest_a", "option_closest_b", "option_collapse"})
+    c.push_back(name);
+  return c;
+}
+
+std::vector<double> option_row(const OptionColumnSet& set, const OptionReport& r, double threshold) {
+  std::vector<double> row;
+  for (const auto* v : {&r.window.share, &r.window.duration, &r.window.termination_rate})
+    row.insert(row.end(), v->begin(), v->end());
+  if (set.kl) row.insert(row.end(), r.window.kl.begin(), r.window.kl.end());
+  if (set.master_entropy) row.push_back(r.window.master_entropy);
+  const bool pair = r.closest.a >= 0;
+  row.push_back(pair ? r.closest.distance : kNoValue);
+  row.push_back(pair ? double(r.closest.a) : kNoValue);
+  row.push_back(pair ? double(r.closest.b) : kNoValue);
+  row.push_back(pair ? (collapsed(r.closest, threshold) ? 1.0 : 0.0) : kNoValue);
+  return row;
+}
+
+nlohmann::json option_report_json(const OptionReport& r, double threshold, int64_t rows_collapsed,
+                                  int64_t rows_measured) {
+  nlohmann::json closest = nullptr;
+  if (r.closest.a >= 0) closest = {{"options", {r.closest.a, r.closest.b}}, {"distance", r.closest.distance}};
+  return {{"share", nullable(r.window.share)},
+          {"duration", nullable(r.window.duration)},
+          {"termination_rate", nullable(r.window.termination_rate)},
+          {"kl", nullable(r.window.kl)},
+          {"master_entropy", nullable(r.window.master_entropy)},
+          {"collapse",
+           {{"measure", "mean over the last rollout's states of the total-variation distance between two options' "
+                        "action distributions"},
+            {"threshold", threshold},
+            {"closest", closest},
+            {"fired", collapsed(r.closest, threshold)},
+            {"rows_fired", rows_collapsed},
+            {"rows_measured", rows_measured}}}};
+}
+
+std::string option_progress_text(const OptionPair& closest, double threshold) {
+  if (closest.a < 0) return "-";
+  return fmt::format("{}-{} {:.2f}{}", closest.a, closest.b, closest.distance,
+                     collapsed(closest, threshold) ? " COLLAPSE" : "");
+}
+
+}  // namespace msol::train

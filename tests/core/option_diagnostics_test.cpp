@@ -1,0 +1,236 @@
+// Option diagnostics in real runs: the columns of MSOL, MLSH and Option-Critic in metrics.csv and summary.json,
+// the collapse threshold key, and the collapse measure on identical priors and on priors that reach different
+// Moving Bandits goals.
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "envs/task_family.h"
+#include "envs/vec_env.h"
+#include "test_support.h"
+#include "train/msol_method.h"
+#include "train/option_goals.h"
+#include "train/option_stats.h"
+#include "train/run_loop.h"
+
+namespace msol {
+namespace {
+namespace fs = std::filesystem;
+
+const std::vector<std::string> kSmall = {
+    "model.hidden=32", "model.hidden2=16", "model.option_embed=8", "model.features=32", "train.frames_per_task=600",
+    "transfer.frames_per_task=300", "log.interval_frames=60", "eval.interval_frames=300", "eval.episodes_per_task=2",
+    "log.checkpoint_interval_frames=300", "threads=1"};
+
+struct RunOutput {
+  std::vector<std::map<std::string, std::string>> rows;
+  nlohmann::json summary;
+};
+
+RunOutput run(const std::string& name, const std::string& config, std::vector<std::string> sets) {
+  std::vector<std::string> all = kSmall;
+  all.insert(all.end(), sets.begin(), sets.end());
+  train::RunOptions o;
+  o.out_dir = testing::fresh_dir(name).string();
+  o.quiet = true;
+  train::run(testing::config_from(config, all), o);
+  RunOutput out{testing::read_csv(fs::path(o.out_dir) / "metrics.csv"), nullptr};
+  std::ifstream f(fs::path(o.out_dir) / "summary.json");
+  out.summary = nlohmann::json::parse(f);
+  fs::remove_all(o.out_dir);
+  return out;
+}
+
+double cell(const std::map<std::string, std::string>& row, const std::string& column) {
+  const auto it = row.find(column);
+  if (it == row.end()) throw std::runtime_error("no column " + column);
+  return it->second == "nan" ? std::nan("") : std::stod(it->second);
+}
+
+TEST(OptionDiagnostics, MsolTaxiRowsHaveSharesSummingToOneRatesAndTheAlarmInTheSummary) {
+  const RunOutput r = run("diag_msol", "taxi-msol.toml", {});
+  ASSERT_FALSE(r.rows.empty());
+  for (const auto& row : r.rows) {
+    double shares = 0.0;
+    for (int k = 0; k < 4; ++k) {
+      shares += cell(row, fmt::format("option_share_{}", k));
+      const double rate = cell(row, fmt::format("option_termination_rate_{}", k));
+      if (!std::isnan(rate)) EXPECT_TRUE(rate >= 0.0 && rate <= 1.0) << rate;
+      const double duration = cell(row, fmt::format("option_duration_{}", k));
+      if (!std::isnan(duration)) EXPECT_GE(duration, 1.0);
+      if (cell(row, fmt::format("option_share_{}", k)) > 0)
+        EXPECT_FALSE(std::isnan(cell(row, fmt::format("option_kl_{}", k))));
+    }
+    EXPECT_NEAR(shares, 1.0, 1e-9);
+    EXPECT_GE(cell(row, "option_master_entropy"), 0.0);
+    EXPECT_LE(cell(row, "option_master_entropy"), std::log(4.0) + 1e-6);
+    const double distance = cell(row, "option_distance_min");
+    EXPECT_TRUE(distance >= 0.0 && distance <= 1.0);
+    EXPECT_EQ(cell(row, "option_collapse"), distance < train::kDefaultCollapseThreshold ? 1.0 : 0.0);
+    EXPECT_LT(cell(row, "option_closest_a"), cell(row, "option_closest_b"));
+  }
+  for (const char* phase : {"train", "transfer"}) {
+    const nlohmann::json& c = r.summary.at("phases").at(phase).at("options").at("collapse");
+    EXPECT_EQ(c.at("threshold").get<double>(), train::kDefaultCollapseThreshold);
+    EXPECT_EQ(c.at("closest").at("options").size(), 2u);
+    EXPECT_EQ(c.at("fired").get<bool>(), c.at("closest").at("distance").get<double>() < train::kDefaultCollapseThreshold);
+    EXPECT_GT(c.at("rows_measured").get<int64_t>(), 0);
+    EXPECT_EQ(r.summary.at("phases").at(phase).at("options").at("share").size(), 4u);
+  }
+}
+
+TEST(OptionDiagnostics, TheThresholdKeyDecidesWhenTheAlarmFires) {
+  const RunOutput always = run("diag_always", "taxi-msol.toml", {"phases=train", "log.collapse_threshold=1"});
+  const RunOutput never = run("diag_never", "taxi-msol.toml", {"phases=train", "log.collapse_threshold=0"});
+  const nlohmann::json& a = always.summary.at("phases").at("train").at("options").at("collapse");
+  const nlohmann::json& n = never.summary.at("phases").at("train").at("options").at("collapse");
+  EXPECT_TRUE(a.at("fired").get<bool>());
+  EXPECT_EQ(a.at("rows_fired"), a.at("rows_measured"));
+  EXPECT_FALSE(n.at("fired").get<bool>());
+  EXPECT_EQ(n.at("rows_fired").get<int64_t>(), 0);
+  for (const auto& row : always.rows) EXPECT_EQ(cell(row, "option_collapse"), 1.0);
+}
+
+TEST(OptionDiagnostics, MlshSubPoliciesRunForExactlyTheFixedDurationOfTen) {
+  const RunOutput r = run("diag_mlsh", "moving-bandits-mlsh.toml",
+                          {"env.bandit_tasks=3", "mlsh.rollout_steps=20", "mlsh.warmup=2", "mlsh.joint=1",
+                           "mlsh.epochs=2", "mlsh.master_minibatch=8", "mlsh.subpolicy_minibatches=3",
+                           "mlsh.goal_episodes=4", "train.frames_per_task=600", "transfer.frames_per_task=120"});
+  int measured = 0;
+  for (const auto& row : r.rows) {
+    EXPECT_NEAR(cell(row, "option_share_0") + cell(row, "option_share_1"), 1.0, 1e-9);
+    for (int k = 0; k < 2; ++k) {
+      // Moving Bandits' 50-step episodes hold five whole activations: none is cut short.
+      const double duration = cell(row, fmt::format("option_duration_{}", k));
+      if (std::isnan(duration)) continue;
+      EXPECT_EQ(duration, 10.0);
+      ++measured;
+    }
+    EXPECT_GT(cell(row, "option_master_entropy"), 0.0);
+  }
+  EXPECT_GT(measured, 0);
+  EXPECT_FALSE(r.summary.at("phases").at("train").at("options").at("collapse").at("closest").is_null());
+}
+
+TEST(OptionDiagnostics, OptionCriticHasSharesRatesAndTheCollapseMeasureButNoKlOrMasterEntropy) {
+  const RunOutput r = run("diag_oc", "taxi-option-critic.toml", {"phases=train"});
+  ASSERT_FALSE(r.rows.empty());
+  EXPECT_EQ(r.rows.front().count("option_kl_0"), 0u);
+  EXPECT_EQ(r.rows.front().count("option_master_entropy"), 0u);
+  for (const auto& row : r.rows) {
+    double shares = 0.0;
+    for (int k = 0; k < 4; ++k) shares += cell(row, fmt::format("option_share_{}", k));
+    EXPECT_NEAR(shares, 1.0, 1e-9);
+    EXPECT_NEAR(cell(row, "option_share_0"), cell(row, "usage_0"), 1e-12);  // the same count, two names
+    EXPECT_FALSE(std::isnan(cell(row, "option_distance_min")));
+  }
+}
+
+TEST(OptionDiagnostics, DistralHasNoOptionColumns) {
+  const RunOutput r = run("diag_distral", "taxi-distral-action.toml", {"phases=train"});
+  EXPECT_EQ(r.rows.front().count("option_share_0"), 0u);
+  EXPECT_TRUE(r.summary.at("phases").at("train").at("options").is_null());
+}
+
+// Moving Bandits MSOL policy (configs/moving-bandits-msol.toml's layers, 10 tasks).
+models::PolicyConfig bandit_policy_config() {
+  models::PolicyConfig c;
+  c.obs_dim = 6;
+  c.obs_active = 0;
+  c.num_actions = 5;
+  c.num_options = 2;
+  c.num_tasks = 10;
+  c.hidden = 64;
+  c.hidden2 = 0;
+  c.option_embed = 64;
+  c.features = 64;
+  return c;
+}
+
+// The action that moves the agent towards goal `goal` along its longer axis (0 inside the reward radius).
+torch::Tensor towards_goal(const torch::Tensor& obs, int goal) {
+  const torch::Tensor dx = obs.select(1, 2 + 2 * goal) - obs.select(1, 0);
+  const torch::Tensor dy = obs.select(1, 3 + 2 * goal) - obs.select(1, 1);
+  const torch::Tensor along_x = torch::where(dx > 0, torch::full_like(dx, 1), torch::full_like(dx, 2));
+  const torch::Tensor along_y = torch::where(dy > 0, torch::full_like(dy, 3), torch::full_like(dy, 4));
+  const torch::Tensor move = torch::where(dx.abs() >= dy.abs(), along_x, along_y);
+  const double radius = 40.0 / 400.0;
+  return torch::where(dx * dx + dy * dy < radius * radius, torch::zeros_like(move), move).to(torch::kInt64);
+}
+
+// Priors taught by imitation that option k walks to goal k: what MSOL learns on Moving Bandits (README: option 0
+// ends nearest goal 0 in 100% of episodes, option 1 goal 1 in 99%), in a second instead of 0.6M frames per task.
+models::HierarchicalPolicy priors_for_different_goals() {
+  torch::manual_seed(5);
+  models::HierarchicalPolicy policy(bandit_policy_config());
+  torch::optim::Adam opt(policy->parameters(), torch::optim::AdamOptions(3e-3));
+  for (int step = 0; step < 600; ++step) {
+    torch::Tensor obs = torch::rand({500, 6});
+    obs.slice(1, 0, 2).mul_(0.5).add_(0.25);  // the agent stays near the middle of the arena
+    models::PolicyPass pass(*policy, obs);
+    torch::Tensor loss = torch::zeros({});
+    std::vector<torch::Tensor> options;
+    for (int k = 0; k < 2; ++k) {
+      options.push_back(torch::full({500}, k, torch::kInt64));
+      loss = loss + torch::nll_loss(pass.prior_action_logp(options.back()), towards_goal(obs, k));
+    }
+    opt.zero_grad();
+    loss.backward();
+    opt.step();
+  }
+  return policy;
+}
+
+// The states each option's prior visits on Moving Bandits (option i % 2 in env i), 50 steps of 30 envs.
+torch::Tensor visited_states(models::HierarchicalPolicyImpl& policy) {
+  const auto family = envs::make_family("moving-bandits");
+  envs::VecEnv env(*family, envs::Phase::Train, 3, 1, 0);
+  env.reset();
+  const int n = env.num_envs();
+  const train::OptionActor actor = train::msol_prior_actor(policy);
+  std::vector<torch::Tensor> states;
+  std::vector<int64_t> actions(size_t(n));
+  for (int t = 0; t < 50; ++t) {
+    torch::Tensor obs = torch::zeros({n, 6});
+    env.write_dense_obs(obs.data_ptr<float>());
+    states.push_back(obs);
+    for (int i = 0; i < n; ++i) actor(obs[i].data_ptr<float>(), 1, 6, i % 2, &actions[size_t(i)]);
+    env.step(actions.data());
+  }
+  return torch::cat(states);
+}
+
+TEST(CollapseAlarm, DoesNotFireOnPriorsThatReachDifferentMovingBanditsGoals) {
+  models::HierarchicalPolicy policy = priors_for_different_goals();
+  const std::vector<train::OptionGoal> goals =
+      train::moving_bandits_option_goals(train::msol_prior_actor(*policy), 2, 50, 50, false, 1, 200);
+  ASSERT_GT(goals[0].nearest_goal0, 0.9) << "the taught option 0 does not reach goal 0";
+  ASSERT_GT(goals[1].nearest_goal1, 0.9) << "the taught option 1 does not reach goal 1";
+  const train::OptionDistances d = train::prior_option_distances(*policy, visited_states(*policy));
+  EXPECT_GT(d.closest.distance, 0.3);
+  EXPECT_FALSE(train::collapsed(d.closest, train::kDefaultCollapseThreshold));
+}
+
+TEST(CollapseAlarm, FiresOnTwoIdenticalPriors) {
+  models::HierarchicalPolicy policy = priors_for_different_goals();
+  {
+    // The option vector c_z = W_o (E onehot(z) + b): equal columns of E make option 1's prior option 0's.
+    torch::NoGradGuard no_grad;
+    torch::Tensor embed = policy->encoder(0)->named_parameters()["option_embed.weight"];
+    embed.select(1, 1).copy_(embed.select(1, 0));
+  }
+  const train::OptionDistances d = train::prior_option_distances(*policy, visited_states(*policy));
+  EXPECT_EQ(d.closest.a, 0);
+  EXPECT_EQ(d.closest.b, 1);
+  EXPECT_NEAR(d.closest.distance, 0.0, 1e-6);
+  EXPECT_TRUE(train::collapsed(d.closest, train::kDefaultCollapseThreshold));
+}
+
+}  // namespace
+}  // namespace msol

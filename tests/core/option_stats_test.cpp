@@ -1,0 +1,194 @@
+// Option diagnostics on hand-built rollouts: known option sequences give known shares, durations and
+// termination rates; the collapse measure of known distributions; the metrics columns and their row.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "train/option_stats.h"
+
+namespace msol::train {
+namespace {
+
+// A rollout of one env from option letters ('A' = 0, 'B' = 1, '*' = a primitive action), '|' before a step where
+// the master chose (the first step is chosen too), and '.' after a step that ended the episode.
+struct HandRollout {
+  std::vector<int64_t> option;
+  std::vector<float> chosen, ended, kl, entropy;
+  OptionRollout view(bool with_kl = false) {
+    return {int64_t(option.size()), option.data(), chosen.data(), ended.data(), with_kl ? kl.data() : nullptr,
+            with_kl ? entropy.data() : nullptr};
+  }
+};
+
+HandRollout parse(const std::string& text, bool first_chosen = true) {
+  HandRollout r;
+  bool chose = first_chosen;
+  for (char c : text) {
+    if (c == '|') {
+      chose = true;
+    } else if (c == '.') {
+      r.ended.back() = 1.0f;
+      chose = true;  // an episode start: the master chooses
+    } else {
+      r.option.push_back(c == '*' ? 2 : c - 'A');
+      r.chosen.push_back(chose ? 1.0f : 0.0f);
+      r.ended.push_back(0.0f);
+      r.kl.push_back(0.0f);
+      r.entropy.push_back(0.0f);
+      chose = false;
+    }
+  }
+  return r;
+}
+
+TEST(OptionStats, KnownSequenceGivesSharesDurationsOfCompletedActivationsAndTerminationRates) {
+  OptionStats stats(2, 1);
+  HandRollout r = parse("AAA|BB|AAAAA");
+  stats.add(r.view());
+  const OptionWindow w = stats.take();
+  EXPECT_DOUBLE_EQ(w.share[0], 0.8);
+  EXPECT_DOUBLE_EQ(w.share[1], 0.2);
+  // A's second activation is still open: only the first (3 steps) has ended.
+  EXPECT_DOUBLE_EQ(w.duration[0], 3.0);
+  EXPECT_DOUBLE_EQ(w.duration[1], 2.0);
+  // A could continue at 7 steps (2 of its first activation, the step B took over, 4 of its second) and ended once.
+  EXPECT_DOUBLE_EQ(w.termination_rate[0], 1.0 / 7.0);
+  EXPECT_DOUBLE_EQ(w.termination_rate[1], 1.0 / 2.0);
+  EXPECT_TRUE(std::isnan(w.master_entropy));
+}
+
+TEST(OptionStats, AnActivationOpenAtTheEndOfAWindowCountsWhenItEndsWithItsFullLength) {
+  OptionStats stats(2, 1);
+  HandRollout first = parse("B|AAAA");
+  stats.add(first.view());
+  EXPECT_TRUE(std::isnan(stats.take().duration[0]));
+  HandRollout second = parse("AA|B", false);
+  stats.add(second.view());
+  const OptionWindow w = stats.take();
+  EXPECT_DOUBLE_EQ(w.duration[0], 6.0);
+  EXPECT_DOUBLE_EQ(w.share[0], 2.0 / 3.0);
+  EXPECT_DOUBLE_EQ(w.termination_rate[0], 1.0 / 3.0);  // this window: A continued twice, then ended
+}
+
+TEST(OptionStats, TheEpisodeEndEndsTheActivationAndItsNextStartIsNoTermination) {
+  OptionStats stats(2, 1);
+  HandRollout r = parse("AA.AA.BBB");
+  stats.add(r.view());
+  const OptionWindow w = stats.take();
+  EXPECT_DOUBLE_EQ(w.duration[0], 2.0);
+  EXPECT_TRUE(std::isnan(w.duration[1]));
+  EXPECT_DOUBLE_EQ(w.termination_rate[0], 0.0);  // A never ended by itself
+  EXPECT_DOUBLE_EQ(w.termination_rate[1], 0.0);
+}
+
+TEST(OptionStats, ReChoosingTheSameOptionCountsAsATerminationAndANewActivation) {
+  OptionStats stats(1, 1);
+  HandRollout r = parse("AA|AA|A");
+  stats.add(r.view());
+  const OptionWindow w = stats.take();
+  EXPECT_DOUBLE_EQ(w.duration[0], 2.0);
+  EXPECT_DOUBLE_EQ(w.termination_rate[0], 2.0 / 5.0);  // it could continue at every step but the first
+}
+
+TEST(OptionStats, EnvsAreTrackedApartInTimeMajorRows) {
+  // Env 0 runs A for 4 steps; env 1 runs B, B then A, A.
+  std::vector<int64_t> option = {0, 1, 0, 1, 0, 0, 0, 0};
+  std::vector<float> chosen = {1, 1, 0, 0, 0, 1, 0, 0};
+  std::vector<float> ended(8, 0.0f);
+  OptionStats stats(2, 2);
+  stats.add({4, option.data(), chosen.data(), ended.data(), nullptr, nullptr});
+  const OptionWindow w = stats.take();
+  EXPECT_DOUBLE_EQ(w.share[0], 6.0 / 8.0);
+  EXPECT_DOUBLE_EQ(w.duration[1], 2.0);
+  EXPECT_TRUE(std::isnan(w.duration[0]));
+  EXPECT_DOUBLE_EQ(w.termination_rate[0], 0.0 / 4.0);
+  EXPECT_DOUBLE_EQ(w.termination_rate[1], 1.0 / 2.0);
+}
+
+TEST(OptionStats, KlIsMeanPerOptionAndMasterEntropyIsMeanWhereTheMasterChose) {
+  OptionStats stats(2, 1);
+  HandRollout r = parse("AA|B");
+  r.kl = {0.1f, 0.3f, 2.0f};
+  r.entropy = {0.5f, 9.0f, 0.25f};  // 9 is at a step where the master did not choose
+  stats.add(r.view(true));
+  const OptionWindow w = stats.take();
+  EXPECT_NEAR(w.kl[0], 0.2, 1e-7);
+  EXPECT_NEAR(w.kl[1], 2.0, 1e-7);
+  EXPECT_NEAR(w.master_entropy, 0.375, 1e-7);
+}
+
+TEST(OptionStats, PrimitiveActionsAreNoOptionButCountInAllSteps) {
+  OptionStats stats(2, 1);
+  HandRollout r = parse("A|*|*|BB");
+  stats.add(r.view());
+  const OptionWindow w = stats.take();
+  EXPECT_DOUBLE_EQ(w.share[0], 0.2);
+  EXPECT_DOUBLE_EQ(w.share[1], 0.4);
+  EXPECT_DOUBLE_EQ(w.duration[0], 1.0);
+  EXPECT_DOUBLE_EQ(w.termination_rate[0], 1.0);
+}
+
+TEST(OptionStats, StateRoundTripContinuesExactly) {
+  HandRollout a = parse("AAA|BB"), b = parse("B|AA", false);
+  OptionStats whole(2, 1), first(2, 1), resumed(2, 1);
+  whole.add(a.view());
+  whole.add(b.view());
+  first.add(a.view());
+  resumed.set_state(first.state());
+  resumed.add(b.view());
+  const OptionWindow x = whole.take(), y = resumed.take();
+  EXPECT_EQ(x.share, y.share);
+  EXPECT_EQ(x.termination_rate, y.termination_rate);
+  EXPECT_DOUBLE_EQ(x.duration[1], 3.0);
+  EXPECT_DOUBLE_EQ(y.duration[1], 3.0);
+  EXPECT_THROW(resumed.set_state({1.0, 2.0}), std::invalid_argument);
+}
+
+TEST(OptionDistances, IdenticalDistributionsAreAtZeroAndFireTheAlarm) {
+  // Two rows, three options over two actions; options 0 and 2 identical.
+  const std::vector<float> probs = {0.5f, 0.5f, 1.0f, 0.0f, 0.5f, 0.5f,   // row 0
+                                    0.2f, 0.8f, 0.0f, 1.0f, 0.2f, 0.8f};  // row 1
+  const OptionDistances d = option_distances(probs.data(), 2, 3, 2);
+  EXPECT_EQ(d.closest.a, 0);
+  EXPECT_EQ(d.closest.b, 2);
+  EXPECT_DOUBLE_EQ(d.closest.distance, 0.0);
+  EXPECT_TRUE(collapsed(d.closest, kDefaultCollapseThreshold));
+  // Options 0 and 1: TV 0.5 on row 0, 0.2 on row 1.
+  EXPECT_NEAR(d.mean_tv[1], 0.35, 1e-7);
+  EXPECT_NEAR(d.mean_tv[3], 0.35, 1e-7);
+}
+
+TEST(OptionDistances, OptionsThatNeverShareAnActionAreAtOneAndDoNotFire) {
+  const std::vector<float> probs = {1.0f, 0.0f, 0.0f, 1.0f};
+  const OptionDistances d = option_distances(probs.data(), 1, 2, 2);
+  EXPECT_DOUBLE_EQ(d.closest.distance, 1.0);
+  EXPECT_FALSE(collapsed(d.closest, kDefaultCollapseThreshold));
+}
+
+TEST(OptionDistances, OneOptionHasNoPair) {
+  const std::vector<float> probs = {1.0f, 0.0f};
+  const OptionDistances d = option_distances(probs.data(), 1, 1, 2);
+  EXPECT_EQ(d.closest.a, -1);
+  EXPECT_FALSE(collapsed(d.closest, 1.0));
+  EXPECT_EQ(option_progress_text(d.closest, 0.1), "-");
+}
+
+TEST(OptionColumns, RowMatchesTheColumnsAndFlagsTheAlarm) {
+  const OptionColumnSet set{2, true, true};
+  const std::vector<std::string> columns = option_columns(set);
+  OptionReport report;
+  report.window = {{0.5, 0.5}, {3.0, 4.0}, {0.2, 0.1}, {0.01, 0.02}, 0.6};
+  report.closest = {0, 1, 0.05};
+  const std::vector<double> row = option_row(set, report, 0.1);
+  ASSERT_EQ(row.size(), columns.size());
+  EXPECT_EQ(columns.front(), "option_share_0");
+  EXPECT_EQ(columns.back(), "option_collapse");
+  EXPECT_EQ(row.back(), 1.0);
+  EXPECT_EQ(option_row(set, report, 0.01).back(), 0.0);
+  EXPECT_EQ(option_progress_text(report.closest, 0.1), "0-1 0.05 COLLAPSE");
+  EXPECT_EQ(option_columns({2, false, false}).size(), columns.size() - 3);
+}
+
+}  // namespace
+}  // namespace msol::train
