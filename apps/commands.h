@@ -17,5 +17,6 @@ void register_envs(CLI::App& app);
 void register_play(CLI::App& app);
 void register_train(CLI::App& app);
 void register_bench(CLI::App& app);
+void register_watch(CLI::App& app);
 
 }  // namespace msol::apps

@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   msol::apps::register_play(app);
   msol::apps::register_train(app);
   msol::apps::register_bench(app);
+  msol::apps::register_watch(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

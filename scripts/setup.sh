@@ -8,6 +8,7 @@ PACKAGES=(
   libtorch-dev libopenblas0-pthread      # LibTorch 1.13 (CPU); OpenBLAS replaces the slow reference BLAS
   libcli11-dev libtomlplusplus-dev nlohmann-json3-dev libfmt-dev libspdlog-dev zlib1g-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  tmux                                   # the `msol watch` terminal test (tests/core/watch_test.cpp)
 )
 missing=()
 for p in "${PACKAGES[@]}"; do
