@@ -61,11 +61,16 @@ TEST(OptionDiagnostics, MsolTaxiRowsHaveSharesSummingToOneRatesAndTheAlarmInTheS
     for (int k = 0; k < 4; ++k) {
       shares += cell(row, fmt::format("option_share_{}", k));
       const double rate = cell(row, fmt::format("option_termination_rate_{}", k));
-      if (!std::isnan(rate)) EXPECT_TRUE(rate >= 0.0 && rate <= 1.0) << rate;
+      if (!std::isnan(rate)) {
+        EXPECT_TRUE(rate >= 0.0 && rate <= 1.0) << rate;
+      }
       const double duration = cell(row, fmt::format("option_duration_{}", k));
-      if (!std::isnan(duration)) EXPECT_GE(duration, 1.0);
-      if (cell(row, fmt::format("option_share_{}", k)) > 0)
+      if (!std::isnan(duration)) {
+        EXPECT_GE(duration, 1.0);
+      }
+      if (cell(row, fmt::format("option_share_{}", k)) > 0) {
         EXPECT_FALSE(std::isnan(cell(row, fmt::format("option_kl_{}", k))));
+      }
     }
     EXPECT_NEAR(shares, 1.0, 1e-9);
     EXPECT_GE(cell(row, "option_master_entropy"), 0.0);
@@ -195,7 +200,7 @@ torch::Tensor visited_states(models::HierarchicalPolicyImpl& policy) {
   const int n = env.num_envs();
   const train::OptionActor actor = train::msol_prior_actor(policy);
   std::vector<torch::Tensor> states;
-  std::vector<int64_t> actions(size_t(n));
+  std::vector<int64_t> actions(static_cast<size_t>(n));
   for (int t = 0; t < 50; ++t) {
     torch::Tensor obs = torch::zeros({n, 6});
     env.write_dense_obs(obs.data_ptr<float>());

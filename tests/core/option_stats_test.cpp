@@ -88,7 +88,7 @@ TEST(OptionStats, ReChoosingTheSameOptionCountsAsATerminationAndANewActivation) 
   stats.add(r.view());
   const OptionWindow w = stats.take();
   EXPECT_DOUBLE_EQ(w.duration[0], 2.0);
-  EXPECT_DOUBLE_EQ(w.termination_rate[0], 2.0 / 5.0);  // it could continue at every step but the first
+  EXPECT_DOUBLE_EQ(w.termination_rate[0], 2.0 / 4.0);  // it could continue at every step but the first
 }
 
 TEST(OptionStats, EnvsAreTrackedApartInTimeMajorRows) {
