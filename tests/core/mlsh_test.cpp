@@ -321,7 +321,9 @@ TEST(MlshRun, WritesTheSameRunDirectoryAsMsolWithTheSubPolicyGoalDiagnostic) {
   std::getline(mf, header);
   EXPECT_EQ(header.rfind("step,phase,update,frames_per_task,train_return,task_return_0,", 0), 0u) << header;
   EXPECT_NE(header.find("eval_return,master_policy_loss"), std::string::npos);
-  EXPECT_NE(header.find("usage_1,fps,elapsed_s"), std::string::npos);
+  // Usage, then the option diagnostics (train/option_stats.h), then the loop's timing.
+  EXPECT_NE(header.find("usage_1,option_share_0,"), std::string::npos);
+  EXPECT_NE(header.find(",option_collapse,fps,elapsed_s"), std::string::npos);
   int rows = 0;
   while (std::getline(mf, line)) ++rows;
   EXPECT_EQ(rows, 6 + 3);

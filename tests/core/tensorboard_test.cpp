@@ -123,6 +123,7 @@ std::vector<Decoded> read_events(const fs::path& dir) {
 }
 
 std::string group(const std::string& column) {
+  if (column.rfind("option_", 0) == 0) return "options/";  // the option diagnostics, option_master_entropy too
   for (const char* loss : {"value_loss", "policy_loss", "prior_loss", "entropy"})
     if (column == loss) return "losses/";
   for (const char* option : {"kl_option", "kl_termination", "termination_rate"})
