@@ -19,5 +19,6 @@ void register_train(CLI::App& app);
 void register_bench(CLI::App& app);
 void register_experiment(CLI::App& app);
 void register_render_options(CLI::App& app);
+void register_watch(CLI::App& app);
 
 }  // namespace msol::apps

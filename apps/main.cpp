@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
   msol::apps::register_bench(app);
   msol::apps::register_experiment(app);
   msol::apps::register_render_options(app);
+  msol::apps::register_watch(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

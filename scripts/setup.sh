@@ -10,6 +10,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   python3-matplotlib                     # the figures of `msol experiment` and `msol render-options`
   pybind11-dev python3-dev python3-numpy python3-torch python3-pytest   # the Python API (build/python/msol)
+  tmux                                   # the `msol watch` terminal test (tests/core/watch_test.cpp)
 )
 missing=()
 for p in "${PACKAGES[@]}"; do
