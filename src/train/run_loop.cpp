@@ -570,48 +570,58 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
   return r.execute();
 }
 
+namespace {
+
+// A fresh method and its learner for one phase, outside any run directory: what speed measurements run.
+struct MeasuredPhase {
+  MeasuredPhase(const io::Config& config, const std::string& phase)
+      : rc(resolve_run_config(config)), family(envs::make_family(rc.env.family, rc.env.family_settings)) {
+    pin_threads(rc.threads);
+    torch::manual_seed(rc.seed);
+    method = method_info(config.get_string("algo")).make(MethodContext{config, rc, *family});
+    method->init(Start::Fresh, nullptr, "");
+    plan = train_plan(rc);
+    if (phase == "transfer") {
+      plan = transfer_plan(rc);
+      method->before_transfer();
+    }
+    learner = method->learner(plan);
+  }
+  // Env frames per second (all tasks) of `updates` updates that took `seconds`.
+  double fps(int64_t updates, double seconds) const {
+    return double(updates) * double(method->frames_per_update(plan)) * learner->engine().num_tasks() /
+           std::max(seconds, 1e-9);
+  }
+  const RunConfig rc;
+  const std::unique_ptr<envs::TaskFamily> family;
+  std::unique_ptr<Method> method;
+  PhasePlan plan;
+  std::unique_ptr<Learner> learner;
+};
+
+}  // namespace
+
 double measure_training_fps(const io::Config& config, int64_t warmup_updates, int64_t updates) {
-  const RunConfig rc = resolve_run_config(config);
-  pin_threads(rc.threads);
-  torch::manual_seed(rc.seed);
-  const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
-  const std::unique_ptr<Method> method = method_info(config.get_string("algo")).make(MethodContext{config, rc, *family});
-  method->init(Start::Fresh, nullptr, "");
-  const PhasePlan plan = train_plan(rc);
-  const std::unique_ptr<Learner> learner = method->learner(plan);
-  for (int64_t u = 0; u < warmup_updates; ++u) learner->update(u);
+  MeasuredPhase m(config, "train");
+  for (int64_t u = 0; u < warmup_updates; ++u) m.learner->update(u);
   const auto t0 = std::chrono::steady_clock::now();
-  for (int64_t u = 0; u < updates; ++u) learner->update(warmup_updates + u);
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  return double(updates) * double(method->frames_per_update(plan)) * learner->engine().num_tasks() /
-         std::max(seconds, 1e-9);
+  for (int64_t u = 0; u < updates; ++u) m.learner->update(warmup_updates + u);
+  return m.fps(updates, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
 }
 
 PhaseSpeed measure_phase_speed(const io::Config& config, const std::string& phase, double min_seconds) {
-  const RunConfig rc = resolve_run_config(config);
-  pin_threads(rc.threads);
-  torch::manual_seed(rc.seed);
-  const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
-  const std::unique_ptr<Method> method = method_info(config.get_string("algo")).make(MethodContext{config, rc, *family});
-  method->init(Start::Fresh, nullptr, "");
-  PhasePlan plan = train_plan(rc);
-  if (phase == "transfer") {
-    plan = transfer_plan(rc);
-    method->before_transfer();
-  }
-  const std::unique_ptr<Learner> learner = method->learner(plan);
+  MeasuredPhase m(config, phase);
   using Clock = std::chrono::steady_clock;
   const auto seconds_since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
-  learner->update(0);
+  m.learner->update(0);
   int64_t updates = 0;
   const auto t0 = Clock::now();
-  do learner->update(1 + updates++);
+  do m.learner->update(1 + updates++);
   while (seconds_since(t0) < min_seconds);
   PhaseSpeed speed;
-  speed.fps = double(updates) * double(method->frames_per_update(plan)) * learner->engine().num_tasks() /
-              std::max(seconds_since(t0), 1e-9);
+  speed.fps = m.fps(updates, seconds_since(t0));
   const auto t1 = Clock::now();
-  learner->evaluate();
+  m.learner->evaluate();
   speed.eval_seconds = seconds_since(t1);
   return speed;
 }

@@ -1,6 +1,8 @@
 // The msol command line as a user runs it: exit codes, output formats, bad input.
 #include <gtest/gtest.h>
 
+#include "../common/shell.h"
+
 #include <array>
 #include <cstdio>
 #include <filesystem>
@@ -12,22 +14,8 @@
 namespace {
 namespace fs = std::filesystem;
 
-struct Result {
-  int status = -1;
-  std::string out;
-};
-
-Result run(const std::string& args) {
-  Result r;
-  const std::string cmd = std::string(MSOL_BINARY) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::array<char, 4096> buf{};
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int st = pclose(p);
-  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
-}
+using Result = msol::testing::ShellResult;
+Result run(const std::string& args) { return msol::testing::run_msol(args); }
 
 std::vector<std::string> lines(const std::string& s) {
   std::vector<std::string> out;

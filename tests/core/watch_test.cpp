@@ -16,29 +16,16 @@
 #include <thread>
 #include <vector>
 
+#include "../common/shell.h"
 #include "test_support.h"
 
 namespace msol {
 namespace {
 namespace fs = std::filesystem;
 
-struct Result {
-  int status = -1;
-  std::string out;
-};
-
-Result shell(const std::string& cmd) {
-  Result r;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  std::array<char, 4096> buf{};
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int st = pclose(p);
-  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
-}
-
-Result msol(const std::string& args) { return shell(std::string(MSOL_BINARY) + " " + args); }
+using Result = testing::ShellResult;
+using testing::shell;
+Result msol(const std::string& args) { return testing::run_msol(args); }
 
 std::vector<std::string> lines(const std::string& s) {
   std::vector<std::string> out;

@@ -13,6 +13,7 @@
 #include <sstream>
 #include <thread>
 
+#include "../common/shell.h"
 #include "exp_fixture.h"
 
 namespace msol::exp {
@@ -21,22 +22,8 @@ namespace fs = std::filesystem;
 using io::testing::TempDir;
 using testing::write_tiny_experiments;
 
-struct Result {
-  int status = -1;
-  std::string out;
-};
-
-Result run(const std::string& args) {
-  Result r;
-  const std::string cmd = std::string(MSOL_BINARY) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::array<char, 4096> buf{};
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int st = pclose(p);
-  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
-}
+using Result = msol::testing::ShellResult;
+Result run(const std::string& args) { return msol::testing::run_msol(args); }
 
 std::string slurp(const fs::path& f) {
   std::ifstream in(f);
