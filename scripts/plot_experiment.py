@@ -9,6 +9,7 @@ import csv
 import json
 import math
 import sys
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -49,7 +50,8 @@ def main(results_dir: Path) -> None:
         ax.set_ylabel("evaluation return")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f'{meta["name"]}: {meta["title"]}', fontsize=11)
+    width = max(40, int(60 * len(panels)))
+    fig.suptitle(textwrap.fill(f'{meta["name"]}: {meta["title"]}', width), fontsize=11)
     fig.tight_layout()
     for ext in ("png", "svg"):
         fig.savefig(results_dir / f'{meta["name"]}.{ext}', dpi=130)
