@@ -246,7 +246,9 @@ TEST(Learning, FlatA2cOnMovingBanditsLearnsFromScratch) {
 }
 
 // With options that have barely been trained, hard options alone cannot solve the new tasks; given the
-// primitive actions too, the master learns to use those instead.
+// primitive actions too, the master learns to use those instead. 60k frames per task: with the paper's 128-wide
+// option layer (docs/FIDELITY.md) the master needs more than the 30k that sufficed with 64 (seed 1: 5.4 at 30k,
+// 23.4 at 60k; the hard options alone stay at 0.45).
 TEST(Learning, HardOptionsWithPrimitivesLearnWhereUntrainedHardOptionsCannot) {
   const fs::path dir = fresh_dir("learn_primitives");
   train::RunOptions o;
@@ -258,7 +260,7 @@ TEST(Learning, HardOptionsWithPrimitivesLearnWhereUntrainedHardOptionsCannot) {
   for (const std::string mode : {"frozen", "frozen-primitives"}) {
     o.out_dir = (dir / mode).string();
     eval[mode] = train::run(config_from("moving-bandits-msol.toml", {"phases=transfer", "transfer.mode=" + mode,
-                                                                    "transfer.frames_per_task=30000"}),
+                                                                    "transfer.frames_per_task=60000"}),
                             o)
                      .transfer->final_eval_return;
   }
