@@ -158,13 +158,8 @@ int run_experiment(const ExperimentArgs& args) {
   const exp::Catalogue catalogue = exp::Catalogue::load(experiments_dir(args));
   if (args.names.size() == 1 && args.names[0] == "list") {
     for (const auto& e : catalogue.experiments) {
-      int runs = 0;
-      for (const auto& id : e.run_ids()) {
-        ++runs;
-        for (std::string f = catalogue.run(id).from; !f.empty(); f = catalogue.run(f).from) ++runs;
-      }
-      std::printf("%-7s %s (%zu seeds)\n        paper: %s\n", e.name.c_str(), e.title.c_str(), e.seeds.size(),
-                  e.claim.c_str());
+      std::printf("%-11s %s (%zu seed%s)\n            paper: %s\n", e.name.c_str(), e.title.c_str(), e.seeds.size(),
+                  e.seeds.size() == 1 ? "" : "s", e.claim.c_str());
     }
     return 0;
   }
