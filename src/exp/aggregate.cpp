@@ -122,14 +122,7 @@ ExperimentResult aggregate_experiment(const Plan& plan, const ExperimentDef& e) 
       }
       m.curve = aggregate(curves, common_grid(curves));
       m.final_median = median(finals);
-      m.final_std = kNaN;
-      if (!finals.empty()) {
-        double mean = 0, var = 0;
-        for (double v : finals) mean += v;
-        mean /= double(finals.size());
-        for (double v : finals) var += (v - mean) * (v - mean);
-        m.final_std = std::sqrt(var / double(finals.size()));
-      }
+      m.final_std = population_std(finals);
       m.iqm = iqm_with_interval(task_scores, 0.95, 2000, 0);
       std::vector<double> known;
       for (double o : optima)

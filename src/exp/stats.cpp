@@ -37,6 +37,16 @@ double median(std::vector<double> v) {
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
+double population_std(const std::vector<double>& v) {
+  if (v.empty()) return kNaN;
+  double mean = 0.0;
+  for (double x : v) mean += x;
+  mean /= double(v.size());
+  double var = 0.0;
+  for (double x : v) var += (x - mean) * (x - mean);
+  return std::sqrt(var / double(v.size()));
+}
+
 AggregateCurve aggregate(const std::vector<Curve>& curves, const std::vector<double>& grid) {
   AggregateCurve out;
   out.frames = grid;
@@ -50,12 +60,7 @@ AggregateCurve aggregate(const std::vector<Curve>& curves, const std::vector<dou
       out.std.push_back(kNaN);
       continue;
     }
-    double mean = 0.0;
-    for (double v : at) mean += v;
-    mean /= double(at.size());
-    double var = 0.0;
-    for (double v : at) var += (v - mean) * (v - mean);
-    out.std.push_back(std::sqrt(var / double(at.size())));
+    out.std.push_back(population_std(at));
     out.median.push_back(median(at));
   }
   return out;

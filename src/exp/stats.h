@@ -32,6 +32,8 @@ std::optional<double> value_at(const Curve& c, double x);
 AggregateCurve aggregate(const std::vector<Curve>& curves, const std::vector<double>& grid);
 
 double median(std::vector<double> v);
+// Population standard deviation (ddof 0); NaN for no values.
+double population_std(const std::vector<double>& v);
 // The mean of the middle half: sort, drop floor(n/4) values from each end (scipy.stats.trim_mean(x, 0.25)).
 double interquartile_mean(std::vector<double> v);
 
