@@ -19,6 +19,8 @@
 #include <sstream>
 #include <thread>
 
+#include "exp/slurm.h"
+#include "exp/status.h"
 #include "io/progress.h"
 
 namespace msol::exp {
@@ -45,47 +47,6 @@ struct StopHandlers {
   }
 };
 
-std::vector<std::string> child_args(const Plan& plan, const PlannedRun& r, const fs::path& binary) {
-  std::vector<std::string> a = {binary.string(), "train"};
-  if (r.state == RunState::Interrupted) {
-    a.insert(a.end(), {"--resume", r.dir.string()});
-  } else {
-    a.insert(a.end(), {r.config_file.string(), "--out", r.dir.string()});
-    if (r.depends_on >= 0) a.insert(a.end(), {"--from", plan.runs[size_t(r.depends_on)].dir.string()});
-  }
-  a.push_back("--quiet");
-  return a;
-}
-
-pid_t spawn(const std::vector<std::string>& args, const fs::path& log) {
-  const pid_t parent = getpid();
-  const pid_t pid = fork();
-  if (pid < 0) throw std::runtime_error(fmt::format("fork failed: {}", std::strerror(errno)));
-  if (pid > 0) return pid;
-  // Child: die with the launcher (SIGTERM lets the run write its checkpoint), one thread, output to the log.
-  prctl(PR_SET_PDEATHSIG, SIGTERM);
-  if (getppid() != parent) _exit(143);
-  signal(SIGINT, SIG_DFL);
-  signal(SIGTERM, SIG_DFL);
-  const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-  if (fd >= 0) {
-    dup2(fd, STDOUT_FILENO);
-    dup2(fd, STDERR_FILENO);
-    close(fd);
-  }
-  const int devnull = open("/dev/null", O_RDONLY);
-  if (devnull >= 0) dup2(devnull, STDIN_FILENO);
-  setenv("OMP_NUM_THREADS", "1", 1);
-  setenv("OPENBLAS_NUM_THREADS", "1", 1);
-  unsetenv("MSOL_INJECT_WRITE_FAILURE");
-  std::vector<char*> argv;
-  for (const auto& s : args) argv.push_back(const_cast<char*>(s.c_str()));
-  argv.push_back(nullptr);
-  execv(argv[0], argv.data());
-  std::fprintf(stderr, "msol experiment: cannot run %s: %s\n", argv[0], std::strerror(errno));
-  _exit(127);
-}
-
 int64_t done_frames(const PlannedRun& r) {
   if (r.state == RunState::Finished) return r.frames();
   if (!fs::exists(r.dir)) return 0;
@@ -94,12 +55,6 @@ int64_t done_frames(const PlannedRun& r) {
   if (p.phase == "transfer" && r.transfer)
     return (r.train ? r.train->frames() : 0) + p.frames_per_task * r.transfer->tasks;
   return 0;
-}
-
-std::string exit_text(int status) {
-  if (WIFEXITED(status)) return fmt::format("exit {}", WEXITSTATUS(status));
-  if (WIFSIGNALED(status)) return fmt::format("killed by signal {}", WTERMSIG(status));
-  return "stopped";
 }
 
 // Holds OUT/.lock for the launch. The descriptor is inherited by the children, so the lock lasts until the last
@@ -134,6 +89,55 @@ class OutputLock {
 };
 
 }  // namespace
+
+std::vector<std::string> train_args(const PlannedRun& r, const fs::path& from_dir, const fs::path& binary) {
+  std::vector<std::string> a = {binary.string(), "train"};
+  if (fs::exists(r.dir / "config.toml")) {
+    a.insert(a.end(), {"--resume", r.dir.string()});
+  } else {
+    a.insert(a.end(), {r.config_file.string(), "--out", r.dir.string()});
+    if (!from_dir.empty()) a.insert(a.end(), {"--from", from_dir.string()});
+  }
+  a.push_back("--quiet");
+  return a;
+}
+
+pid_t spawn_run(const std::vector<std::string>& args, const fs::path& log, bool die_with_parent) {
+  const pid_t parent = getpid();
+  const pid_t pid = fork();
+  if (pid < 0) throw std::runtime_error(fmt::format("fork failed: {}", std::strerror(errno)));
+  if (pid > 0) return pid;
+  // Child: die with the launcher (SIGTERM lets the run write its checkpoint), one thread, output to the log.
+  if (die_with_parent) {
+    prctl(PR_SET_PDEATHSIG, SIGTERM);
+    if (getppid() != parent) _exit(143);
+  }
+  signal(SIGINT, SIG_DFL);
+  signal(SIGTERM, SIG_DFL);
+  const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+  if (fd >= 0) {
+    dup2(fd, STDOUT_FILENO);
+    dup2(fd, STDERR_FILENO);
+    close(fd);
+  }
+  const int devnull = open("/dev/null", O_RDONLY);
+  if (devnull >= 0) dup2(devnull, STDIN_FILENO);
+  setenv("OMP_NUM_THREADS", "1", 1);
+  setenv("OPENBLAS_NUM_THREADS", "1", 1);
+  unsetenv("MSOL_INJECT_WRITE_FAILURE");
+  std::vector<char*> argv;
+  for (const auto& s : args) argv.push_back(const_cast<char*>(s.c_str()));
+  argv.push_back(nullptr);
+  execv(argv[0], argv.data());
+  std::fprintf(stderr, "msol experiment: cannot run %s: %s\n", argv[0], std::strerror(errno));
+  _exit(127);
+}
+
+std::string exit_text(int status) {
+  if (WIFEXITED(status)) return fmt::format("exit {}", WEXITSTATUS(status));
+  if (WIFSIGNALED(status)) return fmt::format("killed by signal {}", WTERMSIG(status));
+  return "stopped";
+}
 
 fs::path log_file(const Plan& plan, const PlannedRun& run) {
   return plan.options.out / "logs" / fmt::format("{}-seed{}.log", run.id, run.seed);
@@ -213,6 +217,14 @@ double predict_wall_seconds(const Plan& plan, const std::vector<double>& seconds
 
 LaunchResult launch(Plan& plan, const LaunchOptions& options) {
   const OutputLock lock(plan.options.out, options.out);
+  // Runs of a Slurm submission into the same folder (the local launch's own runs are kept apart by the lock).
+  if (const auto queue = slurm_queue()) {
+    const std::vector<std::string> live = live_runs(plan, queue);
+    if (!live.empty())
+      throw std::runtime_error(fmt::format("{} run(s) of this plan are queued or running elsewhere: {}{}; wait for them "
+                                           "or scancel them, then launch again", live.size(), live.front(),
+                                           live.size() > 1 ? fmt::format(" and {} more", live.size() - 1) : ""));
+  }
   // Runs of an earlier launch may have ended while this one waited for the lock.
   for (auto& r : plan.runs)
     if (fs::exists(r.dir / "summary.json")) r.state = RunState::Finished;
@@ -267,7 +279,10 @@ LaunchResult launch(Plan& plan, const LaunchOptions& options) {
       if (next == n) break;
       PlannedRun& r = plan.runs[next];
       if (r.state == RunState::NotStarted && fs::exists(r.dir) && fs::is_empty(r.dir)) fs::remove(r.dir);
-      running[spawn(child_args(plan, r, options.msol_binary), log_file(plan, r))] = next;
+      const fs::path from = r.depends_on >= 0 ? plan.runs[size_t(r.depends_on)].dir : fs::path();
+      const pid_t pid = spawn_run(train_args(r, from, options.msol_binary), log_file(plan, r), true);
+      running[pid] = next;
+      record_status(plan, r, {"running", "", this_host(), int64_t(pid), ""});
       slot[next] = Slot::Running;
     }
     if (running.empty()) break;
@@ -283,16 +298,19 @@ LaunchResult launch(Plan& plan, const LaunchOptions& options) {
         slot[i] = Slot::Done;
         ++result.finished;
         ++finished_count;
+        record_status(plan, r, {"finished", "", this_host(), 0, ""});
         note(fmt::format("msol experiment: {} finished ({}/{} runs)", r.label(), finished_count, n));
       } else if (stopping) {
         r.state = fs::exists(r.dir / "config.toml") ? RunState::Interrupted : RunState::NotStarted;
         slot[i] = Slot::Blocked;
+        record_status(plan, r, {"interrupted", "", this_host(), 0, exit_text(status)});
       } else {
         slot[i] = Slot::Failed;
         ++result.failed;
         const std::string why = fmt::format("{}: {}: {} (log: {})", r.label(), exit_text(status),
                                             last_line(log_file(plan, r)), log_file(plan, r).string());
         result.failures.push_back(why);
+        record_status(plan, r, {"failed", "", this_host(), 0, why});
         note("msol experiment: failed: " + why);
       }
       continue;

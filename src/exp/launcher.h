@@ -4,6 +4,8 @@
 // checkpoint), and a re-launch continues where they stopped. Children die with the launcher (SIGTERM).
 #pragma once
 
+#include <sys/types.h>
+
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -25,6 +27,16 @@ struct LaunchResult {
   int signal = 0;  // the signal that stopped the launch, 0 if none
   std::vector<std::string> failures;  // "<run>: exit 1: <last log line>"
 };
+
+// The `msol train` command line of a run: `--resume DIR` if its directory holds a config, else the planned
+// config with `--out` (and `--from FROM_DIR` if it starts from another run's networks).
+std::vector<std::string> train_args(const PlannedRun& run, const std::filesystem::path& from_dir,
+                                    const std::filesystem::path& msol_binary);
+// Forks and execs `args` with stdout and stderr appended to `log`, stdin from /dev/null and one thread
+// (OMP/OpenBLAS). With die_with_parent, the child gets SIGTERM when the caller dies.
+pid_t spawn_run(const std::vector<std::string>& args, const std::filesystem::path& log, bool die_with_parent);
+// "exit N" or "killed by signal N" of a waitpid status.
+std::string exit_text(int status);
 
 // The log of a run's processes (appended by every attempt): OUT/logs/<id>-seed<S>.log.
 std::filesystem::path log_file(const Plan& plan, const PlannedRun& run);

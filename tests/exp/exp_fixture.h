@@ -4,15 +4,24 @@
 
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
 
 #include "../io/temp_dir.h"
+#include "exp/experiment.h"
 
 namespace msol::exp::testing {
 
 inline void write(const std::filesystem::path& file, const std::string& text) {
   std::filesystem::create_directories(file.parent_path());
   std::ofstream(file) << text;
+}
+
+inline std::string slurp(const std::filesystem::path& file) {
+  std::ifstream in(file);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
 }
 
 // root/configs/{tiny,tiny-flat}.toml and root/experiments/{runs,tiny,tiny-train}.toml.
@@ -88,5 +97,16 @@ curve = [{ label = "MSOL", run = "train" }]
 )x");
   return root / "experiments";
 }
+
+// The tiny experiments in a temporary folder, planned into its out/.
+struct Planned {
+  io::testing::TempDir tmp;
+  Catalogue catalogue;
+  Planned() : catalogue(Catalogue::load(write_tiny_experiments(tmp.path()))) {}
+  Plan plan(std::vector<std::string> names, PlanOptions o = {}) {
+    if (o.out.empty()) o.out = tmp.path() / "out";
+    return make_plan(catalogue, names, o);
+  }
+};
 
 }  // namespace msol::exp::testing

@@ -20,17 +20,11 @@ namespace msol::exp {
 namespace {
 namespace fs = std::filesystem;
 using io::testing::TempDir;
+using testing::slurp;
 using testing::write_tiny_experiments;
 
 using Result = msol::testing::ShellResult;
 Result run(const std::string& args) { return msol::testing::run_msol(args); }
-
-std::string slurp(const fs::path& f) {
-  std::ifstream in(f);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 int count_lines(const std::string& s) { return int(std::count(s.begin(), s.end(), '\n')); }
 

@@ -11,18 +11,9 @@ namespace msol::exp {
 namespace {
 namespace fs = std::filesystem;
 using io::testing::TempDir;
+using testing::Planned;
 using testing::write;
 using testing::write_tiny_experiments;
-
-struct Planned {
-  TempDir tmp;
-  Catalogue catalogue;
-  Planned() : catalogue(Catalogue::load(write_tiny_experiments(tmp.path()))) {}
-  Plan plan(std::vector<std::string> names, PlanOptions o = {}) {
-    if (o.out.empty()) o.out = tmp.path() / "out";
-    return make_plan(catalogue, names, o);
-  }
-};
 
 TEST(ExperimentPlan, OptionLearningRunsOncePerSeedBeforeTheTransfersThatShareIt) {
   Planned p;

@@ -1,0 +1,129 @@
+// `msol experiment --launcher slurm` on a real single-node Slurm cluster (tests/slurm/cluster.sh: Debian's
+// slurm-wlm and munge, installed if missing, daemons with all state in a temporary folder): a tiny experiment
+// submitted as job arrays ends with the same tables as the local launcher; an element cancelled mid-run
+// (scancel) is reported interrupted, its dependants failed, and a re-submission resumes it from its checkpoint
+// and still matches. The daemons need root; the test is skipped, saying so, without it.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <regex>
+#include <thread>
+
+#include "../common/shell.h"
+#include "exp/launcher.h"
+#include "exp/status.h"
+#include "exp_fixture.h"
+
+namespace msol::exp {
+namespace {
+namespace fs = std::filesystem;
+using io::testing::TempDir;
+using msol::testing::shell;
+using testing::slurp;
+using testing::write_tiny_experiments;
+
+const std::string kCluster = std::string(MSOL_SOURCE_DIR) + "/tests/slurm/cluster.sh";
+
+class SlurmCluster : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    if (geteuid() != 0) return;
+    dir_ = new TempDir();
+    const auto r = shell(kCluster + " start " + (dir_->path() / "cluster").string());
+    started_ = r.status == 0;
+    if (!started_) std::fprintf(stderr, "%s\n", r.out.c_str());
+    setenv("SLURM_CONF", (dir_->path() / "cluster" / "slurm.conf").c_str(), 1);
+  }
+  static void TearDownTestSuite() {
+    if (!dir_) return;
+    shell(kCluster + " stop " + (dir_->path() / "cluster").string());
+    delete dir_;
+    dir_ = nullptr;
+  }
+  void SetUp() override {
+    if (geteuid() != 0) GTEST_SKIP() << "the Slurm daemons of the test cluster run as root";
+    ASSERT_TRUE(started_) << "the test cluster did not start (its output is above)";
+  }
+  static fs::path root() { return dir_->path(); }
+
+  // Waits (at most `seconds`) until `done` holds; false if it never did.
+  template <class F>
+  static bool wait_for(F done, int seconds) {
+    for (int i = 0; i < seconds * 10; ++i) {
+      if (done()) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    return false;
+  }
+  static bool queue_empty() {
+    const auto r = shell("squeue -h");
+    return r.status == 0 && r.out.empty();
+  }
+
+  static inline TempDir* dir_ = nullptr;
+  static inline bool started_ = false;
+};
+
+std::string msol(const std::string& args) { return std::string(MSOL_BINARY) + " " + args; }
+
+TEST_F(SlurmCluster, AnExperimentSubmittedCancelledAndResubmittedEndsWithTheLocalLaunchersTables) {
+  const fs::path experiments = write_tiny_experiments(root() / "tiny");
+  // A budget 4 times the tiny one: the cancelled run is still training when it is cancelled.
+  const std::string common = "tiny --experiments " + experiments.string() + " --budget-scale 4";
+  const fs::path local = root() / "local", cluster = root() / "cluster-out";
+  const auto l = shell(msol("experiment " + common + " --out " + local.string() + " --jobs 2 --quiet"));
+  ASSERT_EQ(l.status, 0) << l.out;
+
+  const std::string submit = msol("experiment " + common + " --out " + cluster.string() + " --launcher slurm");
+  const auto s = shell(submit);
+  ASSERT_EQ(s.status, 0) << s.out;
+  EXPECT_NE(s.out.find("4 run(s)"), std::string::npos) << s.out;  // train and flat, 2 seeds: level 0
+  EXPECT_NE(s.out.find("submitted job"), std::string::npos) << s.out;
+  // A second submission while the first is queued or running is refused, and changes nothing.
+  const auto twice = shell(submit);
+  EXPECT_NE(twice.status, 0) << twice.out;
+  EXPECT_NE(twice.out.find("still queued or running"), std::string::npos) << twice.out;
+
+  // Cancel the first seed's option learning once it has made progress.
+  const fs::path train1 = cluster / "runs" / "train" / "seed1";
+  const fs::path status1 = cluster / "status" / "train-seed1.json";
+  ASSERT_TRUE(wait_for([&] { return read_progress(train1).frames_per_task > 0; }, 120))
+      << shell(msol("experiment status tiny --out " + cluster.string())).out;
+  ASSERT_FALSE(fs::exists(train1 / "summary.json")) << "the run finished before it could be cancelled";
+  const std::string element = read_status(status1)->job;
+  ASSERT_FALSE(element.empty());
+  ASSERT_EQ(shell("scancel " + element).status, 0);
+  ASSERT_TRUE(wait_for(queue_empty, 300)) << shell("squeue").out;
+
+  auto status = shell(msol("experiment status tiny --out " + cluster.string()));
+  ASSERT_EQ(status.status, 0) << status.out;
+  EXPECT_TRUE(std::regex_search(status.out, std::regex(R"(\ntrain +1 interrupted )"))) << status.out;
+  EXPECT_TRUE(std::regex_search(status.out, std::regex(R"(\nsoft +1 failed +its dependency train/seed1 did not)")))
+      << status.out;
+  EXPECT_TRUE(std::regex_search(status.out, std::regex(R"(\nsoft +2 finished)"))) << status.out;
+  EXPECT_NE(status.out.find("8 runs: 5 finished, 1 interrupted, 2 failed"), std::string::npos) << status.out;
+
+  // Submitting again resumes the cancelled run and runs its two transfers after it.
+  const auto again = shell(submit);
+  ASSERT_EQ(again.status, 0) << again.out;
+  EXPECT_NE(again.out.find("1 run(s)\n"), std::string::npos) << again.out;
+  EXPECT_NE(again.out.find("2 run(s), after job"), std::string::npos) << again.out;
+  EXPECT_NE(again.out.find("3 run(s) submitted, 5 already finished"), std::string::npos) << again.out;
+  ASSERT_TRUE(wait_for(queue_empty, 300)) << shell("squeue").out;
+  std::string element_logs;  // the array elements' own output (the runs' output is in logs/<run>.log)
+  for (const auto& f : fs::directory_iterator(cluster / "logs" / "slurm")) element_logs += slurp(f.path());
+  EXPECT_NE(element_logs.find("train/seed1 (resuming)"), std::string::npos) << element_logs;
+  status = shell(msol("experiment status tiny --out " + cluster.string()));
+  EXPECT_NE(status.out.find("8 runs: 8 finished"), std::string::npos) << status.out;
+
+  // The aggregation job wrote the same tables and curves as the local launcher.
+  for (const char* f : {"table.csv", "curves.csv"}) {
+    const std::string mine = slurp(cluster / "results" / "tiny" / f);
+    ASSERT_FALSE(mine.empty()) << f << "\n" << status.out;
+    EXPECT_EQ(mine, slurp(local / "results" / "tiny" / f)) << f;
+  }
+}
+
+}  // namespace
+}  // namespace msol::exp
