@@ -218,13 +218,7 @@ double predict_wall_seconds(const Plan& plan, const std::vector<double>& seconds
 LaunchResult launch(Plan& plan, const LaunchOptions& options) {
   const OutputLock lock(plan.options.out, options.out);
   // Runs of a Slurm submission into the same folder (the local launch's own runs are kept apart by the lock).
-  if (const auto queue = slurm_queue()) {
-    const std::vector<std::string> live = live_runs(plan, queue);
-    if (!live.empty())
-      throw std::runtime_error(fmt::format("{} run(s) of this plan are queued or running elsewhere: {}{}; wait for them "
-                                           "or scancel them, then launch again", live.size(), live.front(),
-                                           live.size() > 1 ? fmt::format(" and {} more", live.size() - 1) : ""));
-  }
+  if (const auto queue = slurm_queue()) refuse_live_runs(live_runs(plan, queue), "launch again");
   // Runs of an earlier launch may have ended while this one waited for the lock.
   for (auto& r : plan.runs)
     if (fs::exists(r.dir / "summary.json")) r.state = RunState::Finished;

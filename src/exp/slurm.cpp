@@ -146,11 +146,7 @@ SlurmSubmission submit_slurm(Plan& plan, const SlurmOptions& o) {
   for (auto& r : plan.runs)
     if (fs::exists(r.dir / "summary.json")) r.state = RunState::Finished;
     else if (fs::exists(r.dir / "config.toml")) r.state = RunState::Interrupted;
-  const std::vector<std::string> live = live_runs(plan, slurm_queue());
-  if (!live.empty())
-    throw std::runtime_error(fmt::format("{} run(s) of this plan are still queued or running: {}{}; wait for them or "
-                                         "scancel them, then submit again", live.size(), live.front(),
-                                         live.size() > 1 ? fmt::format(" and {} more", live.size() - 1) : ""));
+  refuse_live_runs(live_runs(plan, slurm_queue()), "submit again");
   write_planned_configs(plan);
   fs::create_directories(out / "logs" / "slurm");
 
@@ -170,64 +166,69 @@ SlurmSubmission submit_slurm(Plan& plan, const SlurmOptions& o) {
     level[i] = dep >= 0 && level[size_t(dep)] >= 0 ? level[size_t(dep)] + 1 : 0;
     levels = std::max(levels, level[i] + 1);
   }
-  const std::string directives = common_directives(o);
-  std::string previous;
-  for (int l = 0; l < levels; ++l) {
-    nlohmann::json runs = nlohmann::json::array();
-    std::vector<size_t> members;
-    for (size_t i = 0; i < plan.runs.size(); ++i) {
-      if (level[i] != l) continue;
-      const PlannedRun& r = plan.runs[i];
-      const PlannedRun* from = r.depends_on >= 0 ? &plan.runs[size_t(r.depends_on)] : nullptr;
-      runs.push_back({{"label", r.label()}, {"dir", r.dir.string()}, {"config", r.config_file.string()},
-                      {"from", from ? from->dir.string() : ""}, {"from_label", from ? from->label() : ""},
-                      {"log", log_file(plan, r).string()}, {"status", status_file(plan, r).string()}});
-      members.push_back(i);
+  try {
+    const std::string directives = common_directives(o);
+    std::string previous;
+    for (int l = 0; l < levels; ++l) {
+      nlohmann::json runs = nlohmann::json::array();
+      std::vector<size_t> members;
+      for (size_t i = 0; i < plan.runs.size(); ++i) {
+        if (level[i] != l) continue;
+        const PlannedRun& r = plan.runs[i];
+        const PlannedRun* from = r.depends_on >= 0 ? &plan.runs[size_t(r.depends_on)] : nullptr;
+        runs.push_back({{"label", r.label()}, {"dir", r.dir.string()}, {"config", r.config_file.string()},
+                        {"from", from ? from->dir.string() : ""}, {"from_label", from ? from->label() : ""},
+                        {"log", log_file(plan, r).string()}, {"status", status_file(plan, r).string()}});
+        members.push_back(i);
+      }
+      const fs::path manifest = sub.dir / fmt::format("level{}.json", l);
+      io::write_file_atomic(manifest.string(),
+                            nlohmann::json{{"msol", o.msol_binary.string()}, {"runs", runs}}.dump(2) + "\n");
+      const fs::path script = sub.dir / fmt::format("level{}.sbatch", l);
+      io::write_file_atomic(
+          script.string(),
+          fmt::format("#!/bin/bash\n"
+                      "# msol experiment: {} run(s), one per array element (written by `msol experiment --launcher "
+                      "slurm`; submitting it again by hand is safe: finished runs are skipped, others resumed).\n"
+                      "#SBATCH --job-name=msol-level{}\n#SBATCH --array=0-{}\n#SBATCH --ntasks=1\n"
+                      "#SBATCH --cpus-per-task=1\n#SBATCH --output={}/%x-%A_%a.out\n#SBATCH --open-mode=append\n"
+                      "#SBATCH --requeue\n{}{}"
+                      "exec {} experiment element {}\n",
+                      members.size(), l, members.size() - 1, (out / "logs" / "slurm").string(),
+                      o.time.empty() ? "" : fmt::format("#SBATCH --time={}\n", o.time), directives,
+                      quoted(o.msol_binary.string()), quoted(manifest.string())));
+      std::vector<std::string> extra = {"--hold"};  // released once its elements' records say queued
+      if (!previous.empty()) extra.push_back("--dependency=afterany:" + previous);
+      const std::string job = sbatch(o, extra, script);
+      for (size_t k = 0; k < members.size(); ++k)
+        record_status(plan, plan.runs[members[k]], {"queued", fmt::format("{}_{}", job, k), "", 0, ""});
+      sub.array_jobs.push_back(job);
+      sub.array_sizes.push_back(int(members.size()));
+      sub.submitted += int(members.size());
+      previous = job;
     }
-    const fs::path manifest = sub.dir / fmt::format("level{}.json", l);
-    io::write_file_atomic(manifest.string(),
-                          nlohmann::json{{"msol", o.msol_binary.string()}, {"runs", runs}}.dump(2) + "\n");
-    const fs::path script = sub.dir / fmt::format("level{}.sbatch", l);
-    io::write_file_atomic(
-        script.string(),
-        fmt::format("#!/bin/bash\n"
-                    "# msol experiment: {} run(s), one per array element (written by `msol experiment --launcher "
-                    "slurm`; submitting it again by hand is safe: finished runs are skipped, others resumed).\n"
-                    "#SBATCH --job-name=msol-level{}\n#SBATCH --array=0-{}\n#SBATCH --ntasks=1\n"
-                    "#SBATCH --cpus-per-task=1\n#SBATCH --output={}/%x-%A_%a.out\n#SBATCH --open-mode=append\n"
-                    "#SBATCH --requeue\n{}{}"
-                    "exec {} experiment element {}\n",
-                    members.size(), l, members.size() - 1, (out / "logs" / "slurm").string(),
-                    o.time.empty() ? "" : fmt::format("#SBATCH --time={}\n", o.time), directives,
-                    quoted(o.msol_binary.string()), quoted(manifest.string())));
-    std::vector<std::string> extra = {"--hold"};  // released once its elements' records say queued
-    if (!previous.empty()) extra.push_back("--dependency=afterany:" + previous);
-    const std::string job = sbatch(o, extra, script);
-    for (size_t k = 0; k < members.size(); ++k)
-      record_status(plan, plan.runs[members[k]], {"queued", fmt::format("{}_{}", job, k), "", 0, ""});
-    sub.array_jobs.push_back(job);
-    sub.array_sizes.push_back(int(members.size()));
-    sub.submitted += int(members.size());
-    previous = job;
+    if (sub.array_jobs.empty()) return sub;
+    std::string command = quoted(o.msol_binary.string());
+    for (const auto& a : o.aggregate_args) command += " " + quoted(a);
+    const fs::path script = sub.dir / "aggregate.sbatch";
+    io::write_file_atomic(script.string(),
+                          fmt::format("#!/bin/bash\n# msol experiment: curves, tables and figures of the finished runs.\n"
+                                      "#SBATCH --job-name=msol-aggregate\n#SBATCH --ntasks=1\n#SBATCH --cpus-per-task=1\n"
+                                      "#SBATCH --output={}/aggregate-%j.out\n{}exec {}\n",
+                                      (out / "logs" / "slurm").string(), directives, command));
+    std::string deps = "--dependency=afterany";
+    for (const auto& j : sub.array_jobs) deps += ":" + j;
+    sub.aggregate_job = sbatch(o, {deps}, script);
+    for (const auto& job : sub.array_jobs) {
+      const Captured c = capture({o.scontrol, "release", job});
+      if (c.status != 0) throw std::runtime_error(fmt::format("scontrol release {} failed: {}", job, first_line(c.out)));
+    }
+  } catch (const std::exception&) {
+    // Nothing half-submitted stays behind: the arrays submitted so far are still held; cancel them.
+    for (const auto& job : sub.array_jobs) capture({o.scancel, job});
+    if (!sub.aggregate_job.empty()) capture({o.scancel, sub.aggregate_job});
+    throw;
   }
-  if (sub.array_jobs.empty()) return sub;
-  for (const auto& job : sub.array_jobs) {
-    const Captured c = capture({o.scontrol, "release", job});
-    if (c.status != 0)
-      throw std::runtime_error(fmt::format("scontrol release {} failed: {}; release it by hand (scontrol release {})",
-                                           job, first_line(c.out), job));
-  }
-  std::string command = quoted(o.msol_binary.string());
-  for (const auto& a : o.aggregate_args) command += " " + quoted(a);
-  const fs::path script = sub.dir / "aggregate.sbatch";
-  io::write_file_atomic(script.string(),
-                        fmt::format("#!/bin/bash\n# msol experiment: curves, tables and figures of the finished runs.\n"
-                                    "#SBATCH --job-name=msol-aggregate\n#SBATCH --ntasks=1\n#SBATCH --cpus-per-task=1\n"
-                                    "#SBATCH --output={}/aggregate-%j.out\n{}exec {}\n",
-                                    (out / "logs" / "slurm").string(), directives, command));
-  std::string deps = "--dependency=afterany";
-  for (const auto& j : sub.array_jobs) deps += ":" + j;
-  sub.aggregate_job = sbatch(o, {deps}, script);
   return sub;
 }
 

@@ -24,7 +24,7 @@ struct SlurmOptions {
   std::vector<std::string> sbatch_args;   // further arguments of every sbatch, e.g. "--account=rl"
   std::filesystem::path msol_binary;      // the `msol` the elements run (on the shared filesystem)
   std::vector<std::string> aggregate_args;  // `msol` arguments of the aggregation job
-  std::string sbatch = "sbatch", scontrol = "scontrol";
+  std::string sbatch = "sbatch", scontrol = "scontrol", scancel = "scancel";
   std::FILE* out = stdout;
 };
 

@@ -143,4 +143,11 @@ std::vector<std::string> live_runs(const Plan& plan, const std::optional<std::ma
   return live;
 }
 
+void refuse_live_runs(const std::vector<std::string>& live, const std::string& then) {
+  if (live.empty()) return;
+  throw std::runtime_error(fmt::format("{} run(s) of this plan are still queued or running: {}{}; wait for them or "
+                                       "scancel them, then {}", live.size(), live.front(),
+                                       live.size() > 1 ? fmt::format(" and {} more", live.size() - 1) : "", then));
+}
+
 }  // namespace msol::exp

@@ -46,5 +46,7 @@ std::vector<RunStatusRow> run_statuses(const Plan& plan,
 
 // "<run>/seed<S> (<detail>)" of every run that is queued or running; empty if none.
 std::vector<std::string> live_runs(const Plan& plan, const std::optional<std::map<std::string, std::string>>& jobs);
+// Throws a std::runtime_error naming the first live run and how many more, unless `live` is empty.
+void refuse_live_runs(const std::vector<std::string>& live, const std::string& then);
 
 }  // namespace msol::exp

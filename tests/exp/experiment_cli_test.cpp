@@ -58,6 +58,24 @@ TEST(ExperimentCli, ATinyExperimentRunsItsSeedsInParallelAndWritesTablesAndAFigu
   ASSERT_EQ(again.status, 0) << again.out;
   EXPECT_NE(again.out.find("0 runs finished now, 8 already finished"), std::string::npos) << again.out;
   EXPECT_EQ(slurp(results / "table.csv"), table);
+
+  // `status` plans the launch again from its record (OUT/launch.json): no flags but the folder.
+  const Result status = run("experiment status tiny --out " + out.string());
+  ASSERT_EQ(status.status, 0) << status.out;
+  EXPECT_NE(status.out.find("8 runs: 8 finished"), std::string::npos) << status.out;
+}
+
+TEST(ExperimentCli, ASlurmLaunchWhereSlurmIsMissingSaysSoAndLeavesNothingQueued) {
+  TempDir tmp;
+  const fs::path dir = write_tiny_experiments(tmp.path());
+  const fs::path out = tmp.path() / "out";
+  const Result r = msol::testing::shell("env PATH=/nonexistent " + std::string(MSOL_BINARY) + " experiment tiny "
+                                        "--experiments " + dir.string() + " --out " + out.string() + " --launcher slurm");
+  EXPECT_NE(r.status, 0) << r.out;
+  EXPECT_NE(r.out.find("sbatch failed (is Slurm installed?)"), std::string::npos) << r.out;
+  EXPECT_EQ(count_lines(r.out), 1) << r.out;
+  EXPECT_FALSE(fs::exists(out / "status"));  // no run recorded as queued
+  EXPECT_FALSE(fs::exists(out / "runs"));
 }
 
 TEST(ExperimentCli, PlanPrintsEveryRunWithItsFramesAndPredictedTimeWithoutRunning) {

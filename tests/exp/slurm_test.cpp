@@ -78,6 +78,7 @@ TEST_F(SlurmCluster, AnExperimentSubmittedCancelledAndResubmittedEndsWithTheLoca
   const std::string submit = msol("experiment " + common + " --out " + cluster.string() + " --launcher slurm");
   const auto s = shell(submit);
   ASSERT_EQ(s.status, 0) << s.out;
+  std::printf("$ msol experiment %s --launcher slurm\n%s", common.c_str(), s.out.c_str());  // for the CI log
   EXPECT_NE(s.out.find("4 run(s)"), std::string::npos) << s.out;  // train and flat, 2 seeds: level 0
   EXPECT_NE(s.out.find("submitted job"), std::string::npos) << s.out;
   // A second submission while the first is queued or running is refused, and changes nothing.
@@ -94,10 +95,13 @@ TEST_F(SlurmCluster, AnExperimentSubmittedCancelledAndResubmittedEndsWithTheLoca
   const std::string element = read_status(status1)->job;
   ASSERT_FALSE(element.empty());
   ASSERT_EQ(shell("scancel " + element).status, 0);
+  std::printf("$ scancel %s   (train/seed1 at %lld frames per task)\n", element.c_str(),
+              static_cast<long long>(read_progress(train1).frames_per_task));
   ASSERT_TRUE(wait_for(queue_empty, 300)) << shell("squeue").out;
 
   auto status = shell(msol("experiment status tiny --out " + cluster.string()));
   ASSERT_EQ(status.status, 0) << status.out;
+  std::printf("$ msol experiment status tiny\n%s", status.out.c_str());
   EXPECT_TRUE(std::regex_search(status.out, std::regex(R"(\ntrain +1 interrupted )"))) << status.out;
   EXPECT_TRUE(std::regex_search(status.out, std::regex(R"(\nsoft +1 failed +its dependency train/seed1 did not)")))
       << status.out;
@@ -107,6 +111,7 @@ TEST_F(SlurmCluster, AnExperimentSubmittedCancelledAndResubmittedEndsWithTheLoca
   // Submitting again resumes the cancelled run and runs its two transfers after it.
   const auto again = shell(submit);
   ASSERT_EQ(again.status, 0) << again.out;
+  std::printf("$ msol experiment %s --launcher slurm   (again)\n%s", common.c_str(), again.out.c_str());
   EXPECT_NE(again.out.find("1 run(s)\n"), std::string::npos) << again.out;
   EXPECT_NE(again.out.find("2 run(s), after job"), std::string::npos) << again.out;
   EXPECT_NE(again.out.find("3 run(s) submitted, 5 already finished"), std::string::npos) << again.out;
@@ -123,6 +128,7 @@ TEST_F(SlurmCluster, AnExperimentSubmittedCancelledAndResubmittedEndsWithTheLoca
     ASSERT_FALSE(mine.empty()) << f << "\n" << status.out;
     EXPECT_EQ(mine, slurp(local / "results" / "tiny" / f)) << f;
   }
+  std::printf("%s", status.out.c_str());
 }
 
 }  // namespace
