@@ -69,8 +69,8 @@ std::string msol(const std::string& args) { return std::string(MSOL_BINARY) + " 
 
 TEST_F(SlurmCluster, AnExperimentSubmittedCancelledAndResubmittedEndsWithTheLocalLaunchersTables) {
   const fs::path experiments = write_tiny_experiments(root() / "tiny");
-  // A budget 4 times the tiny one: the cancelled run is still training when it is cancelled.
-  const std::string common = "tiny --experiments " + experiments.string() + " --budget-scale 4";
+  // A budget 20 times the tiny one (a few seconds per run): the cancelled run is still training when it is cancelled.
+  const std::string common = "tiny --experiments " + experiments.string() + " --budget-scale 20";
   const fs::path local = root() / "local", cluster = root() / "cluster-out";
   const auto l = shell(msol("experiment " + common + " --out " + local.string() + " --jobs 2 --quiet"));
   ASSERT_EQ(l.status, 0) << l.out;
