@@ -1,10 +1,12 @@
-// `msol bench [--json] [--threads N] [--quick] [--only NAME] [--updates N] [--configs-dir DIR]`: engine
-// throughput, training frames/s of the paper configurations, their FLOPs per frame against the GEMM rate of
-// the same shapes, and peak memory, in one process; a table, or one JSON object for scripts.
+// `msol bench [--json] [--threads N] [--quick] [--only NAME] [--phase P] [--repeats N] [--repeat-seconds S]
+// [--configs-dir DIR]`: engine throughput and, per phase of the paper configurations, frames/s, the time per
+// update by stage, executed FLOPs against the GEMM rate of the same shapes, and peak memory, in one process;
+// a table, or one JSON object for scripts.
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -24,7 +26,9 @@ struct BenchArgs {
   int threads = 1;
   bool quick = false;
   std::string only;
-  int64_t updates = 0;
+  std::string phase;
+  int repeats = 0;
+  double repeat_seconds = 0.0;
   std::string configs_dir;
 };
 
@@ -48,28 +52,42 @@ std::string find_configs_dir() {
                         "current directory; pass --configs-dir DIR");
 }
 
+nlohmann::ordered_json spread_json(const train::Spread& s) {
+  return {{"median", s.median}, {"min", s.min}, {"max", s.max}};
+}
+
+// NaN (a count the analytic model does not cover) as null.
+nlohmann::ordered_json number_or_null(double v) { return std::isfinite(v) ? nlohmann::ordered_json(v) : nullptr; }
+
 nlohmann::ordered_json report_json(const train::BenchReport& r) {
-  nlohmann::ordered_json env_rate, train_fps, gemm_by_config, flops, efficiency, updates;
+  nlohmann::ordered_json env_rate, phases = nlohmann::ordered_json::array(), train_fps, transfer_fps;
   for (const auto& e : r.envs) env_rate[e.family] = e.steps_per_s;
-  for (const auto& c : r.configs) {
-    train_fps[c.name] = c.train_fps;
-    gemm_by_config[c.name] = c.gemm.gflops();
-    flops[c.name] = c.flops_per_frame;
-    efficiency[c.name] = c.flop_efficiency;
-    updates[c.name] = {
-        {"warmup", c.warmup_updates}, {"measured", c.updates}, {"frames_per_update", c.frames_per_update}};
+  for (const auto& p : r.phases) {
+    nlohmann::ordered_json stages;
+    for (size_t s = 0; s < algos::kStageCount; ++s) stages[algos::kStageNames[s]] = p.stage_ms[s];
+    phases.push_back({{"config", p.config},
+                      {"phase", p.phase},
+                      {"fps", spread_json(p.fps)},
+                      {"ms_per_update", stages},
+                      {"executed_flops_per_frame", p.executed_flops_per_frame},
+                      {"paper_flops_per_frame", number_or_null(p.paper_flops_per_frame)},
+                      {"gemm_gflops", p.gemm.gflops()},
+                      {"flop_efficiency", p.flop_efficiency},
+                      {"frames_per_update", p.frames_per_update},
+                      {"updates", {{"warmup", p.warmup_updates},
+                                   {"per_repeat", p.updates_per_repeat},
+                                   {"repeats", p.repeats},
+                                   {"counted", p.counted_updates}}}});
+    (p.phase == "train" ? train_fps : transfer_fps)[p.config] = p.fps.median;
   }
   nlohmann::ordered_json j;
   j["threads"] = r.threads;
   j["quick"] = r.quick;
   j["env_steps_per_s"] = env_rate;
-  j["train_fps"] = train_fps;
-  j["gemm_gflops"] = r.gemm.gflops();  // all configurations' products together
-  j["gemm_gflops_by_config"] = gemm_by_config;
-  j["flops_per_frame"] = flops;
-  j["flop_efficiency"] = efficiency;  // against each configuration's own GEMM rate
+  j["train_fps"] = train_fps;        // medians, by configuration (also in phases)
+  j["transfer_fps"] = transfer_fps;
+  j["phases"] = phases;
   j["peak_rss_mb"] = r.peak_rss_mb;
-  j["updates"] = updates;
   return j;
 }
 
@@ -78,15 +96,26 @@ void print_table(const train::BenchReport& r) {
                            r.quick ? " (quick: too short to be accurate)" : "");
   std::cout << fmt::format("{:<22} {:>6} {:>14}\n", "engine (random actions)", "envs", "env steps/s");
   for (const auto& e : r.envs) std::cout << fmt::format("{:<22} {:>6} {:>14.0f}\n", e.family, e.envs, e.steps_per_s);
-  std::cout << fmt::format("\n{:<22} {:>9} {:>11} {:>13} {:>13} {:>10}\n", "training", "updates", "frames/s",
-                           "MFLOP/frame", "GEMM GFLOP/s", "efficiency");
-  for (const auto& c : r.configs)
-    std::cout << fmt::format("{:<22} {:>9} {:>11.0f} {:>13.3f} {:>13.2f} {:>10.3f}\n", c.name, c.updates, c.train_fps,
-                             c.flops_per_frame / 1e6, c.gemm.gflops(), c.flop_efficiency);
-  std::cout << fmt::format("\nGEMM rate over every configuration's products: {:.2f} GFLOP/s\n", r.gemm.gflops());
-  std::cout << fmt::format("peak memory: {:.1f} MiB\n", r.peak_rss_mb);
-  std::cout << "frames/s: env frames of all tasks together, rollout and update, after a warm-up; efficiency: "
-               "MFLOP/frame x frames/s / GEMM rate of the same shapes.\n";
+  std::cout << fmt::format("\n{:<30} {:>8} {:>17} {:>9} {:>9} {:>8} {:>6}   {}\n", "configuration, phase", "frames/s",
+                           "(min-max)", "MFLOP/fr", "paper", "GFLOP/s", "effic.",
+                           "ms per update: env rollout forward backward optimiser other");
+  for (const auto& p : r.phases) {
+    const std::string paper = std::isfinite(p.paper_flops_per_frame) ? fmt::format("{:.3f}", p.paper_flops_per_frame / 1e6) : "-";
+    const auto& ms = p.stage_ms;
+    using algos::Stage;
+    auto at = [&](Stage s) { return ms[size_t(s)]; };
+    std::cout << fmt::format("{:<30} {:>8.0f} {:>17} {:>9.3f} {:>9} {:>8.2f} {:>6.2f}   {:.2f} {:.2f} {:.2f} {:.2f} {:.2f} {:.2f}\n",
+                             p.config + " " + p.phase, p.fps.median, fmt::format("({:.0f}-{:.0f})", p.fps.min, p.fps.max),
+                             p.executed_flops_per_frame / 1e6, paper, p.gemm.gflops(), p.flop_efficiency,
+                             at(Stage::Env), at(Stage::Rollout), at(Stage::Forward), at(Stage::Backward),
+                             at(Stage::Optimizer), at(Stage::Other));
+  }
+  std::cout << fmt::format("\npeak memory: {:.1f} MiB\n", r.peak_rss_mb);
+  std::cout << "frames/s: env frames of all tasks together, rollout and update, median (range) of the repetitions; "
+               "MFLOP/fr: matrix-product MFLOP per frame the implementation executed (counted); paper: the analytic "
+               "per-row count of the paper's architecture (A2C MSOL/Distral training only); GFLOP/s: GEMM rate of "
+               "the executed shapes; effic.: MFLOP/fr x frames/s / GFLOP/s; rollout: inference and sampling "
+               "without the engine's steps.\n";
 }
 
 int run_bench(const BenchArgs& args) {
@@ -94,7 +123,9 @@ int run_bench(const BenchArgs& args) {
   options.threads = args.threads;
   options.quick = args.quick;
   options.only = args.only;
-  options.updates = args.updates;
+  options.phase = args.phase;
+  options.repeats = args.repeats;
+  options.repeat_seconds = args.repeat_seconds;
   try {
     options.configs_dir = args.configs_dir.empty() ? find_configs_dir() : args.configs_dir;
   } catch (const io::ConfigError& e) {
@@ -123,15 +154,20 @@ void register_bench(CLI::App& app) {
   auto* sub = app.add_subcommand("bench", "Measure engine and training throughput, FLOP efficiency and memory");
   auto args = std::make_shared<BenchArgs>();
   sub->add_flag("--json", args->json,
-                "Print one JSON object: threads, env_steps_per_s, train_fps, gemm_gflops, gemm_gflops_by_config, "
-                "flops_per_frame, flop_efficiency, peak_rss_mb, updates");
+                "Print one JSON object: threads, quick, env_steps_per_s, train_fps and transfer_fps (medians by "
+                "configuration), phases (per phase: fps, ms_per_update, executed_flops_per_frame, "
+                "paper_flops_per_frame, gemm_gflops, flop_efficiency, updates), peak_rss_mb");
   sub->add_option("--threads", args->threads, "Intra-op threads (LibTorch, OpenMP, OpenBLAS)")
       ->capture_default_str()
       ->check(CLI::Range(1, 64));
   sub->add_flag("--quick", args->quick, "A few updates and steps only (seconds; for tests, not for numbers)");
   sub->add_option("--only", args->only, "Measure one configuration and its family's engine")
       ->check(CLI::IsMember(train::bench_config_names()));
-  sub->add_option("--updates", args->updates, "Measured updates per configuration (default: 300, bandits 1000)")
+  sub->add_option("--phase", args->phase, "Measure this phase only (default: every phase the config runs)")
+      ->check(CLI::IsMember({"train", "transfer"}));
+  sub->add_option("--repeats", args->repeats, "Timed repetitions per phase (default: 5; quick 2)")
+      ->check(CLI::Range(1, 100));
+  sub->add_option("--repeat-seconds", args->repeat_seconds, "Wall time of one repetition (default: 0.6)")
       ->check(CLI::PositiveNumber);
   sub->add_option("--configs-dir", args->configs_dir,
                   "Directory of the paper configs (default: configs/ beside the executable or up to 3 levels above)");

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Do two learners share the machine well? Measures one configuration's training frames/s alone on core 0,
 # then two independent runs at once on cores 0 and 1, and prints the ratio of their total frames/s to one
-# alone (2.0 = perfect scaling; the target is >= 1.6).
+# alone (2.0 = perfect scaling; the target is >= 1.8).
 #
-#   scripts/bench_side_by_side.sh [MSOL_BINARY] [-- extra `msol bench` flags, e.g. --updates 100]
+#   scripts/bench_side_by_side.sh [MSOL_BINARY] [-- extra `msol bench` flags, e.g. --repeats 9]
 #   CONFIG=moving-bandits-msol scripts/bench_side_by_side.sh build/msol
 set -euo pipefail
 
@@ -28,7 +28,7 @@ trap 'rm -rf "$tmp"' EXIT
 
 # Runs one single-threaded measurement pinned to core $1, writing its JSON to $2.
 measure() {
-  taskset -c "$1" "$msol" bench --only "$config" --threads 1 --json --configs-dir "$root/configs" "${extra[@]}" >"$2"
+  taskset -c "$1" "$msol" bench --only "$config" --phase train --threads 1 --json --configs-dir "$root/configs" "${extra[@]}" >"$2"
 }
 
 # train_fps of the configuration from one `msol bench --json` line.
@@ -48,6 +48,6 @@ alone="$(fps_of "$tmp/alone.json")"
 a="$(fps_of "$tmp/a.json")"
 b="$(fps_of "$tmp/b.json")"
 awk -v alone="$alone" -v a="$a" -v b="$b" -v config="$config" 'BEGIN {
-  printf "%s train_fps: alone %.0f; side by side %.0f + %.0f = %.0f; ratio %.2f (2.00 = perfect, target >= 1.60)\n",
+  printf "%s train_fps: alone %.0f; side by side %.0f + %.0f = %.0f; ratio %.2f (2.00 = perfect, target >= 1.80)\n",
          config, alone, a, b, a + b, (a + b) / alone
 }'

@@ -1,7 +1,10 @@
 // MSOL's PPO update: regularised reward, GAE and targets re-computed per epoch; task-balanced minibatches.
 #include "algos/msol_ppo.h"
 
+#include <optional>
 #include <stdexcept>
+
+#include "algos/stage_clock.h"
 
 namespace msol::algos {
 torch::Tensor to_task_major(const torch::Tensor& x, int tasks) {
@@ -71,6 +74,7 @@ MsolPpoStats msol_ppo_update(models::HierarchicalPolicyImpl& policy, const MsolR
   torch::Tensor sums = torch::zeros({7}, torch::kFloat64);
   int64_t steps = 0;
   for (int e = 0; e < o.ppo.epochs; ++e) {
+    std::optional<StageScope> stage(std::in_place, Stage::Forward);
     const MsolTargets t = msol_targets(policy, r, rows, o);
     if (e == 0) old_logp = t.log_q;
     if (o.on_epoch) o.on_epoch(e, t.regularised_reward);
@@ -79,6 +83,7 @@ MsolPpoStats msol_ppo_update(models::HierarchicalPolicyImpl& policy, const MsolR
       advantages = (advantages - advantages.mean()) / (advantages.std(/*unbiased=*/false) + 1e-8);
     rows.returns = t.returns;
     for (const Minibatch& mb : epoch_minibatches(counts, count, gen)) {
+      stage.emplace(Stage::Forward);
       // Every task contributes the same number of rows (padding has weight 0): per-task heads see equal blocks.
       const torch::Tensor index = (task_offset + mb.position).reshape({-1});
       const MsolBatch batch = select_rows(rows, index);
@@ -101,12 +106,15 @@ MsolPpoStats msol_ppo_update(models::HierarchicalPolicyImpl& policy, const MsolR
         prior = (s.weight * terms.prior_nll).sum();
         loss = loss + o.coef.prior * prior;
       }
+      stage.emplace(Stage::Backward);
       optimizer.zero_grad();
       loss.backward();
+      stage.emplace(Stage::Optimizer);
       torch::Tensor grad_norm = torch::zeros({});
       if (o.ppo.max_grad_norm > 0.0)
         grad_norm = torch::nn::utils::clip_grad_norm_(params, o.ppo.max_grad_norm) * torch::ones({});
       optimizer.step();
+      stage.emplace(Stage::Other);
       sums += torch::stack({0.5 * l.value, l.policy, prior.detach(), l.entropy, l.clip_fraction, l.approx_kl, grad_norm})
                   .to(torch::kFloat64);
       ++steps;

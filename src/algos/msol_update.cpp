@@ -1,6 +1,10 @@
 // The A2C and PPO update strategies of MSOL's learner.
 #include "algos/msol_update.h"
 
+#include <optional>
+
+#include "algos/stage_clock.h"
+
 namespace msol::algos {
 namespace {
 
@@ -13,13 +17,16 @@ class A2cUpdater : public MsolUpdater {
 
   MsolUpdateStats update(models::HierarchicalPolicyImpl& policy, const MsolRollout& rollout, const MsolStep& step,
                          at::Generator&) override {
+    std::optional<StageScope> stage(std::in_place, Stage::Forward);
     MsolBatch batch = task_major_rows(rollout);  // per-task heads need each task's rows contiguous
     batch.returns = to_task_major(n_step_returns(step.regularised_reward, rollout.done, step.bootstrap, settings_.gamma),
                                   rollout.tasks);
     models::PolicyPass pass(policy, batch.obs);
     const MsolLoss loss = msol_loss(pass, batch, step.coef);
+    stage.emplace(Stage::Backward);
     opt_.zero_grad();
     loss.total.backward();
+    stage.emplace(Stage::Optimizer);
     const torch::Tensor grad_norm = torch::nn::utils::clip_grad_norm_(params_, settings_.max_grad_norm) * torch::ones({});
     opt_.step();
     return {loss.value.detach(), loss.policy.detach(), loss.prior.detach(), loss.entropy.detach(), grad_norm};

@@ -2,7 +2,10 @@
 #include "algos/ppo.h"
 
 #include <algorithm>
+#include <optional>
 #include <stdexcept>
+
+#include "algos/stage_clock.h"
 
 namespace msol::algos {
 
@@ -161,11 +164,15 @@ PpoStats ppo_update(const std::vector<int64_t>& counts, const PpoSettings& setti
   torch::Tensor sums = torch::zeros({5}, torch::kFloat64);
   for (int e = 0; e < settings.epochs; ++e) {
     for (const Minibatch& mb : epoch_minibatches(counts, count, gen)) {
+      std::optional<StageScope> stage(std::in_place, Stage::Forward);
       const PpoLoss l = loss_fn(mb);
+      stage.emplace(Stage::Backward);
       optimizer.zero_grad();
       l.total.backward();
+      stage.emplace(Stage::Optimizer);
       if (settings.max_grad_norm > 0.0) torch::nn::utils::clip_grad_norm_(params, settings.max_grad_norm);
       optimizer.step();
+      stage.reset();
       sums += torch::stack({l.policy, l.value, l.entropy, l.clip_fraction, l.approx_kl}).to(torch::kFloat64);
       ++stats.steps;
     }

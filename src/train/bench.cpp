@@ -1,5 +1,6 @@
-// Measurements of `msol bench`: the analytic FLOP count of the training loop (convention in bench.h), the GEMM
-// rate of its shapes, engine throughput, training frames/s of the paper configurations, peak memory.
+// Measurements of `msol bench`: per phase of each paper configuration, repeated timings with the stage
+// breakdown, the counted executed FLOPs and the GEMM rate of their shapes; the analytic paper-architecture
+// count (convention in bench.h), engine throughput, peak memory.
 #include "train/bench.h"
 
 #include <fmt/format.h>
@@ -9,12 +10,14 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
+#include <limits>
 #include <random>
 #include <stdexcept>
 
 #include "envs/task_family.h"
 #include "envs/vec_env.h"
 #include "io/config.h"
+#include "train/flop_counter.h"
 #include "train/run_loop.h"
 #include "train/threads.h"
 
@@ -106,49 +109,109 @@ std::vector<int64_t> random_actions(size_t count, int num_actions) {
   return out;
 }
 
-// What one configuration's measurement runs (updates), by name.
+// What `msol bench` measures: each configuration on the domain the paper runs it on, and its family's engine
+// under --only.
 struct BenchConfigSpec {
   const char* name;
-  const char* family;  // the engine measured for it under --only
-  int64_t updates;     // measured updates at full size (per config: roughly equal wall time)
+  const char* family;
 };
 
 constexpr BenchConfigSpec kBenchConfigs[] = {
-    {"taxi-msol", "taxi", 300},
-    {"taxi-directional-msol", "taxi-directional", 300},
-    {"moving-bandits-msol", "moving-bandits", 1000},
-    {"taxi-distral", "taxi", 300},
+    {"taxi-msol", "taxi"},
+    {"taxi-msol-ppo", "taxi"},
+    {"taxi-directional-msol", "taxi-directional"},
+    {"moving-bandits-msol", "moving-bandits"},
+    {"taxi-distral", "taxi"},
+    {"moving-bandits-distral-action", "moving-bandits"},
+    {"taxi-flat", "taxi"},
+    {"taxi-mlsh", "taxi"},
+    {"moving-bandits-mlsh", "moving-bandits"},
+    {"taxi-option-critic", "taxi"},
 };
-constexpr int64_t kWarmupUpdates = 20, kQuickWarmupUpdates = 2, kQuickUpdates = 10;
+constexpr int kRepeats = 5, kQuickRepeats = 2;
+constexpr double kRepeatSeconds = 0.6, kQuickRepeatSeconds = 0.02;
 constexpr int64_t kEnvSteps = 100000, kQuickEnvSteps = 2000;
-constexpr double kGemmSeconds = 1.0, kQuickGemmSeconds = 0.02;
+constexpr double kGemmSeconds = 0.5, kQuickGemmSeconds = 0.01;
+constexpr int64_t kMaxCountedUpdates = 20;
 
 // Engine layout of the paper: 3 envs per task (12 Taxi tasks, 10 Moving Bandits tasks).
 constexpr int kEnvsPerTask = 3;
 
-ConfigBench bench_config(const BenchConfigSpec& spec, const BenchOptions& options) {
-  const std::filesystem::path file = std::filesystem::path(options.configs_dir) / (std::string(spec.name) + ".toml");
+io::Config load_bench_config(const std::string& dir, const std::string& name, int threads) {
+  const std::filesystem::path file = std::filesystem::path(dir) / (name + ".toml");
   io::Config config(run_config_schema());
   config.merge_file(file.string());
-  config.set_value("threads", int64_t(options.threads));  // the trainer pins its own threads from the config
-  const RunConfig rc = resolve_run_config(config);
-  const TrainingShape shape = training_shape(rc);
+  config.set_value("threads", int64_t(threads));  // the learner pins its own threads from the config
+  return config;
+}
 
-  ConfigBench c;
-  c.name = spec.name;
-  c.warmup_updates = options.quick ? kQuickWarmupUpdates : kWarmupUpdates;
-  c.updates = options.updates > 0 ? options.updates : options.quick ? kQuickUpdates : spec.updates;
-  c.frames_per_update = int64_t(shape.envs) * shape.n_steps;
-  c.flops_per_frame = flops_per_frame(shape);
-  if (options.on_progress) options.on_progress(fmt::format("{}: training loop ({} updates)", spec.name, c.updates));
-  c.train_fps = measure_training_fps(config, c.warmup_updates, c.updates);
-  if (options.on_progress) options.on_progress(fmt::format("{}: matrix products", spec.name));
-  c.gemm = measure_gemm_rate(training_gemms(shape), options.quick ? kQuickGemmSeconds : kGemmSeconds);
-  c.flop_efficiency = c.flops_per_frame * c.train_fps / std::max(c.gemm.gflops() * 1e9, 1e-9);
-  return c;
+// The paper-architecture count where training_gemms models the loop (A2C MSOL and Distral, training), else NaN.
+double paper_flops(const RunConfig& rc, const std::string& phase) {
+  if (phase != "train" || rc.ppo.enabled || (rc.algo != "msol" && rc.algo != "distral"))
+    return std::numeric_limits<double>::quiet_NaN();
+  return flops_per_frame(training_shape(rc));
 }
 
 }  // namespace
+
+Spread spread_of(std::vector<double> v) {
+  if (v.empty()) return {};
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  const double median = n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+  return {median, v.front(), v.back()};
+}
+
+PhaseBench bench_phase(const io::Config& config, const std::string& name, const std::string& phase, int repeats,
+                       double repeat_seconds, double gemm_seconds) {
+  MeasuredPhase m(config, phase);
+  PhaseBench b;
+  b.config = name;
+  b.phase = phase;
+  b.frames_per_update = m.frames_per_update();
+  int64_t u = 0;
+  // Warm-up: at least two updates and about two repetitions' time, which also sizes a repetition.
+  const double warmup_seconds = std::max(2.0 * repeat_seconds, 0.0);
+  const auto t0 = Clock::now();
+  do m.learner->update(u++);
+  while (u < 2 || seconds_since(t0) < warmup_seconds);
+  b.warmup_updates = u;
+  const double per_update = seconds_since(t0) / double(u);
+  b.updates_per_repeat = std::max<int64_t>(1, int64_t(repeat_seconds / std::max(per_update, 1e-9)));
+  b.repeats = repeats;
+  std::vector<double> fps;
+  std::array<std::vector<double>, algos::kStageCount> stage_ms;
+  for (int r = 0; r < repeats; ++r) {
+    std::array<double, algos::kStageCount> seconds{};
+    const auto t1 = Clock::now();
+    {
+      algos::StageClock clock;
+      for (int64_t i = 0; i < b.updates_per_repeat; ++i) m.learner->update(u++);
+      seconds = clock.seconds();
+    }
+    fps.push_back(m.fps(b.updates_per_repeat, seconds_since(t1)));
+    for (size_t s = 0; s < algos::kStageCount; ++s)
+      stage_ms[s].push_back(1e3 * seconds[s] / double(b.updates_per_repeat));
+  }
+  b.fps = spread_of(fps);
+  for (size_t s = 0; s < algos::kStageCount; ++s) b.stage_ms[s] = spread_of(stage_ms[s]).median;
+
+  b.counted_updates = std::min(b.updates_per_repeat, kMaxCountedUpdates);
+  std::vector<Gemm> executed;
+  double counted_flops = 0.0;
+  {
+    FlopCounter counter;
+    for (int64_t i = 0; i < b.counted_updates; ++i) m.learner->update(u++);
+    counted_flops = counter.flops();
+    for (const auto& [shape, count] : counter.shapes())
+      executed.push_back({"", shape.batch, shape.m, shape.k, shape.n, shape.trans_a, shape.trans_b, count});
+  }
+  b.executed_flops_per_frame = counted_flops / double(b.counted_updates * b.frames_per_update);
+  b.paper_flops_per_frame = paper_flops(m.rc, phase);
+  if (!executed.empty()) b.gemm = measure_gemm_rate(executed, gemm_seconds);
+  b.flop_efficiency = b.executed_flops_per_frame * b.fps.median / std::max(b.gemm.gflops() * 1e9, 1e-9);
+  return b;
+}
 
 TrainingShape training_shape(const RunConfig& rc) {
   if (rc.algo != "msol" && rc.algo != "distral")
@@ -264,6 +327,8 @@ BenchReport run_bench(const BenchOptions& options) {
   if (configs.empty())
     throw std::invalid_argument(fmt::format("bench: unknown configuration '{}'; known: {}", options.only,
                                             fmt::join(bench_config_names(), ", ")));
+  if (!options.phase.empty() && options.phase != "train" && options.phase != "transfer")
+    throw std::invalid_argument(fmt::format("bench: unknown phase '{}'; known: train, transfer", options.phase));
   pin_threads(options.threads);
 
   BenchReport report;
@@ -281,10 +346,19 @@ BenchReport run_bench(const BenchOptions& options) {
     e.steps_per_s = measure_env_steps_per_s(family, kEnvsPerTask, env_steps / 10, env_steps);
     report.envs.push_back(e);
   }
+  const int repeats = options.repeats > 0 ? options.repeats : options.quick ? kQuickRepeats : kRepeats;
+  const double repeat_seconds =
+      options.repeat_seconds > 0 ? options.repeat_seconds : options.quick ? kQuickRepeatSeconds : kRepeatSeconds;
+  const double gemm_seconds = options.quick ? kQuickGemmSeconds : kGemmSeconds;
   for (const BenchConfigSpec* spec : configs) {
-    report.configs.push_back(bench_config(*spec, options));
-    report.gemm.flops += report.configs.back().gemm.flops;
-    report.gemm.seconds += report.configs.back().gemm.seconds;
+    const io::Config config = load_bench_config(options.configs_dir, spec->name, options.threads);
+    const RunConfig rc = resolve_run_config(config);
+    for (const std::string phase : {"train", "transfer"}) {
+      if (!options.phase.empty() && options.phase != phase) continue;
+      if (!(phase == "train" ? rc.run_train : rc.run_transfer)) continue;
+      if (options.on_progress) options.on_progress(fmt::format("{} {}", spec->name, phase));
+      report.phases.push_back(bench_phase(config, spec->name, phase, repeats, repeat_seconds, gemm_seconds));
+    }
   }
   report.peak_rss_mb = peak_rss_mb();
   return report;

@@ -1,8 +1,11 @@
-// What `msol bench` measures: engine throughput, training frames/s of the paper configurations, the analytic
-// FLOPs of one training frame, the float32 GEMM rate of the same shapes, and the process's peak memory.
+// What `msol bench` measures, per phase of each paper configuration: frames/s (median and range of repeated
+// timings), where an update's time goes (algos/stage_clock.h), the FLOPs the implementation executes per frame
+// (counted: train/flop_counter.h), the float32 GEMM rate of exactly those shapes and the efficiency against it;
+// beside them the analytic per-row count of the paper's architecture, engine throughput and peak memory.
 //
-// FLOP convention: 2 x multiply-adds of every matrix product the training phase's loop does (trainer.cpp and
-// algos/msol.cpp), nothing else (softmax, sampling, RMSprop and other element-wise work are not counted):
+// FLOP convention: 2 x multiply-adds of every matrix product, nothing else (softmax, sampling, RMSprop and other
+// element-wise work are not counted). The analytic paper-architecture count (training_gemms) follows the
+// training phase's A2C loop as if every row went through the encoder:
 //   - rollout, once per step: the encoder, then the heads decide() reads: termination, master, intra-option
 //     and prior action (Distral: intra-option and prior action only). The fixed termination prior of option
 //     learning is a constant, not a head. The truncation bootstrap's extra value pass runs only on steps where
@@ -15,13 +18,18 @@
 //   - a one-hot first layer is an embedding-row look-up and sum: 0 matmul FLOPs;
 //   - the option's contribution to the last layer is one [m+1, option_embed] x [option_embed, features]
 //     product per encoder pass, whatever the batch.
+// The implementation executes less on one-hot families: the rollout encodes each of the family's states once
+// (tabulation) and the update encodes each distinct observation once; the counted figure is what runs.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
 
+#include "algos/stage_clock.h"
+#include "io/config.h"
 #include "models/hierarchical_policy.h"
 #include "train/run_config.h"
 
@@ -77,7 +85,9 @@ struct BenchOptions {
   int threads = 1;
   bool quick = false;        // a few updates and steps only (tests)
   std::string only;          // measure one configuration (and its family's engine) only; empty: all
-  int64_t updates = 0;       // measured updates per configuration; 0: the default for each
+  std::string phase;         // "train" or "transfer" only; empty: every phase the config runs
+  int repeats = 0;           // timed repetitions per phase; 0: the default (5, quick 2)
+  double repeat_seconds = 0; // wall time of one repetition; 0: the default (0.6 s, quick 0.02 s)
   std::function<void(const std::string&)> on_progress;  // called before each measurement, may be empty
 };
 
@@ -88,26 +98,44 @@ struct EnvBench {
   double steps_per_s = 0.0;
 };
 
-struct ConfigBench {
-  std::string name;
-  int64_t warmup_updates = 0, updates = 0;
+// A median over repeated measurements and their range.
+struct Spread {
+  double median = 0.0, min = 0.0, max = 0.0;
+};
+Spread spread_of(std::vector<double> values);
+
+// One phase of one configuration.
+struct PhaseBench {
+  std::string config, phase;
   int64_t frames_per_update = 0;  // all tasks together
-  double train_fps = 0.0;         // env frames/s, all tasks, rollout and update
-  double flops_per_frame = 0.0;
-  GemmRate gemm;                  // the rate of this configuration's own products
-  double flop_efficiency = 0.0;   // flops_per_frame * train_fps / gemm rate
+  int64_t warmup_updates = 0, updates_per_repeat = 0, repeats = 0, counted_updates = 0;
+  Spread fps;  // env frames/s, all tasks, rollout and update, over the repeats
+  // Milliseconds per update in each stage (algos::kStageNames), medians over the repeats.
+  std::array<double, algos::kStageCount> stage_ms{};
+  // FLOPs per frame of the matrix products the implementation executed (counted by FlopCounter over
+  // counted_updates updates after the timed ones: tabulated states, de-duplicated rows, every method).
+  double executed_flops_per_frame = 0.0;
+  // The analytic per-row count of the paper's architecture (training_gemms; MSOL and Distral A2C training
+  // only, NaN otherwise): every row through the encoder, no tabulation or de-duplication.
+  double paper_flops_per_frame = 0.0;
+  GemmRate gemm;                 // the rate of exactly the executed shapes, as one mix
+  double flop_efficiency = 0.0;  // executed_flops_per_frame x median fps / gemm rate (<= 1 up to noise)
 };
 
 struct BenchReport {
   int threads = 1;
   bool quick = false;
   std::vector<EnvBench> envs;
-  std::vector<ConfigBench> configs;
-  GemmRate gemm;  // every configuration's products together
+  std::vector<PhaseBench> phases;
   double peak_rss_mb = 0.0;
 };
 
-// Pins the threads, then measures the engines, the products and the training loop of each configuration.
+// Measures one phase of a resolved config: warm-up, then `repeats` timed repetitions with the stage clock,
+// then a counted run, then the GEMM rate of the counted shapes.
+PhaseBench bench_phase(const io::Config& config, const std::string& name, const std::string& phase, int repeats,
+                       double repeat_seconds, double gemm_seconds);
+
+// Pins the threads, then measures the engines and every phase of each configuration.
 // Throws io::ConfigError for a missing or invalid config file and std::invalid_argument for an unknown name.
 BenchReport run_bench(const BenchOptions& options);
 

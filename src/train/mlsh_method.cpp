@@ -8,8 +8,10 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <optional>
 #include <nlohmann/json.hpp>
 
+#include "algos/stage_clock.h"
 #include "io/bind.h"
 #include "models/categorical.h"
 #include "train/obs.h"
@@ -185,6 +187,7 @@ void MlshLearner::load(const Checkpoint& in) {
 
 void MlshLearner::collect() {
   torch::NoGradGuard no_grad;
+  const algos::StageScope stage(algos::Stage::Rollout);
   const int64_t n = env_.num_envs(), dim = env_.spec().obs_dim, steps = settings_.rollout_steps;
   rollout_.decision.zero_();
   rollout_.final_obs.zero_();
@@ -230,7 +233,10 @@ void MlshLearner::collect() {
     const torch::Tensor a =
         models::sample_categorical(policy_->subpolicy_logp(obs_t, z_cur_), gen_).contiguous();
     std::memcpy(a_store + row0, a.data_ptr<int64_t>(), size_t(n) * sizeof(int64_t));
-    env_.step(a_store + row0);
+    {
+      const algos::StageScope env_stage(algos::Stage::Env);
+      env_.step(a_store + row0);
+    }
     for (int64_t i = 0; i < n; ++i) {
       reward[row0 + i] = env_.rewards()[i];
       terminated[row0 + i] = env_.terminated()[i];
@@ -249,7 +255,9 @@ MlshLearner::Report MlshLearner::iterate(int64_t rollout) {
     new_master_optimizer();
   }
   collect();
+  std::optional<algos::StageScope> stage(std::in_place, algos::Stage::Forward);
   const algos::MlshTargets targets = algos::mlsh_targets(*policy_, rollout_, settings_.returns);
+  stage.reset();
   if (r.step.update_masters) r.master = algos::update_masters(*policy_, targets, settings_.master_ppo, *master_opt_, gen_);
   if (r.step.update_subpolicies)
     r.subpolicy = algos::update_subpolicies(*policy_, targets, settings_.subpolicy_ppo, *subpolicy_opt_, gen_);

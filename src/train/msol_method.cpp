@@ -12,6 +12,7 @@
 #include "algos/msol.h"
 #include "algos/msol_act.h"
 #include "algos/msol_update.h"
+#include "algos/stage_clock.h"
 #include "envs/vec_env.h"
 #include "train/checkpoint.h"
 #include "train/obs.h"
@@ -219,6 +220,7 @@ void MsolLearner::reset_tasks() {
 
 torch::Tensor MsolLearner::rollout() {
   torch::NoGradGuard no_grad;
+  const algos::StageScope stage(algos::Stage::Rollout);
   const int n = env_.num_envs();
   const int m = policy_->config().num_options;
   const int steps = rc_.optim.n_steps;
@@ -233,7 +235,10 @@ torch::Tensor MsolLearner::rollout() {
     models::PolicyPass pass(*policy_, obs_[t], table);
     const algos::Decision d = algos::decide(pass, z_prev, start, step_.act, gen_);
     const torch::Tensor a = d.a.contiguous();
-    env_.step(a.data_ptr<int64_t>());
+    {
+      const algos::StageScope env_stage(algos::Stage::Env);
+      env_.step(a.data_ptr<int64_t>());
+    }
 
     torch::Tensor r = torch::from_blob(const_cast<float*>(env_.rewards()), {n}, torch::kFloat);
     const torch::Tensor truncated = flags_view(env_.truncated(), n);

@@ -9,9 +9,11 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <optional>
 #include <nlohmann/json.hpp>
 
 #include "algos/returns.h"
+#include "algos/stage_clock.h"
 #include "io/bind.h"
 #include "train/obs.h"
 #include "train/option_stats.h"
@@ -154,6 +156,7 @@ void OptionCriticLearner::load(const Checkpoint& in) {
 
 void OptionCriticLearner::rollout() {
   torch::NoGradGuard no_grad;
+  const algos::StageScope stage(algos::Stage::Rollout);
   const int64_t n = env_.num_envs(), dim = env_.spec().obs_dim;
   const int m = net_->config().num_options;
   const double eps = settings_.oc.epsilon;
@@ -164,7 +167,10 @@ void OptionCriticLearner::rollout() {
     const models::OptionCriticOutput out = net_->forward(obs_[t], slots_);
     const algos::OptionCriticDecision d = algos::option_critic_decide(out, z_prev, start, eps, false, gen_);
     const torch::Tensor a = d.a.contiguous();
-    env_.step(a.data_ptr<int64_t>());
+    {
+      const algos::StageScope env_stage(algos::Stage::Env);
+      env_.step(a.data_ptr<int64_t>());
+    }
     torch::Tensor reward = torch::from_blob(const_cast<float*>(env_.rewards()), {n}, torch::kFloat).clone();
     const torch::Tensor truncated = flags_view(env_.truncated(), n);
     bool any_truncated = false;
@@ -200,14 +206,18 @@ torch::Tensor OptionCriticLearner::update() {
     // U(s_{t+n}, o_{t+n-1}); where s_{t+n} starts a new episode the last step is done and ignores it.
     bootstrap = algos::arrival_value(net_->forward(next_obs_, slots_), z_cur_.clamp_max(m - 1), settings_.oc.epsilon);
   }
+  std::optional<algos::StageScope> stage(std::in_place, algos::Stage::Forward);
   const torch::Tensor returns = algos::n_step_returns(reward_, done_, bootstrap, settings_.gamma);
   const models::OptionCriticOutput out = net_->forward(obs_.view({steps * n, dim}), row_slots_);
   algos::OptionCriticBatch batch{z_prev_.view({-1}), z_.view({-1}), a_.view({-1}), mask_.view({-1}), returns.view({-1})};
   const algos::OptionCriticLoss loss = algos::option_critic_loss(out, batch, settings_.oc);
+  stage.emplace(algos::Stage::Backward);
   opt_->zero_grad();
   loss.total.backward();
+  stage.emplace(algos::Stage::Optimizer);
   torch::nn::utils::clip_grad_norm_(net_->parameters(), settings_.max_grad_norm);
   opt_->step();
+  stage.reset();
   torch::NoGradGuard no_grad;
   const torch::Tensor head = torch::stack({loss.critic.detach(), loss.policy.detach(), loss.termination.detach(),
                                            loss.entropy.detach(), (b_ * mask_).sum(), mask_.sum()});

@@ -570,43 +570,26 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
   return r.execute();
 }
 
-namespace {
-
-// A fresh method and its learner for one phase, outside any run directory: what speed measurements run.
-struct MeasuredPhase {
-  MeasuredPhase(const io::Config& config, const std::string& phase)
-      : rc(resolve_run_config(config)), family(envs::make_family(rc.env.family, rc.env.family_settings)) {
-    pin_threads(rc.threads);
-    torch::manual_seed(rc.seed);
-    method = method_info(config.get_string("algo")).make(MethodContext{config, rc, *family});
-    method->init(Start::Fresh, nullptr, "");
-    plan = train_plan(rc);
-    if (phase == "transfer") {
-      plan = transfer_plan(rc);
-      method->before_transfer();
-    }
-    learner = method->learner(plan);
+MeasuredPhase::MeasuredPhase(const io::Config& config, const std::string& phase)
+    : rc(resolve_run_config(config)), family(envs::make_family(rc.env.family, rc.env.family_settings)) {
+  pin_threads(rc.threads);
+  torch::manual_seed(rc.seed);
+  method = method_info(config.get_string("algo")).make(MethodContext{config, rc, *family});
+  method->init(Start::Fresh, nullptr, "");
+  plan = train_plan(rc);
+  if (phase == "transfer") {
+    plan = transfer_plan(rc);
+    method->before_transfer();
   }
-  // Env frames per second (all tasks) of `updates` updates that took `seconds`.
-  double fps(int64_t updates, double seconds) const {
-    return double(updates) * double(method->frames_per_update(plan)) * learner->engine().num_tasks() /
-           std::max(seconds, 1e-9);
-  }
-  const RunConfig rc;
-  const std::unique_ptr<envs::TaskFamily> family;
-  std::unique_ptr<Method> method;
-  PhasePlan plan;
-  std::unique_ptr<Learner> learner;
-};
+  learner = method->learner(plan);
+}
 
-}  // namespace
+int64_t MeasuredPhase::frames_per_update() const {
+  return method->frames_per_update(plan) * learner->engine().num_tasks();
+}
 
-double measure_training_fps(const io::Config& config, int64_t warmup_updates, int64_t updates) {
-  MeasuredPhase m(config, "train");
-  for (int64_t u = 0; u < warmup_updates; ++u) m.learner->update(u);
-  const auto t0 = std::chrono::steady_clock::now();
-  for (int64_t u = 0; u < updates; ++u) m.learner->update(warmup_updates + u);
-  return m.fps(updates, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+double MeasuredPhase::fps(int64_t updates, double seconds) const {
+  return double(updates) * double(frames_per_update()) / std::max(seconds, 1e-9);
 }
 
 PhaseSpeed measure_phase_speed(const io::Config& config, const std::string& phase, double min_seconds) {

@@ -147,9 +147,20 @@ class Method {
 // directory or checkpoint) with one line naming the problem.
 RunSummary run(const io::Config& config, const RunOptions& options);
 
-// Env frames per second (all tasks together) of the training phase's learner (rollout and update) after a
-// warm-up, with no logging, evaluation or checkpoints: what `msol bench` reports as train_fps.
-double measure_training_fps(const io::Config& config, int64_t warmup_updates, int64_t updates);
+// A fresh method and the learner of one phase ("train" or "transfer", on fresh networks prepared as for a
+// transfer), outside any run directory, with the config's threads pinned: what speed measurements run
+// (`msol bench`, planning), with no logging, evaluation or checkpoints.
+struct MeasuredPhase {
+  MeasuredPhase(const io::Config& config, const std::string& phase);
+  int64_t frames_per_update() const;  // env frames of one update, all tasks together
+  // Env frames per second (all tasks) of `updates` updates that took `seconds`.
+  double fps(int64_t updates, double seconds) const;
+  const RunConfig rc;
+  const std::unique_ptr<envs::TaskFamily> family;
+  std::unique_ptr<Method> method;
+  PhasePlan plan;
+  std::unique_ptr<Learner> learner;
+};
 
 // The speed of one phase of a config on this machine, for planning: env frames per second (all tasks) of its
 // learner after one warm-up update, over at least `min_seconds` (and at least one update), and the seconds of

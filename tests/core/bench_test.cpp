@@ -1,13 +1,21 @@
-// `msol bench`: the analytic FLOP count of the training loop against hand counts, and the command's JSON.
+// `msol bench`: the analytic FLOP count of the training loop against hand counts, the counted (executed) FLOPs
+// against the analytic count where no tabulation applies and below it where it does, the stage clock, and the
+// command's JSON.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
+#include <chrono>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <sys/wait.h>
 
+#include "algos/stage_clock.h"
+#include "test_support.h"
 #include "train/bench.h"
+#include "train/flop_counter.h"
+#include "train/run_loop.h"
 
 namespace {
 
@@ -71,6 +79,98 @@ TEST(BenchGemm, MeasuresAPositiveRateOverTheMix) {
   EXPECT_GT(rate.gflops(), 0.0);
 }
 
+TEST(FlopCounter, CountsALinearLayersForwardAndBothBackwardProductsAndBatchedHeadsOnce) {
+  torch::manual_seed(0);
+  torch::nn::Linear layer(3, 4);
+  const torch::Tensor x = torch::randn({5, 3}, torch::requires_grad());
+  const torch::Tensor w = torch::randn({2, 4, 6}, torch::requires_grad());
+  msol::train::FlopCounter counter;
+  const torch::Tensor y = layer->forward(x);                            // addmm 5x3x4
+  const torch::Tensor z = torch::baddbmm(torch::zeros({2, 5, 6}), y.unsqueeze(0).expand({2, 5, 4}), w);  // 2x5x4x6
+  z.sum().backward();
+  // Forward products once each; backward: both operands' gradients of each product (x needs one too).
+  const double forward = 2.0 * (5 * 3 * 4 + 2 * 5 * 4 * 6);
+  EXPECT_DOUBLE_EQ(counter.flops(), 3.0 * forward);
+  int64_t products = 0;
+  for (const auto& [shape, count] : counter.shapes()) products += count;
+  EXPECT_EQ(products, 6);
+}
+
+TEST(FlopCounter, CountsNothingOnceDestroyed) {
+  double flops = 0.0;
+  {
+    msol::train::FlopCounter counter;
+    torch::mm(torch::ones({2, 3}), torch::ones({3, 4}));
+    flops = counter.flops();
+  }
+  EXPECT_DOUBLE_EQ(flops, 2.0 * 2 * 3 * 4);
+  msol::train::FlopCounter later;
+  EXPECT_DOUBLE_EQ(later.flops(), 0.0);
+}
+
+// Counted FLOPs of `updates` updates of a phase from its first.
+double counted_flops_per_frame(const msol::io::Config& config, int64_t updates) {
+  msol::train::MeasuredPhase m(config, "train");
+  msol::train::FlopCounter counter;
+  for (int64_t u = 0; u < updates; ++u) m.learner->update(u);
+  return counter.flops() / double(updates * m.frames_per_update());
+}
+
+TEST(BenchFlops, DenseMsolExecutesExactlyTheAnalyticCountOfItsProducts) {
+  // Moving Bandits: dense observations, so nothing is tabulated or de-duplicated; 3 updates of 5 steps stay
+  // before the first time limit (50), so no truncation pass runs either.
+  const auto config = msol::testing::config_from(
+      "moving-bandits-msol.toml", {"env.bandit_tasks=2", "model.hidden=8", "model.features=6", "model.option_embed=4",
+                                   "threads=1"});
+  const auto shape = msol::train::training_shape(msol::train::resolve_run_config(config));
+  EXPECT_DOUBLE_EQ(counted_flops_per_frame(config, 3), msol::train::flops_per_frame(shape));
+}
+
+TEST(BenchFlops, OneHotMsolExecutesLessThanThePaperCountAndEncodesEveryStateOncePerRollout) {
+  const auto config = msol::testing::config_from(
+      "taxi-msol.toml", {"model.hidden=64", "model.hidden2=32", "model.features=4", "model.option_embed=3", "threads=1"});
+  const auto rc = msol::train::resolve_run_config(config);
+  msol::train::MeasuredPhase m(config, "train");
+  msol::train::FlopCounter counter;
+  constexpr int64_t kUpdates = 4;
+  for (int64_t u = 0; u < kUpdates; ++u) m.learner->update(u);
+  const double executed = counter.flops() / double(kUpdates * m.frames_per_update());
+  EXPECT_LT(executed, 0.5 * msol::train::flops_per_frame(msol::train::training_shape(rc)));
+  // The rollout's table: the second layer on all 72 states, once per update; the update's second layer runs
+  // on at most 72 distinct rows, never on the 180 rows of the rollout.
+  int64_t tabulated = 0;
+  for (const auto& [shape, count] : counter.shapes()) {
+    if (shape.k == 64 && shape.n == 32 && shape.batch == 1) {
+      EXPECT_LE(shape.m, 72) << "second layer on more rows than there are states";
+      if (shape.m == 72) tabulated += count;
+    }
+  }
+  EXPECT_GE(tabulated, kUpdates);
+}
+
+TEST(StageClock, ChargesNestedStagesToTheInnerOneAndNothingWithoutAClock) {
+  using msol::algos::Stage;
+  auto busy = [] {
+    const auto t0 = std::chrono::steady_clock::now();
+    while (std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(20)) {
+    }
+  };
+  { const msol::algos::StageScope no_clock(Stage::Env); }  // no clock installed: a no-op
+  msol::algos::StageClock clock;
+  {
+    const msol::algos::StageScope rollout(Stage::Rollout);
+    busy();
+    {
+      const msol::algos::StageScope env(Stage::Env);
+      busy();
+    }
+  }
+  const auto s = clock.seconds();
+  EXPECT_NEAR(s[size_t(Stage::Rollout)], 0.02, 0.015);
+  EXPECT_NEAR(s[size_t(Stage::Env)], 0.02, 0.015);
+  EXPECT_LT(s[size_t(Stage::Other)], 0.01);
+}
+
 std::string run_stdout(const std::string& args, int* status) {
   const std::string cmd = std::string(MSOL_BINARY) + " " + args;
   FILE* p = popen(cmd.c_str(), "r");
@@ -83,23 +183,41 @@ std::string run_stdout(const std::string& args, int* status) {
   return out;
 }
 
-TEST(BenchCli, QuickJsonPrintsOneObjectWithEveryKeyAndPositiveNumbers) {
+TEST(BenchCli, QuickJsonPrintsEveryPhaseWithItsBreakdownCountsAndEfficiency) {
   int status = -1;
-  const std::string out =
-      run_stdout("bench --quick --json --configs-dir " + std::string(MSOL_SOURCE_DIR) + "/configs", &status);
+  const std::string out = run_stdout(
+      "bench --quick --json --only taxi-msol --configs-dir " + std::string(MSOL_SOURCE_DIR) + "/configs", &status);
   ASSERT_EQ(status, 0) << out;
   const auto j = nlohmann::json::parse(out);
   EXPECT_EQ(j.at("threads"), 1);
-  for (const char* family : {"taxi", "taxi-directional", "taxi-large", "moving-bandits"})
-    EXPECT_GT(j.at("env_steps_per_s").at(family).get<double>(), 0.0) << family;
-  for (const char* key : {"train_fps", "gemm_gflops_by_config", "flops_per_frame", "flop_efficiency"})
-    for (const char* config : {"taxi-msol", "taxi-directional-msol", "moving-bandits-msol", "taxi-distral"})
-      EXPECT_GT(j.at(key).at(config).get<double>(), 0.0) << key << " " << config;
-  EXPECT_GT(j.at("gemm_gflops").get<double>(), 0.0);
-  EXPECT_GT(j.at("peak_rss_mb").get<double>(), 0.0);
-  // Distral has no master or termination heads: fewer FLOPs per frame than MSOL on the same network.
-  const auto& flops = j.at("flops_per_frame");
-  EXPECT_LT(flops.at("taxi-distral").get<double>(), flops.at("taxi-msol").get<double>());
+  EXPECT_GT(j.at("env_steps_per_s").at("taxi").get<double>(), 0.0);
+  EXPECT_GT(j.at("train_fps").at("taxi-msol").get<double>(), 0.0);
+  EXPECT_GT(j.at("transfer_fps").at("taxi-msol").get<double>(), 0.0);
+  ASSERT_EQ(j.at("phases").size(), 2u);
+  for (const auto& p : j.at("phases")) {
+    const auto& fps = p.at("fps");
+    EXPECT_LE(fps.at("min").get<double>(), fps.at("median").get<double>());
+    EXPECT_LE(fps.at("median").get<double>(), fps.at("max").get<double>());
+    EXPECT_GT(fps.at("min").get<double>(), 0.0);
+    for (const char* stage : {"env", "rollout", "forward", "backward", "optimizer", "other"})
+      EXPECT_GE(p.at("ms_per_update").at(stage).get<double>(), 0.0) << stage;
+    for (const char* stage : {"env", "rollout", "forward", "backward", "optimizer"})
+      EXPECT_GT(p.at("ms_per_update").at(stage).get<double>(), 0.0) << stage;
+    for (const char* key : {"executed_flops_per_frame", "gemm_gflops", "flop_efficiency"})
+      EXPECT_GT(p.at(key).get<double>(), 0.0) << key;
+  }
+  // The paper-architecture count covers the A2C training phase only, and exceeds what runs (tabulation).
+  const auto& train = j.at("phases").at(0);
+  EXPECT_EQ(train.at("phase"), "train");
+  EXPECT_GT(train.at("paper_flops_per_frame").get<double>(), train.at("executed_flops_per_frame").get<double>());
+  EXPECT_TRUE(j.at("phases").at(1).at("paper_flops_per_frame").is_null());
+}
+
+TEST(BenchCli, EveryMethodHasABenchConfiguration) {
+  const auto names = msol::train::bench_config_names();
+  for (const char* n : {"taxi-msol", "taxi-msol-ppo", "taxi-distral", "taxi-flat", "moving-bandits-mlsh",
+                        "taxi-option-critic"})
+    EXPECT_NE(std::find(names.begin(), names.end(), n), names.end()) << n;
 }
 
 TEST(BenchCli, UnknownOnlyNameExitsTwo) {
