@@ -3,6 +3,7 @@
 
 #include <optional>
 
+#include "algos/fused_rmsprop.h"
 #include "algos/stage_clock.h"
 
 namespace msol::algos {
@@ -24,18 +25,17 @@ class A2cUpdater : public MsolUpdater {
     models::PolicyPass pass(policy, batch.obs);
     const MsolLoss loss = msol_loss(pass, batch, step.coef);
     stage.emplace(Stage::Backward);
-    opt_.zero_grad();
+    release_grads(params_);
     loss.total.backward();
     stage.emplace(Stage::Optimizer);
-    const torch::Tensor grad_norm = torch::nn::utils::clip_grad_norm_(params_, settings_.max_grad_norm) * torch::ones({});
-    opt_.step();
+    const torch::Tensor grad_norm = opt_.clip_and_step(params_, settings_.max_grad_norm) * torch::ones({});
     return {loss.value.detach(), loss.policy.detach(), loss.prior.detach(), loss.entropy.detach(), grad_norm};
   }
 
  private:
   std::vector<torch::Tensor> params_;
   A2cSettings settings_;
-  torch::optim::RMSprop opt_;
+  FusedRmsprop opt_;
 };
 
 class PpoUpdater : public MsolUpdater {

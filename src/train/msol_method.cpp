@@ -14,6 +14,7 @@
 #include "algos/msol_update.h"
 #include "algos/stage_clock.h"
 #include "envs/vec_env.h"
+#include "models/state_table_cache.h"
 #include "train/checkpoint.h"
 #include "train/obs.h"
 #include "train/option_goals.h"
@@ -157,6 +158,7 @@ class MsolLearner : public Learner {
   torch::Tensor window_;                  // sums since the last metrics row, [kSlots] float64
   torch::Tensor master_entropy_;          // [S, N]: H(q^H(.|s_t)), for the diagnostics
   std::optional<OptionStats> option_stats_;  // MSOL only
+  models::StateTableCache table_cache_;
   OptionReport option_report_;
 };
 
@@ -224,10 +226,10 @@ torch::Tensor MsolLearner::rollout() {
   const int n = env_.num_envs();
   const int m = policy_->config().num_options;
   const int steps = rc_.optim.n_steps;
-  // The parameters are fixed for the whole rollout: with few distinct states, encode each once.
-  std::optional<models::StateTables> tables;
-  if (models::tabulation_pays(policy_->config(), int64_t(n) * steps)) tables = models::tabulate_states(*policy_);
-  const models::StateTables* table = tables ? &*tables : nullptr;
+  // The parameters are fixed for the whole rollout: with few distinct states, encode each once (a frozen
+  // encoder once per phase).
+  const models::StateTables* table =
+      models::tabulation_pays(policy_->config(), int64_t(n) * steps) ? &table_cache_.tabulate(*policy_) : nullptr;
   for (int t = 0; t < steps; ++t) {
     obs_[t].copy_(obs_view(env_));
     const torch::Tensor start = flags_view(env_.episode_start(), n);

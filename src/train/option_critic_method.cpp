@@ -12,6 +12,7 @@
 #include <optional>
 #include <nlohmann/json.hpp>
 
+#include "algos/fused_rmsprop.h"
 #include "algos/returns.h"
 #include "algos/stage_clock.h"
 #include "io/bind.h"
@@ -134,7 +135,7 @@ OptionCriticLearner::OptionCriticLearner(models::OptionCriticNet net, const envs
   for (torch::Tensor* t : {&z_prev_, &z_, &a_}) *t = torch::zeros({steps, n}, torch::kInt64);
   for (torch::Tensor* t : {&b_, &mask_, &reward_, &done_}) *t = torch::zeros({steps, n});
   z_cur_ = torch::full({n}, net_->config().num_options, torch::kInt64);
-  opt_ = std::make_unique<torch::optim::RMSprop>(
+  opt_ = std::make_unique<algos::FusedRmsprop>(
       net_->parameters(),
       torch::optim::RMSpropOptions(settings_.lr).alpha(settings_.rms_alpha).eps(settings_.rms_eps));
   env_.reset();

@@ -1,0 +1,33 @@
+// RMSprop with PyTorch's semantics and state (torch::optim::RMSprop: the same options, per-parameter state and
+// checkpoint layout), stepping each parameter in one pass over its elements instead of five tensor operations
+// and two state look-ups: the same arithmetic per element, in the same order (algos tests check it bit for bit
+// against torch::optim::RMSprop). Settings it does not fuse (momentum, centered, weight decay, non-contiguous
+// or non-float parameters) step through torch::optim::RMSprop itself.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <vector>
+
+namespace msol::algos {
+
+class FusedRmsprop : public torch::optim::RMSprop {
+ public:
+  FusedRmsprop(std::vector<torch::Tensor> params, torch::optim::RMSpropOptions options)
+      : torch::optim::RMSprop(std::move(params), std::move(options)) {}
+  torch::Tensor step(LossClosure closure = nullptr) override;
+  // torch::nn::utils::clip_grad_norm_(params, max_norm) and then step(), with the clipping folded into the
+  // step's pass (the gradients are left unscaled); returns the total gradient norm before clipping. `params`
+  // must be the optimiser's parameters.
+  double clip_and_step(const std::vector<torch::Tensor>& params, double max_norm);
+
+ private:
+  bool fusable_now();
+  void step_fused(float clip);
+};
+
+// Drops the parameters' gradients (PyTorch's zero_grad(set_to_none=True)): the next backward pass writes them
+// afresh instead of adding to zeroed buffers, which gives the same values without zeroing and adding.
+void release_grads(const std::vector<torch::Tensor>& params);
+
+}  // namespace msol::algos

@@ -1,0 +1,101 @@
+// The fused RMSprop against torch::optim::RMSprop: the same parameters and state, bit for bit, step after step.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <vector>
+
+#include "algos/fused_rmsprop.h"
+
+namespace {
+
+// Parameter shapes of the encoder, per-task heads and priors, including sizes with a vector remainder.
+std::vector<torch::Tensor> params(uint64_t seed) {
+  torch::manual_seed(seed);
+  std::vector<torch::Tensor> out;
+  for (const auto& shape : std::vector<std::vector<int64_t>>{{72, 512}, {256, 512}, {12, 512, 6}, {12, 2}, {7}, {1003}})
+    out.push_back(torch::randn(shape).requires_grad_());
+  return out;
+}
+
+// Two copies of the same parameters, one stepped by the fused optimiser and one by torch's.
+struct Twins {
+  std::vector<torch::Tensor> fused_params, torch_params;
+  msol::algos::FusedRmsprop fused;
+  torch::optim::RMSprop reference;
+  Twins(uint64_t seed, const torch::optim::RMSpropOptions& o)
+      : fused_params(params(seed)), torch_params(params(seed)), fused(fused_params, o), reference(torch_params, o) {}
+  // The same gradient, grad_of(parameter), on both copies of every parameter.
+  template <class F>
+  void give_gradients(F grad_of) {
+    for (size_t i = 0; i < fused_params.size(); ++i) {
+      const torch::Tensor g = grad_of(fused_params[i]);
+      fused_params[i].mutable_grad() = g.clone();
+      torch_params[i].mutable_grad() = g.clone();
+    }
+  }
+  void expect_equal_parameters(int step) const {
+    for (size_t i = 0; i < fused_params.size(); ++i)
+      ASSERT_TRUE(torch::equal(fused_params[i], torch_params[i])) << "parameter " << i << " after step " << step;
+  }
+};
+
+const auto kPaperOptions = torch::optim::RMSpropOptions(1e-3).alpha(0.99).eps(5e-5);
+
+TEST(FusedRmsprop, StepsBitForBitAsTorchRmspropOverManyStepsWithTheSameState) {
+  Twins t(1, kPaperOptions);
+  torch::manual_seed(2);
+  for (int step = 0; step < 30; ++step) {
+    // Gradients of very different scales, some exactly zero.
+    t.give_gradients([&](const torch::Tensor& p) {
+      return torch::randn_like(p) * std::pow(10.0, step % 7 - 3) * (torch::rand_like(p) > 0.1).to(torch::kFloat);
+    });
+    t.fused.step();
+    t.reference.step();
+    t.expect_equal_parameters(step);
+  }
+  ASSERT_EQ(t.fused.state().size(), t.reference.state().size());
+  for (size_t i = 0; i < t.fused_params.size(); ++i) {
+    const auto& a = static_cast<torch::optim::RMSpropParamState&>(
+        *t.fused.state().at(c10::guts::to_string(t.fused_params[i].unsafeGetTensorImpl())));
+    const auto& b = static_cast<torch::optim::RMSpropParamState&>(
+        *t.reference.state().at(c10::guts::to_string(t.torch_params[i].unsafeGetTensorImpl())));
+    EXPECT_EQ(a.step(), b.step());
+    EXPECT_TRUE(torch::equal(a.square_avg(), b.square_avg())) << "square_avg " << i;
+  }
+}
+
+TEST(FusedRmsprop, ClipAndStepEqualsClipGradNormThenStepBitForBitWithAndWithoutClipping) {
+  Twins t(4, kPaperOptions);
+  torch::manual_seed(5);
+  for (int step = 0; step < 12; ++step) {
+    // Norms far above and far below the bound of 0.5 alternate.
+    const double scale = step % 2 ? 1e-4 : 1.0;
+    t.give_gradients([&](const torch::Tensor& p) { return torch::randn_like(p) * scale; });
+    const double fused_norm = t.fused.clip_and_step(t.fused_params, 0.5);
+    const double torch_norm = torch::nn::utils::clip_grad_norm_(t.torch_params, 0.5);
+    t.reference.step();
+    EXPECT_EQ(fused_norm, torch_norm) << "step " << step;
+    t.expect_equal_parameters(step);
+  }
+}
+
+TEST(FusedRmsprop, ReleasedGradientsAreWrittenAfreshByTheNextBackwardPass) {
+  const torch::Tensor w = torch::ones({3}, torch::requires_grad());
+  (w * 2.0).sum().backward();
+  msol::algos::release_grads({w});
+  EXPECT_FALSE(w.grad().defined());
+  (w * 3.0).sum().backward();
+  EXPECT_TRUE(torch::equal(w.grad(), torch::full({3}, 3.0f)));
+}
+
+TEST(FusedRmsprop, MomentumFallsBackToTorchRmsprop) {
+  Twins t(3, torch::optim::RMSpropOptions(1e-2).momentum(0.9));
+  for (int step = 0; step < 3; ++step) {
+    t.give_gradients([](const torch::Tensor& p) { return torch::randn_like(p); });
+    t.fused.step();
+    t.reference.step();
+    t.expect_equal_parameters(step);
+  }
+}
+
+}  // namespace
