@@ -18,8 +18,9 @@ if [[ ! -x "$msol" ]]; then
   echo "bench_side_by_side: no msol binary at $msol; build it (scripts/setup.sh) or pass its path" >&2
   exit 2
 fi
-if [[ "$(nproc)" -lt 2 ]]; then
-  echo "bench_side_by_side: needs at least 2 cores, this machine has $(nproc)" >&2
+cores="$(getconf _NPROCESSORS_ONLN)"  # not nproc: it follows OMP_NUM_THREADS
+if [[ "$cores" -lt 2 ]]; then
+  echo "bench_side_by_side: needs at least 2 cores, this machine has $cores" >&2
   exit 2
 fi
 
