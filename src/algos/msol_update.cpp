@@ -3,7 +3,7 @@
 
 #include <optional>
 
-#include "algos/fused_rmsprop.h"
+#include "algos/fused_optim.h"
 #include "algos/stage_clock.h"
 
 namespace msol::algos {
@@ -57,7 +57,7 @@ class PpoUpdater : public MsolUpdater {
  private:
   std::vector<torch::Tensor> params_;
   MsolPpoOptions options_;
-  torch::optim::Adam opt_;
+  FusedAdam opt_;
 };
 
 }  // namespace

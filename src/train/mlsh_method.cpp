@@ -11,6 +11,7 @@
 #include <optional>
 #include <nlohmann/json.hpp>
 
+#include "algos/fused_optim.h"
 #include "algos/stage_clock.h"
 #include "io/bind.h"
 #include "models/categorical.h"
@@ -159,14 +160,14 @@ MlshLearner::MlshLearner(algos::MlshPolicy policy, const envs::TaskFamily& famil
   steps_left_ = torch::zeros({n}, torch::kInt64);
   master_entropy_ = torch::zeros({int64_t(settings_.rollout_steps) * n});
   new_master_optimizer();
-  subpolicy_opt_ = std::make_unique<torch::optim::Adam>(
+  subpolicy_opt_ = std::make_unique<algos::FusedAdam>(
       policy_->subpolicy_parameters(), torch::optim::AdamOptions(settings_.subpolicy_lr).eps(kAdamEps));
   env_.reset();
 }
 
 void MlshLearner::new_master_optimizer() {
-  master_opt_ = std::make_unique<torch::optim::Adam>(policy_->master_parameters(),
-                                                      torch::optim::AdamOptions(settings_.master_lr).eps(kAdamEps));
+  master_opt_ = std::make_unique<algos::FusedAdam>(policy_->master_parameters(),
+                                                   torch::optim::AdamOptions(settings_.master_lr).eps(kAdamEps));
 }
 
 void MlshLearner::save(CheckpointWriter& out) {

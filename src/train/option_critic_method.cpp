@@ -12,7 +12,7 @@
 #include <optional>
 #include <nlohmann/json.hpp>
 
-#include "algos/fused_rmsprop.h"
+#include "algos/fused_optim.h"
 #include "algos/returns.h"
 #include "algos/stage_clock.h"
 #include "io/bind.h"

@@ -1,10 +1,11 @@
-// The fused RMSprop against torch::optim::RMSprop: the same parameters and state, bit for bit, step after step.
+// The fused RMSprop and Adam against torch::optim::RMSprop and Adam: the same parameters and state, bit for bit,
+// step after step.
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
 #include <vector>
 
-#include "algos/fused_rmsprop.h"
+#include "algos/fused_optim.h"
 
 namespace {
 
@@ -18,11 +19,13 @@ std::vector<torch::Tensor> params(uint64_t seed) {
 }
 
 // Two copies of the same parameters, one stepped by the fused optimiser and one by torch's.
+template <class Fused = msol::algos::FusedRmsprop, class Reference = torch::optim::RMSprop,
+          class Options = torch::optim::RMSpropOptions>
 struct Twins {
   std::vector<torch::Tensor> fused_params, torch_params;
-  msol::algos::FusedRmsprop fused;
-  torch::optim::RMSprop reference;
-  Twins(uint64_t seed, const torch::optim::RMSpropOptions& o)
+  Fused fused;
+  Reference reference;
+  Twins(uint64_t seed, const Options& o)
       : fused_params(params(seed)), torch_params(params(seed)), fused(fused_params, o), reference(torch_params, o) {}
   // The same gradient, grad_of(parameter), on both copies of every parameter.
   template <class F>
@@ -42,7 +45,7 @@ struct Twins {
 const auto kPaperOptions = torch::optim::RMSpropOptions(1e-3).alpha(0.99).eps(5e-5);
 
 TEST(FusedRmsprop, StepsBitForBitAsTorchRmspropOverManyStepsWithTheSameState) {
-  Twins t(1, kPaperOptions);
+  Twins<> t(1, kPaperOptions);
   torch::manual_seed(2);
   for (int step = 0; step < 30; ++step) {
     // Gradients of very different scales, some exactly zero.
@@ -65,7 +68,7 @@ TEST(FusedRmsprop, StepsBitForBitAsTorchRmspropOverManyStepsWithTheSameState) {
 }
 
 TEST(FusedRmsprop, ClipAndStepEqualsClipGradNormThenStepBitForBitWithAndWithoutClipping) {
-  Twins t(4, kPaperOptions);
+  Twins<> t(4, kPaperOptions);
   torch::manual_seed(5);
   for (int step = 0; step < 12; ++step) {
     // Norms far above and far below the bound of 0.5 alternate.
@@ -88,8 +91,44 @@ TEST(FusedRmsprop, ReleasedGradientsAreWrittenAfreshByTheNextBackwardPass) {
   EXPECT_TRUE(torch::equal(w.grad(), torch::full({3}, 3.0f)));
 }
 
+TEST(FusedAdam, StepsBitForBitAsTorchAdamOverManyStepsWithTheSameState) {
+  using AdamTwins = Twins<msol::algos::FusedAdam, torch::optim::Adam, torch::optim::AdamOptions>;
+  for (const double eps : {1e-5, 1e-8}) {  // MLSH's and MSOL-PPO's
+    AdamTwins t(6, torch::optim::AdamOptions(3e-4).eps(eps));
+    torch::manual_seed(7);
+    for (int step = 0; step < 30; ++step) {
+      t.give_gradients([&](const torch::Tensor& p) {
+        return torch::randn_like(p) * std::pow(10.0, step % 5 - 2) * (torch::rand_like(p) > 0.1).to(torch::kFloat);
+      });
+      t.fused.step();
+      t.reference.step();
+      t.expect_equal_parameters(step);
+    }
+    for (size_t i = 0; i < t.fused_params.size(); ++i) {
+      const auto& a = static_cast<torch::optim::AdamParamState&>(
+          *t.fused.state().at(c10::guts::to_string(t.fused_params[i].unsafeGetTensorImpl())));
+      const auto& b = static_cast<torch::optim::AdamParamState&>(
+          *t.reference.state().at(c10::guts::to_string(t.torch_params[i].unsafeGetTensorImpl())));
+      EXPECT_EQ(a.step(), b.step());
+      EXPECT_TRUE(torch::equal(a.exp_avg(), b.exp_avg())) << "exp_avg " << i;
+      EXPECT_TRUE(torch::equal(a.exp_avg_sq(), b.exp_avg_sq())) << "exp_avg_sq " << i;
+    }
+  }
+}
+
+TEST(FusedAdam, AmsgradFallsBackToTorchAdam) {
+  Twins<msol::algos::FusedAdam, torch::optim::Adam, torch::optim::AdamOptions> t(8,
+                                                                                 torch::optim::AdamOptions(1e-2).amsgrad(true));
+  for (int step = 0; step < 3; ++step) {
+    t.give_gradients([](const torch::Tensor& p) { return torch::randn_like(p); });
+    t.fused.step();
+    t.reference.step();
+    t.expect_equal_parameters(step);
+  }
+}
+
 TEST(FusedRmsprop, MomentumFallsBackToTorchRmsprop) {
-  Twins t(3, torch::optim::RMSpropOptions(1e-2).momentum(0.9));
+  Twins<> t(3, torch::optim::RMSpropOptions(1e-2).momentum(0.9));
   for (int step = 0; step < 3; ++step) {
     t.give_gradients([](const torch::Tensor& p) { return torch::randn_like(p); });
     t.fused.step();

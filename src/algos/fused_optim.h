@@ -1,8 +1,9 @@
-// RMSprop with PyTorch's semantics and state (torch::optim::RMSprop: the same options, per-parameter state and
-// checkpoint layout), stepping each parameter in one pass over its elements instead of five tensor operations
-// and two state look-ups: the same arithmetic per element, in the same order (algos tests check it bit for bit
-// against torch::optim::RMSprop). Settings it does not fuse (momentum, centered, weight decay, non-contiguous
-// or non-float parameters) step through torch::optim::RMSprop itself.
+// RMSprop and Adam with PyTorch's semantics and state (torch::optim::RMSprop and Adam: the same options,
+// per-parameter state and checkpoint layout), stepping each parameter in one pass over its elements instead of
+// five to eight tensor operations and two state look-ups: the same arithmetic per element, in the same order
+// (tests/core/fused_optim_test.cpp checks it bit for bit against torch's optimisers). Settings they do not fuse
+// (momentum, centered, weight decay, amsgrad, non-contiguous or non-float parameters) step through torch's
+// optimisers themselves.
 #pragma once
 
 #include <torch/torch.h>
@@ -24,6 +25,13 @@ class FusedRmsprop : public torch::optim::RMSprop {
  private:
   bool fusable_now();
   void step_fused(float clip);
+};
+
+class FusedAdam : public torch::optim::Adam {
+ public:
+  FusedAdam(std::vector<torch::Tensor> params, torch::optim::AdamOptions options)
+      : torch::optim::Adam(std::move(params), std::move(options)) {}
+  torch::Tensor step(LossClosure closure = nullptr) override;
 };
 
 // Drops the parameters' gradients (PyTorch's zero_grad(set_to_none=True)): the next backward pass writes them

@@ -1,0 +1,345 @@
+// One pass per parameter, each operation rounded to float as torch's tensor operations round it. RMSprop:
+// square_avg = alpha * square_avg + (1 - alpha) * g * g; p += -lr * g / (sqrt(square_avg) + eps). Adam: the
+// moments, then p += -lr / bc1 * m / (sqrt(v) / sqrt(bc2) + eps). LibTorch's CPU kernels may compute addcmul_
+// and add_(x, alpha) with one fused multiply-add (it depends on the kernels the machine runs): which rounding
+// they use is found once, on probe values, and mirrored; if neither matches, torch steps.
+#include "algos/fused_optim.h"
+
+#include <c10/util/string_utils.h>
+
+#include <immintrin.h>
+
+#include <cmath>
+#include <memory>
+#include <random>
+#include <vector>
+
+namespace msol::algos {
+namespace {
+
+enum class Rounding { Plain, FusedMultiplyAdd, Unknown };
+
+struct Scalars {
+  float alpha, rest, eps, step;  // alpha, 1 - alpha, eps, -lr, converted to float as the tensor operations do
+  float clip;                    // the gradient clipping coefficient (1: none)
+};
+
+// One element: the gradient clipped (clip_grad_norm_'s mul_; skipped at 1, where it is exact), then
+// square_avg.mul_(alpha).addcmul_(g, g, 1 - alpha), avg = square_avg.sqrt().add_(eps), p.addcdiv_(g, avg, -lr).
+template <bool kFused>
+inline void step_one(float* w, float* sq, const float* g, int64_t i, const Scalars& s) {
+  const float gc = s.clip == 1.0f ? g[i] : g[i] * s.clip;
+  float v;
+  if constexpr (kFused)
+    v = std::fma(s.rest * gc, gc, sq[i] * s.alpha);
+  else
+    v = sq[i] * s.alpha + s.rest * gc * gc;
+  sq[i] = v;
+  const float avg = std::sqrt(v) + s.eps;
+  w[i] = w[i] + s.step * gc / avg;
+}
+
+// The same operations on 8 elements at a time (each rounded exactly as the scalar ones), the rest one by one.
+template <bool kFused>
+__attribute__((target("avx2,fma"))) void step_avx2(float* w, float* sq, const float* g, int64_t n, Scalars s) {
+  const __m256 alpha = _mm256_set1_ps(s.alpha), rest = _mm256_set1_ps(s.rest), eps = _mm256_set1_ps(s.eps),
+               step = _mm256_set1_ps(s.step), clip = _mm256_set1_ps(s.clip);
+  const bool clipped = s.clip != 1.0f;
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    __m256 gc = _mm256_loadu_ps(g + i);
+    if (clipped) gc = _mm256_mul_ps(gc, clip);
+    const __m256 decayed = _mm256_mul_ps(_mm256_loadu_ps(sq + i), alpha);
+    const __m256 v = kFused ? _mm256_fmadd_ps(_mm256_mul_ps(rest, gc), gc, decayed)
+                            : _mm256_add_ps(decayed, _mm256_mul_ps(_mm256_mul_ps(rest, gc), gc));
+    _mm256_storeu_ps(sq + i, v);
+    const __m256 avg = _mm256_add_ps(_mm256_sqrt_ps(v), eps);
+    _mm256_storeu_ps(w + i, _mm256_add_ps(_mm256_loadu_ps(w + i), _mm256_div_ps(_mm256_mul_ps(step, gc), avg)));
+  }
+  for (; i < n; ++i) step_one<kFused>(w, sq, g, i, s);
+}
+
+void step_parameter(float* w, float* sq, const float* g, int64_t n, const Scalars& s, bool fused) {
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) {
+    if (fused)
+      step_avx2<true>(w, sq, g, n, s);
+    else
+      step_avx2<false>(w, sq, g, n, s);
+  } else if (fused) {
+    for (int64_t i = 0; i < n; ++i) step_one<true>(w, sq, g, i, s);
+  } else {
+    for (int64_t i = 0; i < n; ++i) step_one<false>(w, sq, g, i, s);
+  }
+}
+
+__attribute__((target("fma"))) float fma_of(float a, float b, float c) { return __builtin_fmaf(a, b, c); }
+
+// Probe values from a generator of their own (the run's random streams stay untouched), on a vectorised
+// length and a short remainder.
+struct Probe {
+  static constexpr int64_t kSize = 1027;
+  std::vector<float> a, b;
+  Probe() : a(kSize), b(kSize) {
+    std::mt19937 rng(12345);
+    std::uniform_real_distribution<float> small(0.0f, 1e-3f), grad(-1.0f, 1.0f);
+    for (size_t i = 0; i < size_t(kSize); ++i) {
+      a[i] = small(rng);
+      b[i] = grad(rng);
+    }
+  }
+  torch::Tensor tensor(std::vector<float>& v) const { return torch::from_blob(v.data(), {kSize}, torch::kFloat); }
+};
+
+// Which of the two roundings `out` shows everywhere.
+template <class Plain, class Fused>
+Rounding rounding_of(const torch::Tensor& out, Plain plain_of, Fused fused_of) {
+  const float* o = out.data_ptr<float>();
+  bool plain = true, fused = true;
+  for (size_t i = 0; i < size_t(Probe::kSize); ++i) {
+    plain = plain && o[i] == plain_of(i);
+    fused = fused && o[i] == fused_of(i);
+  }
+  return plain && !fused ? Rounding::Plain : fused && !plain ? Rounding::FusedMultiplyAdd : Rounding::Unknown;
+}
+
+// self.addcmul_(t, t, value): self + value * t * t.
+Rounding probe_addcmul() {
+  if (!__builtin_cpu_supports("fma")) return Rounding::Plain;  // then neither can LibTorch's kernels fuse
+  torch::NoGradGuard no_grad;
+  Probe p;
+  const float value = float(1 - 0.99);
+  const torch::Tensor out = p.tensor(p.a).clone().addcmul_(p.tensor(p.b), p.tensor(p.b), value);
+  return rounding_of(
+      out, [&](size_t i) { return p.a[i] + value * p.b[i] * p.b[i]; },
+      [&](size_t i) { return fma_of(value * p.b[i], p.b[i], p.a[i]); });
+}
+
+// self.add_(t, alpha): self + alpha * t.
+Rounding probe_add() {
+  if (!__builtin_cpu_supports("fma")) return Rounding::Plain;
+  torch::NoGradGuard no_grad;
+  Probe p;
+  const float alpha = float(1 - 0.9);
+  const torch::Tensor out = p.tensor(p.a).clone().add_(p.tensor(p.b), alpha);
+  return rounding_of(
+      out, [&](size_t i) { return p.a[i] + alpha * p.b[i]; }, [&](size_t i) { return fma_of(p.b[i], alpha, p.a[i]); });
+}
+
+// t / double: a division by the scalar rounded to float (not a multiplication by its reciprocal).
+bool division_is_plain() {
+  torch::NoGradGuard no_grad;
+  Probe p;
+  const double d = std::sqrt(1 - std::pow(0.999, 3));
+  const torch::Tensor out = p.tensor(p.b) / d;
+  const float* o = out.data_ptr<float>();
+  for (size_t i = 0; i < size_t(Probe::kSize); ++i)
+    if (o[i] != p.b[i] / float(d)) return false;
+  return true;
+}
+
+Rounding addcmul_rounding() {
+  static const Rounding r = probe_addcmul();
+  return r;
+}
+
+Rounding add_rounding() {
+  static const Rounding r = division_is_plain() ? probe_add() : Rounding::Unknown;
+  return r;
+}
+
+// A parameter's optimiser state under torch's key, created as torch creates it (step 0, `init` zeroes the
+// buffers), with its step count advanced.
+template <class State, class Init>
+State& stepped_state(torch::optim::Optimizer& optimizer, const torch::Tensor& p, Init init) {
+  const std::string key = c10::guts::to_string(p.unsafeGetTensorImpl());
+  auto found = optimizer.state().find(key);
+  if (found == optimizer.state().end()) {
+    auto fresh = std::make_unique<State>();
+    fresh->step(0);
+    init(*fresh);
+    found = optimizer.state().emplace(key, std::move(fresh)).first;
+  }
+  auto& state = static_cast<State&>(*found->second);
+  state.step(state.step() + 1);
+  return state;
+}
+
+bool fusable(const torch::optim::RMSpropOptions& o) {
+  return o.momentum() == 0.0 && !o.centered() && o.weight_decay() == 0.0;
+}
+
+bool fusable(const torch::Tensor& p, const torch::Tensor& g) {
+  return p.scalar_type() == torch::kFloat && g.scalar_type() == torch::kFloat && p.is_contiguous() &&
+         g.is_contiguous() && !g.is_sparse() && p.device().is_cpu() && g.device().is_cpu();
+}
+
+}  // namespace
+
+bool FusedRmsprop::fusable_now() {
+  if (addcmul_rounding() == Rounding::Unknown) return false;
+  for (auto& group : param_groups())
+    for (auto& p : group.params())
+      if (p.grad().defined() &&
+          (!fusable(static_cast<torch::optim::RMSpropOptions&>(group.options())) || !fusable(p, p.grad())))
+        return false;
+  return true;
+}
+
+void FusedRmsprop::step_fused(float clip) {
+  torch::NoGradGuard no_grad;
+  const bool fused = addcmul_rounding() == Rounding::FusedMultiplyAdd;
+  for (auto& group : param_groups()) {
+    const auto& o = static_cast<torch::optim::RMSpropOptions&>(group.options());
+    const Scalars s{float(o.alpha()), float(1 - o.alpha()), float(o.eps()), float(-o.lr()), clip};
+    for (auto& p : group.params()) {
+      if (!p.grad().defined()) continue;
+      auto& state = stepped_state<torch::optim::RMSpropParamState>(*this, p, [&](auto& fresh) {
+        fresh.square_avg(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+      });
+      if (!state.square_avg().is_contiguous()) state.square_avg(state.square_avg().contiguous());
+      step_parameter(p.data_ptr<float>(), state.square_avg().data_ptr<float>(), p.grad().data_ptr<float>(), p.numel(),
+                     s, fused);
+      p.unsafeGetTensorImpl()->bump_version();  // an in-place change, as addcdiv_ would record
+    }
+  }
+}
+
+torch::Tensor FusedRmsprop::step(LossClosure closure) {
+  if (!fusable_now()) return torch::optim::RMSprop::step(std::move(closure));
+  torch::Tensor loss;
+  if (closure != nullptr) {
+    at::AutoGradMode enable_grad(true);
+    loss = closure();
+  }
+  step_fused(1.0f);
+  return loss;
+}
+
+double FusedRmsprop::clip_and_step(const std::vector<torch::Tensor>& params, double max_norm) {
+  if (!fusable_now()) {
+    const double norm = torch::nn::utils::clip_grad_norm_(params, max_norm);
+    step();
+    return norm;
+  }
+  // clip_grad_norm_'s total norm and coefficient, operation for operation; the gradients are scaled inside the
+  // step rather than in place first.
+  std::vector<torch::Tensor> norms;
+  for (const torch::Tensor& p : params)
+    if (p.grad().defined()) norms.push_back(p.grad().norm(2.0));
+  if (norms.empty()) return 0.0;
+  const torch::Tensor total = norms.size() == 1 ? norms[0] : torch::stack(norms).norm(2.0);
+  const torch::Tensor coef = torch::clamp(max_norm / (total + 1e-6), c10::nullopt, 1.0);
+  step_fused(coef.item<float>());
+  return total.item<double>();
+}
+
+namespace {
+
+struct AdamScalars {
+  float beta1, rest1, beta2, rest2;  // beta1, 1 - beta1, beta2, 1 - beta2
+  float root_bc2, eps, step;         // sqrt(1 - beta2^t), eps, -lr / (1 - beta1^t)
+};
+
+// exp_avg.mul_(beta1).add_(g, 1 - beta1); exp_avg_sq.mul_(beta2).addcmul_(g, g, 1 - beta2);
+// denom = (exp_avg_sq.sqrt() / sqrt(bc2)).add_(eps); p.addcdiv_(exp_avg, denom, -lr / bc1).
+template <bool kAddFused, bool kMulFused>
+inline void adam_one(float* w, float* m, float* v, const float* g, int64_t i, const AdamScalars& s) {
+  const float mi = kAddFused ? std::fma(g[i], s.rest1, m[i] * s.beta1) : m[i] * s.beta1 + s.rest1 * g[i];
+  const float vi = kMulFused ? std::fma(s.rest2 * g[i], g[i], v[i] * s.beta2) : v[i] * s.beta2 + s.rest2 * g[i] * g[i];
+  m[i] = mi;
+  v[i] = vi;
+  const float denom = std::sqrt(vi) / s.root_bc2 + s.eps;
+  w[i] = w[i] + s.step * mi / denom;
+}
+
+template <bool kAddFused, bool kMulFused>
+__attribute__((target("avx2,fma"))) void adam_avx2(float* w, float* m, float* v, const float* g, int64_t n,
+                                                    AdamScalars s) {
+  const __m256 beta1 = _mm256_set1_ps(s.beta1), rest1 = _mm256_set1_ps(s.rest1), beta2 = _mm256_set1_ps(s.beta2),
+               rest2 = _mm256_set1_ps(s.rest2), root_bc2 = _mm256_set1_ps(s.root_bc2), eps = _mm256_set1_ps(s.eps),
+               step = _mm256_set1_ps(s.step);
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const __m256 gi = _mm256_loadu_ps(g + i);
+    const __m256 md = _mm256_mul_ps(_mm256_loadu_ps(m + i), beta1);
+    const __m256 mi = kAddFused ? _mm256_fmadd_ps(gi, rest1, md) : _mm256_add_ps(md, _mm256_mul_ps(rest1, gi));
+    const __m256 vd = _mm256_mul_ps(_mm256_loadu_ps(v + i), beta2);
+    const __m256 vi = kMulFused ? _mm256_fmadd_ps(_mm256_mul_ps(rest2, gi), gi, vd)
+                                : _mm256_add_ps(vd, _mm256_mul_ps(_mm256_mul_ps(rest2, gi), gi));
+    _mm256_storeu_ps(m + i, mi);
+    _mm256_storeu_ps(v + i, vi);
+    const __m256 denom = _mm256_add_ps(_mm256_div_ps(_mm256_sqrt_ps(vi), root_bc2), eps);
+    _mm256_storeu_ps(w + i, _mm256_add_ps(_mm256_loadu_ps(w + i), _mm256_div_ps(_mm256_mul_ps(step, mi), denom)));
+  }
+  for (; i < n; ++i) adam_one<kAddFused, kMulFused>(w, m, v, g, i, s);
+}
+
+template <bool kAddFused, bool kMulFused>
+void adam_parameter(float* w, float* m, float* v, const float* g, int64_t n, const AdamScalars& s) {
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
+    adam_avx2<kAddFused, kMulFused>(w, m, v, g, n, s);
+  else
+    for (int64_t i = 0; i < n; ++i) adam_one<kAddFused, kMulFused>(w, m, v, g, i, s);
+}
+
+bool fusable(const torch::optim::AdamOptions& o) { return o.weight_decay() == 0.0 && !o.amsgrad(); }
+
+}  // namespace
+
+torch::Tensor FusedAdam::step(LossClosure closure) {
+  const Rounding add = add_rounding(), mul = addcmul_rounding();
+  bool all = add != Rounding::Unknown && mul != Rounding::Unknown;
+  for (auto& group : param_groups())
+    for (auto& p : group.params())
+      if (p.grad().defined() &&
+          (!fusable(static_cast<torch::optim::AdamOptions&>(group.options())) || !fusable(p, p.grad())))
+        all = false;
+  if (!all) return torch::optim::Adam::step(std::move(closure));
+  torch::NoGradGuard no_grad;
+  torch::Tensor loss;
+  if (closure != nullptr) {
+    at::AutoGradMode enable_grad(true);
+    loss = closure();
+  }
+  const bool add_fused = add == Rounding::FusedMultiplyAdd, mul_fused = mul == Rounding::FusedMultiplyAdd;
+  for (auto& group : param_groups()) {
+    const auto& o = static_cast<torch::optim::AdamOptions&>(group.options());
+    const double beta1 = std::get<0>(o.betas()), beta2 = std::get<1>(o.betas());
+    for (auto& p : group.params()) {
+      if (!p.grad().defined()) continue;
+      auto& state = stepped_state<torch::optim::AdamParamState>(*this, p, [&](auto& fresh) {
+        fresh.exp_avg(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+        fresh.exp_avg_sq(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+      });
+      if (!state.exp_avg().is_contiguous()) state.exp_avg(state.exp_avg().contiguous());
+      if (!state.exp_avg_sq().is_contiguous()) state.exp_avg_sq(state.exp_avg_sq().contiguous());
+      const double bias_correction1 = 1 - std::pow(beta1, double(state.step()));
+      const double bias_correction2 = 1 - std::pow(beta2, double(state.step()));
+      const AdamScalars s{float(beta1),     float(1 - beta1), float(beta2),
+                          float(1 - beta2), float(std::sqrt(bias_correction2)), float(o.eps()),
+                          float(-(o.lr() / bias_correction1))};
+      float* w = p.data_ptr<float>();
+      float* m = state.exp_avg().data_ptr<float>();
+      float* v = state.exp_avg_sq().data_ptr<float>();
+      const float* g = p.grad().data_ptr<float>();
+      const int64_t n = p.numel();
+      if (add_fused && mul_fused)
+        adam_parameter<true, true>(w, m, v, g, n, s);
+      else if (add_fused)
+        adam_parameter<true, false>(w, m, v, g, n, s);
+      else if (mul_fused)
+        adam_parameter<false, true>(w, m, v, g, n, s);
+      else
+        adam_parameter<false, false>(w, m, v, g, n, s);
+      p.unsafeGetTensorImpl()->bump_version();
+    }
+  }
+  return loss;
+}
+
+void release_grads(const std::vector<torch::Tensor>& params) {
+  for (const torch::Tensor& p : params)
+    if (p.mutable_grad().defined()) p.mutable_grad().reset();
+}
+
+}  // namespace msol::algos
