@@ -46,6 +46,11 @@ target_compile_options(msol_core PRIVATE ${MSOL_WARNINGS})
 target_precompile_headers(msol_core PRIVATE <torch/torch.h>)
 target_link_libraries(msol_core PUBLIC msol_envs ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json
   tomlplusplus::tomlplusplus fmt::fmt ZLIB::ZLIB Threads::Threads ${CMAKE_DL_LIBS})
+# One run across processes (train/distributed.cpp, the only file that includes the c10d headers): c10d's
+# ProcessGroupGloo is in Debian's libtorch_cpu (Torch's targets already define USE_C10D_GLOO and
+# USE_DISTRIBUTED), the Gloo transport in libgloo (libgloo-dev).
+find_library(MSOL_GLOO_LIBRARY gloo REQUIRED)
+target_link_libraries(msol_core PUBLIC ${MSOL_GLOO_LIBRARY})
 
 # Experiments: planning, the local launcher and aggregation (no torch in these files; they use the config and
 # the registry of msol_core).

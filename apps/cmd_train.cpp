@@ -1,14 +1,19 @@
 // `msol train [CONFIG.toml] [--set section.key=value ...] [--out DIR] [--from CHECKPOINT]`: runs the phases the
-// config names and writes the run directory.
+// config names and writes the run directory; with WORLD_SIZE (torchrun) or in a Slurm step of several tasks, as
+// one rank of a run across processes (train/distributed.h).
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <memory>
+#include <optional>
 
 #include "apps/commands.h"
 #include "io/checkpoint_file.h"
 #include "io/config.h"
+#include "train/distributed.h"
 #include "train/run_config.h"
 #include "train/run_loop.h"
 
@@ -26,6 +31,13 @@ struct TrainArgs {
 };
 
 int run_train(const TrainArgs& args) {
+  std::optional<train::DistributedSetup> dist;
+  try {
+    dist = train::distributed_setup_from_env();
+  } catch (const std::invalid_argument& e) {
+    std::fprintf(stderr, "msol: error: %s\n", e.what());
+    return 2;
+  }
   io::Config config(train::run_config_schema());
   if (!args.resume.empty() && (!args.config_path.empty() || !args.sets.empty() || !args.from.empty() || !args.out.empty())) {
     std::fprintf(stderr, "msol: error: --resume RUN_DIR continues a run with its own config.toml; drop CONFIG, --set, "
@@ -43,6 +55,7 @@ int run_train(const TrainArgs& args) {
     if (!args.config_path.empty()) config.merge_file(args.config_path);
     for (const auto& s : args.sets) config.set(s);
     train::resolve_run_config(config);  // cross-key checks before anything is written
+    if (dist) train::check_distributed_config(config, dist->world);
   } catch (const io::ConfigError& e) {
     std::fprintf(stderr, "msol: config error: %s\n", e.what());
     return 2;
@@ -61,8 +74,15 @@ int run_train(const TrainArgs& args) {
   } else {
     options.out_dir = args.out;
   }
+  std::unique_ptr<train::ProcessGroup> group;
   try {
+    if (dist) {
+      group = std::make_unique<train::ProcessGroup>(*dist);
+      options.group = group.get();
+      options.quiet = options.quiet || !group->writes();
+    }
     const train::RunSummary s = train::run(config, options);
+    if (group && !group->writes()) return 0;
     std::printf("run directory: %s\n", options.out_dir.c_str());
     if (s.train) std::printf("train: eval return %.3f over %lld frames per task (%.0f frames/s)\n", s.train->final_eval_return,
                              static_cast<long long>(s.train->frames_per_task), s.train->fps);
@@ -81,6 +101,11 @@ int run_train(const TrainArgs& args) {
   } catch (const train::RunStopped& e) {
     std::fprintf(stderr, "msol: error: %s\n", e.what());
     return 1;
+  } catch (const train::DistributedError& e) {
+    // A peer is gone: tearing the process group down could wait on it, so exit now.
+    std::fprintf(stderr, "msol: error: %s\n", e.what());
+    std::fflush(nullptr);
+    std::_Exit(1);
   }
   return 0;
 }

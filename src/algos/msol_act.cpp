@@ -11,8 +11,8 @@ torch::Tensor pick(const torch::Tensor& logp, const torch::Tensor& index) {
   return logp.gather(1, index.unsqueeze(1)).squeeze(1);
 }
 
-torch::Tensor choose(const torch::Tensor& logp, bool greedy, at::Generator& gen) {
-  return greedy ? logp.argmax(-1) : models::sample_categorical(logp, gen);
+torch::Tensor choose(const torch::Tensor& logp, bool greedy, at::Generator& gen, models::RowSlice rows) {
+  return greedy ? logp.argmax(-1) : models::sample_categorical(logp, gen, rows);
 }
 
 // ln p^T(b): the fixed Bernoulli prior during option learning, the learned p^T_theta at transfer.
@@ -45,13 +45,13 @@ Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev,
   d.mask = 1.0 - forced;
   if (o.hierarchical) {
     const torch::Tensor logq_t = pass.termination_logp(z_prev);
-    d.b = torch::maximum(choose(logq_t, o.greedy, gen).to(torch::kFloat), forced);
+    d.b = torch::maximum(choose(logq_t, o.greedy, gen, o.rows).to(torch::kFloat), forced);
     const torch::Tensor logq_h = pass.master_logp();
-    const torch::Tensor z_master = choose(logq_h, o.greedy, gen);
+    const torch::Tensor z_master = choose(logq_h, o.greedy, gen, o.rows);
     d.master_entropy = -(logq_h.exp() * logq_h).sum(-1);
     d.z = torch::where(d.b > 0.5, z_master, z_prev);
     // The termination prior learns whether the master would have switched, from a fresh sample.
-    d.b_tilde = (models::sample_categorical(logq_h, gen) != z_prev).to(torch::kInt64);
+    d.b_tilde = (models::sample_categorical(logq_h, gen, o.rows) != z_prev).to(torch::kInt64);
     d.termination_log_ratio =
         (termination_prior_logp(pass, z_prev, d.b, o) - pick(logq_t, d.b.to(torch::kInt64))) * d.mask;
   } else {
@@ -62,7 +62,7 @@ Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev,
     d.master_entropy = torch::zeros({n});
   }
   const torch::Tensor logq_l = pass.action_logp(d.z);
-  d.a = choose(logq_l, o.greedy, gen);
+  d.a = choose(logq_l, o.greedy, gen, o.rows);
   if (primitives) d.a = torch::where(d.z >= m, d.z - m, d.a);  // the point mass, whatever the sampler's rounding
   d.action_log_ratio = pick(pass.prior_action_logp(d.z), d.a) - pick(logq_l, d.a);
   return d;

@@ -15,6 +15,7 @@ struct ActOptions {
   bool greedy = false;          // argmax for b, z and a (deterministic evaluation)
   bool fixed_termination_prior = true;  // option learning: p^T is Bernoulli(alpha); transfer: learned p^T_theta
   double termination_alpha = 0.95;
+  models::RowSlice rows;        // a rank of a run across processes: its rows of every draw (models/categorical.h)
 };
 
 struct Decision {

@@ -20,6 +20,7 @@ class A2cUpdater : public MsolUpdater {
     const MsolLoss loss = msol_loss(pass, batch, step.coef);
     opt_.zero_grad();
     loss.total.backward();
+    if (settings_.reduce_gradients) settings_.reduce_gradients(params_);
     const torch::Tensor grad_norm = torch::nn::utils::clip_grad_norm_(params_, settings_.max_grad_norm) * torch::ones({});
     opt_.step();
     return {loss.value.detach(), loss.policy.detach(), loss.prior.detach(), loss.entropy.detach(), grad_norm};

@@ -21,13 +21,17 @@ uint64_t derive_seed(uint64_t run_seed, uint64_t stream) {
   return splitmix(splitmix(run_seed) ^ (stream * 0xd1342543de82ef95ULL + 1));
 }
 
-VecEnv::VecEnv(const TaskFamily& family, Phase phase, int envs_per_task, uint64_t seed, uint64_t stream) {
+VecEnv::VecEnv(const TaskFamily& family, Phase phase, int envs_per_task, uint64_t seed, uint64_t stream,
+               int first_task, int task_count) {
   if (envs_per_task < 1) throw std::invalid_argument("envs_per_task must be at least 1");
   const int tasks = int(family.tasks(phase).size());
-  for (int t = 0; t < tasks; ++t)
+  const int end = task_count < 0 ? tasks : first_task + task_count;
+  if (first_task < 0 || end > tasks || end <= first_task)
+    throw std::invalid_argument(fmt::format("VecEnv: tasks {}..{} are not a range of the {} tasks", first_task, end - 1, tasks));
+  for (int t = first_task; t < end; ++t)
     for (int e = 0; e < envs_per_task; ++e) envs_.push_back(family.make_env(t, phase));
   envs_per_task_ = envs_per_task;
-  init(seed, stream);
+  init(seed, stream, size_t(first_task) * size_t(envs_per_task));
 }
 
 VecEnv::VecEnv(std::vector<std::unique_ptr<Env>> envs, int envs_per_task, uint64_t seed, uint64_t stream)
@@ -37,7 +41,7 @@ VecEnv::VecEnv(std::vector<std::unique_ptr<Env>> envs, int envs_per_task, uint64
   init(seed, stream);
 }
 
-void VecEnv::init(uint64_t seed, uint64_t stream) {
+void VecEnv::init(uint64_t seed, uint64_t stream, size_t first_env) {
   spec_ = envs_[0]->spec();
   for (const auto& e : envs_) {
     const EnvSpec& s = e->spec();
@@ -46,7 +50,7 @@ void VecEnv::init(uint64_t seed, uint64_t stream) {
   }
   const size_t n = envs_.size();
   num_tasks_ = int(n) / envs_per_task_;
-  for (size_t i = 0; i < n; ++i) rngs_.emplace_back(derive_seed(seed, (stream << 32) + i));
+  for (size_t i = 0; i < n; ++i) rngs_.emplace_back(derive_seed(seed, (stream << 32) + first_env + i));
   if (one_hot()) {
     obs_index_.assign(n * size_t(spec_.obs_active), 0);
     final_obs_index_.assign(n * size_t(spec_.obs_active), 0);

@@ -28,8 +28,10 @@ struct TaskEpisodeStats {
 class VecEnv {
  public:
   // `stream` separates independent engines of one run (training, evaluation, ...): env i draws from
-  // derive_seed(seed, stream * 2^32 + i).
-  VecEnv(const TaskFamily& family, Phase phase, int envs_per_task, uint64_t seed, uint64_t stream = 0);
+  // derive_seed(seed, stream * 2^32 + i). With task_count >= 0, only tasks first_task .. first_task+task_count-1
+  // (one rank of a run across processes): env i is then the run's env first_task*envs_per_task + i, seeded so.
+  VecEnv(const TaskFamily& family, Phase phase, int envs_per_task, uint64_t seed, uint64_t stream = 0,
+         int first_task = 0, int task_count = -1);
   // Builds from explicit environments, one task per env group of envs_per_task.
   VecEnv(std::vector<std::unique_ptr<Env>> envs, int envs_per_task, uint64_t seed, uint64_t stream = 0);
 
@@ -78,7 +80,7 @@ class VecEnv {
   void load_state(const State& state);  // throws std::invalid_argument on a mismatch
 
  private:
-  void init(uint64_t seed, uint64_t stream);
+  void init(uint64_t seed, uint64_t stream, size_t first_env = 0);
   void write_obs(int i);
 
   std::vector<std::unique_ptr<Env>> envs_;

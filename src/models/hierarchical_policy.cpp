@@ -162,6 +162,12 @@ void TaskHeadsImpl::copy_task_from(int task, const torch::nn::Linear& shared) {
 }
 
 torch::Tensor TaskHeadsImpl::forward(const torch::Tensor& x) {
+  if (window_count_ >= 0) {
+    const torch::Tensor w = weight_.narrow(0, window_first_, window_count_);
+    const torch::Tensor b = bias_.narrow(0, window_first_, window_count_);
+    const int64_t rows = x.size(0) / window_count_;
+    return torch::baddbmm(b.unsqueeze(1), x.view({window_count_, rows, x.size(1)}), w).view({window_count_ * rows, w.size(2)});
+  }
   const int64_t tasks = weight_.size(0);
   const int64_t rows = x.size(0) / tasks;
   torch::Tensor y = torch::baddbmm(bias_.unsqueeze(1), x.view({tasks, rows, x.size(1)}), weight_);

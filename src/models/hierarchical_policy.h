@@ -73,6 +73,12 @@ class TaskHeadsImpl : public torch::nn::Module {
  public:
   TaskHeadsImpl(int tasks, int in, int out, double gain);
   torch::Tensor forward(const torch::Tensor& x);  // [T*R, in] -> [T*R, out]
+  // One rank of a run across processes holds every task's head but runs only tasks first .. first+count-1:
+  // forward then takes rows of those tasks alone ([count*R, in]). count < 0: every task (the default).
+  void set_task_window(int first, int count) {
+    window_first_ = first;
+    window_count_ = count;
+  }
   void reset_task(int task);
   void copy_task_from(int task, const torch::nn::Linear& shared);
   int tasks() const { return int(weight_.size(0)); }
@@ -80,6 +86,7 @@ class TaskHeadsImpl : public torch::nn::Module {
 
  private:
   double gain_;
+  int window_first_ = 0, window_count_ = -1;
 };
 TORCH_MODULE(TaskHeads);
 
@@ -106,6 +113,10 @@ class HierarchicalPolicyImpl : public torch::nn::Module {
   void prepare_transfer(const TransferSetup& setup);
   // Task reset during option learning: fresh master and value heads, posteriors copied from the priors.
   void reset_task(int task);
+  // The per-task heads' window (TaskHeadsImpl::set_task_window) for one rank of a run across processes.
+  void set_task_window(int first, int count) {
+    for (auto* heads : {&master_, &termination_, &option_policy_, &value_}) (*heads)->set_task_window(first, count);
+  }
 
   int num_encoders() const { return int(encoders_.size()); }
   int encoder_of(Role r) const { return role_encoder_[size_t(r)]; }

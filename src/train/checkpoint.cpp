@@ -106,8 +106,10 @@ void CheckpointWriter::tensor(const std::string& name, const torch::Tensor& tens
   tensor_names_.push_back(name);
 }
 
-void CheckpointWriter::engine(const envs::VecEnv& engine) {
-  write_engine(engine_, engine.save_state());
+void CheckpointWriter::engine(const envs::VecEnv& engine) { engine_state(engine.save_state()); }
+
+void CheckpointWriter::engine_state(const envs::VecEnv::State& state) {
+  write_engine(engine_, state);
   has_engine_ = true;
 }
 
@@ -222,12 +224,17 @@ void Checkpoint::load_tensor(const std::string& name, torch::Tensor& tensor) con
   tensor.copy_(saved);
 }
 
-void Checkpoint::load_engine(envs::VecEnv& engine) const {
+envs::VecEnv::State Checkpoint::engine_state() const {
   if (!meta_.value("has_engine", false))
     throw std::runtime_error(fmt::format("checkpoint '{}' holds no engine state; it cannot resume a run", path_));
   torch::serialize::InputArchive ar = archive("engine");
+  return read_engine(ar);
+}
+
+void Checkpoint::load_engine(envs::VecEnv& engine) const {
+  const envs::VecEnv::State state = engine_state();
   try {
-    engine.load_state(read_engine(ar));
+    engine.load_state(state);
   } catch (const std::exception& e) {
     throw std::runtime_error(fmt::format("checkpoint '{}': its engine state does not fit this run: {}", path_, e.what()));
   }

@@ -28,6 +28,7 @@ class CheckpointWriter {
   void optimizer(const std::string& name, torch::optim::Optimizer& optimizer);
   void tensor(const std::string& name, const torch::Tensor& tensor);
   void engine(const envs::VecEnv& engine);
+  void engine_state(const envs::VecEnv::State& state);  // every rank's engines of a run across processes
   nlohmann::json& meta() { return meta_; }
   // Writes atomically (a crash leaves the previous file); throws io::CheckpointError naming the path.
   void write(const std::string& path);
@@ -61,6 +62,7 @@ class Checkpoint {
   // Copies the saved tensor into `tensor` (same shape and dtype).
   void load_tensor(const std::string& name, torch::Tensor& tensor) const;
   void load_engine(envs::VecEnv& engine) const;
+  envs::VecEnv::State engine_state() const;
 
  private:
   torch::serialize::InputArchive archive(const char* section) const;

@@ -6,8 +6,8 @@
 namespace msol::train {
 
 EvalResult evaluate(EvalActor& actor, const envs::TaskFamily& family, envs::Phase phase, int episodes_per_task,
-                    uint64_t seed, uint64_t stream) {
-  envs::VecEnv env(family, phase, episodes_per_task, seed, stream);
+                    uint64_t seed, uint64_t stream, int first_task, int task_count) {
+  envs::VecEnv env(family, phase, episodes_per_task, seed, stream, first_task, task_count);
   env.reset();
   const int n = env.num_envs();
   EvalResult r;
@@ -39,6 +39,8 @@ EvalResult evaluate(EvalActor& actor, const envs::TaskFamily& family, envs::Phas
   for (int i = 0; i < n; ++i) r.task_returns[size_t(env.task_of(i))] += returns[size_t(i)] / episodes_per_task;
   for (double t : r.task_returns) r.mean_return += t / double(r.task_returns.size());
   r.termination_rate = decisions > 0 ? terminations / decisions : 0.0;
+  r.terminations = terminations;
+  r.decisions = decisions;
   return r;
 }
 

@@ -15,6 +15,7 @@ struct EvalResult {
   std::vector<double> task_returns;  // mean over the task's episodes
   // Of the steps where the policy could have kept its option, the fraction where it ended (or the master chose).
   double termination_rate = 0.0;
+  double terminations = 0.0, decisions = 0.0;  // its numerator and denominator
   // The mean optimal return from the same start states (the family's oracle); NaN where it has none.
   double optimal_return = 0.0;
 };
@@ -28,8 +29,10 @@ class EvalActor {
   virtual void act(const envs::VecEnv& env, int64_t* actions, float* decision, float* ended) = 0;
 };
 
-// Runs episodes_per_task episodes per task on fresh environments seeded from (seed, stream).
+// Runs episodes_per_task episodes per task on fresh environments seeded from (seed, stream). With
+// task_count >= 0, only tasks first_task .. first_task+task_count-1 (one rank of a run across processes; the
+// result is then that rank's part, train/distributed.h sums the parts).
 EvalResult evaluate(EvalActor& actor, const envs::TaskFamily& family, envs::Phase phase, int episodes_per_task,
-                    uint64_t seed, uint64_t stream);
+                    uint64_t seed, uint64_t stream, int first_task = 0, int task_count = -1);
 
 }  // namespace msol::train

@@ -14,6 +14,7 @@
 #include "algos/msol_update.h"
 #include "envs/vec_env.h"
 #include "train/checkpoint.h"
+#include "train/distributed.h"
 #include "train/obs.h"
 #include "train/option_goals.h"
 #include "train/option_stats.h"
@@ -84,10 +85,11 @@ class MsolEvalActor : public EvalActor {
 class MsolLearner : public Learner {
  public:
   MsolLearner(const RunConfig& rc, const envs::TaskFamily& family, models::HierarchicalPolicy policy,
-              const PhasePlan& plan, bool hierarchical)
+              const PhasePlan& plan, bool hierarchical, const ProcessGroup* group)
       : rc_(rc), family_(family), policy_(std::move(policy)), plan_(plan),
-        settings_(plan.transfer ? rc.transfer : rc.train),
-        env_(family, plan.env_phase, rc.env.envs_per_task, rc.seed, plan.engine_stream),
+        settings_(plan.transfer ? rc.transfer : rc.train), group_(group),
+        tasks_(split_tasks(int(family.tasks(plan.env_phase).size()), group ? group->rank() : 0, group ? group->world() : 1)),
+        env_(family, plan.env_phase, rc.env.envs_per_task, rc.seed, plan.engine_stream, tasks_.first, tasks_.count),
         gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(rc.seed, 7919 + plan.engine_stream))) {
     setup(hierarchical);
   }
@@ -96,19 +98,37 @@ class MsolLearner : public Learner {
   static OptionColumnSet option_column_set(int options) { return {options, true, true}; }
 
   envs::VecEnv& engine() override { return env_; }
+  int num_tasks() override { return tasks_.total; }
+  std::vector<envs::TaskEpisodeStats> take_stats() override {
+    return group_ ? reduce_task_stats(*group_, env_.take_stats(), tasks_) : env_.take_stats();
+  }
   void update(int64_t u) override;
   std::vector<double> take_window(int64_t updates) override;
   std::string non_finite() const override;
   EvalResult evaluate() override {
     MsolEvalActor actor(*policy_, step_.act);
-    return train::evaluate(actor, family_, plan_.env_phase, rc_.eval_episodes_per_task, rc_.seed, plan_.eval_stream);
+    if (!group_)
+      return train::evaluate(actor, family_, plan_.env_phase, rc_.eval_episodes_per_task, rc_.seed, plan_.eval_stream);
+    return reduce_evaluation(*group_, train::evaluate(actor, family_, plan_.env_phase, rc_.eval_episodes_per_task, rc_.seed,
+                                                      plan_.eval_stream, tasks_.first, tasks_.count), tasks_);
   }
   const OptionReport* option_report() const override { return option_stats_ ? &option_report_ : nullptr; }
   void save(CheckpointWriter& out) override {
     out.rng(gen_);
     out.optimizer("optimizer", updater_->optimizer());
-    out.engine(env_);
-    out.tensor("option", z_cur_);
+    if (group_) {
+      // Every rank's engine and options, so that the checkpoint is the whole run's, as one process writes it.
+      const torch::Tensor z = z_cur_.contiguous();
+      GatheredEngine all = gather_engine(*group_, env_.save_state(),
+                                         std::vector<int64_t>(z.data_ptr<int64_t>(), z.data_ptr<int64_t>() + z.numel()));
+      if (group_->writes()) {
+        out.engine_state(all.state);
+        out.tensor("option", torch::tensor(all.per_env, torch::kInt64));
+      }
+    } else {
+      out.engine(env_);
+      out.tensor("option", z_cur_);
+    }
     out.tensor("window", window_);
     out.tensor("reset_round", torch::tensor({reset_round_}, torch::kInt64));
     if (option_stats_) out.tensor("option_stats", torch::tensor(option_stats_->state(), torch::kFloat64));
@@ -116,8 +136,19 @@ class MsolLearner : public Learner {
   void load(const Checkpoint& in) override {
     in.load_optimizer("optimizer", updater_->optimizer());
     in.load_rng(gen_);
-    in.load_engine(env_);
-    in.load_tensor("option", z_cur_);
+    if (group_) {
+      try {
+        env_.load_state(slice_engine(in.engine_state(), tasks_, rc_.env.envs_per_task));
+      } catch (const std::invalid_argument& e) {
+        throw std::runtime_error(fmt::format("checkpoint '{}': its engine state does not fit this run: {}", in.path(), e.what()));
+      }
+      torch::Tensor all = torch::zeros({int64_t(tasks_.total) * rc_.env.envs_per_task}, torch::kInt64);
+      in.load_tensor("option", all);
+      z_cur_ = all.narrow(0, first_env(), env_.num_envs()).clone();
+    } else {
+      in.load_engine(env_);
+      in.load_tensor("option", z_cur_);
+    }
     in.load_tensor("window", window_);
     torch::Tensor round = torch::zeros({1}, torch::kInt64);
     in.load_tensor("reset_round", round);
@@ -133,6 +164,10 @@ class MsolLearner : public Learner {
  private:
   void setup(bool hierarchical);
   int64_t frames_per_update() const { return int64_t(rc_.env.envs_per_task) * rc_.optim.n_steps; }
+  int64_t first_env() const { return int64_t(tasks_.first) * rc_.env.envs_per_task; }
+  int64_t all_envs() const { return int64_t(tasks_.total) * rc_.env.envs_per_task; }
+  void window_across_ranks(const algos::MsolUpdateStats& st);
+  torch::Tensor obs_across_ranks() const;
   torch::Tensor rollout();  // returns the bootstrap value V(s_{t+k}, z_{t+k-1})
   void reset_tasks();
   OptionPair closest_options();  // the collapse measure of the priors on the last rollout's states
@@ -142,6 +177,8 @@ class MsolLearner : public Learner {
   models::HierarchicalPolicy policy_;
   PhasePlan plan_;
   PhaseSettings settings_;
+  const ProcessGroup* group_;  // null: this process runs every task
+  TaskRange tasks_;            // this rank's tasks of the phase (all of them in one process)
   envs::VecEnv env_;
   at::Generator gen_;
   std::unique_ptr<algos::MsolUpdater> updater_;
@@ -176,8 +213,21 @@ void MsolLearner::setup(bool hierarchical) {
     o.gae_lambda = rc_.ppo.gae_lambda;
     updater_ = algos::make_ppo_updater(std::move(params), settings_.lr, rc_.ppo.adam_eps, o);
   } else {
-    updater_ = algos::make_a2c_updater(std::move(params), {settings_.lr, rc_.optim.rms_alpha, rc_.optim.rms_eps,
-                                                           rc_.optim.max_grad_norm, rc_.optim.gamma});
+    algos::A2cSettings a2c{settings_.lr, rc_.optim.rms_alpha, rc_.optim.rms_eps, rc_.optim.max_grad_norm,
+                           rc_.optim.gamma, nullptr};
+    if (group_) {
+      // This rank's loss is the mean over its rows: weighted by its share, the ranks' gradients sum to the
+      // gradient of the mean over all rows, and every rank takes the same optimiser step on every parameter.
+      const double share = double(tasks_.count) / double(tasks_.total);
+      a2c.reduce_gradients = [group = group_, share](const std::vector<torch::Tensor>& p) {
+        all_reduce_gradients(*group, p, share);
+      };
+    }
+    updater_ = algos::make_a2c_updater(std::move(params), a2c);
+  }
+  if (group_) {
+    policy_->set_task_window(tasks_.first, tasks_.count);
+    step_.act.rows = {first_env(), all_envs()};  // every rank draws every row's numbers, as one process does
   }
   step_.act.hierarchical = hierarchical;
   step_.act.fixed_termination_prior = !plan_.transfer;
@@ -197,12 +247,12 @@ void MsolLearner::setup(bool hierarchical) {
   z_cur_ = torch::full({n}, policy_->config().num_options, torch::kInt64);
   window_ = torch::zeros({kSlots}, torch::kFloat64);
   master_entropy_ = torch::zeros({steps, n});
-  if (hierarchical) option_stats_.emplace(policy_->config().num_options, n);
+  if (hierarchical) option_stats_.emplace(policy_->config().num_options, int(all_envs()));
   env_.reset();
 }
 
 void MsolLearner::reset_tasks() {
-  const int tasks = env_.num_tasks();
+  const int tasks = tasks_.total;  // every rank resets every task's heads: all ranks hold every parameter
   const int count = std::min(settings_.tasks_per_reset, tasks);
   std::vector<torch::Tensor> head_params;
   for (auto* heads : {&policy_->master_, &policy_->value_, &policy_->option_policy_, &policy_->termination_})
@@ -273,7 +323,7 @@ void MsolLearner::update(int64_t u) {
   if (!plan_.transfer && settings_.task_reset_interval > 0 && u > 0 && u % settings_.task_reset_interval == 0)
     reset_tasks();
   step_.bootstrap = rollout();
-  if (option_stats_)  // integer counters over the [S, N] buffers: no tensor reads per step
+  if (option_stats_ && !group_)  // integer counters over the [S, N] buffers: no tensor reads per step
     option_stats_->add({rc_.optim.n_steps, z_.data_ptr<int64_t>(), b_.data_ptr<float>(), done_.data_ptr<float>(),
                         kl_option_.data_ptr<float>(), master_entropy_.data_ptr<float>()});
   step_.regularised_reward = reward_;
@@ -282,10 +332,49 @@ void MsolLearner::update(int64_t u) {
                                    last_obs_,        last_z_prev_};
   const algos::MsolUpdateStats st = updater_->update(*policy_, rollout, step_, gen_);
   torch::NoGradGuard no_grad;
+  if (group_) return window_across_ranks(st);
   window_ += torch::stack({st.value, st.policy, st.prior, st.entropy, kl_option_.mean(),
                            (kl_termination_ * mask_).sum() / mask_.sum().clamp_min(1.0), (b_ * mask_).sum(),
                            mask_.sum(), st.grad_norm})
                  .to(torch::kFloat64);
+}
+
+// The window's sums as one process has them: this rank's loss terms weighted by its share of the rows, the
+// counts summed, and the option diagnostics fed with every rank's [S, N] buffers, all in one sum over ranks.
+void MsolLearner::window_across_ranks(const algos::MsolUpdateStats& st) {
+  const double share = double(tasks_.count) / double(tasks_.total);
+  const int64_t steps = rc_.optim.n_steps, all = all_envs(), n = env_.num_envs();
+  constexpr int64_t kSums = 8;
+  const int64_t per_step = option_stats_ ? 5 : 0;
+  torch::Tensor buf = torch::zeros({kSums + per_step * steps * all}, torch::kFloat64);
+  buf.narrow(0, 0, kSums).copy_(torch::stack({st.value * share, st.policy * share, st.prior * share, st.entropy * share,
+                                              kl_option_.sum() / double(steps * all), (kl_termination_ * mask_).sum(),
+                                              mask_.sum(), (b_ * mask_).sum()}));
+  torch::Tensor buffers = buf.narrow(0, kSums, per_step * steps * all).view({per_step, steps, all});
+  if (option_stats_) {
+    int k = 0;
+    for (const torch::Tensor* t : {&z_, &b_, &done_, &kl_option_, &master_entropy_}) buffers[k++].narrow(1, first_env(), n).copy_(*t);
+  }
+  group_->all_reduce(buf, "the metrics");
+  const double* v = buf.data_ptr<double>();
+  window_ += torch::tensor({v[0], v[1], v[2], v[3], v[4], v[5] / std::max(v[6], 1.0), v[7], v[6], st.grad_norm.item<double>()},
+                           torch::kFloat64);
+  if (option_stats_) {
+    const torch::Tensor z = buffers[0].to(torch::kInt64).contiguous();
+    const torch::Tensor f = buffers.narrow(0, 1, 4).to(torch::kFloat).contiguous();
+    option_stats_->add({rc_.optim.n_steps, z.data_ptr<int64_t>(), f[0].data_ptr<float>(), f[1].data_ptr<float>(),
+                        f[2].data_ptr<float>(), f[3].data_ptr<float>()});
+  }
+}
+
+// The last rollout's observations of every rank's envs, [S, N, ...] (the priors' collapse measure reads them).
+torch::Tensor MsolLearner::obs_across_ranks() const {
+  std::vector<int64_t> shape = obs_.sizes().vec();
+  shape[1] = all_envs();
+  torch::Tensor all = torch::zeros(shape, torch::kFloat64);
+  all.narrow(1, first_env(), env_.num_envs()).copy_(obs_);
+  group_->all_reduce(all, "the observations");
+  return all.to(obs_.scalar_type());
 }
 
 std::vector<double> MsolLearner::take_window(int64_t window_updates) {
@@ -307,8 +396,9 @@ std::vector<double> MsolLearner::take_window(int64_t window_updates) {
 }
 
 OptionPair MsolLearner::closest_options() {
-  const int64_t rows = obs_.size(0) * obs_.size(1);
-  return prior_option_distances(*policy_, obs_.view({rows, obs_.size(2)})).closest;
+  const torch::Tensor obs = group_ ? obs_across_ranks() : obs_;
+  const int64_t rows = obs.size(0) * obs.size(1);
+  return prior_option_distances(*policy_, obs.view({rows, obs.size(2)})).closest;
 }
 
 std::string MsolLearner::non_finite() const {
@@ -352,7 +442,7 @@ std::pair<PolicyStructure, models::HierarchicalPolicy> read_policy(const Checkpo
 class MsolMethod : public Method {
  public:
   MsolMethod(const MethodContext& ctx, MsolVariant variant)
-      : rc_(ctx.rc), family_(ctx.family), variant_(variant) {}
+      : rc_(ctx.rc), family_(ctx.family), variant_(variant), group_(ctx.group) {}
 
   std::vector<std::string> metric_columns() const override {
     std::vector<std::string> c = {"value_loss", "policy_loss", "prior_loss", "entropy", "kl_option",
@@ -413,7 +503,7 @@ class MsolMethod : public Method {
   }
 
   std::unique_ptr<Learner> learner(const PhasePlan& plan) override {
-    return std::make_unique<MsolLearner>(rc_, family_, policy_, plan, variant_ == MsolVariant::Msol);
+    return std::make_unique<MsolLearner>(rc_, family_, policy_, plan, variant_ == MsolVariant::Msol, group_);
   }
   int64_t frames_per_update(const PhasePlan&) const override {
     return int64_t(rc_.env.envs_per_task) * rc_.optim.n_steps;
@@ -459,6 +549,7 @@ class MsolMethod : public Method {
   const RunConfig& rc_;
   const envs::TaskFamily& family_;
   MsolVariant variant_;
+  const ProcessGroup* group_;
   PolicyStructure structure_;
   models::HierarchicalPolicy policy_{nullptr};
 };

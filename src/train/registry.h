@@ -15,12 +15,14 @@
 namespace msol::train {
 
 class Method;
+class ProcessGroup;
 
 // What a method is made from.
 struct MethodContext {
   const io::Config& config;
   const RunConfig& rc;
   const envs::TaskFamily& family;
+  const ProcessGroup* group = nullptr;  // one rank of a run across processes (train/distributed.h)
 };
 
 struct MethodInfo {

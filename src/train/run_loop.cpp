@@ -16,6 +16,7 @@
 #include "io/metrics.h"
 #include "io/progress.h"
 #include "io/tensorboard.h"
+#include "train/distributed.h"
 #include "train/registry.h"
 #include "train/threads.h"
 
@@ -223,7 +224,10 @@ std::string scalar_tag(const std::string& column) {
 class RunDirectory {
  public:
   RunDirectory(const io::Config& config, const RunOptions& options, const std::string& from)
-      : config_(config), dir_(options.out_dir), resume_(options.resume), from_(from) {}
+      : config_(config), dir_(options.out_dir), resume_(options.resume), from_(from),
+        writes_(!options.group || options.group->writes()) {}
+
+  bool writes() const { return writes_; }  // false on the ranks of a run across processes but rank 0
 
   const fs::path& path() const { return dir_; }
   fs::path checkpoints() const { return dir_ / "checkpoints"; }
@@ -231,6 +235,7 @@ class RunDirectory {
   // Creates the directory (config.toml, run.json naming --from) or reopens it, dropping metrics rows written
   // after the resume point (run step `resumed_step`).
   void open(const std::vector<std::string>& columns, int64_t resumed_step, bool tensorboard) {
+    if (!writes_) return;
     const std::string metrics = (dir_ / "metrics.csv").string();
     columns_ = columns;
     if (resume_) {
@@ -251,6 +256,7 @@ class RunDirectory {
 
   // A metrics row, and the same numbers (but NaN) as TensorBoard scalars at the row's step.
   void write_row(int64_t step, const std::vector<io::CsvCell>& row) {
+    if (!writes_) return;
     csv_->write_row(row);
     if (!events_) return;
     std::vector<std::pair<std::string, float>> scalars;
@@ -273,6 +279,7 @@ class RunDirectory {
   fs::path dir_;
   bool resume_;
   std::string from_;
+  bool writes_;
   std::vector<std::string> columns_;
   std::optional<io::CsvWriter> csv_;
   std::optional<io::EventWriter> events_;
@@ -371,7 +378,7 @@ RunSummary Run::execute() {
   torch::manual_seed(rc_.seed);
   family_ = envs::make_family(rc_.env.family, rc_.env.family_settings);
   max_tasks_ = int(std::max(family_->tasks(envs::Phase::Train).size(), family_->tasks(envs::Phase::Test).size()));
-  method_ = info.make(MethodContext{config_, rc_, *family_});
+  method_ = info.make(MethodContext{config_, rc_, *family_, options_.group});
   method_->check_from(!from_.empty());
   if (options_.resume) resume_ = find_resume_point(dir_.path(), rc_);
   start_networks();
@@ -399,6 +406,7 @@ RunSummary Run::execute() {
 }
 
 void Run::write_summary(const nlohmann::json& extra) const {
+  if (!dir_.writes()) return;
   nlohmann::json j;
   j["train_return"] = summary_.train ? nlohmann::json(summary_.train->final_eval_return) : nlohmann::json(nullptr);
   j["transfer_return"] = summary_.transfer ? nlohmann::json(summary_.transfer->final_eval_return) : nlohmann::json(nullptr);
@@ -457,7 +465,8 @@ void Run::save(const PhasePlan& plan, Learner& learner, const LoopState& loop, c
                       {"structure", method_->structure()}, {"config", config_.to_json()}, {"loop", saved.to_json()},
                       {"summary_so_far", phases_}});
   w.model(method_->model());
-  learner.save(w);
+  learner.save(w);  // a collective across processes: every rank's engine goes into rank 0's checkpoint
+  if (!dir_.writes()) return;
   try {
     w.write((dir_.checkpoints() / file).string());
   } catch (const io::IoError& e) {
@@ -475,7 +484,7 @@ PhaseSummary Run::run_phase(const PhasePlan& plan, const Checkpoint* resumed) {
   }
   p.per_update = method_->frames_per_update(plan);
   p.updates = plan.frames_per_task / p.per_update;
-  p.tasks = p.learner->engine().num_tasks();
+  p.tasks = p.learner->num_tasks();
   if (!options_.quiet) p.progress = std::make_unique<io::Progress>(plan.name, double(p.updates * p.per_update));
   p.t0 = std::chrono::steady_clock::now();
   for (int64_t u = first; u < p.updates; ++u) {
@@ -518,7 +527,7 @@ void Run::after_update(const PhasePlan& plan, ActivePhase& p, int64_t done) {
     const MetricRow row{plan.step_offset + done, plan.name, done, frames, eval_return,
                         p.learner->take_window(p.loop.window_updates), fps, p.elapsed()};
     try {
-      dir_.write_row(row.step, csv_row(row, p.learner->engine().take_stats(), max_tasks_));
+      dir_.write_row(row.step, csv_row(row, p.learner->take_stats(), max_tasks_));
     } catch (const io::IoError& e) {
       stop_on_write_failure(plan.name, done, e, dir_.path());
     }
@@ -531,12 +540,18 @@ void Run::after_update(const PhasePlan& plan, ActivePhase& p, int64_t done) {
   const bool caller_stops =
       options_.on_progress && !options_.on_progress({plan.name, done, p.updates, frames, p.updates * p.per_update,
                                                      recent_return(p.learner->engine()), p.loop.last_eval, fps});
-  const int signal =
+  int signal =
       g_stop_signal.load() ? g_stop_signal.load() : (updates_here_ == stop_after_ || caller_stops ? SIGTERM : 0);
+  if (options_.group) {
+    // Every rank stops after the same update, whichever of them the signal reached.
+    torch::Tensor any = torch::full({1}, signal ? 1.0 : 0.0, torch::kFloat64);
+    options_.group->all_reduce(any, "the stop signal");
+    if (!signal && any.item<double>() > 0) signal = SIGTERM;
+  }
   if ((p.loop.checkpoint.due(frames) || signal) && !last) {
     guard(plan, *p.learner, done, true);
     save(plan, *p.learner, p.loop, io::checkpoint_file_name(plan.name, done), done, p.elapsed());
-    io::prune_checkpoints(dir_.checkpoints().string(), plan.name, size_t(rc_.keep_checkpoints));
+    if (dir_.writes()) io::prune_checkpoints(dir_.checkpoints().string(), plan.name, size_t(rc_.keep_checkpoints));
   }
   if (signal && !last) {
     if (p.progress) p.progress->finish();

@@ -24,6 +24,8 @@
 
 namespace msol::train {
 
+class ProcessGroup;  // train/distributed.h
+
 // Where a phase stands after an update, for a caller's own progress display (the Python API's callback).
 struct ProgressReport {
   std::string phase;                  // "train" | "transfer"
@@ -45,6 +47,9 @@ struct RunOptions {
   int64_t poison_after_updates = -1;
   // Called after every update; returning false stops the run as SIGTERM does (checkpoint written, Interrupted).
   std::function<bool(const ProgressReport&)> on_progress;
+  // One rank of a run across processes (train/distributed.h); null: the run is this process alone. Rank 0
+  // writes the run directory; every rank reads it to resume.
+  const ProcessGroup* group = nullptr;
 };
 
 // SIGINT/SIGTERM arrived: the current update was finished, a checkpoint written and the logs flushed.
@@ -104,6 +109,10 @@ class Learner {
  public:
   virtual ~Learner() = default;
   virtual envs::VecEnv& engine() = 0;
+  // The phase's tasks and their episode statistics since the last call: the engine's, or across processes
+  // every rank's (the engine holds this rank's tasks only).
+  virtual int num_tasks() { return engine().num_tasks(); }
+  virtual std::vector<envs::TaskEpisodeStats> take_stats() { return engine().take_stats(); }
   virtual void update(int64_t update) = 0;  // update number `update` (from 0) of the phase, into the window
   // The method's metrics columns for the `updates` updates since the last row; the window then starts afresh.
   virtual std::vector<double> take_window(int64_t updates) = 0;

@@ -1,0 +1,302 @@
+// The Gloo process group, its TCPStore rendezvous from the environment, and the learner's collectives.
+#include "train/distributed.h"
+
+#include <fmt/format.h>
+#include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
+#include <torch/csrc/distributed/c10d/TCPStore.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <nlohmann/json.hpp>
+
+#include "envs/task_family.h"
+#include "train/registry.h"
+#include "train/run_config.h"
+
+namespace msol::train {
+namespace {
+
+int parse_int(const char* name, const char* value, int lo, int hi) {
+  char* end = nullptr;
+  const long v = std::strtol(value, &end, 10);
+  if (!*value || *end || v < lo || v > hi)
+    throw std::invalid_argument(fmt::format("{}={}: not an integer in {}..{}; set it to one", name, value, lo, hi));
+  return int(v);
+}
+
+// The one line of an exception: c10's carry a backtrace after the first line.
+std::string first_line(const std::exception& e) {
+  std::string s = e.what();
+  if (const auto* c = dynamic_cast<const c10::Error*>(&e)) s = c->what_without_backtrace();
+  const size_t nl = s.find('\n');
+  return nl == std::string::npos ? s : s.substr(0, nl);
+}
+
+std::chrono::milliseconds millis(double seconds) { return std::chrono::milliseconds(int64_t(seconds * 1000.0)); }
+
+}  // namespace
+
+std::string first_slurm_host(const std::string& nodelist) {
+  // The first entry ends at a comma outside brackets; a bracket holds ranges of which the first start counts.
+  const size_t bracket = nodelist.find('[');
+  const size_t comma = nodelist.find(',');
+  if (bracket == std::string::npos || (comma != std::string::npos && comma < bracket))
+    return nodelist.substr(0, comma);
+  const std::string prefix = nodelist.substr(0, bracket);
+  const size_t end = nodelist.find_first_of("-,]", bracket + 1);
+  return prefix + nodelist.substr(bracket + 1, end == std::string::npos ? std::string::npos : end - bracket - 1);
+}
+
+std::optional<DistributedSetup> distributed_setup_from_env(const std::function<const char*(const char*)>& env_fn) {
+  const auto env = [&env_fn](const char* name) -> const char* {
+    const char* v = env_fn ? env_fn(name) : std::getenv(name);
+    return v && *v ? v : nullptr;
+  };
+  DistributedSetup s;
+  if (const char* t = env("MSOL_DIST_TIMEOUT")) s.timeout_seconds = parse_int("MSOL_DIST_TIMEOUT", t, 1, 86400);
+  const char* world = env("WORLD_SIZE");
+  const char* slurm_tasks = env("SLURM_STEP_NUM_TASKS") ? env("SLURM_STEP_NUM_TASKS") : env("SLURM_NTASKS");
+  if (world) {
+    s.world = parse_int("WORLD_SIZE", world, 1, 4096);
+    const char* rank = env("RANK");
+    if (!rank) throw std::invalid_argument(fmt::format("WORLD_SIZE={} but RANK is not set; set RANK=0..{} in each process",
+                                                       s.world, s.world - 1));
+    s.rank = parse_int("RANK", rank, 0, 4095);
+    if (s.rank >= s.world)
+      throw std::invalid_argument(fmt::format("RANK={} is not below WORLD_SIZE={}; ranks are 0..{}", s.rank, s.world,
+                                              s.world - 1));
+    if (s.world == 1) return std::nullopt;
+    const char* addr = env("MASTER_ADDR");
+    const char* port = env("MASTER_PORT");
+    if (!addr || !port)
+      throw std::invalid_argument(fmt::format("WORLD_SIZE={}: {} is not set; set MASTER_ADDR and MASTER_PORT to the host "
+                                              "and a free port of rank 0 (e.g. MASTER_ADDR=127.0.0.1 MASTER_PORT=29500)",
+                                              s.world, addr ? "MASTER_PORT" : "MASTER_ADDR"));
+    s.master_addr = addr;
+    s.master_port = parse_int("MASTER_PORT", port, 1, 65535);
+    return s;
+  }
+  if (!slurm_tasks || !env("SLURM_PROCID")) return std::nullopt;
+  s.world = parse_int("SLURM_NTASKS", slurm_tasks, 1, 4096);
+  if (s.world == 1) return std::nullopt;
+  s.rank = parse_int("SLURM_PROCID", env("SLURM_PROCID"), 0, s.world - 1);
+  const char* nodes = env("SLURM_STEP_NODELIST") ? env("SLURM_STEP_NODELIST") : env("SLURM_NODELIST");
+  if (env("MASTER_ADDR")) s.master_addr = env("MASTER_ADDR");
+  else if (nodes) s.master_addr = first_slurm_host(nodes);
+  else throw std::invalid_argument("a Slurm step of several tasks without SLURM_NODELIST: set MASTER_ADDR to the host of rank 0");
+  if (env("MASTER_PORT")) {
+    s.master_port = parse_int("MASTER_PORT", env("MASTER_PORT"), 1, 65535);
+  } else {
+    const char* job = env("SLURM_JOB_ID");
+    if (!job) throw std::invalid_argument("a Slurm step of several tasks without SLURM_JOB_ID: set MASTER_PORT to a free port");
+    s.master_port = 20000 + int(std::strtoul(job, nullptr, 10) % 40000);  // one port per job, above the usual ones
+  }
+  return s;
+}
+
+TaskRange split_tasks(int tasks, int rank, int world) {
+  const int base = tasks / world, extra = tasks % world;
+  return {rank * base + std::min(rank, extra), base + (rank < extra ? 1 : 0), tasks};
+}
+
+void check_distributed_config(const io::Config& config, int world) {
+  const std::string algo = config.get_string("algo");
+  if (algo != "msol" && algo != "distral" && algo != "flat")
+    throw io::ConfigError(fmt::format("algo = \"{}\" cannot run across processes (WORLD_SIZE={}): only msol, distral "
+                                      "and flat can; run it in one process, without WORLD_SIZE",
+                                      algo, world));
+  const RunConfig rc = resolve_run_config(config);
+  if (rc.ppo.enabled)
+    throw io::ConfigError(fmt::format("ppo.enabled = true cannot run across processes (WORLD_SIZE={}) yet: use the A2C "
+                                      "update (ppo.enabled = false), or run it in one process, without WORLD_SIZE",
+                                      world));
+  const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
+  for (const auto& [on, phase] : {std::pair{rc.run_train, envs::Phase::Train}, std::pair{rc.run_transfer, envs::Phase::Test}}) {
+    const int tasks = int(family->tasks(phase).size());
+    if (on && tasks < world)
+      throw io::ConfigError(fmt::format("WORLD_SIZE={} is more ranks than the {} {} tasks of env.family = \"{}\"; run at "
+                                        "most {} ranks", world, tasks, envs::phase_name(phase), rc.env.family, tasks));
+  }
+}
+
+struct ProcessGroup::Impl {
+  c10::intrusive_ptr<c10d::TCPStore> store;
+  c10::intrusive_ptr<c10d::ProcessGroupGloo> group;
+};
+
+ProcessGroup::ProcessGroup(const DistributedSetup& setup) : setup_(setup), impl_(std::make_unique<Impl>()) {
+  try {
+    c10d::TCPStoreOptions o;
+    o.port = uint16_t(setup.master_port);
+    // Under torchrun its agent already serves the store on MASTER_PORT: every rank is then a client.
+    const char* agent = std::getenv("TORCHELASTIC_USE_AGENT_STORE");
+    const bool agent_store = agent && std::string(agent) == "True";
+    o.isServer = setup.rank == 0 && !agent_store;
+    if (!agent_store) o.numWorkers = size_t(setup.world);
+    o.waitWorkers = !agent_store;
+    o.timeout = millis(setup.timeout_seconds);
+    impl_->store = c10::make_intrusive<c10d::TCPStore>(setup.master_addr, o);
+    auto options = c10d::ProcessGroupGloo::Options::create(millis(setup.timeout_seconds));
+    const char* iface = std::getenv("GLOO_SOCKET_IFNAME");
+    const bool loopback = setup.master_addr.rfind("127.", 0) == 0 || setup.master_addr == "localhost";
+    options->devices.push_back(iface && *iface ? c10d::ProcessGroupGloo::createDeviceForInterface(iface)
+                               : loopback      ? c10d::ProcessGroupGloo::createDeviceForHostname("127.0.0.1")
+                                               : c10d::ProcessGroupGloo::createDefaultDevice());
+    options->threads = 1;
+    impl_->group = c10::make_intrusive<c10d::ProcessGroupGloo>(impl_->store, setup.rank, setup.world, options);
+  } catch (const std::exception& e) {
+    throw DistributedError(fmt::format(
+        "rank {} of {}: no rendezvous at {}:{} within {:.0f} s: {}; start all {} ranks with the same MASTER_ADDR and a "
+        "free MASTER_PORT (MSOL_DIST_TIMEOUT sets the wait)",
+        setup.rank, setup.world, setup.master_addr, setup.master_port, setup.timeout_seconds, first_line(e),
+        setup.world));
+  }
+}
+
+ProcessGroup::~ProcessGroup() = default;
+
+void ProcessGroup::fail(const std::string& what, const std::exception& e) const {
+  throw DistributedError(fmt::format(
+      "rank {} of {}: {} failed: {}; another rank has stopped, died or hung (see its output, timeout {:.0f} s); stop "
+      "every rank and continue the run with msol train --resume RUN_DIR on the same number of ranks",
+      setup_.rank, setup_.world, what, first_line(e), setup_.timeout_seconds));
+}
+
+void ProcessGroup::all_reduce(torch::Tensor& t, const char* what) const {
+  std::vector<at::Tensor> tensors = {t};
+  try {
+    impl_->group->allreduce(tensors)->wait();
+  } catch (const std::exception& e) {
+    fail(fmt::format("the sum of {} over the ranks", what), e);
+  }
+}
+
+std::vector<std::string> ProcessGroup::gather(const std::string& key, const std::string& mine) const {
+  std::vector<std::string> all;
+  const int64_t seq = gathers_++;
+  try {
+    if (setup_.rank != 0) {
+      impl_->store->set(fmt::format("{}/{}/{}", key, seq, setup_.rank), std::vector<uint8_t>(mine.begin(), mine.end()));
+      return all;
+    }
+    all.push_back(mine);
+    for (int r = 1; r < setup_.world; ++r) {
+      const std::string k = fmt::format("{}/{}/{}", key, seq, r);
+      const std::vector<uint8_t> v = impl_->store->get(k);
+      all.emplace_back(v.begin(), v.end());
+      impl_->store->deleteKey(k);
+    }
+  } catch (const std::exception& e) {
+    fail(fmt::format("gathering {}", key), e);
+  }
+  return all;
+}
+
+void all_reduce_gradients(const ProcessGroup& group, const std::vector<torch::Tensor>& params, double share) {
+  torch::NoGradGuard no_grad;
+  std::vector<torch::Tensor> grads;
+  for (const auto& p : params)
+    if (p.grad().defined()) grads.push_back(p.grad().reshape({-1}));
+  if (grads.empty()) return;
+  torch::Tensor flat = torch::cat(grads).mul_(share);
+  group.all_reduce(flat, "the gradients");
+  int64_t at = 0;
+  for (const auto& p : params) {
+    if (!p.grad().defined()) continue;
+    const int64_t n = p.grad().numel();
+    p.mutable_grad().copy_(flat.narrow(0, at, n).view_as(p.grad()));
+    at += n;
+  }
+}
+
+EvalResult reduce_evaluation(const ProcessGroup& group, const EvalResult& mine, const TaskRange& tasks) {
+  // [task returns..., optimum share, terminations, decisions]; every rank's optimum is its envs' mean.
+  torch::Tensor buf = torch::zeros({tasks.total + 3}, torch::kFloat64);
+  auto* v = buf.data_ptr<double>();
+  for (int k = 0; k < tasks.count; ++k) v[tasks.first + k] = mine.task_returns[size_t(k)];
+  v[tasks.total] = mine.optimal_return * tasks.count / tasks.total;
+  v[tasks.total + 1] = mine.terminations;
+  v[tasks.total + 2] = mine.decisions;
+  group.all_reduce(buf, "the evaluation");
+  EvalResult r;
+  r.task_returns.assign(v, v + tasks.total);
+  for (double t : r.task_returns) r.mean_return += t / double(r.task_returns.size());
+  r.optimal_return = v[tasks.total];
+  r.terminations = v[tasks.total + 1];
+  r.decisions = v[tasks.total + 2];
+  r.termination_rate = r.decisions > 0 ? r.terminations / r.decisions : 0.0;
+  return r;
+}
+
+std::vector<envs::TaskEpisodeStats> reduce_task_stats(const ProcessGroup& group,
+                                                      const std::vector<envs::TaskEpisodeStats>& mine,
+                                                      const TaskRange& tasks) {
+  torch::Tensor buf = torch::zeros({tasks.total, 3}, torch::kFloat64);
+  auto* v = buf.data_ptr<double>();
+  for (int k = 0; k < tasks.count; ++k) {
+    const envs::TaskEpisodeStats& s = mine[size_t(k)];
+    double* row = v + 3 * (tasks.first + k);
+    row[0] = double(s.episodes);
+    row[1] = s.return_sum;
+    row[2] = s.length_sum;
+  }
+  group.all_reduce(buf, "the episode statistics");
+  std::vector<envs::TaskEpisodeStats> all(size_t(tasks.total));
+  for (int t = 0; t < tasks.total; ++t) all[size_t(t)] = {int64_t(v[3 * t]), v[3 * t + 1], v[3 * t + 2]};
+  return all;
+}
+
+namespace {
+
+nlohmann::json engine_json(const envs::VecEnv::State& s, const std::vector<int64_t>& per_env) {
+  nlohmann::json stats = nlohmann::json::array();
+  for (const auto& t : s.stats) stats.push_back({t.episodes, t.return_sum, t.length_sum});
+  return {{"env_states", s.env_states}, {"rngs", s.rngs},           {"running_return", s.running_return},
+          {"last_return", s.last_return}, {"stats", stats},         {"episode_start", s.episode_start},
+          {"per_env", per_env}};
+}
+
+// Appends one rank's part. NaN survives CBOR (JSON text would not carry it).
+void append_engine(GatheredEngine& all, const nlohmann::json& j) {
+  auto append = [](auto& to, const nlohmann::json& from) {
+    for (const auto& x : from) to.push_back(x.get<typename std::decay_t<decltype(to)>::value_type>());
+  };
+  envs::VecEnv::State& s = all.state;
+  append(s.env_states, j.at("env_states"));
+  append(s.rngs, j.at("rngs"));
+  append(s.running_return, j.at("running_return"));
+  append(s.last_return, j.at("last_return"));
+  for (const auto& t : j.at("stats")) s.stats.push_back({t.at(0).get<int64_t>(), t.at(1).get<double>(), t.at(2).get<double>()});
+  append(s.episode_start, j.at("episode_start"));
+  append(all.per_env, j.at("per_env"));
+}
+
+}  // namespace
+
+GatheredEngine gather_engine(const ProcessGroup& group, const envs::VecEnv::State& mine,
+                             const std::vector<int64_t>& per_env) {
+  const std::vector<uint8_t> bytes = nlohmann::json::to_cbor(engine_json(mine, per_env));
+  GatheredEngine all;
+  for (const std::string& part : group.gather("the engine states", std::string(bytes.begin(), bytes.end())))
+    append_engine(all, nlohmann::json::from_cbor(part));
+  return all;
+}
+
+envs::VecEnv::State slice_engine(const envs::VecEnv::State& all, const TaskRange& tasks, int envs_per_task) {
+  const size_t first = size_t(tasks.first) * size_t(envs_per_task), n = size_t(tasks.count) * size_t(envs_per_task);
+  if (all.env_states.size() != size_t(tasks.total) * size_t(envs_per_task) || all.stats.size() != size_t(tasks.total))
+    throw std::invalid_argument(fmt::format("engine state is for {} envs of {} tasks, this run has {} tasks of {} envs",
+                                            all.env_states.size(), all.stats.size(), tasks.total, envs_per_task));
+  auto part = [first, n](const auto& v) { return std::decay_t<decltype(v)>(v.begin() + int64_t(first), v.begin() + int64_t(first + n)); };
+  envs::VecEnv::State s;
+  s.env_states = part(all.env_states);
+  s.rngs = part(all.rngs);
+  s.running_return = part(all.running_return);
+  s.last_return = part(all.last_return);
+  s.episode_start = part(all.episode_start);
+  s.stats.assign(all.stats.begin() + tasks.first, all.stats.begin() + tasks.first + tasks.count);
+  return s;
+}
+
+}  // namespace msol::train

@@ -1,0 +1,376 @@
+// One run across processes: 2 ranks of the built `msol` on loopback equal one process (metrics, networks,
+// evaluations), a killed rank makes the other exit with a message within the timeout, a run interrupted on both
+// ranks resumes to the uninterrupted result, and bad input is refused before any rendezvous.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <iterator>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "../common/shell.h"
+#include "../io/temp_dir.h"
+#include "test_support.h"
+#include "train/distributed.h"
+
+extern char** environ;
+
+namespace msol {
+namespace {
+
+namespace fs = std::filesystem;
+using io::testing::TempDir;
+using Clock = std::chrono::steady_clock;
+
+// A port nobody listens on now (the kernel's choice for port 0).
+int free_port() {
+  const int s = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = 0;
+  ::bind(s, reinterpret_cast<sockaddr*>(&a), sizeof a);
+  socklen_t len = sizeof a;
+  ::getsockname(s, reinterpret_cast<sockaddr*>(&a), &len);
+  ::close(s);
+  return ntohs(a.sin_port);
+}
+
+// `msol ARGS` as one process with extra environment variables, output to `log`.
+class Process {
+ public:
+  Process(const std::vector<std::string>& args, const std::map<std::string, std::string>& env, const fs::path& log)
+      : log_(log) {
+    std::vector<std::string> argv_s = {MSOL_BINARY};
+    argv_s.insert(argv_s.end(), args.begin(), args.end());
+    std::vector<std::string> env_s;
+    for (char** e = environ; *e; ++e) {
+      const std::string kv = *e;
+      if (!env.count(kv.substr(0, kv.find('=')))) env_s.push_back(kv);
+    }
+    for (const auto& [k, v] : env) env_s.push_back(k + "=" + v);
+    std::vector<char*> argv, envp;
+    for (auto& a : argv_s) argv.push_back(a.data());
+    for (auto& e : env_s) envp.push_back(e.data());
+    argv.push_back(nullptr);
+    envp.push_back(nullptr);
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_adddup2(&fa, 1, 2);
+    if (posix_spawn(&pid_, argv[0], &fa, nullptr, argv.data(), envp.data()) != 0) pid_ = -1;
+    posix_spawn_file_actions_destroy(&fa);
+  }
+  ~Process() {
+    if (pid_ > 0 && !status_) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+    }
+  }
+  void signal(int sig) const { ::kill(pid_, sig); }
+  // The exit status (128 + signal when killed), or nullopt if still running after `seconds`.
+  std::optional<int> wait(double seconds) {
+    const auto end = Clock::now() + std::chrono::duration<double>(seconds);
+    while (!status_) {
+      int st = 0;
+      if (::waitpid(pid_, &st, WNOHANG) == pid_) {
+        status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+        break;
+      }
+      if (Clock::now() > end) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return status_;
+  }
+  std::string output() const {
+    std::ifstream f(log_);
+    return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
+  }
+
+ private:
+  fs::path log_;
+  pid_t pid_ = -1;
+  std::optional<int> status_;
+};
+
+// Tiny Taxi MSOL: 12 tasks, small networks, both phases, task resets, periodic evaluations and checkpoints.
+fs::path write_tiny_config(const fs::path& dir, int train_frames = 600) {
+  const fs::path p = dir / "tiny.toml";
+  std::ofstream(p) << "base = \"" << MSOL_SOURCE_DIR << "/configs/taxi-msol.toml\"\n"
+                   << R"x(
+[model]
+hidden = 32
+hidden2 = 16
+option_embed = 8
+features = 32
+
+[train]
+frames_per_task = )x" << train_frames
+                   << R"x(
+task_reset_interval = 10
+
+[transfer]
+frames_per_task = 300
+
+[eval]
+interval_frames = 150
+episodes_per_task = 2
+
+[log]
+interval_frames = 60
+checkpoint_interval_frames = 150
+)x";
+  return p;
+}
+
+std::map<std::string, std::string> rank_env(int rank, int world, int port, int timeout = 30) {
+  return {{"WORLD_SIZE", std::to_string(world)}, {"RANK", std::to_string(rank)}, {"MASTER_ADDR", "127.0.0.1"},
+          {"MASTER_PORT", std::to_string(port)}, {"MSOL_DIST_TIMEOUT", std::to_string(timeout)}};
+}
+
+// Both ranks of `args`, to completion (or `seconds`); their exit statuses.
+std::vector<int> run_two_ranks(const std::vector<std::string>& args, const fs::path& logs, double seconds = 120) {
+  const int port = free_port();
+  Process r0(args, rank_env(0, 2, port), logs / "rank0.log"), r1(args, rank_env(1, 2, port), logs / "rank1.log");
+  const auto s0 = r0.wait(seconds), s1 = r1.wait(seconds);
+  if (!s0 || *s0 != 0) ADD_FAILURE() << "rank 0:\n" << r0.output();
+  if (!s1 || *s1 != 0) ADD_FAILURE() << "rank 1:\n" << r1.output();
+  return {s0.value_or(-1), s1.value_or(-1)};
+}
+
+bool close(const std::string& a, const std::string& b, double tol) {
+  if (a == b) return true;
+  char* end_a = nullptr;
+  char* end_b = nullptr;
+  const double x = std::strtod(a.c_str(), &end_a), y = std::strtod(b.c_str(), &end_b);
+  if (*end_a || *end_b || a.empty() || b.empty()) return false;
+  if (std::isnan(x) || std::isnan(y)) return std::isnan(x) && std::isnan(y);
+  return std::abs(x - y) <= tol * (1.0 + std::abs(y));
+}
+
+// metrics.csv of two runs row by row, every column but the timings.
+void expect_same_metrics(const fs::path& a, const fs::path& b, double tol = 1e-4) {
+  const auto ra = testing::read_csv(a / "metrics.csv"), rb = testing::read_csv(b / "metrics.csv");
+  ASSERT_EQ(ra.size(), rb.size());
+  ASSERT_GT(ra.size(), 5u);
+  for (size_t i = 0; i < ra.size(); ++i)
+    for (const auto& [column, value] : ra[i]) {
+      if (column == "fps" || column == "elapsed_s") continue;
+      EXPECT_TRUE(close(value, rb[i].at(column), tol)) << "row " << i << " " << column << ": " << value << " vs "
+                                                        << rb[i].at(column);
+    }
+}
+
+void expect_same_networks(const fs::path& a, const fs::path& b, double tol = 1e-4) {
+  const auto na = testing::network_tensors(a), nb = testing::network_tensors(b);
+  ASSERT_EQ(na.size(), nb.size());
+  for (const auto& [name, t] : na) {
+    ASSERT_TRUE(nb.count(name)) << name;
+    EXPECT_TRUE(torch::allclose(t, nb.at(name), tol, tol)) << name << " differs by "
+                                                          << (t - nb.at(name)).abs().max().item<double>();
+  }
+}
+
+void expect_same_evaluations(const fs::path& a, const fs::path& b) {
+  const auto ja = nlohmann::json::parse(std::ifstream(a / "summary.json"));
+  const auto jb = nlohmann::json::parse(std::ifstream(b / "summary.json"));
+  for (const char* phase : {"train", "transfer"}) {
+    const std::vector<double> ta = ja["phases"][phase]["eval_task_returns"], tb = jb["phases"][phase]["eval_task_returns"];
+    ASSERT_EQ(ta.size(), 12u);
+    ASSERT_EQ(ta.size(), tb.size());
+    for (size_t k = 0; k < ta.size(); ++k) EXPECT_NEAR(ta[k], tb[k], 1e-9) << phase << " task " << k;
+    EXPECT_NEAR(ja["phases"][phase]["eval_return"].get<double>(), jb["phases"][phase]["eval_return"].get<double>(), 1e-9);
+  }
+}
+
+size_t metrics_rows(const fs::path& run) {
+  std::ifstream f(run / "metrics.csv");
+  size_t lines = 0;
+  for (std::string l; std::getline(f, l);) ++lines;
+  return lines > 0 ? lines - 1 : 0;
+}
+
+TEST(Distributed, TwoRanksOnLoopbackEqualOneProcess) {
+  TempDir t;
+  const fs::path config = write_tiny_config(t.path());
+  ASSERT_EQ(testing::run_msol(config.string() + " --quiet --out " + t.file("one")).status, 0);
+  run_two_ranks({config.string(), "--quiet", "--out", t.file("two")}, t.path());
+  expect_same_metrics(t.path() / "one", t.path() / "two");
+  for (const char* ck : {"train-final.ckpt", "transfer-final.ckpt"})
+    expect_same_networks(t.path() / "one/checkpoints" / ck, t.path() / "two/checkpoints" / ck);
+  expect_same_evaluations(t.path() / "one", t.path() / "two");
+}
+
+TEST(Distributed, DistralOnTwoRanksEqualsOneProcess) {
+  TempDir t;
+  const fs::path config = write_tiny_config(t.path());
+  for (const std::string algo : {"distral"}) {
+    const std::string sets = " --set algo=" + algo + " --set model.options=1";
+    ASSERT_EQ(testing::run_msol(config.string() + sets + " --quiet --out " + t.file(algo + "1")).status, 0);
+    run_two_ranks({config.string(), "--set", "algo=" + algo, "--set", "model.options=1", "--quiet", "--out",
+                   t.file(algo + "2")},
+                  t.path());
+    expect_same_metrics(t.path() / (algo + "1"), t.path() / (algo + "2"));
+    expect_same_networks(t.path() / (algo + "1/checkpoints/transfer-final.ckpt"),
+                         t.path() / (algo + "2/checkpoints/transfer-final.ckpt"));
+  }
+}
+
+TEST(Distributed, AKilledRankMakesTheOtherExitNonZeroWithAMessageWithinTheTimeout) {
+  TempDir t;
+  const fs::path config = write_tiny_config(t.path(), 3000000);
+  const int port = free_port();
+  const std::vector<std::string> args = {config.string(), "--quiet", "--out", t.file("run")};
+  Process r0(args, rank_env(0, 2, port, 20), t.path() / "rank0.log"), r1(args, rank_env(1, 2, port, 20), t.path() / "rank1.log");
+  const auto started = Clock::now() + std::chrono::seconds(60);
+  while (metrics_rows(t.path() / "run") < 2 && Clock::now() < started)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  ASSERT_GE(metrics_rows(t.path() / "run"), 2u) << r0.output() << r1.output();
+  r1.signal(SIGKILL);
+  const auto t0 = Clock::now();
+  const auto status = r0.wait(40);
+  const double seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  ASSERT_TRUE(status.has_value()) << "rank 0 still runs 40 s after rank 1 was killed";
+  EXPECT_NE(*status, 0);
+  const std::string out = r0.output();
+  EXPECT_NE(out.find("rank 0 of 2"), std::string::npos) << out;
+  EXPECT_NE(out.find("another rank has stopped, died or hung"), std::string::npos) << out;
+  EXPECT_NE(out.find("--resume"), std::string::npos) << out;
+  std::printf("rank 0 exited %d, %.2f s after rank 1 was killed: %s", *status, seconds, out.c_str());
+}
+
+TEST(Distributed, ARunInterruptedOnBothRanksResumesOnTwoRanksToTheUninterruptedResult) {
+  TempDir t;
+  const fs::path config = write_tiny_config(t.path(), 6000);
+  ASSERT_EQ(testing::run_msol(config.string() + " --quiet --out " + t.file("one")).status, 0);
+  const int port = free_port();
+  const std::vector<std::string> args = {config.string(), "--quiet", "--out", t.file("two")};
+  {
+    Process r0(args, rank_env(0, 2, port), t.path() / "rank0.log"), r1(args, rank_env(1, 2, port), t.path() / "rank1.log");
+    const auto started = Clock::now() + std::chrono::seconds(60);
+    while (metrics_rows(t.path() / "two") < 12 && Clock::now() < started)
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    r0.signal(SIGTERM);
+    r1.signal(SIGTERM);
+    EXPECT_EQ(r0.wait(60), std::optional<int>(128 + SIGTERM)) << r0.output();
+    EXPECT_EQ(r1.wait(60), std::optional<int>(128 + SIGTERM)) << r1.output();
+    ASSERT_NE(r0.output().find("continue with: msol train --resume"), std::string::npos) << r0.output();
+  }
+  ASSERT_FALSE(fs::exists(t.path() / "two/summary.json")) << "the run ended before the signals arrived";
+  run_two_ranks({"--resume", t.file("two"), "--quiet"}, t.path());
+  expect_same_metrics(t.path() / "one", t.path() / "two");
+  expect_same_networks(t.path() / "one/checkpoints/transfer-final.ckpt", t.path() / "two/checkpoints/transfer-final.ckpt");
+  expect_same_evaluations(t.path() / "one", t.path() / "two");
+}
+
+TEST(Distributed, OneRankStoppingStopsEveryRankAfterTheSameUpdate) {
+  TempDir t;
+  const fs::path config = write_tiny_config(t.path());
+  const int port = free_port();
+  Process r0({config.string(), "--quiet", "--out", t.file("run")}, rank_env(0, 2, port), t.path() / "rank0.log");
+  Process r1({config.string(), "--quiet", "--out", t.file("run"), "--stop-after-updates", "17"}, rank_env(1, 2, port),
+             t.path() / "rank1.log");
+  EXPECT_EQ(r0.wait(60), std::optional<int>(128 + SIGTERM)) << r0.output();
+  EXPECT_EQ(r1.wait(60), std::optional<int>(128 + SIGTERM)) << r1.output();
+  EXPECT_NE(r0.output().find("after update 17"), std::string::npos) << r0.output();
+  EXPECT_TRUE(fs::exists(t.path() / "run/checkpoints" / io::checkpoint_file_name("train", 17)));
+}
+
+TEST(Distributed, BadEnvironmentAndUnsupportedRunsAreRefusedBeforeAnyRendezvous) {
+  TempDir t;
+  const fs::path config = write_tiny_config(t.path());
+  const std::string cmd = std::string(MSOL_BINARY) + " train " + config.string() + " --quiet --out " + t.file("run");
+  const auto r = [&cmd](const std::string& env, const std::string& extra = "") {
+    return testing::shell("env " + env + " " + cmd + extra);
+  };
+  auto res = r("WORLD_SIZE=2 RANK=2 MASTER_ADDR=127.0.0.1 MASTER_PORT=1");
+  EXPECT_EQ(res.status, 2);
+  EXPECT_NE(res.out.find("RANK=2 is not below WORLD_SIZE=2"), std::string::npos) << res.out;
+  res = r("WORLD_SIZE=2 RANK=0 MASTER_PORT=1");
+  EXPECT_EQ(res.status, 2);
+  EXPECT_NE(res.out.find("MASTER_ADDR is not set"), std::string::npos) << res.out;
+  res = r("WORLD_SIZE=2 MASTER_ADDR=127.0.0.1 MASTER_PORT=1");
+  EXPECT_EQ(res.status, 2);
+  EXPECT_NE(res.out.find("RANK is not set"), std::string::npos) << res.out;
+  res = r("WORLD_SIZE=13 RANK=0 MASTER_ADDR=127.0.0.1 MASTER_PORT=1");
+  EXPECT_EQ(res.status, 2);
+  EXPECT_NE(res.out.find("WORLD_SIZE=13 is more ranks than the 12 train tasks"), std::string::npos) << res.out;
+  for (const std::string algo : {"mlsh", "option-critic"}) {
+    res = r("WORLD_SIZE=2 RANK=0 MASTER_ADDR=127.0.0.1 MASTER_PORT=1", " --set algo=" + algo);
+    EXPECT_EQ(res.status, 2);
+    EXPECT_NE(res.out.find("algo = \"" + algo + "\" cannot run across processes"), std::string::npos) << res.out;
+    EXPECT_NE(res.out.find("without WORLD_SIZE"), std::string::npos) << res.out;
+  }
+  res = r("WORLD_SIZE=2 RANK=0 MASTER_ADDR=127.0.0.1 MASTER_PORT=1", " --set ppo.enabled=true");
+  EXPECT_EQ(res.status, 2);
+  EXPECT_NE(res.out.find("ppo.enabled = true cannot run across processes"), std::string::npos) << res.out;
+  EXPECT_FALSE(fs::exists(t.path() / "run"));
+}
+
+TEST(Distributed, RankZeroAloneGivesUpAfterTheTimeoutNamingTheAddress) {
+  TempDir t;
+  const fs::path config = write_tiny_config(t.path());
+  const auto t0 = Clock::now();
+  const auto res = testing::shell("env WORLD_SIZE=2 RANK=0 MASTER_ADDR=127.0.0.1 MASTER_PORT=" +
+                                  std::to_string(free_port()) + " MSOL_DIST_TIMEOUT=2 " + MSOL_BINARY + " train " +
+                                  config.string() + " --quiet --out " + t.file("run"));
+  EXPECT_EQ(res.status, 1);
+  EXPECT_LT(std::chrono::duration<double>(Clock::now() - t0).count(), 30.0);
+  EXPECT_NE(res.out.find("no rendezvous at 127.0.0.1"), std::string::npos) << res.out;
+}
+
+TEST(Distributed, SlurmStepsAndTorchrunVariablesGiveTheRankWorldAndRendezvous) {
+  const auto from = [](std::map<std::string, std::string> vars) {
+    return train::distributed_setup_from_env([vars](const char* k) -> const char* {
+      const auto it = vars.find(k);
+      return it == vars.end() ? nullptr : it->second.c_str();
+    });
+  };
+  EXPECT_FALSE(from({}).has_value());
+  EXPECT_FALSE(from({{"SLURM_NTASKS", "1"}, {"SLURM_PROCID", "0"}}).has_value());
+  const auto s = from({{"SLURM_NTASKS", "4"}, {"SLURM_PROCID", "3"}, {"SLURM_NODELIST", "node[07-09],gpu1"},
+                       {"SLURM_JOB_ID", "123"}});
+  ASSERT_TRUE(s.has_value());
+  EXPECT_EQ(s->rank, 3);
+  EXPECT_EQ(s->world, 4);
+  EXPECT_EQ(s->master_addr, "node07");
+  EXPECT_EQ(s->master_port, 20123);
+  const auto tr = from({{"WORLD_SIZE", "2"}, {"RANK", "1"}, {"MASTER_ADDR", "h"}, {"MASTER_PORT", "29501"},
+                        {"SLURM_NTASKS", "4"}, {"SLURM_PROCID", "3"}});
+  ASSERT_TRUE(tr.has_value());
+  EXPECT_EQ(tr->rank, 1);
+  EXPECT_EQ(tr->master_port, 29501);
+  EXPECT_EQ(train::first_slurm_host("a1,b2"), "a1");
+  EXPECT_EQ(train::first_slurm_host("n[3,5-6]"), "n3");
+  EXPECT_EQ(train::first_slurm_host("solo"), "solo");
+  EXPECT_THROW(from({{"WORLD_SIZE", "two"}}), std::invalid_argument);
+}
+
+TEST(Distributed, TasksSplitContiguouslyWithTheFirstRanksHoldingTheRemainder) {
+  const auto r = [](int tasks, int rank, int world) {
+    const train::TaskRange x = train::split_tasks(tasks, rank, world);
+    return std::pair{x.first, x.count};
+  };
+  EXPECT_EQ(r(12, 0, 2), (std::pair{0, 6}));
+  EXPECT_EQ(r(12, 1, 2), (std::pair{6, 6}));
+  EXPECT_EQ(r(12, 0, 5), (std::pair{0, 3}));
+  EXPECT_EQ(r(12, 1, 5), (std::pair{3, 3}));
+  EXPECT_EQ(r(12, 2, 5), (std::pair{6, 2}));
+  EXPECT_EQ(r(12, 4, 5), (std::pair{10, 2}));
+}
+
+}  // namespace
+}  // namespace msol
