@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <memory>
 #include <optional>
+#include <string>
 
 #include "apps/commands.h"
 #include "io/checkpoint_file.h"
@@ -103,7 +104,9 @@ int run_train(const TrainArgs& args) {
     return 1;
   } catch (const train::DistributedError& e) {
     // A peer is gone: tearing the process group down could wait on it, so exit now.
-    std::fprintf(stderr, "msol: error: %s\n", e.what());
+    std::string what = e.what();
+    if (const size_t at = what.find("RUN_DIR"); at != std::string::npos) what.replace(at, 7, options.out_dir);
+    std::fprintf(stderr, "msol: error: %s\n", what.c_str());
     std::fflush(nullptr);
     std::_Exit(1);
   }

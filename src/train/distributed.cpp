@@ -126,6 +126,7 @@ struct ProcessGroup::Impl {
 };
 
 ProcessGroup::ProcessGroup(const DistributedSetup& setup) : setup_(setup), impl_(std::make_unique<Impl>()) {
+  const auto t0 = std::chrono::steady_clock::now();
   try {
     c10d::TCPStoreOptions o;
     o.port = uint16_t(setup.master_port);
@@ -146,11 +147,12 @@ ProcessGroup::ProcessGroup(const DistributedSetup& setup) : setup_(setup), impl_
     options->threads = 1;
     impl_->group = c10::make_intrusive<c10d::ProcessGroupGloo>(impl_->store, setup.rank, setup.world, options);
   } catch (const std::exception& e) {
+    const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     throw DistributedError(fmt::format(
-        "rank {} of {}: no rendezvous at {}:{} within {:.0f} s: {}; start all {} ranks with the same MASTER_ADDR and a "
-        "free MASTER_PORT (MSOL_DIST_TIMEOUT sets the wait)",
-        setup.rank, setup.world, setup.master_addr, setup.master_port, setup.timeout_seconds, first_line(e),
-        setup.world));
+        "rank {} of {}: no rendezvous at {}:{} after {:.0f} s: {}; start all {} ranks with the same MASTER_ADDR and a "
+        "free MASTER_PORT (MSOL_DIST_TIMEOUT = {:.0f} s sets the wait)",
+        setup.rank, setup.world, setup.master_addr, setup.master_port, waited, first_line(e), setup.world,
+        setup.timeout_seconds));
   }
 }
 
@@ -159,7 +161,7 @@ ProcessGroup::~ProcessGroup() = default;
 void ProcessGroup::fail(const std::string& what, const std::exception& e) const {
   throw DistributedError(fmt::format(
       "rank {} of {}: {} failed: {}; another rank has stopped, died or hung (see its output, timeout {:.0f} s); stop "
-      "every rank and continue the run with msol train --resume RUN_DIR on the same number of ranks",
+      "every rank and continue the run with: msol train --resume RUN_DIR",
       setup_.rank, setup_.world, what, first_line(e), setup_.timeout_seconds));
 }
 

@@ -20,7 +20,8 @@
 
 namespace msol::train {
 
-// A collective that failed: a rank died, was killed, or did not answer within the timeout. One line.
+// A collective that failed: a rank died, was killed, or did not answer within the timeout. One line; the
+// caller puts the run directory in place of RUN_DIR.
 struct DistributedError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };

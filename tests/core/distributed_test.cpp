@@ -15,6 +15,7 @@
 #include <fstream>
 #include <iterator>
 #include <map>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -49,12 +50,12 @@ int free_port() {
   return ntohs(a.sin_port);
 }
 
-// `msol ARGS` as one process with extra environment variables, output to `log`.
+// `msol train ARGS` as one process with extra environment variables, output to `log`.
 class Process {
  public:
   Process(const std::vector<std::string>& args, const std::map<std::string, std::string>& env, const fs::path& log)
       : log_(log) {
-    std::vector<std::string> argv_s = {MSOL_BINARY};
+    std::vector<std::string> argv_s = {MSOL_BINARY, "train"};
     argv_s.insert(argv_s.end(), args.begin(), args.end());
     std::vector<std::string> env_s;
     for (char** e = environ; *e; ++e) {
@@ -107,9 +108,9 @@ class Process {
 };
 
 // Tiny Taxi MSOL: 12 tasks, small networks, both phases, task resets, periodic evaluations and checkpoints.
-fs::path write_tiny_config(const fs::path& dir, int train_frames = 600) {
-  const fs::path p = dir / "tiny.toml";
-  std::ofstream(p) << "base = \"" << MSOL_SOURCE_DIR << "/configs/taxi-msol.toml\"\n"
+fs::path write_tiny_config(const fs::path& dir, int train_frames = 600, const std::string& base = "taxi-msol") {
+  const fs::path p = dir / (base + "-tiny.toml");
+  std::ofstream(p) << "base = \"" << MSOL_SOURCE_DIR << "/configs/" << base << ".toml\"\n"
                    << R"x(
 [model]
 hidden = 32
@@ -141,14 +142,16 @@ std::map<std::string, std::string> rank_env(int rank, int world, int port, int t
           {"MASTER_PORT", std::to_string(port)}, {"MSOL_DIST_TIMEOUT", std::to_string(timeout)}};
 }
 
-// Both ranks of `args`, to completion (or `seconds`); their exit statuses.
-std::vector<int> run_two_ranks(const std::vector<std::string>& args, const fs::path& logs, double seconds = 120) {
+// Every rank of `args`, to completion (or `seconds`); a failure shows the rank's output.
+void run_ranks(const std::vector<std::string>& args, const fs::path& logs, int world = 2, double seconds = 120) {
   const int port = free_port();
-  Process r0(args, rank_env(0, 2, port), logs / "rank0.log"), r1(args, rank_env(1, 2, port), logs / "rank1.log");
-  const auto s0 = r0.wait(seconds), s1 = r1.wait(seconds);
-  if (!s0 || *s0 != 0) ADD_FAILURE() << "rank 0:\n" << r0.output();
-  if (!s1 || *s1 != 0) ADD_FAILURE() << "rank 1:\n" << r1.output();
-  return {s0.value_or(-1), s1.value_or(-1)};
+  std::vector<std::unique_ptr<Process>> ranks;
+  for (int r = 0; r < world; ++r)
+    ranks.push_back(std::make_unique<Process>(args, rank_env(r, world, port), logs / ("rank" + std::to_string(r) + ".log")));
+  for (int r = 0; r < world; ++r) {
+    const auto status = ranks[size_t(r)]->wait(seconds);
+    if (!status || *status != 0) ADD_FAILURE() << "rank " << r << ":\n" << ranks[size_t(r)]->output();
+  }
 }
 
 bool close(const std::string& a, const std::string& b, double tol) {
@@ -184,12 +187,12 @@ void expect_same_networks(const fs::path& a, const fs::path& b, double tol = 1e-
   }
 }
 
-void expect_same_evaluations(const fs::path& a, const fs::path& b) {
+void expect_same_evaluations(const fs::path& a, const fs::path& b, size_t train_tasks = 12, size_t test_tasks = 12) {
   const auto ja = nlohmann::json::parse(std::ifstream(a / "summary.json"));
   const auto jb = nlohmann::json::parse(std::ifstream(b / "summary.json"));
   for (const char* phase : {"train", "transfer"}) {
     const std::vector<double> ta = ja["phases"][phase]["eval_task_returns"], tb = jb["phases"][phase]["eval_task_returns"];
-    ASSERT_EQ(ta.size(), 12u);
+    ASSERT_EQ(ta.size(), std::string(phase) == "train" ? train_tasks : test_tasks);
     ASSERT_EQ(ta.size(), tb.size());
     for (size_t k = 0; k < ta.size(); ++k) EXPECT_NEAR(ta[k], tb[k], 1e-9) << phase << " task " << k;
     EXPECT_NEAR(ja["phases"][phase]["eval_return"].get<double>(), jb["phases"][phase]["eval_return"].get<double>(), 1e-9);
@@ -206,27 +209,45 @@ size_t metrics_rows(const fs::path& run) {
 TEST(Distributed, TwoRanksOnLoopbackEqualOneProcess) {
   TempDir t;
   const fs::path config = write_tiny_config(t.path());
-  ASSERT_EQ(testing::run_msol(config.string() + " --quiet --out " + t.file("one")).status, 0);
-  run_two_ranks({config.string(), "--quiet", "--out", t.file("two")}, t.path());
+  ASSERT_EQ(testing::run_msol("train " + config.string() + " --quiet --out " + t.file("one")).status, 0);
+  run_ranks({config.string(), "--quiet", "--out", t.file("two")}, t.path());
   expect_same_metrics(t.path() / "one", t.path() / "two");
   for (const char* ck : {"train-final.ckpt", "transfer-final.ckpt"})
     expect_same_networks(t.path() / "one/checkpoints" / ck, t.path() / "two/checkpoints" / ck);
   expect_same_evaluations(t.path() / "one", t.path() / "two");
 }
 
-TEST(Distributed, DistralOnTwoRanksEqualsOneProcess) {
+TEST(Distributed, TaxiDistralOnTwoRanksEqualsOneProcess) {
   TempDir t;
   const fs::path config = write_tiny_config(t.path());
-  for (const std::string algo : {"distral"}) {
-    const std::string sets = " --set algo=" + algo + " --set model.options=1";
-    ASSERT_EQ(testing::run_msol(config.string() + sets + " --quiet --out " + t.file(algo + "1")).status, 0);
-    run_two_ranks({config.string(), "--set", "algo=" + algo, "--set", "model.options=1", "--quiet", "--out",
-                   t.file(algo + "2")},
-                  t.path());
-    expect_same_metrics(t.path() / (algo + "1"), t.path() / (algo + "2"));
-    expect_same_networks(t.path() / (algo + "1/checkpoints/transfer-final.ckpt"),
-                         t.path() / (algo + "2/checkpoints/transfer-final.ckpt"));
-  }
+  ASSERT_EQ(testing::run_msol("train " + config.string() + " --set algo=distral --set model.options=1 --quiet --out " + t.file("one")).status, 0);
+  run_ranks({config.string(), "--set", "algo=distral", "--set", "model.options=1", "--quiet", "--out", t.file("two")},
+            t.path());
+  expect_same_metrics(t.path() / "one", t.path() / "two");
+  expect_same_networks(t.path() / "one/checkpoints/transfer-final.ckpt", t.path() / "two/checkpoints/transfer-final.ckpt");
+}
+
+// Taxi's tiny policies all time out at evaluation (-5); Moving Bandits' already differ per task.
+TEST(Distributed, MovingBanditsEvaluationsOnTwoRanksEqualOneProcessTaskByTask) {
+  TempDir t;
+  const fs::path config = write_tiny_config(t.path(), 600, "moving-bandits-msol");
+  ASSERT_EQ(testing::run_msol("train " + config.string() + " --quiet --out " + t.file("one")).status, 0);
+  run_ranks({config.string(), "--quiet", "--out", t.file("two")}, t.path());
+  expect_same_metrics(t.path() / "one", t.path() / "two");
+  expect_same_evaluations(t.path() / "one", t.path() / "two", 10, 10);
+  const auto j = nlohmann::json::parse(std::ifstream(t.path() / "one/summary.json"));
+  EXPECT_GT(j["train_return"].get<double>(), 0.0) << "every task returned 0: the comparison shows nothing";
+}
+
+// The generalisation split has 8 training and 4 test tasks: 3 ranks hold 3, 3, 2 and then 2, 1, 1.
+TEST(Distributed, ThreeRanksWithUnevenShareOfTheTasksEqualOneProcess) {
+  TempDir t;
+  const fs::path config = write_tiny_config(t.path(), 600, "taxi-gen-msol");
+  ASSERT_EQ(testing::run_msol("train " + config.string() + " --quiet --out " + t.file("one")).status, 0);
+  run_ranks({config.string(), "--quiet", "--out", t.file("three")}, t.path(), 3);
+  expect_same_metrics(t.path() / "one", t.path() / "three");
+  expect_same_networks(t.path() / "one/checkpoints/transfer-final.ckpt", t.path() / "three/checkpoints/transfer-final.ckpt");
+  expect_same_evaluations(t.path() / "one", t.path() / "three", 8, 4);
 }
 
 TEST(Distributed, AKilledRankMakesTheOtherExitNonZeroWithAMessageWithinTheTimeout) {
@@ -255,7 +276,7 @@ TEST(Distributed, AKilledRankMakesTheOtherExitNonZeroWithAMessageWithinTheTimeou
 TEST(Distributed, ARunInterruptedOnBothRanksResumesOnTwoRanksToTheUninterruptedResult) {
   TempDir t;
   const fs::path config = write_tiny_config(t.path(), 6000);
-  ASSERT_EQ(testing::run_msol(config.string() + " --quiet --out " + t.file("one")).status, 0);
+  ASSERT_EQ(testing::run_msol("train " + config.string() + " --quiet --out " + t.file("one")).status, 0);
   const int port = free_port();
   const std::vector<std::string> args = {config.string(), "--quiet", "--out", t.file("two")};
   {
@@ -270,15 +291,17 @@ TEST(Distributed, ARunInterruptedOnBothRanksResumesOnTwoRanksToTheUninterruptedR
     ASSERT_NE(r0.output().find("continue with: msol train --resume"), std::string::npos) << r0.output();
   }
   ASSERT_FALSE(fs::exists(t.path() / "two/summary.json")) << "the run ended before the signals arrived";
-  run_two_ranks({"--resume", t.file("two"), "--quiet"}, t.path());
+  run_ranks({"--resume", t.file("two"), "--quiet"}, t.path());
   expect_same_metrics(t.path() / "one", t.path() / "two");
   expect_same_networks(t.path() / "one/checkpoints/transfer-final.ckpt", t.path() / "two/checkpoints/transfer-final.ckpt");
   expect_same_evaluations(t.path() / "one", t.path() / "two");
 }
 
-TEST(Distributed, OneRankStoppingStopsEveryRankAfterTheSameUpdate) {
+// A checkpoint holds every rank's tasks, so a run of 2 ranks also continues in one process.
+TEST(Distributed, OneRankStoppingStopsEveryRankAfterTheSameUpdateAndOneProcessContinuesTheRun) {
   TempDir t;
   const fs::path config = write_tiny_config(t.path());
+  ASSERT_EQ(testing::run_msol("train " + config.string() + " --quiet --out " + t.file("one")).status, 0);
   const int port = free_port();
   Process r0({config.string(), "--quiet", "--out", t.file("run")}, rank_env(0, 2, port), t.path() / "rank0.log");
   Process r1({config.string(), "--quiet", "--out", t.file("run"), "--stop-after-updates", "17"}, rank_env(1, 2, port),
@@ -287,6 +310,9 @@ TEST(Distributed, OneRankStoppingStopsEveryRankAfterTheSameUpdate) {
   EXPECT_EQ(r1.wait(60), std::optional<int>(128 + SIGTERM)) << r1.output();
   EXPECT_NE(r0.output().find("after update 17"), std::string::npos) << r0.output();
   EXPECT_TRUE(fs::exists(t.path() / "run/checkpoints" / io::checkpoint_file_name("train", 17)));
+  ASSERT_EQ(testing::run_msol("train --resume " + t.file("run") + " --quiet").status, 0);
+  expect_same_metrics(t.path() / "one", t.path() / "run");
+  expect_same_networks(t.path() / "one/checkpoints/transfer-final.ckpt", t.path() / "run/checkpoints/transfer-final.ckpt");
 }
 
 TEST(Distributed, BadEnvironmentAndUnsupportedRunsAreRefusedBeforeAnyRendezvous) {
@@ -330,6 +356,7 @@ TEST(Distributed, RankZeroAloneGivesUpAfterTheTimeoutNamingTheAddress) {
   EXPECT_EQ(res.status, 1);
   EXPECT_LT(std::chrono::duration<double>(Clock::now() - t0).count(), 30.0);
   EXPECT_NE(res.out.find("no rendezvous at 127.0.0.1"), std::string::npos) << res.out;
+  EXPECT_FALSE(fs::exists(t.path() / "run")) << "nothing is written before every rank has joined";
 }
 
 TEST(Distributed, SlurmStepsAndTorchrunVariablesGiveTheRankWorldAndRendezvous) {
