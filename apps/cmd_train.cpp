@@ -55,8 +55,8 @@ int run_train(const TrainArgs& args) {
     }
     if (!args.config_path.empty()) config.merge_file(args.config_path);
     for (const auto& s : args.sets) config.set(s);
+    if (dist) train::check_distributed_config(config, dist->world);  // first: it names what cannot be distributed
     train::resolve_run_config(config);  // cross-key checks before anything is written
-    if (dist) train::check_distributed_config(config, dist->world);
   } catch (const io::ConfigError& e) {
     std::fprintf(stderr, "msol: config error: %s\n", e.what());
     return 2;

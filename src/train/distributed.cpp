@@ -108,8 +108,8 @@ void check_distributed_config(const io::Config& config, int world) {
                                       algo, world));
   const RunConfig rc = resolve_run_config(config);
   if (rc.ppo.enabled)
-    throw io::ConfigError(fmt::format("ppo.enabled = true cannot run across processes (WORLD_SIZE={}) yet: use the A2C "
-                                      "update (ppo.enabled = false), or run it in one process, without WORLD_SIZE",
+    throw io::ConfigError(fmt::format("optim.method = \"ppo\" cannot run across processes (WORLD_SIZE={}) yet: use "
+                                      "optim.method = \"a2c\", or run it in one process, without WORLD_SIZE",
                                       world));
   const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
   for (const auto& [on, phase] : {std::pair{rc.run_train, envs::Phase::Train}, std::pair{rc.run_transfer, envs::Phase::Test}}) {

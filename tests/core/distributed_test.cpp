@@ -340,9 +340,9 @@ TEST(Distributed, BadEnvironmentAndUnsupportedRunsAreRefusedBeforeAnyRendezvous)
     EXPECT_NE(res.out.find("algo = \"" + algo + "\" cannot run across processes"), std::string::npos) << res.out;
     EXPECT_NE(res.out.find("without WORLD_SIZE"), std::string::npos) << res.out;
   }
-  res = r("WORLD_SIZE=2 RANK=0 MASTER_ADDR=127.0.0.1 MASTER_PORT=1", " --set ppo.enabled=true");
+  res = r("WORLD_SIZE=2 RANK=0 MASTER_ADDR=127.0.0.1 MASTER_PORT=1", " --set optim.method=ppo");
   EXPECT_EQ(res.status, 2);
-  EXPECT_NE(res.out.find("ppo.enabled = true cannot run across processes"), std::string::npos) << res.out;
+  EXPECT_NE(res.out.find("optim.method = \"ppo\" cannot run across processes"), std::string::npos) << res.out;
   EXPECT_FALSE(fs::exists(t.path() / "run"));
 }
 
