@@ -58,6 +58,7 @@ class MsolEvalActor : public EvalActor {
   MsolEvalActor(models::HierarchicalPolicyImpl& policy, algos::ActOptions options)
       : policy_(policy), options_(options), gen_(at::make_generator<at::CPUGeneratorImpl>(0)) {
     options_.greedy = true;
+    options_.rows = {};  // the evaluation's own engine: its rows are all there are (a rank's training rows are not)
   }
   void act(const envs::VecEnv& env, int64_t* actions, float* decision, float* ended) override {
     torch::NoGradGuard no_grad;

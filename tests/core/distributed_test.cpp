@@ -107,7 +107,8 @@ class Process {
   std::optional<int> status_;
 };
 
-// Tiny Taxi MSOL: 12 tasks, small networks, both phases, task resets, periodic evaluations and checkpoints.
+// Tiny Taxi MSOL: 12 tasks, small networks, both phases, task resets, periodic evaluations and checkpoints. A
+// rank's evaluation has more envs (4 per task) than its training rows from the first env of its tasks onwards.
 fs::path write_tiny_config(const fs::path& dir, int train_frames = 600, const std::string& base = "taxi-msol") {
   const fs::path p = dir / (base + "-tiny.toml");
   std::ofstream(p) << "base = \"" << MSOL_SOURCE_DIR << "/configs/" << base << ".toml\"\n"
@@ -128,7 +129,7 @@ frames_per_task = 300
 
 [eval]
 interval_frames = 150
-episodes_per_task = 2
+episodes_per_task = 4
 
 [log]
 interval_frames = 60
