@@ -102,6 +102,29 @@ TEST(VecEnv, TaxiEnginePlacesThreeEnvsPerTaskContiguouslyInTaskOrder) {
   }
 }
 
+// One rank of a run across processes builds the engine of its tasks alone: the same envs, seeded the same.
+TEST(VecEnv, ATaskRangeEngineStepsExactlyAsThoseTasksOfTheWholeEngine) {
+  const auto family = make_family("taxi");
+  VecEnv whole(*family, Phase::Train, 3, 7, 2), part(*family, Phase::Train, 3, 7, 2, 4, 5);
+  ASSERT_EQ(part.num_envs(), 15);
+  EXPECT_EQ(part.num_tasks(), 5);
+  whole.reset();
+  part.reset();
+  std::vector<int64_t> actions(36);
+  for (int t = 0; t < 120; ++t) {
+    for (int i = 0; i < 36; ++i) actions[size_t(i)] = (i * 7 + t * 3) % 6;
+    whole.step(actions.data());
+    part.step(actions.data() + 12);
+    for (int i = 0; i < 15; ++i) {
+      ASSERT_EQ(part.obs_index()[i], whole.obs_index()[i + 12]) << "step " << t << " env " << i;
+      ASSERT_EQ(part.rewards()[i], whole.rewards()[i + 12]);
+    }
+  }
+  const std::vector<TaskEpisodeStats> ws = whole.take_stats(), ps = part.take_stats();
+  for (int k = 0; k < 5; ++k) EXPECT_EQ(ps[size_t(k)].episodes, ws[size_t(k + 4)].episodes);
+  EXPECT_THROW(VecEnv(*family, Phase::Train, 3, 7, 2, 10, 3), std::invalid_argument);
+}
+
 TEST(VecEnv, ResetMarksEveryEnvAsEpisodeStartAndWritesItsObservation) {
   const auto family = make_family("taxi");
   VecEnv v(*family, Phase::Train, 3, 2);
