@@ -166,10 +166,10 @@ bool close(const std::string& a, const std::string& b, double tol) {
 }
 
 // metrics.csv of two runs row by row, every column but the timings.
-void expect_same_metrics(const fs::path& a, const fs::path& b, double tol = 1e-4) {
+void expect_same_metrics(const fs::path& a, const fs::path& b, double tol = 1e-4, size_t min_rows = 6) {
   const auto ra = testing::read_csv(a / "metrics.csv"), rb = testing::read_csv(b / "metrics.csv");
   ASSERT_EQ(ra.size(), rb.size());
-  ASSERT_GT(ra.size(), 5u);
+  ASSERT_GE(ra.size(), min_rows);
   for (size_t i = 0; i < ra.size(); ++i)
     for (const auto& [column, value] : ra[i]) {
       if (column == "fps" || column == "elapsed_s") continue;
@@ -218,7 +218,7 @@ TEST(Distributed, TwoRanksOnLoopbackEqualOneProcess) {
   expect_same_evaluations(t.path() / "one", t.path() / "two");
 }
 
-TEST(Distributed, TaxiDistralOnTwoRanksEqualsOneProcess) {
+TEST(Distributed, TaxiDistralAndFlatOnTwoRanksEqualOneProcess) {
   TempDir t;
   const fs::path config = write_tiny_config(t.path());
   ASSERT_EQ(testing::run_msol("train " + config.string() + " --set algo=distral --set model.options=1 --quiet --out " + t.file("one")).status, 0);
@@ -226,6 +226,12 @@ TEST(Distributed, TaxiDistralOnTwoRanksEqualsOneProcess) {
             t.path());
   expect_same_metrics(t.path() / "one", t.path() / "two");
   expect_same_networks(t.path() / "one/checkpoints/transfer-final.ckpt", t.path() / "two/checkpoints/transfer-final.ckpt");
+  const fs::path flat = write_tiny_config(t.path(), 600, "taxi-flat");
+  ASSERT_EQ(testing::run_msol("train " + flat.string() + " --quiet --out " + t.file("flat1")).status, 0);
+  run_ranks({flat.string(), "--quiet", "--out", t.file("flat2")}, t.path());
+  expect_same_metrics(t.path() / "flat1", t.path() / "flat2", 1e-4, 3);
+  expect_same_networks(t.path() / "flat1/checkpoints/transfer-final.ckpt",
+                       t.path() / "flat2/checkpoints/transfer-final.ckpt");
 }
 
 // Taxi's tiny policies all time out at evaluation (-5); Moving Bandits' already differ per task.
