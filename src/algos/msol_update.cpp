@@ -27,6 +27,7 @@ class A2cUpdater : public MsolUpdater {
     stage.emplace(Stage::Backward);
     release_grads(params_);
     loss.total.backward();
+    if (settings_.reduce_gradients) settings_.reduce_gradients(params_);
     stage.emplace(Stage::Optimizer);
     const torch::Tensor grad_norm = opt_.clip_and_step(params_, settings_.max_grad_norm) * torch::ones({});
     return {loss.value.detach(), loss.policy.detach(), loss.prior.detach(), loss.entropy.detach(), grad_norm};
