@@ -7,10 +7,13 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
+#include <memory>
 #include <regex>
 #include <thread>
 
 #include "../common/shell.h"
+#include "exp/aggregate.h"
 #include "exp/launcher.h"
 #include "exp/status.h"
 #include "exp_fixture.h"
@@ -29,7 +32,7 @@ class SlurmCluster : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     if (geteuid() != 0) return;
-    dir_ = new TempDir();
+    dir_ = std::make_unique<TempDir>();
     const auto r = shell(kCluster + " start " + (dir_->path() / "cluster").string());
     started_ = r.status == 0;
     if (!started_) std::fprintf(stderr, "%s\n", r.out.c_str());
@@ -38,8 +41,7 @@ class SlurmCluster : public ::testing::Test {
   static void TearDownTestSuite() {
     if (!dir_) return;
     shell(kCluster + " stop " + (dir_->path() / "cluster").string());
-    delete dir_;
-    dir_ = nullptr;
+    dir_.reset();
   }
   void SetUp() override {
     if (geteuid() != 0) GTEST_SKIP() << "the Slurm daemons of the test cluster run as root";
@@ -61,7 +63,7 @@ class SlurmCluster : public ::testing::Test {
     return r.status == 0 && r.out.empty();
   }
 
-  static inline TempDir* dir_ = nullptr;
+  static inline std::unique_ptr<TempDir> dir_;
   static inline bool started_ = false;
 };
 
@@ -129,6 +131,43 @@ TEST_F(SlurmCluster, AnExperimentSubmittedCancelledAndResubmittedEndsWithTheLoca
     EXPECT_EQ(mine, slurp(local / "results" / "tiny" / f)) << f;
   }
   std::printf("%s", status.out.c_str());
+}
+
+// `srun -n 2 msol train`: Slurm's variables (SLURM_PROCID, SLURM_STEP_NUM_TASKS, the step's node list, a port
+// from the job id) make the two tasks the two ranks of one run, which evaluates as one process does.
+TEST_F(SlurmCluster, SrunOfTwoTasksTrainsOneRunOnTwoRanksThatEvaluatesAsOneProcess) {
+  write_tiny_experiments(root() / "srun");
+  const std::string train = " train " + (root() / "srun" / "configs" / "tiny.toml").string() +
+                            " --set phases=train --quiet --out ";
+  const fs::path one = root() / "srun" / "one", two = root() / "srun" / "two";
+  const auto a = shell(msol(train + one.string()));
+  ASSERT_EQ(a.status, 0) << a.out;
+  const auto b = shell("srun --ntasks=2 --cpus-per-task=1 --kill-on-bad-exit=1 " + msol(train + two.string()));
+  ASSERT_EQ(b.status, 0) << b.out;
+  std::printf("$ srun --ntasks=2 msol train tiny.toml ...\n%s", b.out.c_str());
+  EXPECT_TRUE(fs::exists(two / "summary.json"));
+  // Every metric but the timings, row by row (the ranks' gradient sums differ from one process in rounding).
+  const auto rows = [](const fs::path& dir) {
+    std::vector<std::vector<std::string>> table;
+    std::istringstream lines(slurp(dir / "metrics.csv"));
+    for (std::string line; std::getline(lines, line);) {
+      std::vector<std::string> cells;
+      std::istringstream cs(line);
+      for (std::string c; std::getline(cs, c, ',');) cells.push_back(c);
+      table.push_back(cells);
+    }
+    return table;
+  };
+  const auto m1 = rows(one), m2 = rows(two);
+  ASSERT_GE(m1.size(), 6u);
+  ASSERT_EQ(m1.size(), m2.size());
+  ASSERT_EQ(m1[0], m2[0]);
+  for (size_t i = 1; i < m1.size(); ++i)
+    for (size_t c = 0; c < m1[0].size(); ++c) {
+      if (m1[0][c] == "fps" || m1[0][c] == "elapsed_s" || m1[i][c] == m2[i][c]) continue;
+      const double x = std::atof(m1[i][c].c_str()), y = std::atof(m2[i][c].c_str());
+      EXPECT_NEAR(x, y, 1e-4 * (1 + std::abs(x))) << "row " << i << " " << m1[0][c];
+    }
 }
 
 }  // namespace
