@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "../common/shell.h"
+#include "../common/tiny_networks.h"
 #include "../io/temp_dir.h"
 #include "test_support.h"
 #include "train/distributed.h"
@@ -112,13 +113,7 @@ class Process {
 fs::path write_tiny_config(const fs::path& dir, int train_frames = 600, const std::string& base = "taxi-msol") {
   const fs::path p = dir / (base + "-tiny.toml");
   std::ofstream(p) << "base = \"" << MSOL_SOURCE_DIR << "/configs/" << base << ".toml\"\n"
-                   << R"x(
-[model]
-hidden = 32
-hidden2 = 16
-option_embed = 8
-features = 32
-
+                   << msol::testing::kTinyNetworks << R"x(
 [train]
 frames_per_task = )x" << train_frames
                    << R"x(

@@ -7,6 +7,7 @@
 #include <sstream>
 #include <string>
 
+#include "../common/tiny_networks.h"
 #include "../io/temp_dir.h"
 #include "exp/experiment.h"
 
@@ -27,13 +28,7 @@ inline std::string slurp(const std::filesystem::path& file) {
 // root/configs/{tiny,tiny-flat}.toml and root/experiments/{runs,tiny,tiny-train}.toml.
 inline std::filesystem::path write_tiny_experiments(const std::filesystem::path& root) {
   const std::string src = MSOL_SOURCE_DIR;
-  const std::string small = R"x(
-[model]
-hidden = 32
-hidden2 = 16
-option_embed = 8
-features = 32
-
+  const std::string small = std::string(msol::testing::kTinyNetworks) + R"x(
 [train]
 frames_per_task = 600
 task_reset_interval = 10
