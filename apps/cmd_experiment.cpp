@@ -331,7 +331,8 @@ void register_experiment(CLI::App& app) {
   sub->add_option("--partition", args->slurm.partition, "Slurm: the partition (default: the cluster's)");
   sub->add_option("--time", args->slurm.time, "Slurm: time limit of each run, HH:MM:SS (default: the partition's)");
   sub->add_option("--sbatch-arg", args->slurm.sbatch_args,
-                  "Slurm: a further sbatch argument for every job, e.g. --sbatch-arg=--account=rl (repeatable)");
+                  "Slurm: a further sbatch argument for every job, e.g. --sbatch-arg=--account=rl (repeatable)")
+      ->allow_extra_args(false);
   sub->add_flag("--aggregate-only", args->aggregate_only, "Write curves, tables and figures of the finished runs; run nothing");
   sub->add_option("--index", args->index, "`element`: the array element (default $SLURM_ARRAY_TASK_ID)");
   sub->callback([args, seeds, scale, dir] {
