@@ -332,6 +332,12 @@ Plan make_plan(const Catalogue& catalogue, const std::vector<std::string>& names
   return plan;
 }
 
+void refresh_states(Plan& plan) {
+  for (auto& r : plan.runs)
+    if (fs::exists(r.dir / "summary.json")) r.state = RunState::Finished;
+    else if (fs::exists(r.dir / "config.toml")) r.state = RunState::Interrupted;
+}
+
 void write_planned_configs(const Plan& plan) {
   for (const auto& r : plan.runs) {
     fs::create_directories(r.config_file.parent_path());

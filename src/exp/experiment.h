@@ -96,6 +96,9 @@ struct Plan {
 // the run and the key), reads each directory's state, and refuses a directory whose config differs from the
 // planned one (naming the first differing key). Writes nothing.
 Plan make_plan(const Catalogue& catalogue, const std::vector<std::string>& names, const PlanOptions& options);
+// Re-reads each run's state from its directory (a launch that waited, or a re-submission, may find runs finished
+// or started since planning). The configs were checked by make_plan.
+void refresh_states(Plan& plan);
 // Writes each run's resolved config to its config_file (the launcher runs from these).
 void write_planned_configs(const Plan& plan);
 

@@ -120,16 +120,20 @@ pid_t spawn_run(const std::vector<std::string>& args, const fs::path& log, bool 
     dup2(fd, STDERR_FILENO);
     close(fd);
   }
-  const int devnull = open("/dev/null", O_RDONLY);
-  if (devnull >= 0) dup2(devnull, STDIN_FILENO);
   setenv("OMP_NUM_THREADS", "1", 1);
   setenv("OPENBLAS_NUM_THREADS", "1", 1);
   unsetenv("MSOL_INJECT_WRITE_FAILURE");
+  exec_child(args);
+}
+
+void exec_child(const std::vector<std::string>& args) {
+  const int devnull = open("/dev/null", O_RDONLY);
+  if (devnull >= 0) dup2(devnull, STDIN_FILENO);
   std::vector<char*> argv;
   for (const auto& s : args) argv.push_back(const_cast<char*>(s.c_str()));
   argv.push_back(nullptr);
-  execv(argv[0], argv.data());
-  std::fprintf(stderr, "msol experiment: cannot run %s: %s\n", argv[0], std::strerror(errno));
+  execvp(argv[0], argv.data());
+  std::fprintf(stderr, "cannot run %s: %s\n", argv[0], std::strerror(errno));
   _exit(127);
 }
 
@@ -219,10 +223,7 @@ LaunchResult launch(Plan& plan, const LaunchOptions& options) {
   const OutputLock lock(plan.options.out, options.out);
   // Runs of a Slurm submission into the same folder (the local launch's own runs are kept apart by the lock).
   if (const auto queue = slurm_queue()) refuse_live_runs(live_runs(plan, queue), "launch again");
-  // Runs of an earlier launch may have ended while this one waited for the lock.
-  for (auto& r : plan.runs)
-    if (fs::exists(r.dir / "summary.json")) r.state = RunState::Finished;
-    else if (fs::exists(r.dir / "config.toml")) r.state = RunState::Interrupted;
+  refresh_states(plan);  // runs of an earlier launch may have ended while this one waited for the lock
   write_planned_configs(plan);
   fs::create_directories(plan.options.out / "logs");
   LaunchResult result;

@@ -35,6 +35,8 @@ std::vector<std::string> train_args(const PlannedRun& run, const std::filesystem
 // Forks and execs `args` with stdout and stderr appended to `log`, stdin from /dev/null and one thread
 // (OMP/OpenBLAS). With die_with_parent, the child gets SIGTERM when the caller dies.
 pid_t spawn_run(const std::vector<std::string>& args, const std::filesystem::path& log, bool die_with_parent);
+// In a forked child: stdin from /dev/null, then execvp(args); on failure one line on stderr and _exit(127).
+[[noreturn]] void exec_child(const std::vector<std::string>& args);
 // "exit N" or "killed by signal N" of a waitpid status.
 std::string exit_text(int status);
 

@@ -43,14 +43,7 @@ Captured capture(const std::vector<std::string>& args) {
     dup2(fds[1], STDOUT_FILENO);
     dup2(fds[1], STDERR_FILENO);
     close(fds[0]), close(fds[1]);
-    const int devnull = open("/dev/null", O_RDONLY);
-    if (devnull >= 0) dup2(devnull, STDIN_FILENO);
-    std::vector<char*> argv;
-    for (const auto& s : args) argv.push_back(const_cast<char*>(s.c_str()));
-    argv.push_back(nullptr);
-    execvp(argv[0], argv.data());
-    std::fprintf(stderr, "cannot run %s: %s\n", argv[0], std::strerror(errno));
-    _exit(127);
+    exec_child(args);
   }
   close(fds[1]);
   char buf[4096];
@@ -143,9 +136,7 @@ SlurmSubmission submit_slurm(Plan& plan, const SlurmOptions& o) {
   if (local_launch_running(out))
     throw std::runtime_error(fmt::format("a local `msol experiment` (or its runs) is running in {}; wait for it to "
                                          "stop, or submit with another --out", out.string()));
-  for (auto& r : plan.runs)
-    if (fs::exists(r.dir / "summary.json")) r.state = RunState::Finished;
-    else if (fs::exists(r.dir / "config.toml")) r.state = RunState::Interrupted;
+  refresh_states(plan);
   refuse_live_runs(live_runs(plan, slurm_queue()), "submit again");
   write_planned_configs(plan);
   fs::create_directories(out / "logs" / "slurm");
