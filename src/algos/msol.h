@@ -62,4 +62,10 @@ MsolTerms msol_terms(models::PolicyPass& pass, const MsolBatch& batch, const Mso
 // averaged over tasks, steps and envs. Entropies are per sample and masked per sample.
 MsolLoss msol_loss(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c);
 
+// msol_loss with a hand-derived backward pass through the heads and the loss: one autograd node in place of
+// about a hundred (algos/msol_fused_loss.cpp). The same forward operations, so the same values; gradients
+// equal up to float rounding (their sums run in another order). Tied posteriors (hard options) and primitive
+// actions take msol_loss itself.
+MsolLoss msol_loss_fused(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c);
+
 }  // namespace msol::algos

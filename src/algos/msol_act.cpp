@@ -3,6 +3,12 @@
 
 
 #include "algos/msol.h"
+#include "models/row_kernels.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <vector>
 
 namespace msol::algos {
 namespace {
@@ -34,8 +40,14 @@ LogRatios log_ratios(models::PolicyPass& pass, const torch::Tensor& z_prev, cons
   return r;
 }
 
-Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev,
-                const torch::Tensor& start, const ActOptions& o, at::Generator& gen) {
+Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev, const torch::Tensor& start,
+                const ActOptions& o, at::Generator& gen) {
+  return torch::GradMode::is_enabled() ? decide_tensors(pass, z_prev, start, o, gen)
+                                       : decide_rows(pass, z_prev, start, o, gen);
+}
+
+Decision decide_tensors(models::PolicyPass& pass, const torch::Tensor& z_prev, const torch::Tensor& start,
+                        const ActOptions& o, at::Generator& gen) {
   Decision d;
   const int64_t n = z_prev.size(0);
   const int m = pass.config().num_options;
@@ -68,5 +80,204 @@ Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev,
   return d;
 }
 
+
+namespace {
+
+namespace rows = models::rows;
+using models::Role;
+
+// One head's weights for the row kernels: TaskHeads ([T, F, out], inputs major) or a shared Linear ([out, F]).
+struct Head {
+  torch::Tensor weight, bias;  // kept contiguous and alive
+  int64_t out = 0;
+  bool per_task = false;
+  int64_t count = 0;  // rows evaluated, for the FLOP tally
+  const float* w = nullptr;
+  const float* b = nullptr;
+
+  static Head of(models::TaskHeadsImpl& h) {
+    Head x{h.weight_.contiguous(), h.bias_.contiguous(), h.weight_.size(2), true};
+    x.w = x.weight.data_ptr<float>();
+    x.b = x.bias.data_ptr<float>();
+    return x;
+  }
+  static Head of(torch::nn::LinearImpl& l) {
+    Head x{l.weight.contiguous(), l.bias.contiguous(), l.weight.size(0), false};
+    x.w = x.weight.data_ptr<float>();
+    x.b = x.bias.data_ptr<float>();
+    return x;
+  }
+  // Log-probabilities of the head of `task` on features f (width k) into y.
+  void logp(const float* f, int64_t k, int64_t task, float* y) {
+    ++count;
+    if (per_task)
+      rows::affine_in_major(f, w + task * k * out, b + task * out, k, out, y);
+    else
+      rows::affine_out_major(f, w, b, k, out, y);
+    rows::log_softmax(y, out);
+  }
+};
+
+// The feature vectors relu(state_part + c_option) of one row, each (encoder, option) computed once.
+class RowFeatures {
+ public:
+  RowFeatures(models::PolicyPass& pass, int64_t width) : pass_(pass), width_(width), buffer_(kSlots * size_t(width)) {}
+  void start_row(int64_t row) {
+    row_ = row;
+    used_ = 0;
+  }
+  const float* of(Role role, int64_t option) {
+    const Encoder& e = encoder(role);
+    for (size_t k = 0; k < used_; ++k)
+      if (keys_[k].first == e.index && keys_[k].second == option) return buffer_.data() + k * size_t(width_);
+    if (used_ == kSlots) used_ = 0;  // more distinct vectors than slots: recompute (never with today's heads)
+    float* out = buffer_.data() + used_ * size_t(width_);
+    keys_[used_++] = {e.index, option};
+    const int64_t state_row = e.row_of ? e.row_of[row_] : row_;
+    rows::relu_sum(e.state + state_row * width_, e.option + option * width_, width_, out);
+    return out;
+  }
+
+ private:
+  static constexpr size_t kSlots = 6;
+  struct Encoder {
+    int index = -1;
+    models::PolicyPass::Rows tensors;
+    const float* state = nullptr;
+    const float* option = nullptr;
+    const int64_t* row_of = nullptr;
+  };
+  const Encoder& encoder(Role role) {
+    Encoder& e = encoders_[size_t(role)];
+    if (e.index < 0) {
+      e.tensors = pass_.encoded_rows(role);
+      e.state = e.tensors.state_part.data_ptr<float>();
+      e.option = e.tensors.option_part.data_ptr<float>();
+      e.row_of = e.tensors.row_of.defined() ? e.tensors.row_of.data_ptr<int64_t>() : nullptr;
+      e.index = pass_.policy().encoder_of(role);
+    }
+    return e;
+  }
+  models::PolicyPass& pass_;
+  int64_t width_;
+  std::vector<float> buffer_;
+  std::array<std::pair<int, int64_t>, kSlots> keys_{};
+  size_t used_ = 0;
+  int64_t row_ = 0;
+  std::array<Encoder, 3> encoders_{};
+};
+
+}  // namespace
+
+Decision decide_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, const torch::Tensor& start_in,
+                     const ActOptions& o, at::Generator& gen) {
+  torch::NoGradGuard no_grad;
+  models::HierarchicalPolicyImpl& policy = pass.policy();
+  const models::PolicyConfig& c = pass.config();
+  const int64_t n = z_prev_in.size(0), width = c.features, m = c.num_options, primitives = c.num_primitives;
+  const bool tied = policy.tied(), hier = o.hierarchical;
+  const torch::Tensor z_prev_t = z_prev_in.to(torch::kInt64).contiguous();
+  const torch::Tensor start_t = start_in.to(torch::kFloat).contiguous();
+  const int64_t* z_prev = z_prev_t.data_ptr<int64_t>();
+  const float* start = start_t.data_ptr<float>();
+
+  // The draws of decide_tensors, in its order: b, the master's z, the fresh master sample of b~, a (argmax
+  // choices draw nothing; b~ always draws). One uniform per row of the whole draw (every rank's rows).
+  const int64_t total = o.rows.total > 0 ? o.rows.total : n, first = o.rows.total > 0 ? o.rows.first : 0;
+  const int draws = hier ? (o.greedy ? 1 : 4) : (o.greedy ? 0 : 1);
+  const int u_b = 0, u_z = 1, u_tilde = o.greedy ? 0 : 2, u_a = hier ? 3 : 0;
+  const torch::Tensor uniforms = draws > 0 ? torch::rand({draws, total}, gen, torch::kFloat) : torch::Tensor();
+  const float* u = draws > 0 ? uniforms.data_ptr<float>() + first : nullptr;
+  auto uniform = [&](int draw, int64_t i) { return u[draw * total + i]; };
+
+  Head master = Head::of(*policy.master_), termination = Head::of(*policy.termination_),
+       option_policy = Head::of(*policy.option_policy_), prior_policy = Head::of(*policy.prior_policy_),
+       prior_termination = Head::of(*policy.prior_termination_);
+  const int64_t first_task = policy.master_->first_task(), tasks = policy.master_->window_tasks();
+  const int64_t rows_per_task = n / tasks;
+
+  Decision d;
+  d.b = torch::empty({n});
+  d.z = torch::empty({n}, torch::kInt64);
+  d.a = torch::empty({n}, torch::kInt64);
+  d.b_tilde = torch::empty({n}, torch::kInt64);
+  d.action_log_ratio = torch::empty({n});
+  d.termination_log_ratio = torch::empty({n});
+  d.mask = torch::empty({n});
+  d.master_entropy = torch::empty({n});
+  float *b_out = d.b.data_ptr<float>(), *alr = d.action_log_ratio.data_ptr<float>(),
+        *tlr = d.termination_log_ratio.data_ptr<float>(), *mask = d.mask.data_ptr<float>(),
+        *entropy = d.master_entropy.data_ptr<float>();
+  int64_t *z_out = d.z.data_ptr<int64_t>(), *a_out = d.a.data_ptr<int64_t>(), *tilde = d.b_tilde.data_ptr<int64_t>();
+
+  const float log_stay = float(std::log(o.termination_alpha)), log_end = float(std::log(1.0 - o.termination_alpha));
+  std::vector<float> scratch(size_t(4 * (m + primitives + c.num_actions + 2)));
+  float* logq_t = scratch.data();
+  float* prior_t = logq_t + 2;
+  float* logq_h = prior_t + 2;
+  float* logq_l = logq_h + m + primitives;
+  float* prior_l = logq_l + c.num_actions;
+  RowFeatures features(pass, width);
+  const int64_t actions = c.num_actions;
+  // ln p^L(.|s,z) into y: the point mass of a primitive z, else the prior head on the prior's features.
+  auto prior_action = [&](int64_t z, float* y) {
+    if (primitives > 0 && z >= m) {
+      std::fill(y, y + actions, -1e30f);
+      y[z - m] = 0.0f;
+    } else {
+      prior_policy.logp(features.of(Role::Prior, z), width, 0, y);
+    }
+  };
+  for (int64_t i = 0; i < n; ++i) {
+    features.start_row(i);
+    const int64_t task = first_task + i / rows_per_task, zp = z_prev[i];
+    const float forced = primitives > 0 ? std::max(start[i], zp >= m ? 1.0f : 0.0f) : start[i];
+    mask[i] = 1.0f - forced;
+    const int64_t z_index = primitives > 0 ? std::min(zp, m) : zp;  // a primitive's successor reads "no option"
+    int64_t z = 0;
+    if (hier) {
+      if (tied)
+        prior_termination.logp(features.of(Role::Prior, z_index), width, 0, logq_t);
+      else
+        termination.logp(features.of(Role::Option, z_index), width, task, logq_t);
+      const int64_t sampled_b = o.greedy ? rows::argmax(logq_t, 2) : rows::sample(logq_t, 2, uniform(u_b, i));
+      b_out[i] = std::max(float(sampled_b), forced);
+      const int64_t b = b_out[i] > 0.5f ? 1 : 0;
+      master.logp(features.of(Role::Master, m), width, task, logq_h);
+      const int64_t choices = m + primitives;
+      const int64_t z_master = o.greedy ? rows::argmax(logq_h, choices) : rows::sample(logq_h, choices, uniform(u_z, i));
+      entropy[i] = rows::entropy(logq_h, choices);
+      z = b == 1 ? z_master : zp;
+      tilde[i] = rows::sample(logq_h, choices, uniform(u_tilde, i)) != zp ? 1 : 0;
+      float prior_b;
+      if (o.fixed_termination_prior) {
+        prior_b = b == 1 ? log_end : log_stay;
+      } else {
+        prior_termination.logp(features.of(Role::Prior, z_index), width, 0, prior_t);
+        prior_b = prior_t[b];
+      }
+      tlr[i] = (prior_b - logq_t[b]) * mask[i];
+    } else {
+      b_out[i] = 1.0f;
+      tilde[i] = 0;
+      tlr[i] = 0.0f;
+      entropy[i] = 0.0f;
+    }
+    z_out[i] = z;
+    if (tied)
+      prior_action(z, logq_l);
+    else
+      option_policy.logp(features.of(Role::Option, z), width, task, logq_l);
+    int64_t a = o.greedy ? rows::argmax(logq_l, actions) : rows::sample(logq_l, actions, uniform(u_a, i));
+    if (primitives > 0 && z >= m) a = z - m;  // the point mass, whatever the sampler's rounding
+    a_out[i] = a;
+    if (!tied) prior_action(z, prior_l);  // tied: q^L is p^L, the ratio is exactly 0
+    alr[i] = tied ? logq_l[a] - logq_l[a] : prior_l[a] - logq_l[a];
+  }
+  if (rows::ProductTally tally = rows::product_tally())
+    for (const Head* h : {&master, &termination, &option_policy, &prior_policy, &prior_termination})
+      if (h->count > 0) tally(h->count, width, h->out);
+  return d;
+}
 
 }  // namespace msol::algos

@@ -31,8 +31,17 @@ struct Decision {
 
 // obs: the current observations (task-major rows); z_prev: int64 [N] with num_options at episode starts;
 // start: float [N], 1 where this observation begins an episode.
+// Without gradients (the rollout, evaluation) this is decide_rows, otherwise decide_tensors.
 Decision decide(models::PolicyPass& pass, const torch::Tensor& z_prev,
                 const torch::Tensor& start, const ActOptions& options, at::Generator& gen);
+// The straightforward implementation: the policy's heads as LibTorch operations on the whole batch.
+Decision decide_tensors(models::PolicyPass& pass, const torch::Tensor& z_prev, const torch::Tensor& start,
+                        const ActOptions& options, at::Generator& gen);
+// The same decision row by row in plain float code (models/row_kernels.h) on the encoders' outputs: the same
+// uniform draws and sampling rule, so the same choices up to float rounding of the heads (sums in another
+// order), and about a tenth of the time on a rollout step. No gradients.
+Decision decide_rows(models::PolicyPass& pass, const torch::Tensor& z_prev, const torch::Tensor& start,
+                     const ActOptions& options, at::Generator& gen);
 
 // The regularised reward's log-ratios for steps already taken (b, z, a given), under the policy's current
 // parameters: what decide() computed at sampling time, re-computed between PPO epochs.

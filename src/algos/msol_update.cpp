@@ -23,7 +23,7 @@ class A2cUpdater : public MsolUpdater {
     batch.returns = to_task_major(n_step_returns(step.regularised_reward, rollout.done, step.bootstrap, settings_.gamma),
                                   rollout.tasks);
     models::PolicyPass pass(policy, batch.obs);
-    const MsolLoss loss = msol_loss(pass, batch, step.coef);
+    const MsolLoss loss = msol_loss_fused(pass, batch, step.coef);
     stage.emplace(Stage::Backward);
     release_grads(params_);
     loss.total.backward();

@@ -274,6 +274,16 @@ torch::Tensor PolicyPass::features(Role role, const torch::Tensor& option) {
   return cache_.back().features;
 }
 
+PolicyPass::Rows PolicyPass::encoded_rows(Role role) {
+  const int e = policy_.encoder_of(role);
+  if (tables_) {
+    const EncodedState& table = tables_->per_encoder[size_t(e)];
+    return {table.state_part.contiguous(), table.option_part.contiguous(), obs_.reshape({-1}).contiguous()};
+  }
+  if (!encoded_[size_t(e)]) encoded_[size_t(e)] = policy_.encoders_[size_t(e)]->forward(obs_);
+  return {encoded_[size_t(e)]->state_part.contiguous(), encoded_[size_t(e)]->option_part.contiguous(), {}};
+}
+
 torch::Tensor PolicyPass::option_index(const torch::Tensor& z_prev) {
   if (policy_.config().num_primitives == 0) return z_prev;
   for (const auto& [from, to] : mapped_)

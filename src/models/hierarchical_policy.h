@@ -82,6 +82,9 @@ class TaskHeadsImpl : public torch::nn::Module {
   void reset_task(int task);
   void copy_task_from(int task, const torch::nn::Linear& shared);
   int tasks() const { return int(weight_.size(0)); }
+  // The tasks forward reads: first_task() .. first_task()+window_tasks()-1.
+  int first_task() const { return window_count_ >= 0 ? window_first_ : 0; }
+  int window_tasks() const { return window_count_ >= 0 ? window_count_ : tasks(); }
   torch::Tensor weight_, bias_;  // [T, in, out], [T, out]
 
  private:
@@ -164,9 +167,21 @@ class PolicyPass {
   torch::Tensor prior_action_logp(const torch::Tensor& z);       // log p^L(a|s,z)        [B, A]
   torch::Tensor prior_termination_logp(const torch::Tensor& z_prev);  // log p^T_theta(b|s,z_{t-1}) [B, 2]
 
- private:
+  // For samplers that read the encodings row by row (algos/msol_act.cpp decide_rows): the encoder of `role`
+  // on this batch, and for each batch row the row of state_part to read (the state index with tables;
+  // undefined when state_part has one row per batch row).
+  struct Rows {
+    torch::Tensor state_part, option_part, row_of;
+  };
+  Rows encoded_rows(Role role);
+  HierarchicalPolicyImpl& policy() { return policy_; }
+  // The last hidden layer read by the heads of `role` for an int64 option per row (0..m; m: no option), computed
+  // once per (encoder, option tensor) and pass; what the heads above apply their linear maps to.
   torch::Tensor features(Role role, const torch::Tensor& option);
   torch::Tensor option_index(const torch::Tensor& z_prev);  // primitives -> m ("no option")
+  const torch::Tensor& no_option() const { return no_option_; }
+
+ private:
   torch::Tensor with_primitives(const torch::Tensor& logp, const torch::Tensor& z);  // point masses for z >= m
   torch::Tensor option_only(const torch::Tensor& z);  // primitives -> option 0 (overwritten by with_primitives)
   HierarchicalPolicyImpl& policy_;

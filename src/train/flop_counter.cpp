@@ -4,6 +4,8 @@
 
 #include <ATen/record_function.h>
 
+#include "models/row_kernels.h"
+
 #include <cstring>
 #include <memory>
 #include <stdexcept>
@@ -49,16 +51,24 @@ void on_end(const at::RecordFunction&, at::ObserverContext* ctx) {
   if (ctx) --t_depth;
 }
 
+// The row kernels' products (models/row_kernels.h): `count` rows [1, k] x [k, n], counted as one [count, k] x
+// [k, n] product (the same FLOPs; the bench's GEMM rate then times LibTorch on that shape).
+void on_row_products(int64_t count, int64_t k, int64_t n) {
+  if (t_counter) t_counter->add(GemmShape{1, count, k, n, false, false});
+}
+
 }  // namespace
 
 FlopCounter::FlopCounter() : previous_(t_counter) {
   t_counter = this;
+  models::rows::product_tally() = on_row_products;
   handle_ = at::addThreadLocalCallback(at::RecordFunctionCallback(on_start, on_end).needsInputs(true));
 }
 
 FlopCounter::~FlopCounter() {
   at::removeCallback(handle_);
   t_counter = previous_;
+  if (!t_counter) models::rows::product_tally() = nullptr;
 }
 
 double FlopCounter::flops() const {

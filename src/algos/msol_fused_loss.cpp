@@ -1,0 +1,265 @@
+// The MSOL loss (algos/msol.cpp msol_loss) with its gradient through the heads written out by hand.
+//
+// For a head with logits x, l = log_softmax(x), p = exp(l) and entropy H = -sum p l:
+//   d l_k / d x_j = [k = j] - p_j          d H / d x_j = -p_j (l_j + H)
+// The loss reads each head as a coefficient s on the log-probability of one index and e on the entropy, so
+//   dL/dx = s (p - onehot) ... with the sign of -s ln q: -s (onehot - p) = s (p - onehot), and e p (l + H) for -e H.
+// Per row (B rows, A = R - V, g = dL_total / B):
+//   value            dV   = -2 lambda_V A g
+//   q^L(a|s,z)       s = A g,            e = lambda_H g
+//   q^H(z|s)         s = A b g,          e = lambda_H b g
+//   q^T(b|s,z_prev)  s = A mask g,       e = lambda_H mask g
+//   p^L(a|s,z)       s = lambda_P g,     e = 0
+//   p^T(b~|s,z_prev) s = lambda_P mask g, e = 0
+// and for the linear map x = f W + c: dW = f^T dx, dc = sum dx, df = dx W^T (per task for the task heads).
+#include <torch/torch.h>
+
+#include <array>
+#include <vector>
+
+#include "algos/msol.h"
+
+namespace msol::algos {
+namespace {
+
+using models::Role;
+using torch::autograd::AutogradContext;
+using torch::autograd::variable_list;
+
+enum Head : int { kMaster = 0, kValue, kTermination, kAction, kPriorAction, kPriorTermination, kHeads };
+
+// Where each head's features, weight and bias sit among the autograd inputs (-1: the head is not in the loss).
+struct Layout {
+  std::array<int, kHeads> features{}, weight{}, bias{};
+  std::array<bool, kHeads> per_task{};
+  int64_t tasks = 1;
+  int inputs = 0;
+  MsolCoefficients coef;
+  MsolBatch batch;
+};
+
+torch::Tensor logits(const torch::Tensor& f, const torch::Tensor& w, const torch::Tensor& b, bool per_task, int64_t tasks) {
+  if (!per_task) return torch::addmm(b, f, w.t());
+  const int64_t rows = f.size(0) / tasks;
+  return torch::baddbmm(b.unsqueeze(1), f.view({tasks, rows, f.size(1)}), w).view({tasks * rows, w.size(2)});
+}
+
+torch::Tensor pick(const torch::Tensor& logp, const torch::Tensor& index) {
+  return logp.gather(1, index.unsqueeze(1)).squeeze(1);
+}
+
+class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
+ public:
+  // Outputs: total, then (not differentiable) value, policy, prior, entropy.
+  static variable_list forward(AutogradContext* ctx, at::TensorList in, const Layout& layout) {
+    const MsolBatch& batch = layout.batch;
+    const MsolCoefficients& c = layout.coef;
+    auto has = [&](Head h) { return layout.weight[h] >= 0; };
+    auto x_of = [&](Head h) {
+      return logits(in[size_t(layout.features[h])], in[size_t(layout.weight[h])], in[size_t(layout.bias[h])],
+                    layout.per_task[h], layout.tasks);
+    };
+    std::array<torch::Tensor, kHeads> logp, prob, entropy;
+    for (Head h : {kMaster, kTermination, kAction, kPriorAction, kPriorTermination}) {
+      if (!has(h)) continue;
+      logp[h] = torch::log_softmax(x_of(h), -1);
+      prob[h] = logp[h].exp();
+      entropy[h] = -(prob[h] * logp[h]).sum(-1);
+    }
+    // As msol_terms and msol_loss, operation for operation.
+    const torch::Tensor value = x_of(kValue).squeeze(-1);
+    torch::Tensor log_q = pick(logp[kAction], batch.a);
+    torch::Tensor ent = entropy[kAction];
+    if (c.hierarchical) {
+      log_q = log_q + pick(logp[kMaster], batch.z) * batch.b + pick(logp[kTermination], batch.b.to(torch::kInt64)) * batch.mask;
+      ent = ent + entropy[kTermination] * batch.mask + entropy[kMaster] * batch.b;
+    }
+    const torch::Tensor advantage = batch.returns - value;
+    const torch::Tensor value_loss = 0.5 * advantage.pow(2).mean();
+    const torch::Tensor policy_loss = -(advantage * log_q).mean();
+    const torch::Tensor entropy_mean = ent.mean();
+    torch::Tensor total = 2.0 * c.value * value_loss + policy_loss - c.entropy * entropy_mean;
+    torch::Tensor prior_loss = torch::zeros({});
+    if (c.learn_priors) {
+      torch::Tensor nll = -pick(logp[kPriorAction], batch.a);
+      if (c.hierarchical) nll = nll - pick(logp[kPriorTermination], batch.b_tilde) * batch.mask;
+      prior_loss = nll.mean();
+      total = total + c.prior * prior_loss;
+    }
+    ctx->saved_data["advantage"] = advantage;
+    for (int h = 0; h < kHeads; ++h)
+      if (logp[size_t(h)].defined()) {
+        ctx->saved_data["logp" + std::to_string(h)] = logp[size_t(h)];
+        ctx->saved_data["prob" + std::to_string(h)] = prob[size_t(h)];
+        ctx->saved_data["entropy" + std::to_string(h)] = entropy[size_t(h)];
+      }
+    ctx->save_for_backward(in.vec());
+    save_layout(ctx, layout);
+    variable_list out = {total, value_loss, policy_loss, prior_loss, entropy_mean};
+    ctx->mark_non_differentiable({value_loss, policy_loss, prior_loss, entropy_mean});
+    return out;
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grad_out) {
+    const Layout layout = load_layout(ctx);
+    const MsolBatch& batch = layout.batch;
+    const MsolCoefficients& c = layout.coef;
+    const variable_list in = ctx->get_saved_variables();
+    const int64_t rows = batch.a.size(0);
+    const torch::Tensor g = grad_out[0] / double(rows);
+    const torch::Tensor advantage = ctx->saved_data["advantage"].toTensor();
+    auto saved = [&](const char* what, int h) { return ctx->saved_data[what + std::to_string(h)].toTensor(); };
+
+    // dL/dx per head.
+    std::array<torch::Tensor, kHeads> dx;
+    auto categorical = [&](Head h, const torch::Tensor& index, const torch::Tensor& s, const torch::Tensor& e) {
+      const torch::Tensor p = saved("prob", h);
+      torch::Tensor d = s.unsqueeze(1) * p;
+      if (e.defined()) d = d + e.unsqueeze(1) * p * (saved("logp", h) + saved("entropy", h).unsqueeze(1));
+      dx[h] = d.scatter_add(1, index.unsqueeze(1), -s.unsqueeze(1));
+    };
+    const torch::Tensor ag = advantage * g;
+    dx[kValue] = (-2.0 * c.value * ag).unsqueeze(1);
+    const torch::Tensor eg = (c.entropy * g).expand({rows});
+    categorical(kAction, batch.a, ag, eg);
+    if (c.hierarchical) {
+      categorical(kMaster, batch.z, ag * batch.b, eg * batch.b);
+      categorical(kTermination, batch.b.to(torch::kInt64), ag * batch.mask, eg * batch.mask);
+    }
+    if (c.learn_priors) {
+      const torch::Tensor pg = (c.prior * g).expand({rows});
+      categorical(kPriorAction, batch.a, pg, torch::Tensor());
+      if (c.hierarchical) categorical(kPriorTermination, batch.b_tilde, pg * batch.mask, torch::Tensor());
+    }
+
+    variable_list grads(size_t(layout.inputs) + 1);  // + the Layout argument
+    auto accumulate = [&](int index, const torch::Tensor& d) {
+      if (index < 0 || !ctx->needs_input_grad(size_t(index))) return;
+      torch::Tensor& slot = grads[size_t(index)];
+      slot = slot.defined() ? slot + d : d;
+    };
+    for (int h = 0; h < kHeads; ++h) {
+      if (!dx[size_t(h)].defined()) continue;
+      const torch::Tensor& f = in[size_t(layout.features[size_t(h)])];
+      const torch::Tensor& w = in[size_t(layout.weight[size_t(h)])];
+      const torch::Tensor& d = dx[size_t(h)];
+      if (layout.per_task[size_t(h)]) {
+        const int64_t tasks = layout.tasks, per = rows / tasks;
+        const torch::Tensor d3 = d.view({tasks, per, d.size(1)});
+        if (ctx->needs_input_grad(size_t(layout.weight[size_t(h)])))
+          accumulate(layout.weight[size_t(h)], torch::bmm(f.view({tasks, per, f.size(1)}).transpose(1, 2), d3));
+        accumulate(layout.bias[size_t(h)], d3.sum(1));
+        if (ctx->needs_input_grad(size_t(layout.features[size_t(h)])))
+          accumulate(layout.features[size_t(h)], torch::bmm(d3, w.transpose(1, 2)).view({rows, f.size(1)}));
+      } else {
+        if (ctx->needs_input_grad(size_t(layout.weight[size_t(h)]))) accumulate(layout.weight[size_t(h)], d.t().mm(f));
+        accumulate(layout.bias[size_t(h)], d.sum(0));
+        if (ctx->needs_input_grad(size_t(layout.features[size_t(h)]))) accumulate(layout.features[size_t(h)], d.mm(w));
+      }
+    }
+    return grads;
+  }
+
+ private:
+  // The layout travels with the node as IValues (what AutogradContext keeps).
+  static void save_layout(AutogradContext* ctx, const Layout& l) {
+    std::vector<int64_t> ints;
+    for (int h = 0; h < kHeads; ++h)
+      for (int64_t v : {int64_t(l.features[size_t(h)]), int64_t(l.weight[size_t(h)]), int64_t(l.bias[size_t(h)]),
+                        int64_t(l.per_task[size_t(h)])})
+        ints.push_back(v);
+    for (int64_t v : {l.tasks, int64_t(l.inputs), int64_t(l.coef.hierarchical), int64_t(l.coef.learn_priors)}) ints.push_back(v);
+    ctx->saved_data["layout"] = ints;
+    ctx->saved_data["coef"] = std::vector<double>{l.coef.value, l.coef.prior, l.coef.entropy};
+    ctx->saved_data["z"] = l.batch.z;
+    ctx->saved_data["a"] = l.batch.a;
+    ctx->saved_data["b"] = l.batch.b;
+    ctx->saved_data["b_tilde"] = l.batch.b_tilde;
+    ctx->saved_data["mask"] = l.batch.mask;
+  }
+  static Layout load_layout(AutogradContext* ctx) {
+    Layout l;
+    const std::vector<int64_t> ints = ctx->saved_data["layout"].toIntVector();
+    size_t k = 0;
+    for (int h = 0; h < kHeads; ++h) {
+      l.features[size_t(h)] = int(ints[k++]);
+      l.weight[size_t(h)] = int(ints[k++]);
+      l.bias[size_t(h)] = int(ints[k++]);
+      l.per_task[size_t(h)] = ints[k++] != 0;
+    }
+    l.tasks = ints[k++];
+    l.inputs = int(ints[k++]);
+    l.coef.hierarchical = ints[k++] != 0;
+    l.coef.learn_priors = ints[k++] != 0;
+    const std::vector<double> coef = ctx->saved_data["coef"].toDoubleVector();
+    l.coef.value = coef[0];
+    l.coef.prior = coef[1];
+    l.coef.entropy = coef[2];
+    l.batch.z = ctx->saved_data["z"].toTensor();
+    l.batch.a = ctx->saved_data["a"].toTensor();
+    l.batch.b = ctx->saved_data["b"].toTensor();
+    l.batch.b_tilde = ctx->saved_data["b_tilde"].toTensor();
+    l.batch.mask = ctx->saved_data["mask"].toTensor();
+    return l;
+  }
+};
+
+}  // namespace
+
+MsolLoss msol_loss_fused(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c) {
+  models::HierarchicalPolicyImpl& policy = pass.policy();
+  if (policy.tied() || pass.config().num_primitives > 0 || !torch::GradMode::is_enabled()) return msol_loss(pass, batch, c);
+  Layout layout;
+  layout.coef = c;
+  layout.batch = batch;
+  layout.features.fill(-1);
+  layout.weight.fill(-1);
+  layout.bias.fill(-1);
+  layout.tasks = policy.master_->window_tasks();
+  std::vector<torch::Tensor> in;
+  // Each distinct feature tensor is one input (the pass caches them: in training one encoder serves every role).
+  auto feature_input = [&](const torch::Tensor& f) {
+    for (size_t i = 0; i < in.size(); ++i)
+      if (in[i].is_same(f)) return int(i);
+    in.push_back(f);
+    return int(in.size() - 1);
+  };
+  const torch::Tensor z_prev = pass.option_index(batch.z_prev);
+  auto task_head = [&](Head h, models::TaskHeadsImpl& heads, const torch::Tensor& f) {
+    layout.features[h] = feature_input(f);
+    layout.per_task[h] = true;
+    const bool windowed = heads.window_tasks() != heads.tasks();
+    in.push_back(windowed ? heads.weight_.narrow(0, heads.first_task(), heads.window_tasks()) : heads.weight_);
+    layout.weight[h] = int(in.size() - 1);
+    in.push_back(windowed ? heads.bias_.narrow(0, heads.first_task(), heads.window_tasks()) : heads.bias_);
+    layout.bias[h] = int(in.size() - 1);
+  };
+  auto shared_head = [&](Head h, torch::nn::LinearImpl& linear, const torch::Tensor& f) {
+    layout.features[h] = feature_input(f);
+    in.push_back(linear.weight);
+    layout.weight[h] = int(in.size() - 1);
+    in.push_back(linear.bias);
+    layout.bias[h] = int(in.size() - 1);
+  };
+  task_head(kValue, *policy.value_, pass.features(Role::Master, z_prev));
+  task_head(kAction, *policy.option_policy_, pass.features(Role::Option, batch.z));
+  if (c.hierarchical) {
+    task_head(kMaster, *policy.master_, pass.features(Role::Master, pass.no_option()));
+    task_head(kTermination, *policy.termination_, pass.features(Role::Option, z_prev));
+  }
+  if (c.learn_priors) {
+    shared_head(kPriorAction, *policy.prior_policy_, pass.features(Role::Prior, batch.z));
+    if (c.hierarchical) shared_head(kPriorTermination, *policy.prior_termination_, pass.features(Role::Prior, z_prev));
+  }
+  layout.inputs = int(in.size());
+  const variable_list out = MsolHeadsLoss::apply(at::TensorList(in), layout);
+  MsolLoss loss;
+  loss.total = out[0];
+  loss.value = out[1];
+  loss.policy = out[2];
+  loss.prior = out[3];
+  loss.entropy = out[4];
+  return loss;
+}
+
+}  // namespace msol::algos

@@ -1,0 +1,137 @@
+// Row kernels: AVX2/FMA where the CPU has them (chosen once), plain loops otherwise.
+#include "models/row_kernels.h"
+
+#include <immintrin.h>
+
+#include <algorithm>
+#include <cmath>
+
+namespace msol::models::rows {
+namespace {
+
+bool has_avx2() {
+  static const bool yes = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  return yes;
+}
+
+void affine_in_major_plain(const float* x, const float* w, const float* b, int64_t k, int64_t n, float* y) {
+  for (int64_t j = 0; j < n; ++j) y[j] = b[j];
+  for (int64_t i = 0; i < k; ++i)
+    for (int64_t j = 0; j < n; ++j) y[j] += x[i] * w[i * n + j];
+}
+
+void affine_out_major_plain(const float* x, const float* w, const float* b, int64_t k, int64_t n, float* y) {
+  for (int64_t j = 0; j < n; ++j) {
+    float s = 0.0f;
+    for (int64_t i = 0; i < k; ++i) s += x[i] * w[j * k + i];
+    y[j] = b[j] + s;
+  }
+}
+
+// Lanes 0..width-1 set.
+__attribute__((target("avx2"))) __m256i lanes(int64_t width) {
+  const __m256i index = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  return _mm256_cmpgt_epi32(_mm256_set1_epi32(int(width)), index);
+}
+
+// Eight outputs at a time; four accumulators over the inputs hide the FMA latency.
+__attribute__((target("avx2,fma"))) void affine_in_major_avx2(const float* x, const float* w, const float* b, int64_t k,
+                                                              int64_t n, float* y) {
+  for (int64_t c = 0; c < n; c += 8) {
+    const __m256i mask = lanes(std::min<int64_t>(8, n - c));
+    __m256 a0 = _mm256_maskload_ps(b + c, mask), a1 = _mm256_setzero_ps(), a2 = a1, a3 = a1;
+    const float* col = w + c;
+    int64_t i = 0;
+    for (; i + 4 <= k; i += 4) {
+      a0 = _mm256_fmadd_ps(_mm256_set1_ps(x[i]), _mm256_maskload_ps(col + i * n, mask), a0);
+      a1 = _mm256_fmadd_ps(_mm256_set1_ps(x[i + 1]), _mm256_maskload_ps(col + (i + 1) * n, mask), a1);
+      a2 = _mm256_fmadd_ps(_mm256_set1_ps(x[i + 2]), _mm256_maskload_ps(col + (i + 2) * n, mask), a2);
+      a3 = _mm256_fmadd_ps(_mm256_set1_ps(x[i + 3]), _mm256_maskload_ps(col + (i + 3) * n, mask), a3);
+    }
+    for (; i < k; ++i) a0 = _mm256_fmadd_ps(_mm256_set1_ps(x[i]), _mm256_maskload_ps(col + i * n, mask), a0);
+    _mm256_maskstore_ps(y + c, mask, _mm256_add_ps(_mm256_add_ps(a0, a1), _mm256_add_ps(a2, a3)));
+  }
+}
+
+__attribute__((target("avx2,fma"))) float dot_avx2(const float* x, const float* v, int64_t k) {
+  __m256 a0 = _mm256_setzero_ps(), a1 = a0;
+  int64_t i = 0;
+  for (; i + 16 <= k; i += 16) {
+    a0 = _mm256_fmadd_ps(_mm256_loadu_ps(x + i), _mm256_loadu_ps(v + i), a0);
+    a1 = _mm256_fmadd_ps(_mm256_loadu_ps(x + i + 8), _mm256_loadu_ps(v + i + 8), a1);
+  }
+  for (; i + 8 <= k; i += 8) a0 = _mm256_fmadd_ps(_mm256_loadu_ps(x + i), _mm256_loadu_ps(v + i), a0);
+  const __m256 a = _mm256_add_ps(a0, a1);
+  const __m128 h = _mm_add_ps(_mm256_castps256_ps128(a), _mm256_extractf128_ps(a, 1));
+  const __m128 q = _mm_add_ps(h, _mm_movehl_ps(h, h));
+  float s = _mm_cvtss_f32(_mm_add_ss(q, _mm_shuffle_ps(q, q, 1)));
+  for (; i < k; ++i) s += x[i] * v[i];
+  return s;
+}
+
+__attribute__((target("avx2,fma"))) void affine_out_major_avx2(const float* x, const float* w, const float* b, int64_t k,
+                                                               int64_t n, float* y) {
+  for (int64_t j = 0; j < n; ++j) y[j] = b[j] + dot_avx2(x, w + j * k, k);
+}
+
+__attribute__((target("avx2"))) void relu_sum_avx2(const float* s, const float* o, int64_t k, float* y) {
+  const __m256 zero = _mm256_setzero_ps();
+  int64_t i = 0;
+  for (; i + 8 <= k; i += 8)
+    _mm256_storeu_ps(y + i, _mm256_max_ps(_mm256_add_ps(_mm256_loadu_ps(s + i), _mm256_loadu_ps(o + i)), zero));
+  for (; i < k; ++i) y[i] = std::max(s[i] + o[i], 0.0f);
+}
+
+}  // namespace
+
+void affine_in_major(const float* x, const float* w, const float* b, int64_t k, int64_t n, float* y) {
+  has_avx2() ? affine_in_major_avx2(x, w, b, k, n, y) : affine_in_major_plain(x, w, b, k, n, y);
+}
+
+void affine_out_major(const float* x, const float* w, const float* b, int64_t k, int64_t n, float* y) {
+  has_avx2() ? affine_out_major_avx2(x, w, b, k, n, y) : affine_out_major_plain(x, w, b, k, n, y);
+}
+
+void relu_sum(const float* s, const float* o, int64_t k, float* y) {
+  if (has_avx2()) return relu_sum_avx2(s, o, k, y);
+  for (int64_t i = 0; i < k; ++i) y[i] = std::max(s[i] + o[i], 0.0f);
+}
+
+void log_softmax(float* x, int64_t n) {
+  float top = x[0];
+  for (int64_t j = 1; j < n; ++j) top = std::max(top, x[j]);
+  float sum = 0.0f;
+  for (int64_t j = 0; j < n; ++j) sum += std::exp(x[j] - top);
+  const float shift = top + std::log(sum);
+  for (int64_t j = 0; j < n; ++j) x[j] -= shift;
+}
+
+int64_t sample(const float* logp, int64_t n, float u) {
+  double cdf = 0.0;
+  int64_t below = 0;
+  for (int64_t j = 0; j < n; ++j) {
+    cdf += double(std::exp(logp[j]));
+    below += float(cdf) < u ? 1 : 0;
+  }
+  return std::min(below, n - 1);
+}
+
+int64_t argmax(const float* x, int64_t n) {
+  int64_t best = 0;
+  for (int64_t j = 1; j < n; ++j)
+    if (x[j] > x[best]) best = j;
+  return best;
+}
+
+float entropy(const float* logp, int64_t n) {
+  float s = 0.0f;
+  for (int64_t j = 0; j < n; ++j) s += std::exp(logp[j]) * logp[j];
+  return -s;
+}
+
+ProductTally& product_tally() {
+  thread_local ProductTally tally = nullptr;
+  return tally;
+}
+
+}  // namespace msol::models::rows

@@ -1,0 +1,31 @@
+// Plain float kernels for one row of the policy at a time: the rollout's sampler (algos/msol_act.cpp
+// decide_rows) evaluates its few small heads per row with these instead of ~100 LibTorch operations per step,
+// whose dispatch cost (1-3 us each) is most of a step's time on Taxi and Moving Bandits. No torch here.
+#pragma once
+
+#include <cstdint>
+
+namespace msol::models::rows {
+
+// y = b + x W for a weight stored [k, n] row-major (TaskHeads' layout: inputs major).
+void affine_in_major(const float* x, const float* w, const float* b, int64_t k, int64_t n, float* y);
+// y = b + W x for a weight stored [n, k] row-major (torch::nn::Linear's layout: outputs major).
+void affine_out_major(const float* x, const float* w, const float* b, int64_t k, int64_t n, float* y);
+// y = relu(s + o): the last hidden layer of the encoder from its state and option parts.
+void relu_sum(const float* s, const float* o, int64_t k, float* y);
+// In place: x becomes log_softmax(x) (x - max - log sum exp(x - max), as LibTorch computes it).
+void log_softmax(float* x, int64_t n);
+// One category by inverse CDF, exactly as models::sample_categorical: the number of cumulative
+// probabilities (summed in double, rounded to float) below u, at most n-1; NaN rows give 0.
+int64_t sample(const float* logp, int64_t n, float u);
+// The first index of the largest entry.
+int64_t argmax(const float* x, int64_t n);
+// -sum exp(l) l, the entropy of log-probabilities l.
+float entropy(const float* logp, int64_t n);
+
+// Products computed here are reported to the thread's tally (msol bench's executed-FLOP count,
+// train/flop_counter.h), as `count` products [1, k] x [k, n]. Null: nothing is counted.
+using ProductTally = void (*)(int64_t count, int64_t k, int64_t n);
+ProductTally& product_tally();
+
+}  // namespace msol::models::rows

@@ -1,0 +1,118 @@
+// The MSOL loss with the hand-derived backward pass (algos::msol_loss_fused) against the loss as the paper's
+// equations with autograd (algos::msol_loss): the same values, and every parameter's gradient within float
+// tolerance, for training, Distral, transfer, several tasks and options, dense and one-hot encoders, and one
+// rank's task window.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include "algos/msol.h"
+#include "test_support.h"
+
+namespace msol {
+namespace {
+
+struct Case {
+  const char* name;
+  int obs_active;
+  int options;
+  bool hierarchical;
+  bool learn_priors;
+  bool transfer;
+  bool split_encoders;
+};
+
+algos::MsolBatch random_batch(const models::PolicyConfig& c, int options, int64_t rows) {
+  algos::MsolBatch b;
+  b.obs = c.obs_active == 0 ? torch::randn({rows, c.obs_dim})
+                            : torch::randint(0, c.obs_dim, {rows, 1}, torch::kInt64);
+  b.z_prev = torch::randint(0, options + 1, {rows}, torch::kInt64);  // includes "no option"
+  b.mask = (b.z_prev < options).to(torch::kFloat);
+  b.b = torch::maximum((torch::rand({rows}) < 0.4).to(torch::kFloat), 1.0 - b.mask);
+  b.z = torch::randint(0, options, {rows}, torch::kInt64);
+  b.a = torch::randint(0, c.num_actions, {rows}, torch::kInt64);
+  b.b_tilde = torch::randint(0, 2, {rows}, torch::kInt64);
+  b.returns = torch::randn({rows});
+  return b;
+}
+
+struct Result {
+  algos::MsolLoss loss;
+  std::vector<torch::Tensor> grads;
+};
+
+Result run(models::HierarchicalPolicyImpl& policy, const algos::MsolBatch& batch, const algos::MsolCoefficients& c,
+           bool fused) {
+  models::PolicyPass pass(policy, batch.obs);
+  Result r;
+  r.loss = fused ? algos::msol_loss_fused(pass, batch, c) : algos::msol_loss(pass, batch, c);
+  std::vector<torch::Tensor> params = policy.trainable_parameters();
+  for (auto& p : params) p.mutable_grad().reset();
+  r.loss.total.backward();
+  for (auto& p : params) r.grads.push_back(p.grad().defined() ? p.grad().clone() : torch::zeros_like(p));
+  return r;
+}
+
+TEST(MsolFusedLoss, EqualsTheAutogradLossAndItsGradientsInTrainingDistralAndTransfer) {
+  const std::vector<Case> cases = {
+      {"MSOL training, one-hot", 1, 3, true, true, false, false},
+      {"MSOL training, dense", 0, 2, true, true, false, false},
+      {"MSOL training, one option", 1, 1, true, true, false, false},
+      {"Distral (priors, no hierarchy)", 1, 1, false, true, false, false},
+      {"flat (no priors, no hierarchy)", 0, 1, false, false, false, false},
+      {"soft transfer, split encoders", 1, 3, true, false, true, true},
+      {"soft transfer, one encoder", 0, 2, true, false, true, false},
+  };
+  int seed = 0;
+  for (const Case& k : cases) {
+    models::PolicyConfig config = testing::tiny_policy_config(k.obs_active, 4, k.options);
+    config.features = 13;
+    auto policy = testing::random_policy(config, uint64_t(++seed), 0.5);
+    if (k.transfer) {
+      policy->prepare_transfer({4, k.split_encoders, true, false, false});
+      torch::NoGradGuard g;
+      for (auto& t : policy->parameters()) t.copy_(0.5 * torch::randn_like(t));
+    }
+    torch::manual_seed(uint64_t(50 + seed));
+    const algos::MsolBatch batch = random_batch(config, k.options, 4 * 9);
+    algos::MsolCoefficients c;
+    c.hierarchical = k.hierarchical;
+    c.learn_priors = k.learn_priors;
+    c.entropy = 0.07;
+    c.prior = 0.8;
+    c.value = 0.6;
+    const Result want = run(*policy, batch, c, false), got = run(*policy, batch, c, true);
+    for (auto [a, b, what] : {std::tuple{want.loss.total, got.loss.total, "total"}, {want.loss.value, got.loss.value, "value"},
+                              {want.loss.policy, got.loss.policy, "policy"}, {want.loss.prior, got.loss.prior, "prior"},
+                              {want.loss.entropy, got.loss.entropy, "entropy"}})
+      EXPECT_TRUE(torch::equal(a, b)) << k.name << ": " << what << " " << a.item<double>() << " vs " << b.item<double>();
+    ASSERT_EQ(want.grads.size(), got.grads.size());
+    double norm = 0.0;
+    for (size_t i = 0; i < want.grads.size(); ++i) {
+      EXPECT_TRUE(torch::allclose(want.grads[i], got.grads[i], 1e-4, 1e-6))
+          << k.name << ": parameter " << i << " differs by " << (want.grads[i] - got.grads[i]).abs().max().item<double>();
+      norm += want.grads[i].abs().sum().item<double>();
+    }
+    EXPECT_GT(norm, 0.0) << k.name;
+  }
+}
+
+TEST(MsolFusedLoss, OneRanksTaskWindowGetsTheGradientsOfItsTasksRows) {
+  models::PolicyConfig config = testing::tiny_policy_config(1, 4, 2);
+  auto policy = testing::random_policy(config, 31, 0.5);
+  torch::manual_seed(32);
+  const algos::MsolBatch batch = random_batch(config, 2, 2 * 7);  // the rows of tasks 1 and 2
+  policy->set_task_window(1, 2);
+  algos::MsolCoefficients c;
+  const Result want = run(*policy, batch, c, false), got = run(*policy, batch, c, true);
+  EXPECT_TRUE(torch::equal(want.loss.total, got.loss.total));
+  for (size_t i = 0; i < want.grads.size(); ++i)
+    EXPECT_TRUE(torch::allclose(want.grads[i], got.grads[i], 1e-4, 1e-6)) << "parameter " << i;
+  // Tasks 0 and 3 are not this rank's: their heads get no gradient.
+  EXPECT_EQ(got.grads.size(), policy->trainable_parameters().size());
+  const torch::Tensor master_grad = policy->master_->weight_.grad();
+  EXPECT_EQ(master_grad[0].abs().sum().item<double>(), 0.0);
+  EXPECT_GT(master_grad[1].abs().sum().item<double>(), 0.0);
+}
+
+}  // namespace
+}  // namespace msol
