@@ -55,10 +55,11 @@ class EncoderImpl : public torch::nn::Module {
   // layer copied; the option vector c_0 set to from's no-option vector c_m), so features(s, 0) here equal
   // from's features(s, m). Throws std::invalid_argument when the layer widths differ.
   void copy_master_view(EncoderImpl& from);
+  // The two parts on their own: state_part of every row of obs (no de-duplication), [B, F]; c_0..c_m, [m+1, F].
+  torch::Tensor state_part(const torch::Tensor& obs);
+  torch::Tensor option_part();
 
  private:
-  torch::Tensor state_part(const torch::Tensor& obs);  // [B, F] without de-duplication
-  torch::Tensor option_part();
   PolicyConfig config_;
   torch::Tensor first_weight_;  // one-hot: [obs_dim, hidden] rows looked up; dense: [hidden, obs_dim]
   torch::Tensor first_bias_;

@@ -1,6 +1,8 @@
 // Re-tabulation of the encoders whose parameters changed.
 #include "models/state_table_cache.h"
 
+#include <stdexcept>
+
 namespace msol::models {
 
 StateTableCache::Stamp StateTableCache::stamp_of(EncoderImpl& encoder) {
@@ -22,18 +24,64 @@ bool StateTableCache::unchanged(const Stamp& before, const Stamp& now) {
   return true;
 }
 
+bool StateTableCache::refresh(HierarchicalPolicyImpl& policy, size_t e) {
+  EncoderImpl& encoder = *policy.encoder(int(e));
+  Stamp now = stamp_of(encoder);
+  if (!partial_[e] && tables_.per_encoder[e].state_part.defined() && unchanged(stamps_[e], now)) return false;
+  tables_.per_encoder[e] = encoder.forward_all_states();
+  stamps_[e] = std::move(now);
+  partial_[e] = false;
+  return true;
+}
+
 const StateTables& StateTableCache::tabulate(HierarchicalPolicyImpl& policy) {
   torch::NoGradGuard no_grad;
   const size_t encoders = size_t(policy.num_encoders());
   tables_.per_encoder.resize(encoders);
   stamps_.resize(encoders);
+  partial_.resize(encoders, false);
+  for (size_t e = 0; e < encoders; ++e) refresh(policy, e);
+  return tables_;
+}
+
+void StateTableCache::start_lazy(HierarchicalPolicyImpl& policy) {
+  torch::NoGradGuard no_grad;
+  const size_t encoders = size_t(policy.num_encoders());
+  tables_.per_encoder.resize(encoders);
+  stamps_.resize(encoders);
+  partial_.resize(encoders, false);
+  const PolicyConfig& c = policy.config();
   for (size_t e = 0; e < encoders; ++e) {
     EncoderImpl& encoder = *policy.encoder(int(e));
-    Stamp now = stamp_of(encoder);
-    if (tables_.per_encoder[e].state_part.defined() && unchanged(stamps_[e], now)) continue;
-    tables_.per_encoder[e] = encoder.forward_all_states();
-    stamps_[e] = std::move(now);
+    bool trained = false;
+    for (const torch::Tensor& p : encoder.parameters()) trained = trained || p.requires_grad();
+    if (!trained) {
+      refresh(policy, e);
+      continue;
+    }
+    tables_.per_encoder[e] = EncodedState{torch::empty({c.obs_dim, c.features}), encoder.option_part()};  // rows set by cover()
+    partial_[e] = true;
   }
+  covered_.assign(size_t(c.obs_dim), 0);
+  lazy_policy_ = &policy;
+}
+
+const StateTables& StateTableCache::cover(const torch::Tensor& obs) {
+  if (!lazy_policy_) throw std::logic_error("StateTableCache::cover before start_lazy");
+  torch::NoGradGuard no_grad;
+  const torch::Tensor states = obs.reshape({-1}).to(torch::kInt64).contiguous();
+  const int64_t* s = states.data_ptr<int64_t>();
+  std::vector<int64_t> fresh;
+  for (int64_t i = 0; i < states.size(0); ++i) {
+    char& seen = covered_.at(size_t(s[i]));
+    if (!seen) fresh.push_back(s[i]);
+    seen = 1;
+  }
+  if (fresh.empty()) return tables_;
+  const torch::Tensor index = torch::from_blob(fresh.data(), {int64_t(fresh.size())}, torch::kInt64).clone();
+  for (size_t e = 0; e < tables_.per_encoder.size(); ++e)
+    if (partial_[e])
+      tables_.per_encoder[e].state_part.index_copy_(0, index, lazy_policy_->encoder(int(e))->state_part(index.unsqueeze(1)));
   return tables_;
 }
 

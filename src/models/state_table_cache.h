@@ -1,6 +1,10 @@
 // The rollout's state tables across rollouts: an encoder is re-tabulated only when one of its parameters changed
 // since its last table (their version counters), so a frozen encoder (the prior's at transfer) is encoded once
 // per phase instead of once per rollout. The tables are the ones tabulate_states computes, bit for bit.
+//
+// With more states than a rollout has rows (Directional Taxi: 288 states, 180 rows) tabulating all of them
+// costs more than it saves; the lazy tables then hold the states the rollout has reached so far, each encoded
+// once per rollout when first seen (frozen encoders keep their whole table).
 #pragma once
 
 #include <torch/torch.h>
@@ -16,6 +20,11 @@ class StateTableCache {
  public:
   // Every encoder's table under the policy's current parameters (valid until they change).
   const StateTables& tabulate(HierarchicalPolicyImpl& policy);
+  // A rollout's lazy tables under the current parameters: the trained encoders' rows start unset.
+  void start_lazy(HierarchicalPolicyImpl& policy);
+  // Encodes the states of obs (int64 [B, 1] state indices) not yet in the lazy tables; returns the tables, whose
+  // rows are valid for every state covered since start_lazy().
+  const StateTables& cover(const torch::Tensor& obs);
 
  private:
   struct Stamp {
@@ -25,8 +34,13 @@ class StateTableCache {
   };
   static Stamp stamp_of(EncoderImpl& encoder);
   static bool unchanged(const Stamp& before, const Stamp& now);
+  // Brings encoder e's whole table up to date unless it is current (false: it was current).
+  bool refresh(HierarchicalPolicyImpl& policy, size_t e);
   StateTables tables_;
   std::vector<Stamp> stamps_;
+  std::vector<bool> partial_;   // the encoder's table is a lazy one (not a whole table)
+  std::vector<char> covered_;   // per state, in the lazy tables
+  HierarchicalPolicyImpl* lazy_policy_ = nullptr;
 };
 
 }  // namespace msol::models

@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -193,6 +194,7 @@ class MsolLearner : public Learner {
   torch::Tensor obs_, z_prev_, z_, a_, b_tilde_, b_, mask_, reward_, env_reward_, done_, kl_option_, kl_termination_;
   torch::Tensor last_obs_, last_z_prev_;  // the state after the rollout
   torch::Tensor z_cur_;                   // option of the last step per env
+  torch::Tensor start_;                   // [N] float: 1 where this step's observation begins an episode
   torch::Tensor window_;                  // sums since the last metrics row, [kSlots] float64
   torch::Tensor master_entropy_;          // [S, N]: H(q^H(.|s_t)), for the diagnostics
   std::optional<OptionStats> option_stats_;  // MSOL only
@@ -249,6 +251,7 @@ void MsolLearner::setup(bool hierarchical) {
   for (torch::Tensor* t : {&b_, &mask_, &reward_, &done_, &kl_option_, &kl_termination_, &env_reward_})
     *t = torch::zeros({steps, n});
   z_cur_ = torch::full({n}, policy_->config().num_options, torch::kInt64);
+  start_ = torch::zeros({n});
   window_ = torch::zeros({kSlots}, torch::kFloat64);
   master_entropy_ = torch::zeros({steps, n});
   if (hierarchical) option_stats_.emplace(policy_->config().num_options, int(all_envs()));
@@ -277,50 +280,81 @@ torch::Tensor MsolLearner::rollout() {
   const int n = env_.num_envs();
   const int m = policy_->config().num_options;
   const int steps = rc_.optim.n_steps;
-  // The parameters are fixed for the whole rollout: with few distinct states, encode each once (a frozen
-  // encoder once per phase).
-  const models::StateTables* table =
-      models::tabulation_pays(policy_->config(), int64_t(n) * steps) ? &table_cache_.tabulate(*policy_) : nullptr;
+  // The parameters are fixed for the whole rollout: with one-hot states, encode each distinct one once (all of
+  // them up front when there are fewer states than rows, else as they are reached; a frozen encoder once per
+  // phase).
+  const models::PolicyConfig& pc = policy_->config();
+  const bool whole = models::tabulation_pays(pc, int64_t(n) * steps), lazy = !whole && pc.obs_active == 1;
+  const models::StateTables* whole_tables = whole ? &table_cache_.tabulate(*policy_) : nullptr;
+  if (lazy) table_cache_.start_lazy(*policy_);
+  auto tables_for = [&](const torch::Tensor& obs) { return lazy ? &table_cache_.cover(obs) : whole_tables; };
+  // The bookkeeping around each decision is plain loops over the [S, N] buffers (about 30 tensor operations
+  // per step otherwise); the arithmetic is the tensor version's, operation for operation.
+  const float beta = float(step_.beta), gamma = float(rc_.optim.gamma);
+  float* start_flags = start_.data_ptr<float>();
   for (int t = 0; t < steps; ++t) {
+    const int64_t row = int64_t(t) * n;
     obs_[t].copy_(obs_view(env_));
-    const torch::Tensor start = flags_view(env_.episode_start(), n);
-    const torch::Tensor z_prev = torch::where(start > 0.5, torch::full_like(z_cur_, m), z_cur_);
-    models::PolicyPass pass(*policy_, obs_[t], table);
-    const algos::Decision d = algos::decide(pass, z_prev, start, step_.act, gen_);
+    int64_t* z_prev = z_prev_.data_ptr<int64_t>() + row;
+    const int64_t* z_cur = z_cur_.data_ptr<int64_t>();
+    const uint8_t* starts = env_.episode_start();
+    for (int i = 0; i < n; ++i) {
+      start_flags[i] = starts[i] ? 1.0f : 0.0f;
+      z_prev[i] = starts[i] ? m : z_cur[i];  // "no option" at an episode start
+    }
+    models::PolicyPass pass(*policy_, obs_[t], tables_for(obs_[t]));
+    const algos::Decision d = algos::decide(pass, z_prev_[t], start_, step_.act, gen_);
     const torch::Tensor a = d.a.contiguous();
     {
       const algos::StageScope env_stage(algos::Stage::Env);
       env_.step(a.data_ptr<int64_t>());
     }
 
-    torch::Tensor r = torch::from_blob(const_cast<float*>(env_.rewards()), {n}, torch::kFloat);
-    const torch::Tensor truncated = flags_view(env_.truncated(), n);
-    const torch::Tensor done = torch::maximum(flags_view(env_.terminated(), n), truncated);
+    const float* r = env_.rewards();
+    const uint8_t *truncated = env_.truncated(), *terminated = env_.terminated();
     bool any_truncated = false;
-    for (int i = 0; i < n; ++i) any_truncated |= env_.truncated()[i] != 0;
+    for (int i = 0; i < n; ++i) any_truncated |= truncated[i] != 0;
+    float* env_reward = env_reward_.data_ptr<float>() + row;
+    std::copy(r, r + n, env_reward);
     if (rc_.optim.truncation_bootstrap && any_truncated) {
       // A truncated state is not terminal: fold gamma V(s_T, z_{T-1}) into the last reward.
-      models::PolicyPass final_pass(*policy_, final_obs_view(env_), table);
-      r = algos::bootstrap_truncated(r, final_pass.value(d.z), truncated, rc_.optim.gamma);
+      const torch::Tensor final_obs = final_obs_view(env_);
+      models::PolicyPass final_pass(*policy_, final_obs, tables_for(final_obs));
+      const torch::Tensor value = final_pass.value(d.z).contiguous();
+      const float* v = value.data_ptr<float>();
+      for (int i = 0; i < n; ++i) env_reward[i] = r[i] + gamma * v[i] * (truncated[i] ? 1.0f : 0.0f);
     }
-    env_reward_[t].copy_(r);
-    reward_[t].copy_(algos::regularised_reward(r, d.action_log_ratio, d.termination_log_ratio, d.mask, step_.beta));
-    z_prev_[t].copy_(z_prev);
-    z_[t].copy_(d.z);
-    a_[t].copy_(a);
-    b_tilde_[t].copy_(d.b_tilde);
-    b_[t].copy_(d.b);
-    mask_[t].copy_(d.mask);
-    done_[t].copy_(done);
-    kl_option_[t].copy_(-d.action_log_ratio);
-    kl_termination_[t].copy_(-d.termination_log_ratio);
-    master_entropy_[t].copy_(d.master_entropy);
-    z_cur_ = d.z;
+    const torch::Tensor alr_t = d.action_log_ratio.contiguous(), tlr_t = d.termination_log_ratio.contiguous(),
+                        mask_t = d.mask.contiguous(), z_t = d.z.contiguous(), b_t = d.b.contiguous(),
+                        tilde_t = d.b_tilde.contiguous(), entropy_t = d.master_entropy.contiguous();
+    const float *alr = alr_t.data_ptr<float>(), *tlr = tlr_t.data_ptr<float>(), *mask = mask_t.data_ptr<float>(),
+                *b = b_t.data_ptr<float>(), *entropy = entropy_t.data_ptr<float>();
+    const int64_t *z = z_t.data_ptr<int64_t>(), *tilde = tilde_t.data_ptr<int64_t>(), *act = a.data_ptr<int64_t>();
+    float *reward = reward_.data_ptr<float>() + row, *done = done_.data_ptr<float>() + row,
+          *b_out = b_.data_ptr<float>() + row, *mask_out = mask_.data_ptr<float>() + row,
+          *kl_option = kl_option_.data_ptr<float>() + row, *kl_termination = kl_termination_.data_ptr<float>() + row,
+          *entropy_out = master_entropy_.data_ptr<float>() + row;
+    int64_t *z_out = z_.data_ptr<int64_t>() + row, *a_out = a_.data_ptr<int64_t>() + row,
+            *tilde_out = b_tilde_.data_ptr<int64_t>() + row;
+    for (int i = 0; i < n; ++i) {
+      // algos::regularised_reward: r + beta ln(p^L/q^L) + beta ln(p^T/q^T) mask
+      reward[i] = env_reward[i] + beta * alr[i] + beta * tlr[i] * mask[i];
+      done[i] = std::max(terminated[i] ? 1.0f : 0.0f, truncated[i] ? 1.0f : 0.0f);
+      z_out[i] = z[i];
+      a_out[i] = act[i];
+      tilde_out[i] = tilde[i];
+      b_out[i] = b[i];
+      mask_out[i] = mask[i];
+      kl_option[i] = -alr[i];
+      kl_termination[i] = -tlr[i];
+      entropy_out[i] = entropy[i];
+    }
+    z_cur_ = z_t;
   }
   const torch::Tensor start = flags_view(env_.episode_start(), n);
   last_z_prev_ = torch::where(start > 0.5, torch::full_like(z_cur_, m), z_cur_);
   last_obs_ = obs_view(env_).clone();
-  models::PolicyPass pass(*policy_, last_obs_, table);
+  models::PolicyPass pass(*policy_, last_obs_, tables_for(last_obs_));
   return pass.value(last_z_prev_);
 }
 
