@@ -178,6 +178,9 @@ PhaseBench bench_phase(const io::Config& config, const std::string& name, const 
   b.warmup_updates = u;
   const double per_update = seconds_since(t0) / double(u);
   b.updates_per_repeat = std::max<int64_t>(1, int64_t(repeat_seconds / std::max(per_update, 1e-9)));
+  // Whole cycles of the phase's work (MLSH: warm-up and joint rollouts), whatever the update they start at.
+  const int64_t cycle = std::max<int64_t>(1, m.learner->speed_cycle());
+  b.updates_per_repeat = (b.updates_per_repeat + cycle - 1) / cycle * cycle;
   b.repeats = repeats;
   std::vector<double> fps;
   std::array<std::vector<double>, algos::kStageCount> stage_ms;

@@ -350,6 +350,7 @@ class MlshPhase : public Learner {
                  gen),
         window_(size_t(kUsage + ms.subpolicies)), option_stats_(ms.subpolicies, learner_.engine().num_envs()) {}
   envs::VecEnv& engine() override { return learner_.engine(); }
+  int64_t speed_cycle() const override { return plan_.transfer ? 1 : int64_t(ms_.schedule.warmup + ms_.schedule.joint); }
   void update(int64_t rollout) override {
     add_report(window_, learner_.iterate(rollout));
     const algos::MlshRollout& r = learner_.rollout();

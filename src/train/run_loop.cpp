@@ -613,9 +613,10 @@ PhaseSpeed measure_phase_speed(const io::Config& config, const std::string& phas
   const auto seconds_since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
   m.learner->update(0);
   int64_t updates = 0;
+  const int64_t cycle = std::max<int64_t>(1, m.learner->speed_cycle());
   const auto t0 = Clock::now();
   do m.learner->update(1 + updates++);
-  while (seconds_since(t0) < min_seconds);
+  while (seconds_since(t0) < min_seconds || updates % cycle != 0);
   PhaseSpeed speed;
   speed.fps = m.fps(updates, seconds_since(t0));
   const auto t1 = Clock::now();

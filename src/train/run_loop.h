@@ -114,6 +114,9 @@ class Learner {
   virtual int num_tasks() { return engine().num_tasks(); }
   virtual std::vector<envs::TaskEpisodeStats> take_stats() { return engine().take_stats(); }
   virtual void update(int64_t update) = 0;  // update number `update` (from 0) of the phase, into the window
+  // Consecutive updates that hold the phase's mix of work once (MLSH: a cycle of warm-up and joint rollouts);
+  // speed measurements (the experiment planner's, `msol bench`) cover whole cycles.
+  virtual int64_t speed_cycle() const { return 1; }
   // The method's metrics columns for the `updates` updates since the last row; the window then starts afresh.
   virtual std::vector<double> take_window(int64_t updates) = 0;
   // The first quantity of the window that is not finite ("value_loss"), or empty: the divergence guard.

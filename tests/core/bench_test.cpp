@@ -227,3 +227,26 @@ TEST(BenchCli, UnknownOnlyNameExitsTwo) {
 }
 
 }  // namespace
+
+namespace {
+
+// A small MLSH run: 3 updates per cycle (2 masters-only warm-up rollouts, 1 joint rollout that also trains
+// the sub-policies, the expensive one).
+msol::io::Config small_mlsh() {
+  return msol::testing::config_from("moving-bandits-mlsh.toml",
+                                    {"env.bandit_tasks=2", "mlsh.rollout_steps=20", "mlsh.warmup=2", "mlsh.joint=1",
+                                     "mlsh.epochs=1", "mlsh.master_minibatch=8", "mlsh.subpolicy_minibatches=2",
+                                     "threads=1"});
+}
+
+}  // namespace
+
+TEST(BenchMlsh, EveryRepetitionCoversWholeWarmupAndJointCycles) {
+  // One update takes well under the repetition's time; rounded up to whole cycles of 3.
+  const msol::train::PhaseBench b = msol::train::bench_phase(small_mlsh(), "mlsh", "train", 2, 0.05, 0.01);
+  EXPECT_GE(b.updates_per_repeat, 3);
+  EXPECT_EQ(b.updates_per_repeat % 3, 0) << b.updates_per_repeat;
+  // Transfer trains the masters only: every update is alike, no rounding needed.
+  const msol::train::PhaseBench t = msol::train::bench_phase(small_mlsh(), "mlsh", "transfer", 2, 1e-6, 0.01);
+  EXPECT_EQ(t.updates_per_repeat, 1);
+}

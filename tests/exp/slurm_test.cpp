@@ -71,8 +71,9 @@ std::string msol(const std::string& args) { return std::string(MSOL_BINARY) + " 
 
 TEST_F(SlurmCluster, AnExperimentSubmittedCancelledAndResubmittedEndsWithTheLocalLaunchersTables) {
   const fs::path experiments = write_tiny_experiments(root() / "tiny");
-  // A budget 20 times the tiny one (a few seconds per run): the cancelled run is still training when it is cancelled.
-  const std::string common = "tiny --experiments " + experiments.string() + " --budget-scale 20";
+  // A budget 60 times the tiny one (several seconds per run, also with the faster rollout of issue 12 and on a
+  // loaded machine): the cancelled run is still training when it is cancelled.
+  const std::string common = "tiny --experiments " + experiments.string() + " --budget-scale 60";
   const fs::path local = root() / "local", cluster = root() / "cluster-out";
   const auto l = shell(msol("experiment " + common + " --out " + local.string() + " --jobs 2 --quiet"));
   ASSERT_EQ(l.status, 0) << l.out;
@@ -93,7 +94,8 @@ TEST_F(SlurmCluster, AnExperimentSubmittedCancelledAndResubmittedEndsWithTheLoca
   const fs::path status1 = cluster / "status" / "train-seed1.json";
   ASSERT_TRUE(wait_for([&] { return read_progress(train1).frames_per_task > 0; }, 120))
       << shell(msol("experiment status tiny --out " + cluster.string())).out;
-  ASSERT_FALSE(fs::exists(train1 / "summary.json")) << "the run finished before it could be cancelled";
+  ASSERT_FALSE(fs::exists(train1 / "summary.json"))
+      << "the run finished before it could be cancelled; metrics:\n" << slurp(train1 / "metrics.csv").substr(0, 2000);
   const std::string element = read_status(status1)->job;
   ASSERT_FALSE(element.empty());
   ASSERT_EQ(shell("scancel " + element).status, 0);
