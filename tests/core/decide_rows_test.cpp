@@ -7,6 +7,7 @@
 
 #include "algos/msol_act.h"
 #include "models/row_kernels.h"
+#include "random_obs.h"
 #include "test_support.h"
 
 namespace msol {
@@ -79,14 +80,6 @@ models::PolicyConfig config_for(const RowCase& s) {
   return c;
 }
 
-torch::Tensor observations(const models::PolicyConfig& c, int64_t rows) {
-  if (c.obs_active == 0) return torch::randn({rows, c.obs_dim});
-  const int64_t span = c.obs_dim / c.obs_active;
-  std::vector<torch::Tensor> cols;
-  for (int k = 0; k < c.obs_active; ++k) cols.push_back(torch::randint(k * span, (k + 1) * span, {rows}, torch::kInt64));
-  return torch::stack(cols, 1);
-}
-
 void expect_same_decision(const algos::Decision& want, const algos::Decision& got, const std::string& what) {
   EXPECT_TRUE(torch::equal(want.b, got.b)) << what << ": b";
   EXPECT_TRUE(torch::equal(want.z, got.z)) << what << ": z";
@@ -127,7 +120,7 @@ TEST(DecideRows, GivesTheTensorImplementationsChoicesAndLogRatiosInTrainingAndEv
       }
       const int m = p->config().num_options, primitives = p->config().num_primitives;
       const int64_t n = 4 * 60;
-      const torch::Tensor obs = observations(c, n);
+      const torch::Tensor obs = testing::random_obs(c, n);
       const torch::Tensor start = (torch::rand({n}) < 0.3).to(torch::kFloat);
       const torch::Tensor any = torch::randint(0, m + 1 + primitives, {n}, torch::kInt64);
       const torch::Tensor z_prev = torch::where(start > 0.5, torch::full_like(any, m), any);
@@ -162,7 +155,7 @@ TEST(DecideRows, OneRanksTaskWindowAndRowSliceGiveThoseRowsOfTheWholeDecision) {
   const models::PolicyConfig c = config_for(s);
   models::HierarchicalPolicy p = random_policy(c, 9, 0.4);
   const int64_t per_task = 30, n = 4 * per_task;
-  const torch::Tensor obs = observations(c, n);
+  const torch::Tensor obs = testing::random_obs(c, n);
   const torch::Tensor start = (torch::rand({n}) < 0.3).to(torch::kFloat);
   const torch::Tensor z_prev = torch::where(start > 0.5, torch::full({n}, 3, torch::kInt64), torch::randint(0, 4, {n}, torch::kInt64));
   torch::NoGradGuard no_grad;
@@ -190,7 +183,7 @@ TEST(DecideRows, IsWhatDecideRunsWithoutGradients) {
   const models::PolicyConfig c = config_for(s);
   models::HierarchicalPolicy p = random_policy(c, 12, 0.4);
   const int64_t n = 4 * 20;
-  const torch::Tensor obs = observations(c, n);
+  const torch::Tensor obs = testing::random_obs(c, n);
   const torch::Tensor z_prev = torch::randint(0, 3, {n}, torch::kInt64);
   const torch::Tensor start = torch::zeros({n});
   at::Generator g1 = at::make_generator<at::CPUGeneratorImpl>(8), g2 = at::make_generator<at::CPUGeneratorImpl>(8);

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include "reference_policy.h"
+#include "random_obs.h"
 #include "test_support.h"
 
 namespace msol {
@@ -11,15 +12,7 @@ models::PolicyConfig tiny(int obs_active = 1, int tasks = 3, int options = 2) {
   return testing::tiny_policy_config(obs_active, tasks, options);
 }
 
-// Valid one-hot index lists: like the environments' (state, last action) layout, the hot entries of a row lie in
-// disjoint ranges, so they never coincide.
-torch::Tensor random_obs(const models::PolicyConfig& c, int64_t rows) {
-  if (c.obs_active == 0) return torch::randn({rows, c.obs_dim});
-  const int64_t span = c.obs_dim / c.obs_active;
-  std::vector<torch::Tensor> cols;
-  for (int k = 0; k < c.obs_active; ++k) cols.push_back(torch::randint(k * span, (k + 1) * span, {rows}, torch::kInt64));
-  return torch::stack(cols, 1);
-}
+using testing::random_obs;
 
 TEST(Policy, PassReturnsOneDistributionPerRowForEveryHead) {
   torch::manual_seed(0);
