@@ -8,6 +8,8 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace msol::algos {
@@ -194,6 +196,9 @@ Decision decide_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, c
        option_policy = Head::of(*policy.option_policy_), prior_policy = Head::of(*policy.prior_policy_),
        prior_termination = Head::of(*policy.prior_termination_);
   const int64_t first_task = policy.master_->first_task(), tasks = policy.master_->window_tasks();
+  if (tasks <= 0 || n % tasks != 0)
+    throw std::invalid_argument("decide_rows: " + std::to_string(n) + " rows do not split into " + std::to_string(tasks) +
+                                " tasks' equal blocks (rows must be task-major, the same count per task)");
   const int64_t rows_per_task = n / tasks;
 
   Decision d;

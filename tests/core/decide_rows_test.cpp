@@ -195,5 +195,15 @@ TEST(DecideRows, IsWhatDecideRunsWithoutGradients) {
   EXPECT_TRUE(torch::equal(via_decide.termination_log_ratio, rows.termination_log_ratio));
 }
 
+TEST(DecideRows, RefusesRowsThatDoNotSplitIntoTheTasksBlocks) {
+  const RowCase s{"training", 1, true, 2, true, false, {}};
+  models::HierarchicalPolicy p = random_policy(config_for(s), 13, 0.4);  // 4 tasks
+  const int64_t n = 4 * 5 + 1;
+  torch::NoGradGuard no_grad;
+  models::PolicyPass pass(*p, testing::random_obs(config_for(s), n));
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(1);
+  EXPECT_THROW(algos::decide_rows(pass, torch::zeros({n}, torch::kInt64), torch::ones({n}), {}, gen), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace msol
