@@ -6,13 +6,13 @@
 namespace msol::algos {
 namespace {
 
-torch::Tensor pick(const torch::Tensor& logp, const torch::Tensor& index) {
-  return logp.gather(1, index.unsqueeze(1)).squeeze(1);
-}
-
 torch::Tensor entropy_of(const torch::Tensor& logp) { return -(logp.exp() * logp).sum(-1); }
 
 }  // namespace
+
+torch::Tensor pick(const torch::Tensor& logp, const torch::Tensor& index) {
+  return logp.gather(1, index.unsqueeze(1)).squeeze(1);
+}
 
 torch::Tensor regularised_reward(const torch::Tensor& reward, const torch::Tensor& action_log_ratio,
                                  const torch::Tensor& termination_log_ratio, const torch::Tensor& mask, double beta) {

@@ -16,6 +16,9 @@ namespace msol::algos {
 torch::Tensor regularised_reward(const torch::Tensor& reward, const torch::Tensor& action_log_ratio,
                                  const torch::Tensor& termination_log_ratio, const torch::Tensor& mask, double beta);
 
+// logp[i, index[i]] for every row i: the log-probability of each row's sample.
+torch::Tensor pick(const torch::Tensor& logp, const torch::Tensor& index);
+
 // ln p^T(b) of the fixed Bernoulli termination prior used during option learning: p^T(b=0) = alpha.
 torch::Tensor fixed_termination_prior_logp(const torch::Tensor& b, double alpha);
 

@@ -15,10 +15,6 @@
 namespace msol::algos {
 namespace {
 
-torch::Tensor pick(const torch::Tensor& logp, const torch::Tensor& index) {
-  return logp.gather(1, index.unsqueeze(1)).squeeze(1);
-}
-
 torch::Tensor choose(const torch::Tensor& logp, bool greedy, at::Generator& gen, models::RowSlice rows) {
   return greedy ? logp.argmax(-1) : models::sample_categorical(logp, gen, rows);
 }

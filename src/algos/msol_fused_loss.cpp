@@ -38,14 +38,9 @@ struct Layout {
   MsolBatch batch;
 };
 
-torch::Tensor logits(const torch::Tensor& f, const torch::Tensor& w, const torch::Tensor& b, bool per_task, int64_t tasks) {
-  if (!per_task) return torch::addmm(b, f, w.t());
-  const int64_t rows = f.size(0) / tasks;
-  return torch::baddbmm(b.unsqueeze(1), f.view({tasks, rows, f.size(1)}), w).view({tasks * rows, w.size(2)});
-}
-
-torch::Tensor pick(const torch::Tensor& logp, const torch::Tensor& index) {
-  return logp.gather(1, index.unsqueeze(1)).squeeze(1);
+// The heads' own forward products: TaskHeads' per-task one, and Linear's.
+torch::Tensor logits(const torch::Tensor& f, const torch::Tensor& w, const torch::Tensor& b, bool per_task) {
+  return per_task ? models::TaskHeadsImpl::apply(f, w, b) : torch::nn::functional::linear(f, w, b);
 }
 
 class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
@@ -57,7 +52,7 @@ class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
     auto has = [&](Head h) { return layout.weight[h] >= 0; };
     auto x_of = [&](Head h) {
       return logits(in[size_t(layout.features[h])], in[size_t(layout.weight[h])], in[size_t(layout.bias[h])],
-                    layout.per_task[h], layout.tasks);
+                    layout.per_task[h]);
     };
     std::array<torch::Tensor, kHeads> logp, prob, entropy;
     for (Head h : {kMaster, kTermination, kAction, kPriorAction, kPriorTermination}) {
@@ -228,10 +223,10 @@ MsolLoss msol_loss_fused(models::PolicyPass& pass, const MsolBatch& batch, const
   auto task_head = [&](Head h, models::TaskHeadsImpl& heads, const torch::Tensor& f) {
     layout.features[h] = feature_input(f);
     layout.per_task[h] = true;
-    const bool windowed = heads.window_tasks() != heads.tasks();
-    in.push_back(windowed ? heads.weight_.narrow(0, heads.first_task(), heads.window_tasks()) : heads.weight_);
+    const auto [w, b] = heads.window_parameters();
+    in.push_back(w);
     layout.weight[h] = int(in.size() - 1);
-    in.push_back(windowed ? heads.bias_.narrow(0, heads.first_task(), heads.window_tasks()) : heads.bias_);
+    in.push_back(b);
     layout.bias[h] = int(in.size() - 1);
   };
   auto shared_head = [&](Head h, torch::nn::LinearImpl& linear, const torch::Tensor& f) {

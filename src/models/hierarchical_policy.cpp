@@ -161,17 +161,19 @@ void TaskHeadsImpl::copy_task_from(int task, const torch::nn::Linear& shared) {
   bias_[task].copy_(shared->bias);
 }
 
+std::pair<torch::Tensor, torch::Tensor> TaskHeadsImpl::window_parameters() const {
+  if (window_count_ < 0) return {weight_, bias_};
+  return {weight_.narrow(0, window_first_, window_count_), bias_.narrow(0, window_first_, window_count_)};
+}
+
+torch::Tensor TaskHeadsImpl::apply(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b) {
+  const int64_t tasks = w.size(0), rows = x.size(0) / tasks;
+  return torch::baddbmm(b.unsqueeze(1), x.view({tasks, rows, x.size(1)}), w).view({tasks * rows, w.size(2)});
+}
+
 torch::Tensor TaskHeadsImpl::forward(const torch::Tensor& x) {
-  if (window_count_ >= 0) {
-    const torch::Tensor w = weight_.narrow(0, window_first_, window_count_);
-    const torch::Tensor b = bias_.narrow(0, window_first_, window_count_);
-    const int64_t rows = x.size(0) / window_count_;
-    return torch::baddbmm(b.unsqueeze(1), x.view({window_count_, rows, x.size(1)}), w).view({window_count_ * rows, w.size(2)});
-  }
-  const int64_t tasks = weight_.size(0);
-  const int64_t rows = x.size(0) / tasks;
-  torch::Tensor y = torch::baddbmm(bias_.unsqueeze(1), x.view({tasks, rows, x.size(1)}), weight_);
-  return y.view({tasks * rows, weight_.size(2)});
+  const auto [w, b] = window_parameters();
+  return apply(x, w, b);
 }
 
 HierarchicalPolicyImpl::HierarchicalPolicyImpl(const PolicyConfig& c) : config_(c) {

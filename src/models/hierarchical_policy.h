@@ -83,9 +83,12 @@ class TaskHeadsImpl : public torch::nn::Module {
   void reset_task(int task);
   void copy_task_from(int task, const torch::nn::Linear& shared);
   int tasks() const { return int(weight_.size(0)); }
-  // The tasks forward reads: first_task() .. first_task()+window_tasks()-1.
+  // The tasks forward reads: first_task() .. first_task()+window_tasks()-1, and their weights and biases.
   int first_task() const { return window_count_ >= 0 ? window_first_ : 0; }
   int window_tasks() const { return window_count_ >= 0 ? window_count_ : tasks(); }
+  std::pair<torch::Tensor, torch::Tensor> window_parameters() const;
+  // forward's product for given weights [T', in, out] and biases [T', out] on x [T'*R, in].
+  static torch::Tensor apply(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b);
   torch::Tensor weight_, bias_;  // [T, in, out], [T, out]
 
  private:

@@ -24,6 +24,14 @@ bool StateTableCache::unchanged(const Stamp& before, const Stamp& now) {
   return true;
 }
 
+size_t StateTableCache::fit(const HierarchicalPolicyImpl& policy) {
+  const size_t encoders = size_t(policy.num_encoders());
+  tables_.per_encoder.resize(encoders);
+  stamps_.resize(encoders);
+  partial_.resize(encoders, false);
+  return encoders;
+}
+
 bool StateTableCache::refresh(HierarchicalPolicyImpl& policy, size_t e) {
   EncoderImpl& encoder = *policy.encoder(int(e));
   Stamp now = stamp_of(encoder);
@@ -36,20 +44,14 @@ bool StateTableCache::refresh(HierarchicalPolicyImpl& policy, size_t e) {
 
 const StateTables& StateTableCache::tabulate(HierarchicalPolicyImpl& policy) {
   torch::NoGradGuard no_grad;
-  const size_t encoders = size_t(policy.num_encoders());
-  tables_.per_encoder.resize(encoders);
-  stamps_.resize(encoders);
-  partial_.resize(encoders, false);
+  const size_t encoders = fit(policy);
   for (size_t e = 0; e < encoders; ++e) refresh(policy, e);
   return tables_;
 }
 
 void StateTableCache::start_lazy(HierarchicalPolicyImpl& policy) {
   torch::NoGradGuard no_grad;
-  const size_t encoders = size_t(policy.num_encoders());
-  tables_.per_encoder.resize(encoders);
-  stamps_.resize(encoders);
-  partial_.resize(encoders, false);
+  const size_t encoders = fit(policy);
   const PolicyConfig& c = policy.config();
   for (size_t e = 0; e < encoders; ++e) {
     EncoderImpl& encoder = *policy.encoder(int(e));

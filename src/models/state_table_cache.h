@@ -34,6 +34,7 @@ class StateTableCache {
   };
   static Stamp stamp_of(EncoderImpl& encoder);
   static bool unchanged(const Stamp& before, const Stamp& now);
+  size_t fit(const HierarchicalPolicyImpl& policy);  // one entry per encoder; returns their number
   // Brings encoder e's whole table up to date unless it is current (false: it was current).
   bool refresh(HierarchicalPolicyImpl& policy, size_t e);
   StateTables tables_;

@@ -289,8 +289,7 @@ torch::Tensor MsolLearner::rollout() {
   if (lazy) table_cache_.start_lazy(*policy_);
   auto tables_for = [&](const torch::Tensor& obs) { return lazy ? &table_cache_.cover(obs) : whole_tables; };
   // The bookkeeping around each decision is plain loops over the [S, N] buffers (about 30 tensor operations
-  // per step otherwise); the arithmetic is the tensor version's, operation for operation.
-  const float beta = float(step_.beta), gamma = float(rc_.optim.gamma);
+  // per step otherwise); the regularised reward follows once for the whole rollout.
   float* start_flags = start_.data_ptr<float>();
   for (int t = 0; t < steps; ++t) {
     const int64_t row = int64_t(t) * n;
@@ -314,15 +313,13 @@ torch::Tensor MsolLearner::rollout() {
     const uint8_t *truncated = env_.truncated(), *terminated = env_.terminated();
     bool any_truncated = false;
     for (int i = 0; i < n; ++i) any_truncated |= truncated[i] != 0;
-    float* env_reward = env_reward_.data_ptr<float>() + row;
-    std::copy(r, r + n, env_reward);
+    std::copy(r, r + n, env_reward_.data_ptr<float>() + row);
     if (rc_.optim.truncation_bootstrap && any_truncated) {
       // A truncated state is not terminal: fold gamma V(s_T, z_{T-1}) into the last reward.
       const torch::Tensor final_obs = final_obs_view(env_);
       models::PolicyPass final_pass(*policy_, final_obs, tables_for(final_obs));
-      const torch::Tensor value = final_pass.value(d.z).contiguous();
-      const float* v = value.data_ptr<float>();
-      for (int i = 0; i < n; ++i) env_reward[i] = r[i] + gamma * v[i] * (truncated[i] ? 1.0f : 0.0f);
+      env_reward_[t].copy_(algos::bootstrap_truncated(torch::from_blob(const_cast<float*>(r), {n}, torch::kFloat),
+                                                      final_pass.value(d.z), flags_view(truncated, n), rc_.optim.gamma));
     }
     const torch::Tensor alr_t = d.action_log_ratio.contiguous(), tlr_t = d.termination_log_ratio.contiguous(),
                         mask_t = d.mask.contiguous(), z_t = d.z.contiguous(), b_t = d.b.contiguous(),
@@ -330,15 +327,13 @@ torch::Tensor MsolLearner::rollout() {
     const float *alr = alr_t.data_ptr<float>(), *tlr = tlr_t.data_ptr<float>(), *mask = mask_t.data_ptr<float>(),
                 *b = b_t.data_ptr<float>(), *entropy = entropy_t.data_ptr<float>();
     const int64_t *z = z_t.data_ptr<int64_t>(), *tilde = tilde_t.data_ptr<int64_t>(), *act = a.data_ptr<int64_t>();
-    float *reward = reward_.data_ptr<float>() + row, *done = done_.data_ptr<float>() + row,
+    float *done = done_.data_ptr<float>() + row,
           *b_out = b_.data_ptr<float>() + row, *mask_out = mask_.data_ptr<float>() + row,
           *kl_option = kl_option_.data_ptr<float>() + row, *kl_termination = kl_termination_.data_ptr<float>() + row,
           *entropy_out = master_entropy_.data_ptr<float>() + row;
     int64_t *z_out = z_.data_ptr<int64_t>() + row, *a_out = a_.data_ptr<int64_t>() + row,
             *tilde_out = b_tilde_.data_ptr<int64_t>() + row;
     for (int i = 0; i < n; ++i) {
-      // algos::regularised_reward: r + beta ln(p^L/q^L) + beta ln(p^T/q^T) mask
-      reward[i] = env_reward[i] + beta * alr[i] + beta * tlr[i] * mask[i];
       done[i] = std::max(terminated[i] ? 1.0f : 0.0f, truncated[i] ? 1.0f : 0.0f);
       z_out[i] = z[i];
       a_out[i] = act[i];
@@ -351,6 +346,8 @@ torch::Tensor MsolLearner::rollout() {
     }
     z_cur_ = z_t;
   }
+  // ln(p/q) = -KL sample, negated exactly.
+  reward_.copy_(algos::regularised_reward(env_reward_, -kl_option_, -kl_termination_, mask_, step_.beta));
   const torch::Tensor start = flags_view(env_.episode_start(), n);
   last_z_prev_ = torch::where(start > 0.5, torch::full_like(z_cur_, m), z_cur_);
   last_obs_ = obs_view(env_).clone();
