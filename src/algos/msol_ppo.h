@@ -26,6 +26,9 @@ struct MsolRollout {
   torch::Tensor b, mask, reward, done;   // float [S, N]; reward: the environment's, + gamma V(s_T) at truncations
                                          // (valued when sampled; not re-computed)
   torch::Tensor last_obs, last_z_prev;   // the state after the rollout and its z_prev: [N, ...], [N]
+  // The rollout's state tables, when they are still those of the current parameters (StateTableCache::current):
+  // the A2C update reads the encoders' activations from them. Null: the update encodes its rows itself.
+  const models::StateTables* tables = nullptr;
 };
 
 struct MsolPpoOptions {

@@ -22,7 +22,7 @@ class A2cUpdater : public MsolUpdater {
     MsolBatch batch = task_major_rows(rollout);  // per-task heads need each task's rows contiguous
     batch.returns = to_task_major(n_step_returns(step.regularised_reward, rollout.done, step.bootstrap, settings_.gamma),
                                   rollout.tasks);
-    models::PolicyPass pass(policy, batch.obs);
+    models::PolicyPass pass(policy, batch.obs, rollout.tables);
     const MsolLoss loss = msol_loss_fused(pass, batch, step.coef);
     stage.emplace(Stage::Backward);
     release_grads(params_);

@@ -7,6 +7,8 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <string_view>
+#include <unordered_map>
 
 namespace msol::models {
 namespace {
@@ -33,6 +35,114 @@ void copy_parameters(torch::nn::Module& from, torch::nn::Module& to) {
   auto src = from.named_parameters(true);
   for (auto& p : to.named_parameters(true)) p.value().copy_(src[p.key()]);
 }
+
+using torch::autograd::AutogradContext;
+using torch::autograd::variable_list;
+
+// The distinct rows of one-hot observations [B, k]: `rows` [U, k] in order of first appearance and, per batch
+// row, its distinct row (`inverse`, [B]).
+struct DistinctRows {
+  torch::Tensor rows, inverse;
+};
+
+DistinctRows distinct_rows(const torch::Tensor& obs_in) {
+  const torch::Tensor obs = obs_in.to(torch::kInt64).contiguous();
+  const int64_t batch = obs.size(0), k = obs.size(1);
+  const int64_t* o = obs.data_ptr<int64_t>();
+  torch::Tensor inverse = torch::empty({batch}, torch::kInt64);
+  int64_t* inv = inverse.data_ptr<int64_t>();
+  std::unordered_map<std::string_view, int64_t> slot;  // the row's bytes as its key
+  std::vector<int64_t> first_row;
+  slot.reserve(size_t(batch));
+  for (int64_t i = 0; i < batch; ++i) {
+    const std::string_view key(reinterpret_cast<const char*>(o + i * k), size_t(k) * sizeof(int64_t));
+    const auto [it, fresh] = slot.emplace(key, int64_t(first_row.size()));
+    if (fresh) first_row.push_back(i);
+    inv[i] = it->second;
+  }
+  torch::Tensor rows = torch::empty({int64_t(first_row.size()), k}, torch::kInt64);
+  int64_t* r = rows.data_ptr<int64_t>();
+  for (size_t u = 0; u < first_row.size(); ++u) std::copy(o + first_row[u] * k, o + first_row[u] * k + k, r + u * k);
+  return {rows, inverse};
+}
+
+// What StateLayersNode reads besides the parameters: the batch and, optionally, the rollout table's
+// activations (rows by state) under the same parameters.
+struct StateLayersInput {
+  torch::Tensor obs;  // [B, k] int64 hot indices
+  const EncodedState* table = nullptr;
+  const StateLayers* layers = nullptr;
+  const std::vector<char>* covered = nullptr;
+};
+
+// The state layers of a one-hot encoder as one autograd node, on the batch's distinct rows u (gathered back to
+// every row b at the end):
+//   h1 = relu(sum_k W1[idx_k] + b1),   h2 = relu(h1 W2^T + b2) (if there is a second layer),   y = h W3^T + b3
+// (h: the last of h1, h2). With g_u = sum of dL/dy_b over the rows b of u:
+//   dW3 = g^T h, db3 = sum_u g, dh = g W3;   d2 = dh2 [h2 > 0], dW2 = d2^T h1, db2 = sum_u d2, dh1 = d2 W2;
+//   d1 = dh1 [h1 > 0], dW1[idx_k] += d1 (per row u and hot entry k), db1 = sum_u d1.
+// These are autograd's own operations for the layers' graph (its addmm, threshold and index_select backwards),
+// in one node instead of a dozen. Inputs: W1, b1, [W2, b2,] W3, b3.
+class StateLayersNode : public torch::autograd::Function<StateLayersNode> {
+ public:
+  static torch::Tensor forward(AutogradContext* ctx, at::TensorList params, const StateLayersInput& in) {
+    const bool second = params.size() == 6;
+    const torch::Tensor &w1 = params[0], &b1 = params[1], &w_last = params[params.size() - 2], &b_last = params.back();
+    const DistinctRows d = distinct_rows(in.obs);
+    const int64_t distinct = d.rows.size(0), k = d.rows.size(1);
+    torch::Tensor h1, h2, y;
+    if (in.table) {
+      const torch::Tensor states = d.rows.view({-1});
+      if (in.covered && !in.covered->empty()) {
+        const int64_t* s = states.data_ptr<int64_t>();
+        for (int64_t u = 0; u < distinct; ++u)
+          if (!(*in.covered)[size_t(s[u])])
+            throw std::logic_error(fmt::format("encoder: state {} is not in the rollout's table", s[u]));
+      }
+      h1 = in.layers->first.index_select(0, states);
+      if (second) h2 = in.layers->second.index_select(0, states);
+      y = in.table->state_part.index_select(0, states);
+    } else {
+      // EncoderImpl::state_part's operations, on the distinct rows.
+      h1 = w1.index_select(0, d.rows.view({-1}));
+      if (k > 1) h1 = h1.view({distinct, k, w1.size(1)}).sum(1);
+      h1 = torch::relu(h1 + b1);
+      if (second) h2 = torch::relu(torch::nn::functional::linear(h1, params[2], params[3]));
+      y = torch::addmm(b_last, second ? h2 : h1, w_last.t());
+    }
+    ctx->save_for_backward({h1, second ? h2 : torch::Tensor(), d.rows, d.inverse});
+    ctx->saved_data["obs_dim"] = w1.size(0);
+    ctx->saved_data["second"] = second;
+    ctx->saved_data["params"] = params.vec();
+    return distinct == in.obs.size(0) ? y : y.index_select(0, d.inverse);  // distinct rows are in batch order
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grad_out) {
+    const variable_list saved = ctx->get_saved_variables();
+    const torch::Tensor &h1 = saved[0], &h2 = saved[1], &rows = saved[2], &inverse = saved[3];
+    const bool second = ctx->saved_data["second"].toBool();
+    const std::vector<torch::Tensor> params = ctx->saved_data["params"].toTensorVector();
+    const int64_t distinct = rows.size(0), k = rows.size(1);
+    variable_list grads(params.size() + 1);  // + the StateLayersInput argument
+    const torch::Tensor g = torch::zeros({distinct, grad_out[0].size(1)}).index_add_(0, inverse, grad_out[0]);
+    const torch::Tensor& h = second ? h2 : h1;
+    const size_t last = params.size() - 2;
+    grads[last] = h.t().mm(g).t();
+    grads[last + 1] = g.sum(0);
+    torch::Tensor dh1 = g.mm(params[last]);
+    if (second) {
+      const torch::Tensor d2 = torch::threshold_backward(dh1, h2, 0);
+      grads[2] = h1.t().mm(d2).t();
+      grads[3] = d2.sum(0);
+      dh1 = d2.mm(params[2]);
+    }
+    const torch::Tensor d1 = torch::threshold_backward(dh1, h1, 0);
+    grads[1] = d1.sum(0);
+    const torch::Tensor per_entry = k > 1 ? d1.unsqueeze(1).expand({distinct, k, d1.size(1)}).reshape({distinct * k, d1.size(1)}) : d1;
+    grads[0] = torch::zeros({ctx->saved_data["obs_dim"].toInt(), d1.size(1)}).index_add_(0, rows.view({-1}), per_entry);
+    return grads;
+  }
+};
 
 }  // namespace
 
@@ -67,7 +177,7 @@ void EncoderImpl::reset_parameters() {
   last_bias_.zero_();
 }
 
-torch::Tensor EncoderImpl::state_part(const torch::Tensor& obs) {
+torch::Tensor EncoderImpl::state_part(const torch::Tensor& obs, StateLayers* layers) {
   torch::Tensor h;
   if (config_.obs_active > 0) {
     const int64_t batch = obs.size(0);
@@ -77,8 +187,22 @@ torch::Tensor EncoderImpl::state_part(const torch::Tensor& obs) {
   } else {
     h = torch::relu(torch::addmm(first_bias_, obs, first_weight_.t()));
   }
+  if (layers) layers->first = h;
   if (second_) h = torch::relu(second_->forward(h));
+  if (layers && second_) layers->second = h;
   return torch::addmm(last_bias_, h, last_state_weight_.t());
+}
+
+torch::Tensor EncoderImpl::state_part_node(const torch::Tensor& obs, const EncodedState* table, const StateLayers* layers,
+                                           const std::vector<char>* covered) {
+  std::vector<torch::Tensor> params{first_weight_, first_bias_};
+  if (second_) {
+    params.push_back(second_->weight);
+    params.push_back(second_->bias);
+  }
+  params.push_back(last_state_weight_);
+  params.push_back(last_bias_);
+  return StateLayersNode::apply(at::TensorList(params), StateLayersInput{obs, table, layers, covered});
 }
 
 torch::Tensor EncoderImpl::option_part() {
@@ -92,6 +216,10 @@ EncodedState EncoderImpl::forward(const torch::Tensor& obs) {
   out.option_part = option_part();
   if (config_.obs_active == 0) {
     out.state_part = state_part(obs);
+    return out;
+  }
+  if (torch::GradMode::is_enabled() && trained()) {
+    out.state_part = state_part_node(obs, nullptr, nullptr, nullptr);
     return out;
   }
   // One key per distinct observation: the hot indices of a row lie in disjoint ranges, so a mixed-radix key
@@ -114,12 +242,19 @@ EncodedState EncoderImpl::forward(const torch::Tensor& obs) {
   return out;
 }
 
-EncodedState EncoderImpl::forward_all_states() {
+EncodedState EncoderImpl::forward_all_states(StateLayers* layers) {
   if (config_.obs_active != 1) throw std::logic_error("forward_all_states: needs one-hot observations with one hot entry");
   EncodedState out;
   out.option_part = option_part();
-  out.state_part = state_part(torch::arange(config_.obs_dim, torch::kInt64).unsqueeze(1));
+  out.state_part = state_part(torch::arange(config_.obs_dim, torch::kInt64).unsqueeze(1), layers);
   return out;
+}
+
+EncodedState EncoderImpl::forward_from_table(const torch::Tensor& obs, const EncodedState& table,
+                                             const StateLayers& layers, const std::vector<char>& covered) {
+  if (config_.obs_active != 1 || !layers.first.defined() || !trained() || !torch::GradMode::is_enabled())
+    throw std::logic_error("forward_from_table: needs a trained one-hot encoder, autograd on and a table with its layers");
+  return EncodedState{state_part_node(obs, &table, &layers, &covered), option_part()};
 }
 
 void EncoderImpl::copy_master_view(EncoderImpl& from) {
@@ -263,7 +398,13 @@ torch::Tensor PolicyPass::features(Role role, const torch::Tensor& option) {
   for (const Cached& c : cache_)
     if (c.encoder == e && c.option == option.data_ptr()) return c.features;
   if (!encoded_[size_t(e)]) {
-    if (tables_) {
+    EncoderImpl& encoder = *policy_.encoders_[size_t(e)];
+    const bool with_grad = torch::GradMode::is_enabled() && encoder.trained();
+    const bool kept = tables_ && size_t(e) < tables_->layers.size() && tables_->layers[size_t(e)].first.defined();
+    if (tables_ && with_grad && kept) {
+      encoded_[size_t(e)] = encoder.forward_from_table(obs_, tables_->per_encoder[size_t(e)], tables_->layers[size_t(e)],
+                                                       tables_->covered);
+    } else if (tables_ && !with_grad) {
       const EncodedState& table = tables_->per_encoder[size_t(e)];
       encoded_[size_t(e)] = EncodedState{table.state_part.index_select(0, obs_.view({-1})), table.option_part};
     } else {

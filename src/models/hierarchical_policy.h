@@ -39,15 +39,39 @@ struct EncodedState {
   torch::Tensor option_part;  // [m+1, F]
 };
 
+// The state layers' relu outputs, row for row with a state_part: what the backward pass of the state layers
+// reads. The rollout's tables keep them for trained encoders so that the update need not run the layers again.
+struct StateLayers {
+  torch::Tensor first;   // [B, hidden]
+  torch::Tensor second;  // [B, hidden2]; undefined without a second layer
+};
+
+// Encodings of every state (or, for lazy tables, of the states in `covered`), one per encoder, valid while the
+// parameters do not change (one rollout).
+struct StateTables {
+  std::vector<EncodedState> per_encoder;
+  std::vector<StateLayers> layers;  // per encoder; defined for trained encoders whose table keeps them
+  std::vector<char> covered;        // lazy tables: per state, whether the trained encoders' rows are set (empty: all)
+};
+
 class EncoderImpl : public torch::nn::Module {
  public:
   explicit EncoderImpl(const PolicyConfig& config);
   // One-hot observations repeat heavily within a batch (Taxi has 72 states): the state layers run once per
   // distinct observation and the rows are gathered back, which is the same function with fewer FLOPs.
+  //
+  // With autograd on and trained parameters, one-hot observations take one autograd node for the state layers
+  // whose backward is derived by hand (hierarchical_policy.cpp, StateLayersNode), on the distinct rows only.
   EncodedState forward(const torch::Tensor& obs);
+  // forward with the state layers' activations read from a table of this encoder under the current parameters
+  // (the rollout's, kept with `layers`; obs_active == 1): the same values and gradients without running the
+  // layers again. Throws std::logic_error for a state the table does not cover.
+  EncodedState forward_from_table(const torch::Tensor& obs, const EncodedState& table, const StateLayers& layers,
+                                  const std::vector<char>& covered);
   // The encoding of every state of a one-hot environment with one hot entry (obs_active == 1): state_part
-  // row k is the encoding of state k.
-  EncodedState forward_all_states();
+  // row k is the encoding of state k. With `layers`, also the state layers' activations of every state.
+  EncodedState forward_all_states(StateLayers* layers = nullptr);
+  bool trained() const { return first_weight_.requires_grad(); }
   // relu(state_part + c_option) for an int64 option per row ([B], values 0..m).
   static torch::Tensor features(const EncodedState& enc, const torch::Tensor& option);
   void reset_parameters();
@@ -56,7 +80,8 @@ class EncoderImpl : public torch::nn::Module {
   // from's features(s, m). Throws std::invalid_argument when the layer widths differ.
   void copy_master_view(EncoderImpl& from);
   // The two parts on their own: state_part of every row of obs (no de-duplication), [B, F]; c_0..c_m, [m+1, F].
-  torch::Tensor state_part(const torch::Tensor& obs);
+  // With `layers`, the state layers' relu outputs of every row too.
+  torch::Tensor state_part(const torch::Tensor& obs, StateLayers* layers = nullptr);
   torch::Tensor option_part();
 
  private:
@@ -66,6 +91,9 @@ class EncoderImpl : public torch::nn::Module {
   torch::nn::Linear second_{nullptr};
   torch::nn::Linear option_embed_{nullptr};  // onehot(z) -> option_embed
   torch::Tensor last_state_weight_, last_option_weight_, last_bias_;
+  // The state part through StateLayersNode (one-hot, autograd on); table/layers/covered: the cached activations.
+  torch::Tensor state_part_node(const torch::Tensor& obs, const EncodedState* table, const StateLayers* layers,
+                                const std::vector<char>* covered);
 };
 TORCH_MODULE(Encoder);
 
@@ -154,11 +182,6 @@ TORCH_MODULE(HierarchicalPolicy);
 // has m+P outputs, q^L(a|s,z) and p^L(a|s,z) are the point mass on a = z-m, and a primitive always ends after
 // its one step, so V(s, z_prev) and q^T(b|s, z_prev) of a primitive z_prev are those of "no option" (index m),
 // exactly as at an episode start (the decision that follows does not depend on it).
-// Encodings of every state, one per encoder, valid while the parameters do not change (one rollout).
-struct StateTables {
-  std::vector<EncodedState> per_encoder;
-};
-
 class PolicyPass {
  public:
   // With tables (from tabulate_states), obs must be [B, 1] state indices and no encoder runs.

@@ -5,6 +5,9 @@
 // With more states than a rollout has rows (Directional Taxi: 288 states, 180 rows) tabulating all of them
 // costs more than it saves; the lazy tables then hold the states the rollout has reached so far, each encoded
 // once per rollout when first seen (frozen encoders keep their whole table).
+//
+// Trained encoders' tables also keep their state layers' activations (StateLayers): the update that follows the
+// rollout reads them (current()) instead of running the layers again, since the parameters have not moved.
 #pragma once
 
 #include <torch/torch.h>
@@ -25,6 +28,8 @@ class StateTableCache {
   // Encodes the states of obs (int64 [B, 1] state indices) not yet in the lazy tables; returns the tables, whose
   // rows are valid for every state covered since start_lazy().
   const StateTables& cover(const torch::Tensor& obs);
+  // The tables if every encoder's parameters are still those they were computed with, else null.
+  const StateTables* current(HierarchicalPolicyImpl& policy) const;
 
  private:
   struct Stamp {
@@ -40,7 +45,6 @@ class StateTableCache {
   StateTables tables_;
   std::vector<Stamp> stamps_;
   std::vector<bool> partial_;   // the encoder's table is a lazy one (not a whole table)
-  std::vector<char> covered_;   // per state, in the lazy tables
   HierarchicalPolicyImpl* lazy_policy_ = nullptr;
 };
 

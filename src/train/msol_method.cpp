@@ -368,7 +368,7 @@ void MsolLearner::update(int64_t u) {
   step_.regularised_reward = reward_;
   const algos::MsolRollout rollout{env_.num_tasks(), obs_,        z_prev_,     z_,         a_,
                                    b_tilde_,         b_,          mask_,       env_reward_, done_,
-                                   last_obs_,        last_z_prev_};
+                                   last_obs_,        last_z_prev_, table_cache_.current(*policy_)};
   const algos::MsolUpdateStats st = updater_->update(*policy_, rollout, step_, gen_);
   torch::NoGradGuard no_grad;
   if (group_) return window_across_ranks(st);

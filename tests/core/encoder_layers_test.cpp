@@ -1,0 +1,143 @@
+// The encoder's state layers as one autograd node with a hand-derived backward (EncoderImpl::forward with
+// autograd on), and the A2C update reading the rollout table's activations instead of running the layers again
+// (EncoderImpl::forward_from_table through PolicyPass): the same values and, within float rounding, the same
+// gradients as autograd on the straightforward layers, for one and two hot entries, with and without a second
+// layer, repeated rows, training and transfer, whole and lazy tables.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <stdexcept>
+
+#include "algos/msol.h"
+#include "models/state_table_cache.h"
+#include "random_obs.h"
+#include "test_support.h"
+
+namespace msol {
+namespace {
+
+std::vector<torch::Tensor> grads_of(const std::vector<torch::Tensor>& params, const torch::Tensor& loss) {
+  for (auto p : params) p.mutable_grad().reset();
+  loss.backward();
+  std::vector<torch::Tensor> out;
+  for (const auto& p : params) out.push_back(p.grad().defined() ? p.grad().clone() : torch::zeros_like(p));
+  return out;
+}
+
+void expect_close(const std::vector<torch::Tensor>& want, const std::vector<torch::Tensor>& got, const std::string& what) {
+  ASSERT_EQ(want.size(), got.size()) << what;
+  double norm = 0.0;
+  for (size_t i = 0; i < want.size(); ++i) {
+    EXPECT_TRUE(torch::allclose(want[i], got[i], 1e-4, 1e-6))
+        << what << ": parameter " << i << " differs by " << (want[i] - got[i]).abs().max().item<double>();
+    norm += want[i].abs().sum().item<double>();
+  }
+  EXPECT_GT(norm, 0.0) << what << ": no gradient at all";
+}
+
+TEST(EncoderLayers, TheHandDerivedNodeEqualsAutogradOnTheLayersForOneAndTwoHotEntries) {
+  for (const int active : {1, 2}) {
+    for (const int hidden2 : {5, 0}) {
+      models::PolicyConfig config = testing::tiny_policy_config(active, 2, 3);
+      config.obs_dim = 12;
+      config.hidden2 = hidden2;
+      const std::string what = "obs_active " + std::to_string(active) + ", hidden2 " + std::to_string(hidden2);
+      torch::manual_seed(uint64_t(10 * active + hidden2));
+      models::Encoder encoder(config);
+      {
+        torch::NoGradGuard g;
+        for (auto& p : encoder->parameters()) p.copy_(0.7 * torch::randn_like(p));
+      }
+      // 40 rows over few distinct ones: the gradients of repeated rows must add up.
+      const torch::Tensor obs = testing::random_obs(config, 40);
+      const torch::Tensor weight = torch::randn({40, config.features});
+      const std::vector<torch::Tensor> params = encoder->parameters();
+      const torch::Tensor want_part = encoder->state_part(obs);  // autograd through the plain layers
+      const std::vector<torch::Tensor> want = grads_of(params, (want_part * weight).sum());
+      const models::EncodedState got_enc = encoder->forward(obs);
+      EXPECT_TRUE(got_enc.state_part.grad_fn() != nullptr) << what;
+      EXPECT_TRUE(torch::allclose(want_part, got_enc.state_part, 1e-5, 1e-6)) << what;
+      expect_close(want, grads_of(params, (got_enc.state_part * weight).sum()), what);
+    }
+  }
+}
+
+struct TableCase {
+  const char* name;
+  bool transfer;
+  bool lazy;
+};
+
+// The A2C loss of a batch whose states the rollout covered, with the rollout's tables and without.
+TEST(EncoderLayers, TheUpdateReadingTheRolloutsTablesGetsTheSameLossAndGradients) {
+  const std::vector<TableCase> setups = {{"training, whole table", false, false},
+                                     {"training, lazy table", false, true},
+                                     {"soft transfer (split encoders), whole table", true, false},
+                                     {"soft transfer (split encoders), lazy table", true, true}};
+  int seed = 0;
+  for (const TableCase& s : setups) {
+    const int tasks = 3, options = 2, rows = tasks * 8;
+    models::PolicyConfig config = testing::tiny_policy_config(1, tasks, options);
+    auto policy = testing::random_policy(config, uint64_t(++seed), 0.6);
+    if (s.transfer) {
+      policy->prepare_transfer({tasks, true, true, false, false});
+      torch::NoGradGuard g;
+      for (auto& t : policy->parameters()) t.copy_(0.6 * torch::randn_like(t));
+    }
+    torch::manual_seed(uint64_t(70 + seed));
+    algos::MsolBatch batch;
+    batch.obs = torch::randint(0, config.obs_dim - 2, {rows, 1}, torch::kInt64);  // states 5 and 6 never occur
+    batch.z_prev = torch::randint(0, options + 1, {rows}, torch::kInt64);
+    batch.mask = (batch.z_prev < options).to(torch::kFloat);
+    batch.b = torch::maximum((torch::rand({rows}) < 0.4).to(torch::kFloat), 1.0 - batch.mask);
+    batch.z = torch::randint(0, options, {rows}, torch::kInt64);
+    batch.a = torch::randint(0, config.num_actions, {rows}, torch::kInt64);
+    batch.b_tilde = torch::randint(0, 2, {rows}, torch::kInt64);
+    batch.returns = torch::randn({rows});
+    algos::MsolCoefficients c;
+    c.learn_priors = !s.transfer;
+    c.entropy = 0.05;
+    c.prior = 0.7;
+    models::StateTableCache cache;
+    if (s.lazy) {
+      cache.start_lazy(*policy);
+      cache.cover(batch.obs.narrow(0, 0, rows / 2));
+      cache.cover(batch.obs.narrow(0, rows / 2, rows - rows / 2));
+    } else {
+      cache.tabulate(*policy);
+    }
+    const models::StateTables* tables = cache.current(*policy);
+    ASSERT_NE(tables, nullptr) << s.name;
+    const std::vector<torch::Tensor> params = policy->trainable_parameters();
+    models::PolicyPass plain(*policy, batch.obs);
+    const algos::MsolLoss want_loss = algos::msol_loss_fused(plain, batch, c);
+    const std::vector<torch::Tensor> want = grads_of(params, want_loss.total);
+    models::PolicyPass from_tables(*policy, batch.obs, tables);
+    const algos::MsolLoss got_loss = algos::msol_loss_fused(from_tables, batch, c);
+    EXPECT_TRUE(torch::allclose(want_loss.total, got_loss.total, 1e-5, 1e-6))
+        << s.name << ": " << want_loss.total.item<double>() << " vs " << got_loss.total.item<double>();
+    expect_close(want, grads_of(params, got_loss.total), s.name);
+  }
+}
+
+TEST(EncoderLayers, StaleTablesAreNotOfferedAndUncoveredStatesAreRefused) {
+  models::PolicyConfig config = testing::tiny_policy_config(1, 2, 2);
+  auto policy = testing::random_policy(config, 3, 0.5);
+  models::StateTableCache cache;
+  EXPECT_EQ(cache.current(*policy), nullptr) << "no rollout yet";
+  cache.start_lazy(*policy);
+  cache.cover(torch::tensor({1, 2}, torch::kInt64).unsqueeze(1));
+  const models::StateTables* tables = cache.current(*policy);
+  ASSERT_NE(tables, nullptr);
+  // A state the rollout never reached has no activations in the table.
+  models::PolicyPass pass(*policy, torch::tensor({1, 4}, torch::kInt64).unsqueeze(1), tables);
+  EXPECT_THROW(pass.value(torch::tensor({0, 1}, torch::kInt64)), std::logic_error);
+  {
+    torch::NoGradGuard g;
+    policy->encoder(0)->parameters()[0].add_(0.01);  // an optimiser step
+  }
+  EXPECT_EQ(cache.current(*policy), nullptr) << "the table was offered after its encoder changed";
+}
+
+}  // namespace
+}  // namespace msol
