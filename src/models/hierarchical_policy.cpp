@@ -39,10 +39,10 @@ void copy_parameters(torch::nn::Module& from, torch::nn::Module& to) {
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
 
-// The distinct rows of one-hot observations [B, k]: `rows` [U, k] in order of first appearance and, per batch
-// row, its distinct row (`inverse`, [B]).
+// The distinct rows of one-hot observations [B, k]: `rows` [U, k] in order of first appearance, the batch row
+// where each first appears (`first`, [U]) and, per batch row, its distinct row (`inverse`, [B]).
 struct DistinctRows {
-  torch::Tensor rows, inverse;
+  torch::Tensor rows, first, inverse;
 };
 
 DistinctRows distinct_rows(const torch::Tensor& obs_in) {
@@ -63,7 +63,7 @@ DistinctRows distinct_rows(const torch::Tensor& obs_in) {
   torch::Tensor rows = torch::empty({int64_t(first_row.size()), k}, torch::kInt64);
   int64_t* r = rows.data_ptr<int64_t>();
   for (size_t u = 0; u < first_row.size(); ++u) std::copy(o + first_row[u] * k, o + first_row[u] * k + k, r + u * k);
-  return {rows, inverse};
+  return {rows, torch::tensor(first_row, torch::kInt64), inverse};
 }
 
 // What StateLayersNode reads besides the parameters: the batch and, optionally, the rollout table's
@@ -72,7 +72,7 @@ struct StateLayersInput {
   torch::Tensor obs;  // [B, k] int64 hot indices
   const EncodedState* table = nullptr;
   const StateLayers* layers = nullptr;
-  const std::vector<char>* covered = nullptr;
+  torch::Tensor table_rows;  // with a table: each batch row's row of it, [B]
 };
 
 // The state layers of a one-hot encoder as one autograd node, on the batch's distinct rows u (gathered back to
@@ -92,16 +92,10 @@ class StateLayersNode : public torch::autograd::Function<StateLayersNode> {
     const int64_t distinct = d.rows.size(0), k = d.rows.size(1);
     torch::Tensor h1, h2, y;
     if (in.table) {
-      const torch::Tensor states = d.rows.view({-1});
-      if (in.covered && !in.covered->empty()) {
-        const int64_t* s = states.data_ptr<int64_t>();
-        for (int64_t u = 0; u < distinct; ++u)
-          if (!(*in.covered)[size_t(s[u])])
-            throw std::logic_error(fmt::format("encoder: state {} is not in the rollout's table", s[u]));
-      }
-      h1 = in.layers->first.index_select(0, states);
-      if (second) h2 = in.layers->second.index_select(0, states);
-      y = in.table->state_part.index_select(0, states);
+      const torch::Tensor rows = in.table_rows.index_select(0, d.first);
+      h1 = in.layers->first.index_select(0, rows);
+      if (second) h2 = in.layers->second.index_select(0, rows);
+      y = in.table->state_part.index_select(0, rows);
     } else {
       // EncoderImpl::state_part's operations, on the distinct rows.
       h1 = w1.index_select(0, d.rows.view({-1}));
@@ -194,7 +188,7 @@ torch::Tensor EncoderImpl::state_part(const torch::Tensor& obs, StateLayers* lay
 }
 
 torch::Tensor EncoderImpl::state_part_node(const torch::Tensor& obs, const EncodedState* table, const StateLayers* layers,
-                                           const std::vector<char>* covered) {
+                                           const torch::Tensor& table_rows) {
   std::vector<torch::Tensor> params{first_weight_, first_bias_};
   if (second_) {
     params.push_back(second_->weight);
@@ -202,7 +196,7 @@ torch::Tensor EncoderImpl::state_part_node(const torch::Tensor& obs, const Encod
   }
   params.push_back(last_state_weight_);
   params.push_back(last_bias_);
-  return StateLayersNode::apply(at::TensorList(params), StateLayersInput{obs, table, layers, covered});
+  return StateLayersNode::apply(at::TensorList(params), StateLayersInput{obs, table, layers, table_rows});
 }
 
 torch::Tensor EncoderImpl::option_part() {
@@ -219,7 +213,7 @@ EncodedState EncoderImpl::forward(const torch::Tensor& obs) {
     return out;
   }
   if (torch::GradMode::is_enabled() && trained()) {
-    out.state_part = state_part_node(obs, nullptr, nullptr, nullptr);
+    out.state_part = state_part_node(obs, nullptr, nullptr, torch::Tensor());
     return out;
   }
   // One key per distinct observation: the hot indices of a row lie in disjoint ranges, so a mixed-radix key
@@ -251,10 +245,32 @@ EncodedState EncoderImpl::forward_all_states(StateLayers* layers) {
 }
 
 EncodedState EncoderImpl::forward_from_table(const torch::Tensor& obs, const EncodedState& table,
-                                             const StateLayers& layers, const std::vector<char>& covered) {
-  if (config_.obs_active != 1 || !layers.first.defined() || !trained() || !torch::GradMode::is_enabled())
+                                             const StateLayers& layers, const torch::Tensor& table_rows) {
+  if (config_.obs_active == 0 || !layers.first.defined() || !trained() || !torch::GradMode::is_enabled())
     throw std::logic_error("forward_from_table: needs a trained one-hot encoder, autograd on and a table with its layers");
-  return EncodedState{state_part_node(obs, &table, &layers, &covered), option_part()};
+  return EncodedState{state_part_node(obs, &table, &layers, table_rows), option_part()};
+}
+
+torch::Tensor StateTables::rows_of(const torch::Tensor& obs_in) const {
+  const torch::Tensor obs = obs_in.to(torch::kInt64).contiguous();
+  const int64_t batch = obs.size(0), k = obs.size(1);
+  const int64_t* o = obs.data_ptr<int64_t>();
+  if (key_radix == 0) {
+    if (k != 1) throw std::logic_error("state tables: observations with several hot entries need keyed tables");
+    if (!covered.empty())
+      for (int64_t i = 0; i < batch; ++i)
+        if (!covered.at(size_t(o[i]))) throw std::logic_error(fmt::format("state tables: state {} is not in the rollout's table", o[i]));
+    return obs.view({-1});
+  }
+  torch::Tensor rows = torch::empty({batch}, torch::kInt64);
+  int64_t* r = rows.data_ptr<int64_t>();
+  for (int64_t i = 0; i < batch; ++i) {
+    const auto it = slot_of_key.find(key_of(o + i * k, k, key_radix));
+    if (it == slot_of_key.end())
+      throw std::logic_error(fmt::format("state tables: observation {} is not in the rollout's table", fmt::join(o + i * k, o + i * k + k, ",")));
+    r[i] = it->second;
+  }
+  return rows;
 }
 
 void EncoderImpl::copy_master_view(EncoderImpl& from) {
@@ -403,10 +419,10 @@ torch::Tensor PolicyPass::features(Role role, const torch::Tensor& option) {
     const bool kept = tables_ && size_t(e) < tables_->layers.size() && tables_->layers[size_t(e)].first.defined();
     if (tables_ && with_grad && kept) {
       encoded_[size_t(e)] = encoder.forward_from_table(obs_, tables_->per_encoder[size_t(e)], tables_->layers[size_t(e)],
-                                                       tables_->covered);
+                                                       table_rows());
     } else if (tables_ && !with_grad) {
       const EncodedState& table = tables_->per_encoder[size_t(e)];
-      encoded_[size_t(e)] = EncodedState{table.state_part.index_select(0, obs_.view({-1})), table.option_part};
+      encoded_[size_t(e)] = EncodedState{table.state_part.index_select(0, table_rows()), table.option_part};
     } else {
       encoded_[size_t(e)] = policy_.encoders_[size_t(e)]->forward(obs_);
     }
@@ -417,11 +433,16 @@ torch::Tensor PolicyPass::features(Role role, const torch::Tensor& option) {
   return cache_.back().features;
 }
 
+const torch::Tensor& PolicyPass::table_rows() {
+  if (!table_rows_.defined()) table_rows_ = tables_->rows_of(obs_);
+  return table_rows_;
+}
+
 PolicyPass::Rows PolicyPass::encoded_rows(Role role) {
   const int e = policy_.encoder_of(role);
   if (tables_) {
     const EncodedState& table = tables_->per_encoder[size_t(e)];
-    return {table.state_part.contiguous(), table.option_part.contiguous(), obs_.reshape({-1}).contiguous()};
+    return {table.state_part.contiguous(), table.option_part.contiguous(), table_rows().contiguous()};
   }
   if (!encoded_[size_t(e)]) encoded_[size_t(e)] = policy_.encoders_[size_t(e)]->forward(obs_);
   return {encoded_[size_t(e)]->state_part.contiguous(), encoded_[size_t(e)]->option_part.contiguous(), {}};

@@ -13,6 +13,7 @@
 
 #include <array>
 #include <optional>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -46,12 +47,26 @@ struct StateLayers {
   torch::Tensor second;  // [B, hidden2]; undefined without a second layer
 };
 
-// Encodings of every state (or, for lazy tables, of the states in `covered`), one per encoder, valid while the
-// parameters do not change (one rollout).
+// Encodings of every state (or, for lazy tables, of the states a rollout has reached), one per encoder, valid
+// while the parameters do not change (one rollout).
+//
+// Which row holds an observation: row k is state k (obs_active == 1), where `covered`, if not empty, says which
+// rows of the trained encoders' lazy tables are set. Keyed tables (key_radix > 0, for observations with several hot
+// entries: (state, last action)) hold the observations a rollout has reached, row slot_of_key[key] for the
+// mixed-radix key of the hot indices, in every encoder's table.
 struct StateTables {
   std::vector<EncodedState> per_encoder;
   std::vector<StateLayers> layers;  // per encoder; defined for trained encoders whose table keeps them
-  std::vector<char> covered;        // lazy tables: per state, whether the trained encoders' rows are set (empty: all)
+  std::vector<char> covered;
+  std::unordered_map<int64_t, int64_t> slot_of_key;
+  int64_t key_radix = 0;
+  // The table row of each observation of obs [B, k] (int64 [B]); throws std::logic_error for one not held.
+  torch::Tensor rows_of(const torch::Tensor& obs) const;
+  static int64_t key_of(const int64_t* hot, int64_t k, int64_t radix) {
+    int64_t key = hot[0];
+    for (int64_t j = 1; j < k; ++j) key = key * radix + hot[j];
+    return key;
+  }
 };
 
 class EncoderImpl : public torch::nn::Module {
@@ -64,10 +79,10 @@ class EncoderImpl : public torch::nn::Module {
   // whose backward is derived by hand (hierarchical_policy.cpp, StateLayersNode), on the distinct rows only.
   EncodedState forward(const torch::Tensor& obs);
   // forward with the state layers' activations read from a table of this encoder under the current parameters
-  // (the rollout's, kept with `layers`; obs_active == 1): the same values and gradients without running the
-  // layers again. Throws std::logic_error for a state the table does not cover.
+  // (the rollout's, kept with `layers`; table_rows: StateTables::rows_of(obs)): the same values and gradients
+  // without running the layers again.
   EncodedState forward_from_table(const torch::Tensor& obs, const EncodedState& table, const StateLayers& layers,
-                                  const std::vector<char>& covered);
+                                  const torch::Tensor& table_rows);
   // The encoding of every state of a one-hot environment with one hot entry (obs_active == 1): state_part
   // row k is the encoding of state k. With `layers`, also the state layers' activations of every state.
   EncodedState forward_all_states(StateLayers* layers = nullptr);
@@ -93,7 +108,7 @@ class EncoderImpl : public torch::nn::Module {
   torch::Tensor last_state_weight_, last_option_weight_, last_bias_;
   // The state part through StateLayersNode (one-hot, autograd on); table/layers/covered: the cached activations.
   torch::Tensor state_part_node(const torch::Tensor& obs, const EncodedState* table, const StateLayers* layers,
-                                const std::vector<char>* covered);
+                                const torch::Tensor& table_rows);
 };
 TORCH_MODULE(Encoder);
 
@@ -225,6 +240,8 @@ class PolicyPass {
   torch::Tensor no_option_;
   torch::Tensor obs_;
   const StateTables* tables_;
+  torch::Tensor table_rows_;  // tables_->rows_of(obs_), once
+  const torch::Tensor& table_rows();
 };
 
 // Whether tabulating every state is cheaper than encoding `rows` observations one by one.

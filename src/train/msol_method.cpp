@@ -282,9 +282,9 @@ torch::Tensor MsolLearner::rollout() {
   const int steps = rc_.optim.n_steps;
   // The parameters are fixed for the whole rollout: with one-hot states, encode each distinct one once (all of
   // them up front when there are fewer states than rows, else as they are reached; a frozen encoder once per
-  // phase).
+  // phase; (state, last action) observations as they are reached). The update reads these tables too.
   const models::PolicyConfig& pc = policy_->config();
-  const bool whole = models::tabulation_pays(pc, int64_t(n) * steps), lazy = !whole && pc.obs_active == 1;
+  const bool whole = models::tabulation_pays(pc, int64_t(n) * steps), lazy = !whole && pc.obs_active > 0;
   const models::StateTables* whole_tables = whole ? &table_cache_.tabulate(*policy_) : nullptr;
   if (lazy) table_cache_.start_lazy(*policy_);
   auto tables_for = [&](const torch::Tensor& obs) { return lazy ? &table_cache_.cover(obs) : whole_tables; };

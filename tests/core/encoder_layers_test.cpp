@@ -66,6 +66,7 @@ struct TableCase {
   const char* name;
   bool transfer;
   bool lazy;
+  int obs_active = 1;
 };
 
 // The A2C loss of a batch whose states the rollout covered, with the rollout's tables and without.
@@ -73,11 +74,14 @@ TEST(EncoderLayers, TheUpdateReadingTheRolloutsTablesGetsTheSameLossAndGradients
   const std::vector<TableCase> setups = {{"training, whole table", false, false},
                                      {"training, lazy table", false, true},
                                      {"soft transfer (split encoders), whole table", true, false},
-                                     {"soft transfer (split encoders), lazy table", true, true}};
+                                     {"soft transfer (split encoders), lazy table", true, true},
+                                     {"training, (state, last action): keyed table", false, true, 2},
+                                     {"soft transfer, (state, last action): keyed table", true, true, 2}};
   int seed = 0;
   for (const TableCase& s : setups) {
     const int tasks = 3, options = 2, rows = tasks * 8;
-    models::PolicyConfig config = testing::tiny_policy_config(1, tasks, options);
+    models::PolicyConfig config = testing::tiny_policy_config(s.obs_active, tasks, options);
+    if (s.obs_active == 2) config.obs_dim = 10;  // hot entries in [0, 5) and [5, 10)
     auto policy = testing::random_policy(config, uint64_t(++seed), 0.6);
     if (s.transfer) {
       policy->prepare_transfer({tasks, true, true, false, false});
@@ -86,7 +90,8 @@ TEST(EncoderLayers, TheUpdateReadingTheRolloutsTablesGetsTheSameLossAndGradients
     }
     torch::manual_seed(uint64_t(70 + seed));
     algos::MsolBatch batch;
-    batch.obs = torch::randint(0, config.obs_dim - 2, {rows, 1}, torch::kInt64);  // states 5 and 6 never occur
+    // With one hot entry, states 5 and 6 never occur; with two, 20 rows over 25 pairs.
+    batch.obs = s.obs_active == 1 ? torch::randint(0, config.obs_dim - 2, {rows, 1}, torch::kInt64) : testing::random_obs(config, rows);
     batch.z_prev = torch::randint(0, options + 1, {rows}, torch::kInt64);
     batch.mask = (batch.z_prev < options).to(torch::kFloat);
     batch.b = torch::maximum((torch::rand({rows}) < 0.4).to(torch::kFloat), 1.0 - batch.mask);
@@ -118,6 +123,32 @@ TEST(EncoderLayers, TheUpdateReadingTheRolloutsTablesGetsTheSameLossAndGradients
         << s.name << ": " << want_loss.total.item<double>() << " vs " << got_loss.total.item<double>();
     expect_close(want, grads_of(params, got_loss.total), s.name);
   }
+}
+
+TEST(EncoderLayers, KeyedTablesHoldEachReachedObservationOnceInEveryEncoder) {
+  models::PolicyConfig config = testing::tiny_policy_config(2, 2, 2);
+  config.obs_dim = 10;
+  auto policy = testing::random_policy(config, 4, 0.5);
+  policy->prepare_transfer({2, true, true, false, false});  // a frozen prior, trained option and master encoders
+  models::StateTableCache cache;
+  cache.start_lazy(*policy);
+  const torch::Tensor first = torch::tensor({1, 7, 2, 5, 1, 7}, torch::kInt64).view({3, 2});
+  cache.cover(first);
+  // More pairs than the first allocation holds: the tables grow and keep what they hold.
+  std::vector<int64_t> all;
+  for (int64_t s = 0; s < 5; ++s)
+    for (int64_t a = 5; a < 10; ++a) all.insert(all.end(), {s, a});
+  const torch::Tensor every = torch::tensor(all, torch::kInt64).view({25, 2});
+  const models::StateTables& t = cache.cover(every);
+  EXPECT_EQ(t.slot_of_key.size(), 25u);
+  EXPECT_EQ(t.rows_of(first).index({0}).item<int64_t>(), 0) << "the first observation's row moved";
+  EXPECT_EQ(t.rows_of(first).index({2}).item<int64_t>(), 0) << "a repeated observation got a second row";
+  torch::NoGradGuard g;
+  for (int e = 0; e < policy->num_encoders(); ++e)
+    EXPECT_TRUE(torch::allclose(t.per_encoder[size_t(e)].state_part.index_select(0, t.rows_of(every)),
+                                policy->encoder(e)->state_part(every), 1e-5, 1e-6))
+        << "encoder " << e;
+  EXPECT_THROW(t.rows_of(torch::tensor({0, 1}, torch::kInt64).view({1, 2})), std::logic_error) << "a pair never covered";
 }
 
 TEST(EncoderLayers, StaleTablesAreNotOfferedAndUncoveredStatesAreRefused) {
