@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -96,14 +97,18 @@ class SpeedBook {
       }
     }
   }
-  train::PhaseSpeed of(const exp::PlannedRun& run, const std::string& phase) {
-    const std::string key = fmt::format("{:016x}", std::hash<std::string>{}(phase + "\n" + run.speed_key));
+  // side_by_side > 1: measured with that many copies running at once (what a run meets under --jobs N).
+  train::PhaseSpeed of(const exp::PlannedRun& run, const std::string& phase, int side_by_side) {
+    const std::string tag = side_by_side > 1 ? fmt::format("\nside by side {}", side_by_side) : "";
+    const std::string key = fmt::format("{:016x}", std::hash<std::string>{}(phase + "\n" + run.speed_key + tag));
     if (cache_.contains(key)) return {cache_[key].at("fps").get<double>(), cache_[key].at("eval_seconds").get<double>()};
     io::Config config(train::run_config_schema());
     config.merge_string(run.config_toml, run.config_file.string());
-    std::fprintf(stderr, "measuring %s (%s phase) on this machine...\n", run.id.c_str(), phase.c_str());
-    const train::PhaseSpeed s = train::measure_phase_speed(config, phase, 1.0);
-    cache_[key] = {{"fps", s.fps}, {"eval_seconds", s.eval_seconds}, {"run", run.id}, {"phase", phase}};
+    std::fprintf(stderr, "measuring %s (%s phase%s) on this machine...\n", run.id.c_str(), phase.c_str(),
+                 side_by_side > 1 ? fmt::format(", {} side by side", side_by_side).c_str() : "");
+    const train::PhaseSpeed s = train::measure_phase_speed(config, phase, 1.0, side_by_side);
+    cache_[key] = {{"fps", s.fps}, {"eval_seconds", s.eval_seconds}, {"run", run.id}, {"phase", phase},
+                   {"side_by_side", side_by_side}};
     fs::create_directories(file_.parent_path());
     io::write_file_atomic(file_.string(), cache_.dump(2) + "\n");
     return s;
@@ -114,12 +119,12 @@ class SpeedBook {
   nlohmann::json cache_ = nlohmann::json::object();
 };
 
-double predicted_seconds(SpeedBook& speeds, const exp::PlannedRun& r) {
+double predicted_seconds(SpeedBook& speeds, const exp::PlannedRun& r, int side_by_side) {
   if (r.state == exp::RunState::Finished) return 0.0;
   double s = 0.0;
   for (const auto& [phase, budget] : {std::pair{"train", r.train}, std::pair{"transfer", r.transfer}}) {
     if (!budget) continue;
-    const train::PhaseSpeed v = speeds.of(r, phase);
+    const train::PhaseSpeed v = speeds.of(r, phase, side_by_side);
     s += double(budget->frames()) / v.fps + double(budget->evaluations) * v.eval_seconds;
   }
   return s;
@@ -127,8 +132,14 @@ double predicted_seconds(SpeedBook& speeds, const exp::PlannedRun& r) {
 
 int print_plan(exp::Plan& plan, int jobs) {
   SpeedBook speeds(plan.options.out / "speeds.json");
-  std::vector<double> seconds;
-  for (const auto& r : plan.runs) seconds.push_back(predicted_seconds(speeds, r));
+  // Alone for one process; with --jobs N, as N runs side by side slow each other down (caches, memory bus), each
+  // run's speed is measured with N copies at once (at most one per core).
+  const int side_by_side = std::clamp(jobs, 1, int(std::max(1u, std::thread::hardware_concurrency())));
+  std::vector<double> seconds, shared;
+  for (const auto& r : plan.runs) {
+    seconds.push_back(predicted_seconds(speeds, r, 1));
+    shared.push_back(side_by_side > 1 ? predicted_seconds(speeds, r, side_by_side) : seconds.back());
+  }
   std::printf("%-34s %5s %-14s %-17s %9s %9s %-12s %9s\n", "run", "seed", "algo", "family", "train", "transfer", "state",
               "predicted");
   double frames = 0, serial = 0;
@@ -137,13 +148,13 @@ int print_plan(exp::Plan& plan, int jobs) {
     std::printf("%-34s %5d %-14s %-17s %9s %9s %-12s %9s\n", r.id.c_str(), r.seed, r.algo.c_str(), r.family.c_str(),
                 r.train ? frames_text(double(r.train->frames())).c_str() : "-",
                 r.transfer ? frames_text(double(r.transfer->frames())).c_str() : "-", exp::run_state_name(r.state),
-                duration(seconds[i]).c_str());
+                duration(shared[i]).c_str());
     if (r.state != exp::RunState::Finished) frames += double(r.frames()), serial += seconds[i];
   }
   std::printf("\n%zu runs, %s frames to run; one process: %s; with --jobs %d: %s (predicted on this machine from "
-              "measured frames/s and evaluation time, one thread per run)\n",
+              "frames/s and evaluation time measured alone and %d side by side, one thread per run)\n",
               plan.runs.size(), frames_text(frames).c_str(), duration(serial).c_str(), jobs,
-              duration(exp::predict_wall_seconds(plan, seconds, jobs)).c_str());
+              duration(exp::predict_wall_seconds(plan, shared, jobs)).c_str(), side_by_side);
   return 0;
 }
 

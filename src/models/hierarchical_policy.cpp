@@ -66,9 +66,10 @@ DistinctRows distinct_rows(const torch::Tensor& obs_in) {
   return {rows, torch::tensor(first_row, torch::kInt64), inverse};
 }
 
-// What StateLayersNode reads besides the parameters: the batch and, optionally, the rollout table's
-// activations (rows by state) under the same parameters.
+// What StateLayersNode reads besides the parameters: the encoder, the batch and, optionally, the rollout table's
+// activations under the same parameters.
 struct StateLayersInput {
+  EncoderImpl* encoder = nullptr;
   torch::Tensor obs;  // [B, k] int64 hot indices
   const EncodedState* table = nullptr;
   const StateLayers* layers = nullptr;
@@ -87,53 +88,45 @@ class StateLayersNode : public torch::autograd::Function<StateLayersNode> {
  public:
   static torch::Tensor forward(AutogradContext* ctx, at::TensorList params, const StateLayersInput& in) {
     const bool second = params.size() == 6;
-    const torch::Tensor &w1 = params[0], &b1 = params[1], &w_last = params[params.size() - 2], &b_last = params.back();
     const DistinctRows d = distinct_rows(in.obs);
-    const int64_t distinct = d.rows.size(0), k = d.rows.size(1);
-    torch::Tensor h1, h2, y;
+    StateLayers layers;
+    torch::Tensor y;
     if (in.table) {
       const torch::Tensor rows = in.table_rows.index_select(0, d.first);
-      h1 = in.layers->first.index_select(0, rows);
-      if (second) h2 = in.layers->second.index_select(0, rows);
+      layers.first = in.layers->first.index_select(0, rows);
+      if (second) layers.second = in.layers->second.index_select(0, rows);
       y = in.table->state_part.index_select(0, rows);
     } else {
-      // EncoderImpl::state_part's operations, on the distinct rows.
-      h1 = w1.index_select(0, d.rows.view({-1}));
-      if (k > 1) h1 = h1.view({distinct, k, w1.size(1)}).sum(1);
-      h1 = torch::relu(h1 + b1);
-      if (second) h2 = torch::relu(torch::nn::functional::linear(h1, params[2], params[3]));
-      y = torch::addmm(b_last, second ? h2 : h1, w_last.t());
+      y = in.encoder->state_part(d.rows, &layers);
     }
-    ctx->save_for_backward({h1, second ? h2 : torch::Tensor(), d.rows, d.inverse});
-    ctx->saved_data["obs_dim"] = w1.size(0);
-    ctx->saved_data["second"] = second;
+    ctx->save_for_backward({layers.first, layers.second, d.rows, d.inverse});
     ctx->saved_data["params"] = params.vec();
-    return distinct == in.obs.size(0) ? y : y.index_select(0, d.inverse);  // distinct rows are in batch order
+    return d.rows.size(0) == in.obs.size(0) ? y : y.index_select(0, d.inverse);  // distinct rows are in batch order
   }
 
   static variable_list backward(AutogradContext* ctx, variable_list grad_out) {
     const variable_list saved = ctx->get_saved_variables();
     const torch::Tensor &h1 = saved[0], &h2 = saved[1], &rows = saved[2], &inverse = saved[3];
-    const bool second = ctx->saved_data["second"].toBool();
     const std::vector<torch::Tensor> params = ctx->saved_data["params"].toTensorVector();
+    const bool second = params.size() == 6;
     const int64_t distinct = rows.size(0), k = rows.size(1);
     variable_list grads(params.size() + 1);  // + the StateLayersInput argument
     const torch::Tensor g = torch::zeros({distinct, grad_out[0].size(1)}).index_add_(0, inverse, grad_out[0]);
     const torch::Tensor& h = second ? h2 : h1;
     const size_t last = params.size() - 2;
-    grads[last] = h.t().mm(g).t();
+    grads[last] = g.t().mm(h);  // [out, in] contiguous, as autograd's addmm backward gives a transposed weight
     grads[last + 1] = g.sum(0);
     torch::Tensor dh1 = g.mm(params[last]);
     if (second) {
       const torch::Tensor d2 = torch::threshold_backward(dh1, h2, 0);
-      grads[2] = h1.t().mm(d2).t();
+      grads[2] = d2.t().mm(h1);
       grads[3] = d2.sum(0);
       dh1 = d2.mm(params[2]);
     }
     const torch::Tensor d1 = torch::threshold_backward(dh1, h1, 0);
     grads[1] = d1.sum(0);
     const torch::Tensor per_entry = k > 1 ? d1.unsqueeze(1).expand({distinct, k, d1.size(1)}).reshape({distinct * k, d1.size(1)}) : d1;
-    grads[0] = torch::zeros({ctx->saved_data["obs_dim"].toInt(), d1.size(1)}).index_add_(0, rows.view({-1}), per_entry);
+    grads[0] = torch::zeros_like(params[0]).index_add_(0, rows.view({-1}), per_entry);
     return grads;
   }
 };
@@ -196,7 +189,7 @@ torch::Tensor EncoderImpl::state_part_node(const torch::Tensor& obs, const Encod
   }
   params.push_back(last_state_weight_);
   params.push_back(last_bias_);
-  return StateLayersNode::apply(at::TensorList(params), StateLayersInput{obs, table, layers, table_rows});
+  return StateLayersNode::apply(at::TensorList(params), StateLayersInput{this, obs, table, layers, table_rows});
 }
 
 torch::Tensor EncoderImpl::option_part() {

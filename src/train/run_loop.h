@@ -177,10 +177,12 @@ struct MeasuredPhase {
 // The speed of one phase of a config on this machine, for planning: env frames per second (all tasks) of its
 // learner after one warm-up update, over at least `min_seconds` (and at least one update), and the seconds of
 // one deterministic evaluation. A transfer phase is measured on fresh networks prepared as for a transfer.
+// copies > 1: that many runs of the config at once, one per thread, as `msol experiment --jobs N` runs them side
+// by side (they share the caches and the memory bus): their mean frames/s and the slowest evaluation.
 struct PhaseSpeed {
   double fps = 0.0;
   double eval_seconds = 0.0;
 };
-PhaseSpeed measure_phase_speed(const io::Config& config, const std::string& phase, double min_seconds);
+PhaseSpeed measure_phase_speed(const io::Config& config, const std::string& phase, double min_seconds, int copies = 1);
 
 }  // namespace msol::train

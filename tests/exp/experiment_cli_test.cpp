@@ -6,10 +6,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
 
@@ -90,6 +93,29 @@ TEST(ExperimentCli, PlanPrintsEveryRunWithItsFramesAndPredictedTimeWithoutRunnin
   EXPECT_NE(r.out.find("train                                  3 msol"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("14k"), std::string::npos) << r.out;  // 1200 frames x 12 tasks of training
   EXPECT_FALSE(fs::exists(out / "runs"));
+}
+
+TEST(ExperimentCli, PlanWithJobsMeasuresEachRunAloneAndSideBySide) {
+  TempDir tmp;
+  const fs::path dir = write_tiny_experiments(tmp.path());
+  const fs::path out = tmp.path() / "out";
+  const Result r = run("experiment tiny-train --experiments " + dir.string() + " --out " + out.string() +
+                       " --seeds 3 --jobs 2 --plan");
+  ASSERT_EQ(r.status, 0) << r.out;
+  const int side_by_side = std::min(2, int(std::max(1u, std::thread::hardware_concurrency())));
+  EXPECT_NE(r.out.find("measured alone and " + std::to_string(side_by_side) + " side by side"), std::string::npos) << r.out;
+  std::ifstream f(out / "speeds.json");
+  ASSERT_TRUE(f) << "no speeds.json";
+  const nlohmann::json speeds = nlohmann::json::parse(f);
+  std::map<int, int> measured;  // copies -> entries
+  for (const auto& [key, v] : speeds.items()) {
+    EXPECT_GT(v.at("fps").get<double>(), 0.0) << key;
+    ++measured[v.at("side_by_side").get<int>()];
+  }
+  EXPECT_GT(measured[1], 0) << speeds.dump();
+  if (side_by_side > 1) {
+    EXPECT_EQ(measured[side_by_side], measured[1]) << speeds.dump();
+  }
 }
 
 TEST(ExperimentCli, BadArgumentsGetOneLineAndANonZeroExit) {
