@@ -89,16 +89,9 @@ TEST(EncoderLayers, TheUpdateReadingTheRolloutsTablesGetsTheSameLossAndGradients
       for (auto& t : policy->parameters()) t.copy_(0.6 * torch::randn_like(t));
     }
     torch::manual_seed(uint64_t(70 + seed));
-    algos::MsolBatch batch;
-    // With one hot entry, states 5 and 6 never occur; with two, 20 rows over 25 pairs.
+    algos::MsolBatch batch = testing::random_batch(config, options, rows);
+    // With one hot entry, states 5 and 6 never occur; with two, 24 rows over 25 pairs.
     batch.obs = s.obs_active == 1 ? torch::randint(0, config.obs_dim - 2, {rows, 1}, torch::kInt64) : testing::random_obs(config, rows);
-    batch.z_prev = torch::randint(0, options + 1, {rows}, torch::kInt64);
-    batch.mask = (batch.z_prev < options).to(torch::kFloat);
-    batch.b = torch::maximum((torch::rand({rows}) < 0.4).to(torch::kFloat), 1.0 - batch.mask);
-    batch.z = torch::randint(0, options, {rows}, torch::kInt64);
-    batch.a = torch::randint(0, config.num_actions, {rows}, torch::kInt64);
-    batch.b_tilde = torch::randint(0, 2, {rows}, torch::kInt64);
-    batch.returns = torch::randn({rows});
     algos::MsolCoefficients c;
     c.learn_priors = !s.transfer;
     c.entropy = 0.05;

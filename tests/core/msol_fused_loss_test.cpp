@@ -6,6 +6,7 @@
 #include <torch/torch.h>
 
 #include "algos/msol.h"
+#include "random_obs.h"
 #include "test_support.h"
 
 namespace msol {
@@ -20,20 +21,6 @@ struct Case {
   bool transfer;
   bool split_encoders;
 };
-
-algos::MsolBatch random_batch(const models::PolicyConfig& c, int options, int64_t rows) {
-  algos::MsolBatch b;
-  b.obs = c.obs_active == 0 ? torch::randn({rows, c.obs_dim})
-                            : torch::randint(0, c.obs_dim, {rows, 1}, torch::kInt64);
-  b.z_prev = torch::randint(0, options + 1, {rows}, torch::kInt64);  // includes "no option"
-  b.mask = (b.z_prev < options).to(torch::kFloat);
-  b.b = torch::maximum((torch::rand({rows}) < 0.4).to(torch::kFloat), 1.0 - b.mask);
-  b.z = torch::randint(0, options, {rows}, torch::kInt64);
-  b.a = torch::randint(0, c.num_actions, {rows}, torch::kInt64);
-  b.b_tilde = torch::randint(0, 2, {rows}, torch::kInt64);
-  b.returns = torch::randn({rows});
-  return b;
-}
 
 struct Result {
   algos::MsolLoss loss;
@@ -73,7 +60,7 @@ TEST(MsolFusedLoss, EqualsTheAutogradLossAndItsGradientsInTrainingDistralAndTran
       for (auto& t : policy->parameters()) t.copy_(0.5 * torch::randn_like(t));
     }
     torch::manual_seed(uint64_t(50 + seed));
-    const algos::MsolBatch batch = random_batch(config, k.options, 4 * 9);
+    const algos::MsolBatch batch = testing::random_batch(config, k.options, 4 * 9);
     algos::MsolCoefficients c;
     c.hierarchical = k.hierarchical;
     c.learn_priors = k.learn_priors;
@@ -100,7 +87,7 @@ TEST(MsolFusedLoss, OneRanksTaskWindowGetsTheGradientsOfItsTasksRows) {
   models::PolicyConfig config = testing::tiny_policy_config(1, 4, 2);
   auto policy = testing::random_policy(config, 31, 0.5);
   torch::manual_seed(32);
-  const algos::MsolBatch batch = random_batch(config, 2, 2 * 7);  // the rows of tasks 1 and 2
+  const algos::MsolBatch batch = testing::random_batch(config, 2, 2 * 7);  // the rows of tasks 1 and 2
   policy->set_task_window(1, 2);
   algos::MsolCoefficients c;
   const Result want = run(*policy, batch, c, false), got = run(*policy, batch, c, true);

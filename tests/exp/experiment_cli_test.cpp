@@ -81,27 +81,20 @@ TEST(ExperimentCli, ASlurmLaunchWhereSlurmIsMissingSaysSoAndLeavesNothingQueued)
   EXPECT_FALSE(fs::exists(out / "runs"));
 }
 
+// With --jobs 2 each run's speed is measured alone (the one-process figure) and with two copies at once (the
+// --jobs figure: runs side by side slow each other down).
 TEST(ExperimentCli, PlanPrintsEveryRunWithItsFramesAndPredictedTimeWithoutRunning) {
   TempDir tmp;
   const fs::path dir = write_tiny_experiments(tmp.path());
   const fs::path out = tmp.path() / "out";
   const Result r = run("experiment tiny --experiments " + dir.string() + " --out " + out.string() +
-                       " --seeds 3 --budget-scale 2 --plan");
+                       " --seeds 3 --budget-scale 2 --jobs 2 --plan");
   ASSERT_EQ(r.status, 0) << r.out;
   EXPECT_NE(r.out.find("4 runs, "), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("with --jobs"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("with --jobs 2"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("train                                  3 msol"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("14k"), std::string::npos) << r.out;  // 1200 frames x 12 tasks of training
   EXPECT_FALSE(fs::exists(out / "runs"));
-}
-
-TEST(ExperimentCli, PlanWithJobsMeasuresEachRunAloneAndSideBySide) {
-  TempDir tmp;
-  const fs::path dir = write_tiny_experiments(tmp.path());
-  const fs::path out = tmp.path() / "out";
-  const Result r = run("experiment tiny-train --experiments " + dir.string() + " --out " + out.string() +
-                       " --seeds 3 --jobs 2 --plan");
-  ASSERT_EQ(r.status, 0) << r.out;
   const int side_by_side = std::min(2, int(std::max(1u, std::thread::hardware_concurrency())));
   EXPECT_NE(r.out.find("measured alone and " + std::to_string(side_by_side) + " side by side"), std::string::npos) << r.out;
   std::ifstream f(out / "speeds.json");
