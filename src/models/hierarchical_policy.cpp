@@ -7,7 +7,6 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
-#include <string_view>
 #include <unordered_map>
 
 namespace msol::models {
@@ -45,18 +44,19 @@ struct DistinctRows {
   torch::Tensor rows, first, inverse;
 };
 
-DistinctRows distinct_rows(const torch::Tensor& obs_in) {
+// The hot indices of a row lie in disjoint ranges of [0, radix), so the mixed-radix key (StateTables::key_of)
+// identifies the row.
+DistinctRows distinct_rows(const torch::Tensor& obs_in, int64_t radix) {
   const torch::Tensor obs = obs_in.to(torch::kInt64).contiguous();
   const int64_t batch = obs.size(0), k = obs.size(1);
   const int64_t* o = obs.data_ptr<int64_t>();
   torch::Tensor inverse = torch::empty({batch}, torch::kInt64);
   int64_t* inv = inverse.data_ptr<int64_t>();
-  std::unordered_map<std::string_view, int64_t> slot;  // the row's bytes as its key
+  std::unordered_map<int64_t, int64_t> slot;
   std::vector<int64_t> first_row;
   slot.reserve(size_t(batch));
   for (int64_t i = 0; i < batch; ++i) {
-    const std::string_view key(reinterpret_cast<const char*>(o + i * k), size_t(k) * sizeof(int64_t));
-    const auto [it, fresh] = slot.emplace(key, int64_t(first_row.size()));
+    const auto [it, fresh] = slot.emplace(StateTables::key_of(o + i * k, k, radix), int64_t(first_row.size()));
     if (fresh) first_row.push_back(i);
     inv[i] = it->second;
   }
@@ -88,7 +88,7 @@ class StateLayersNode : public torch::autograd::Function<StateLayersNode> {
  public:
   static torch::Tensor forward(AutogradContext* ctx, at::TensorList params, const StateLayersInput& in) {
     const bool second = params.size() == 6;
-    const DistinctRows d = distinct_rows(in.obs);
+    const DistinctRows d = distinct_rows(in.obs, params[0].size(0));
     StateLayers layers;
     torch::Tensor y;
     if (in.table) {
