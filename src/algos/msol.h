@@ -71,4 +71,9 @@ MsolLoss msol_loss(models::PolicyPass& pass, const MsolBatch& batch, const MsolC
 // actions take msol_loss itself.
 MsolLoss msol_loss_fused(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c);
 
+// msol_terms through the same node: the per-row terms with the heads' backward derived by hand, for losses
+// built on them with autograd (PPO, algos/msol_ppo.h). Same values as msol_terms; gradients equal up to float
+// rounding. Tied posteriors, primitive actions and passes without autograd take msol_terms itself.
+MsolTerms msol_terms_fused(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c);
+
 }  // namespace msol::algos

@@ -105,13 +105,17 @@ struct Head {
     x.b = x.bias.data_ptr<float>();
     return x;
   }
-  // Log-probabilities of the head of `task` on features f (width k) into y.
-  void logp(const float* f, int64_t k, int64_t task, float* y) {
+  // The head's outputs for `task` on features f (width k) into y.
+  void apply(const float* f, int64_t k, int64_t task, float* y) {
     ++count;
     if (per_task)
       rows::affine_in_major(f, w + task * k * out, b + task * out, k, out, y);
     else
       rows::affine_out_major(f, w, b, k, out, y);
+  }
+  // Log-probabilities of the head of `task` on features f (width k) into y.
+  void logp(const float* f, int64_t k, int64_t task, float* y) {
+    apply(f, k, task, y);
     rows::log_softmax(y, out);
   }
 };
@@ -279,6 +283,82 @@ Decision decide_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, c
     for (const Head* h : {&master, &termination, &option_policy, &prior_policy, &prior_termination})
       if (h->count > 0) tally(h->count, width, h->out);
   return d;
+}
+
+bool scores_by_rows(models::PolicyPass& pass) {
+  return !torch::GradMode::is_enabled() && !pass.policy().tied() && pass.config().num_primitives == 0;
+}
+
+StepScores score_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, const torch::Tensor& b_in,
+                      const torch::Tensor& z_in, const torch::Tensor& a_in, const torch::Tensor& mask_in,
+                      const ActOptions& o) {
+  if (!scores_by_rows(pass))
+    throw std::logic_error("score_rows: needs autograd off, untied posteriors and no primitive actions");
+  models::HierarchicalPolicyImpl& policy = pass.policy();
+  const models::PolicyConfig& c = pass.config();
+  const int64_t n = z_prev_in.size(0), width = c.features, m = c.num_options, actions = c.num_actions;
+  const bool hier = o.hierarchical;
+  const torch::Tensor z_prev_t = z_prev_in.to(torch::kInt64).contiguous(), z_t = z_in.to(torch::kInt64).contiguous(),
+                      a_t = a_in.to(torch::kInt64).contiguous(), b_t = b_in.to(torch::kFloat).contiguous(),
+                      mask_t = mask_in.to(torch::kFloat).contiguous();
+  const int64_t *z_prev = z_prev_t.data_ptr<int64_t>(), *zs = z_t.data_ptr<int64_t>(), *as = a_t.data_ptr<int64_t>();
+  const float *bs = b_t.data_ptr<float>(), *mask = mask_t.data_ptr<float>();
+
+  Head master = Head::of(*policy.master_), termination = Head::of(*policy.termination_),
+       option_policy = Head::of(*policy.option_policy_), prior_policy = Head::of(*policy.prior_policy_),
+       prior_termination = Head::of(*policy.prior_termination_), value = Head::of(*policy.value_);
+  const int64_t first_task = policy.master_->first_task(), tasks = policy.master_->window_tasks();
+  if (tasks <= 0 || n % tasks != 0)
+    throw std::invalid_argument("score_rows: " + std::to_string(n) + " rows do not split into " + std::to_string(tasks) +
+                                " tasks' equal blocks (rows must be task-major, the same count per task)");
+  const int64_t rows_per_task = n / tasks;
+
+  StepScores out;
+  out.value = torch::empty({n});
+  out.log_q = torch::empty({n});
+  out.ratios.action = torch::empty({n});
+  out.ratios.termination = torch::empty({n});
+  float *v_out = out.value.data_ptr<float>(), *q_out = out.log_q.data_ptr<float>(),
+        *alr = out.ratios.action.data_ptr<float>(), *tlr = out.ratios.termination.data_ptr<float>();
+  const float log_stay = float(std::log(o.termination_alpha)), log_end = float(std::log(1.0 - o.termination_alpha));
+  std::vector<float> scratch(size_t(2 * (m + 2 + actions) + 1));
+  float* logq_t = scratch.data();
+  float* prior_t = logq_t + 2;
+  float* logq_h = prior_t + 2;
+  float* logq_l = logq_h + m;
+  float* prior_l = logq_l + actions;
+  RowFeatures features(pass, width);
+  for (int64_t i = 0; i < n; ++i) {
+    features.start_row(i);
+    const int64_t task = first_task + i / rows_per_task, zp = z_prev[i], z = zs[i], a = as[i];
+    value.apply(features.of(Role::Master, zp), width, task, v_out + i);
+    option_policy.logp(features.of(Role::Option, z), width, task, logq_l);
+    prior_policy.logp(features.of(Role::Prior, z), width, 0, prior_l);
+    alr[i] = prior_l[a] - logq_l[a];
+    // As msol_terms: ln q^L(a) + ln q^H(z) b + ln q^T(b) mask.
+    float log_q = logq_l[a];
+    if (hier) {
+      const int64_t b = bs[i] > 0.5f ? 1 : 0;
+      master.logp(features.of(Role::Master, m), width, task, logq_h);
+      termination.logp(features.of(Role::Option, zp), width, task, logq_t);
+      log_q = log_q + logq_h[z] * bs[i] + logq_t[b] * mask[i];
+      float prior_b;
+      if (o.fixed_termination_prior) {
+        prior_b = b == 1 ? log_end : log_stay;
+      } else {
+        prior_termination.logp(features.of(Role::Prior, zp), width, 0, prior_t);
+        prior_b = prior_t[b];
+      }
+      tlr[i] = (prior_b - logq_t[b]) * mask[i];
+    } else {
+      tlr[i] = 0.0f;
+    }
+    q_out[i] = log_q;
+  }
+  if (rows::ProductTally tally = rows::product_tally())
+    for (const Head* h : {&master, &termination, &option_policy, &prior_policy, &prior_termination, &value})
+      if (h->count > 0) tally(h->count, width, h->out);
+  return out;
 }
 
 }  // namespace msol::algos

@@ -52,5 +52,18 @@ struct LogRatios {
 LogRatios log_ratios(models::PolicyPass& pass, const torch::Tensor& z_prev, const torch::Tensor& b,
                      const torch::Tensor& z, const torch::Tensor& a, const torch::Tensor& mask, const ActOptions& options);
 
+// What PPO's targets need of steps already taken, under the current parameters, row by row in plain float code
+// (as decide_rows): V(s, z_prev), the sample's ln q = ln q^L(a|s,z) + b ln q^H(z|s) + mask ln q^T(b|s,z_prev)
+// (msol_terms' log_q) and the log-ratios. The same values as msol_terms and log_ratios up to float rounding.
+struct StepScores {
+  torch::Tensor value, log_q;  // [N]
+  LogRatios ratios;
+};
+// Whether score_rows serves this pass: autograd off, untied posteriors, no primitive actions.
+bool scores_by_rows(models::PolicyPass& pass);
+StepScores score_rows(models::PolicyPass& pass, const torch::Tensor& z_prev, const torch::Tensor& b,
+                      const torch::Tensor& z, const torch::Tensor& a, const torch::Tensor& mask,
+                      const ActOptions& options);
+
 
 }  // namespace msol::algos

@@ -12,6 +12,13 @@
 //   p^L(a|s,z)       s = lambda_P g,     e = 0
 //   p^T(b~|s,z_prev) s = lambda_P mask g, e = 0
 // and for the linear map x = f W + c: dW = f^T dx, dc = sum dx, df = dx W^T (per task for the task heads).
+//
+// The same node also serves as the per-row terms of msol_terms (value V, log q, entropy H, prior NLL), for losses
+// built on them with autograd (PPO's clipped surrogate). Its backward then reads the upstream gradients
+// dV, d ln q, dH and d nll per row and takes, per head,
+//   value dV;   q^L s = -d ln q, e = -dH;   q^H s, e times b;   q^T s, e times mask;
+//   p^L s = d nll;   p^T s = d nll mask
+// (for -e H: dL/dx = dH dH/dx = -dH p (l + H), so e = -dH; for -s ln q: s = -d ln q).
 #include <torch/torch.h>
 
 #include <array>
@@ -34,6 +41,7 @@ struct Layout {
   std::array<bool, kHeads> per_task{};
   int64_t tasks = 1;
   int inputs = 0;
+  bool terms = false;  // outputs the per-row terms (value, log q, entropy, prior nll) rather than the A2C loss
   MsolCoefficients coef;
   MsolBatch batch;
 };
@@ -69,19 +77,11 @@ class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
       log_q = log_q + pick(logp[kMaster], batch.z) * batch.b + pick(logp[kTermination], batch.b.to(torch::kInt64)) * batch.mask;
       ent = ent + entropy[kTermination] * batch.mask + entropy[kMaster] * batch.b;
     }
-    const torch::Tensor advantage = batch.returns - value;
-    const torch::Tensor value_loss = 0.5 * advantage.pow(2).mean();
-    const torch::Tensor policy_loss = -(advantage * log_q).mean();
-    const torch::Tensor entropy_mean = ent.mean();
-    torch::Tensor total = 2.0 * c.value * value_loss + policy_loss - c.entropy * entropy_mean;
-    torch::Tensor prior_loss = torch::zeros({});
+    torch::Tensor nll;
     if (c.learn_priors) {
-      torch::Tensor nll = -pick(logp[kPriorAction], batch.a);
+      nll = -pick(logp[kPriorAction], batch.a);
       if (c.hierarchical) nll = nll - pick(logp[kPriorTermination], batch.b_tilde) * batch.mask;
-      prior_loss = nll.mean();
-      total = total + c.prior * prior_loss;
     }
-    ctx->saved_data["advantage"] = advantage;
     for (int h = 0; h < kHeads; ++h)
       if (logp[size_t(h)].defined()) {
         ctx->saved_data["logp" + std::to_string(h)] = logp[size_t(h)];
@@ -90,6 +90,24 @@ class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
       }
     ctx->save_for_backward(in.vec());
     save_layout(ctx, layout);
+    if (layout.terms) {
+      if (!nll.defined()) {
+        nll = torch::zeros_like(value);
+        ctx->mark_non_differentiable({nll});
+      }
+      return {value, log_q, ent, nll};
+    }
+    const torch::Tensor advantage = batch.returns - value;
+    const torch::Tensor value_loss = 0.5 * advantage.pow(2).mean();
+    const torch::Tensor policy_loss = -(advantage * log_q).mean();
+    const torch::Tensor entropy_mean = ent.mean();
+    torch::Tensor total = 2.0 * c.value * value_loss + policy_loss - c.entropy * entropy_mean;
+    torch::Tensor prior_loss = torch::zeros({});
+    if (c.learn_priors) {
+      prior_loss = nll.mean();
+      total = total + c.prior * prior_loss;
+    }
+    ctx->saved_data["advantage"] = advantage;
     variable_list out = {total, value_loss, policy_loss, prior_loss, entropy_mean};
     ctx->mark_non_differentiable({value_loss, policy_loss, prior_loss, entropy_mean});
     return out;
@@ -101,30 +119,44 @@ class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
     const MsolCoefficients& c = layout.coef;
     const variable_list in = ctx->get_saved_variables();
     const int64_t rows = batch.a.size(0);
-    const torch::Tensor g = grad_out[0] / double(rows);
-    const torch::Tensor advantage = ctx->saved_data["advantage"].toTensor();
     auto saved = [&](const char* what, int h) { return ctx->saved_data[what + std::to_string(h)].toTensor(); };
+
+    // Per row: dL/dV, and the coefficients s (on -ln q) and e (on -H) of the posteriors and s of the priors.
+    torch::Tensor dvalue, sq, eq, sp;
+    if (layout.terms) {
+      dvalue = grad_out[0];
+      if (grad_out[1].defined()) sq = -grad_out[1];
+      if (grad_out[2].defined()) eq = -grad_out[2];
+      sp = grad_out[3];
+    } else {
+      const torch::Tensor g = grad_out[0] / double(rows);
+      const torch::Tensor ag = ctx->saved_data["advantage"].toTensor() * g;
+      dvalue = -2.0 * c.value * ag;
+      sq = ag;
+      eq = (c.entropy * g).expand({rows});
+      if (c.learn_priors) sp = (c.prior * g).expand({rows});
+    }
 
     // dL/dx per head.
     std::array<torch::Tensor, kHeads> dx;
-    auto categorical = [&](Head h, const torch::Tensor& index, const torch::Tensor& s, const torch::Tensor& e) {
+    auto categorical = [&](Head h, const torch::Tensor& index, torch::Tensor s, const torch::Tensor& e) {
+      if (!s.defined() && !e.defined()) return;
+      if (!s.defined()) s = torch::zeros({rows});
       const torch::Tensor p = saved("prob", h);
       torch::Tensor d = s.unsqueeze(1) * p;
       if (e.defined()) d = d + e.unsqueeze(1) * p * (saved("logp", h) + saved("entropy", h).unsqueeze(1));
       dx[h] = d.scatter_add(1, index.unsqueeze(1), -s.unsqueeze(1));
     };
-    const torch::Tensor ag = advantage * g;
-    dx[kValue] = (-2.0 * c.value * ag).unsqueeze(1);
-    const torch::Tensor eg = (c.entropy * g).expand({rows});
-    categorical(kAction, batch.a, ag, eg);
+    auto times = [](const torch::Tensor& x, const torch::Tensor& y) { return x.defined() ? x * y : x; };
+    if (dvalue.defined()) dx[kValue] = dvalue.unsqueeze(1);
+    categorical(kAction, batch.a, sq, eq);
     if (c.hierarchical) {
-      categorical(kMaster, batch.z, ag * batch.b, eg * batch.b);
-      categorical(kTermination, batch.b.to(torch::kInt64), ag * batch.mask, eg * batch.mask);
+      categorical(kMaster, batch.z, times(sq, batch.b), times(eq, batch.b));
+      categorical(kTermination, batch.b.to(torch::kInt64), times(sq, batch.mask), times(eq, batch.mask));
     }
-    if (c.learn_priors) {
-      const torch::Tensor pg = (c.prior * g).expand({rows});
-      categorical(kPriorAction, batch.a, pg, torch::Tensor());
-      if (c.hierarchical) categorical(kPriorTermination, batch.b_tilde, pg * batch.mask, torch::Tensor());
+    if (c.learn_priors && sp.defined()) {
+      categorical(kPriorAction, batch.a, sp, torch::Tensor());
+      if (c.hierarchical) categorical(kPriorTermination, batch.b_tilde, sp * batch.mask, torch::Tensor());
     }
 
     variable_list grads(size_t(layout.inputs) + 1);  // + the Layout argument
@@ -163,7 +195,8 @@ class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
       for (int64_t v : {int64_t(l.features[size_t(h)]), int64_t(l.weight[size_t(h)]), int64_t(l.bias[size_t(h)]),
                         int64_t(l.per_task[size_t(h)])})
         ints.push_back(v);
-    for (int64_t v : {l.tasks, int64_t(l.inputs), int64_t(l.coef.hierarchical), int64_t(l.coef.learn_priors)}) ints.push_back(v);
+    for (int64_t v : {l.tasks, int64_t(l.inputs), int64_t(l.coef.hierarchical), int64_t(l.coef.learn_priors), int64_t(l.terms)})
+      ints.push_back(v);
     ctx->saved_data["layout"] = ints;
     ctx->saved_data["coef"] = std::vector<double>{l.coef.value, l.coef.prior, l.coef.entropy};
     ctx->saved_data["z"] = l.batch.z;
@@ -186,6 +219,7 @@ class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
     l.inputs = int(ints[k++]);
     l.coef.hierarchical = ints[k++] != 0;
     l.coef.learn_priors = ints[k++] != 0;
+    l.terms = ints[k++] != 0;
     const std::vector<double> coef = ctx->saved_data["coef"].toDoubleVector();
     l.coef.value = coef[0];
     l.coef.prior = coef[1];
@@ -199,12 +233,11 @@ class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
   }
 };
 
-}  // namespace
-
-MsolLoss msol_loss_fused(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c) {
+// The node's inputs for the pass's heads: each distinct feature map once, then every head's weight and bias.
+variable_list apply_heads(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c, bool terms) {
   models::HierarchicalPolicyImpl& policy = pass.policy();
-  if (policy.tied() || pass.config().num_primitives > 0 || !torch::GradMode::is_enabled()) return msol_loss(pass, batch, c);
   Layout layout;
+  layout.terms = terms;
   layout.coef = c;
   layout.batch = batch;
   layout.features.fill(-1);
@@ -247,7 +280,18 @@ MsolLoss msol_loss_fused(models::PolicyPass& pass, const MsolBatch& batch, const
     if (c.hierarchical) shared_head(kPriorTermination, *policy.prior_termination_, pass.features(Role::Prior, z_prev));
   }
   layout.inputs = int(in.size());
-  const variable_list out = MsolHeadsLoss::apply(at::TensorList(in), layout);
+  return MsolHeadsLoss::apply(at::TensorList(in), layout);
+}
+
+bool fusable(models::PolicyPass& pass) {
+  return !pass.policy().tied() && pass.config().num_primitives == 0 && torch::GradMode::is_enabled();
+}
+
+}  // namespace
+
+MsolLoss msol_loss_fused(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c) {
+  if (!fusable(pass)) return msol_loss(pass, batch, c);
+  const variable_list out = apply_heads(pass, batch, c, /*terms=*/false);
   MsolLoss loss;
   loss.total = out[0];
   loss.value = out[1];
@@ -255,6 +299,17 @@ MsolLoss msol_loss_fused(models::PolicyPass& pass, const MsolBatch& batch, const
   loss.prior = out[3];
   loss.entropy = out[4];
   return loss;
+}
+
+MsolTerms msol_terms_fused(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c) {
+  if (!fusable(pass)) return msol_terms(pass, batch, c);
+  const variable_list out = apply_heads(pass, batch, c, /*terms=*/true);
+  MsolTerms t;
+  t.value = out[0];
+  t.log_q = out[1];
+  t.entropy = out[2];
+  if (c.learn_priors) t.prior_nll = out[3];
+  return t;
 }
 
 }  // namespace msol::algos

@@ -43,15 +43,21 @@ MsolTargets msol_targets(models::HierarchicalPolicyImpl& policy, const MsolRollo
   torch::NoGradGuard no_grad;
   const int64_t steps = r.reward.size(0);
   models::PolicyPass pass(policy, rows.obs);
-  MsolCoefficients c = o.coef;
-  c.learn_priors = false;
-  const MsolTerms terms = msol_terms(pass, rows, c);
-  const LogRatios lr = log_ratios(pass, rows.z_prev, rows.b, rows.z, rows.a, rows.mask, o.act);
-  const torch::Tensor values = to_time_major(terms.value, r.tasks, steps);
+  StepScores scores;
+  if (scores_by_rows(pass)) {
+    scores = score_rows(pass, rows.z_prev, rows.b, rows.z, rows.a, rows.mask, o.act);
+  } else {
+    MsolCoefficients c = o.coef;
+    c.learn_priors = false;
+    const MsolTerms terms = msol_terms(pass, rows, c);
+    scores = {terms.value, terms.log_q, log_ratios(pass, rows.z_prev, rows.b, rows.z, rows.a, rows.mask, o.act)};
+  }
+  const LogRatios& lr = scores.ratios;
+  const torch::Tensor values = to_time_major(scores.value, r.tasks, steps);
   models::PolicyPass last(policy, r.last_obs);
   const torch::Tensor bootstrap = last.value(r.last_z_prev);
   MsolTargets t;
-  t.log_q = terms.log_q;
+  t.log_q = scores.log_q;
   t.regularised_reward = regularised_reward(r.reward, to_time_major(lr.action, r.tasks, steps),
                                                    to_time_major(lr.termination, r.tasks, steps), r.mask, o.beta);
   const Advantages adv = gae(t.regularised_reward, values, shifted_values(values, bootstrap),
@@ -88,7 +94,7 @@ MsolPpoStats msol_ppo_update(models::HierarchicalPolicyImpl& policy, const MsolR
       const torch::Tensor index = (task_offset + mb.position).reshape({-1});
       const MsolBatch batch = select_rows(rows, index);
       models::PolicyPass pass(policy, batch.obs);
-      const MsolTerms terms = msol_terms(pass, batch, o.coef);
+      const MsolTerms terms = msol_terms_fused(pass, batch, o.coef);
       PpoSamples s;
       s.new_logp = terms.log_q;
       s.old_logp = old_logp.index_select(0, index);

@@ -5,6 +5,7 @@
 
 #include <random>
 
+#include "algos/msol.h"
 #include "algos/msol_act.h"
 #include "models/row_kernels.h"
 #include "random_obs.h"
@@ -193,6 +194,76 @@ TEST(DecideRows, IsWhatDecideRunsWithoutGradients) {
   const algos::Decision rows = algos::decide_rows(b, z_prev, start, {}, g2);
   EXPECT_TRUE(torch::equal(via_decide.action_log_ratio, rows.action_log_ratio));  // bit for bit: the same code
   EXPECT_TRUE(torch::equal(via_decide.termination_log_ratio, rows.termination_log_ratio));
+}
+
+// PPO's per-epoch targets row by row (algos::score_rows) against msol_terms and log_ratios as tensors: values,
+// the samples' log-probabilities and both log-ratios within float rounding, for decisions the policy itself took.
+TEST(ScoreRows, GiveTheTensorTermsAndLogRatiosOfStepsAlreadyTaken) {
+  const std::vector<RowCase> setups = {
+      {"training, tabulated one-hot", 1, true, 3, true, false, {}},
+      {"training, one-hot without tables", 1, false, 3, true, false, {}},
+      {"training, dense", 0, false, 4, true, false, {}},
+      {"Distral (no hierarchy)", 1, true, 1, false, false, {}},
+      {"soft transfer, split encoders", 1, true, 3, true, true, {4, true, true, false, false}},
+      {"soft transfer, one encoder", 0, false, 2, true, true, {4, false, false, false, false}},
+  };
+  int seed = 200;
+  for (const RowCase& s : setups) {
+    const models::PolicyConfig c = config_for(s);
+    models::HierarchicalPolicy p = random_policy(c, uint64_t(++seed), 0.4);
+    if (s.transfer) {
+      p->prepare_transfer(s.transfer_setup);
+      torch::NoGradGuard g;
+      for (auto& t : p->parameters()) t.copy_(0.4 * torch::randn_like(t));
+    }
+    const int m = p->config().num_options;
+    const int64_t n = 4 * 50;
+    const torch::Tensor obs = testing::random_obs(c, n);
+    const torch::Tensor start = (torch::rand({n}) < 0.3).to(torch::kFloat);
+    const torch::Tensor z_prev = torch::where(start > 0.5, torch::full({n}, m, torch::kInt64), torch::randint(0, m, {n}, torch::kInt64));
+    algos::ActOptions o;
+    o.hierarchical = s.hierarchical;
+    o.fixed_termination_prior = !s.transfer;
+    torch::NoGradGuard no_grad;
+    const models::StateTables tables = s.tables ? models::tabulate_states(*p) : models::StateTables{};
+    at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(uint64_t(seed));
+    models::PolicyPass tensor_pass(*p, obs), row_pass(*p, obs, s.tables ? &tables : nullptr);
+    const algos::Decision d = algos::decide_tensors(tensor_pass, z_prev, start, o, gen);
+    algos::MsolBatch batch{obs, z_prev, d.b, d.z, d.a, d.b_tilde, d.mask, torch::Tensor()};
+    algos::MsolCoefficients coef;
+    coef.hierarchical = s.hierarchical;
+    coef.learn_priors = false;
+    const algos::MsolTerms want = algos::msol_terms(tensor_pass, batch, coef);
+    const algos::LogRatios want_ratios = algos::log_ratios(tensor_pass, z_prev, d.b, d.z, d.a, d.mask, o);
+    ASSERT_TRUE(algos::scores_by_rows(row_pass)) << s.name;
+    const algos::StepScores got = algos::score_rows(row_pass, z_prev, d.b, d.z, d.a, d.mask, o);
+    EXPECT_TRUE(torch::allclose(want.value, got.value, 1e-5, 1e-5)) << s.name << ": value";
+    EXPECT_TRUE(torch::allclose(want.log_q, got.log_q, 1e-5, 1e-5)) << s.name << ": log q";
+    EXPECT_TRUE(torch::allclose(want_ratios.action, got.ratios.action, 1e-5, 1e-5)) << s.name << ": action log-ratio";
+    EXPECT_TRUE(torch::allclose(want_ratios.termination, got.ratios.termination, 1e-5, 1e-5))
+        << s.name << ": termination log-ratio";
+    EXPECT_GT(got.value.abs().sum().item<double>(), 0.0) << s.name;
+    EXPECT_GT(got.ratios.action.abs().sum().item<double>(), 0.0) << s.name;
+    // The decision's own log-ratios are the same quantities at sampling time.
+    EXPECT_TRUE(torch::allclose(d.action_log_ratio, got.ratios.action, 1e-5, 1e-5)) << s.name;
+  }
+}
+
+TEST(ScoreRows, ServesOnlyPassesWithoutAutogradTiedPosteriorsOrPrimitives) {
+  const RowCase s{"training", 1, true, 2, true, false, {}};
+  const models::PolicyConfig c = config_for(s);
+  models::HierarchicalPolicy p = random_policy(c, 14, 0.4);
+  const torch::Tensor obs = testing::random_obs(c, 8);
+  {
+    models::PolicyPass with_grad(*p, obs);
+    EXPECT_FALSE(algos::scores_by_rows(with_grad));
+    const torch::Tensor z = torch::zeros({8}, torch::kInt64);
+    EXPECT_THROW(algos::score_rows(with_grad, z, torch::ones({8}), z, z, torch::ones({8}), {}), std::logic_error);
+  }
+  p->prepare_transfer({4, true, true, true, false});  // hard options: q is p
+  torch::NoGradGuard no_grad;
+  models::PolicyPass tied(*p, obs);
+  EXPECT_FALSE(algos::scores_by_rows(tied));
 }
 
 TEST(DecideRows, RefusesRowsThatDoNotSplitIntoTheTasksBlocks) {

@@ -1,7 +1,7 @@
 // The MSOL loss with the hand-derived backward pass (algos::msol_loss_fused) against the loss as the paper's
 // equations with autograd (algos::msol_loss): the same values, and every parameter's gradient within float
 // tolerance, for training, Distral, transfer, several tasks and options, dense and one-hot encoders, and one
-// rank's task window.
+// rank's task window; and the per-row terms (algos::msol_terms_fused) under a loss built on them.
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
@@ -81,6 +81,87 @@ TEST(MsolFusedLoss, EqualsTheAutogradLossAndItsGradientsInTrainingDistralAndTran
     }
     EXPECT_GT(norm, 0.0) << k.name;
   }
+}
+
+// A loss on the per-row terms with a different random weight per row and term, so that every upstream gradient
+// the node's backward reads (dV, d ln q, dH, d nll) is exercised row by row.
+struct TermsResult {
+  algos::MsolTerms terms;
+  std::vector<torch::Tensor> grads;
+};
+
+TermsResult run_terms(models::HierarchicalPolicyImpl& policy, const algos::MsolBatch& batch,
+                      const algos::MsolCoefficients& c, const torch::Tensor& weights, bool fused) {
+  models::PolicyPass pass(policy, batch.obs);
+  TermsResult r;
+  r.terms = fused ? algos::msol_terms_fused(pass, batch, c) : algos::msol_terms(pass, batch, c);
+  torch::Tensor loss = (weights[0] * r.terms.value.square()).sum() + (weights[1] * r.terms.log_q).sum() +
+                       (weights[2] * r.terms.entropy).sum();
+  if (c.learn_priors) loss = loss + (weights[3] * r.terms.prior_nll).sum();
+  std::vector<torch::Tensor> params = policy.trainable_parameters();
+  for (auto& p : params) p.mutable_grad().reset();
+  loss.backward();
+  for (auto& p : params) r.grads.push_back(p.grad().defined() ? p.grad().clone() : torch::zeros_like(p));
+  return r;
+}
+
+TEST(MsolFusedTerms, EqualTheAutogradTermsAndTheirGradientsUnderAnyPerRowLoss) {
+  const std::vector<Case> cases = {
+      {"MSOL training, one-hot", 1, 3, true, true, false, false},
+      {"MSOL training, dense", 0, 2, true, true, false, false},
+      {"Distral (priors, no hierarchy)", 1, 1, false, true, false, false},
+      {"soft transfer, split encoders", 1, 3, true, false, true, true},
+      {"soft transfer, one encoder", 0, 2, true, false, true, false},
+  };
+  int seed = 100;
+  for (const Case& k : cases) {
+    models::PolicyConfig config = testing::tiny_policy_config(k.obs_active, 4, k.options);
+    config.features = 13;
+    auto policy = testing::random_policy(config, uint64_t(++seed), 0.5);
+    if (k.transfer) {
+      policy->prepare_transfer({4, k.split_encoders, true, false, false});
+      torch::NoGradGuard g;
+      for (auto& t : policy->parameters()) t.copy_(0.5 * torch::randn_like(t));
+    }
+    torch::manual_seed(uint64_t(50 + seed));
+    const algos::MsolBatch batch = testing::random_batch(config, k.options, 4 * 9);
+    const torch::Tensor weights = torch::randn({4, 4 * 9});
+    algos::MsolCoefficients c;
+    c.hierarchical = k.hierarchical;
+    c.learn_priors = k.learn_priors;
+    const TermsResult want = run_terms(*policy, batch, c, weights, false);
+    const TermsResult got = run_terms(*policy, batch, c, weights, true);
+    EXPECT_TRUE(torch::equal(want.terms.value, got.terms.value)) << k.name;
+    EXPECT_TRUE(torch::equal(want.terms.log_q, got.terms.log_q)) << k.name;
+    EXPECT_TRUE(torch::equal(want.terms.entropy, got.terms.entropy)) << k.name;
+    ASSERT_EQ(want.terms.prior_nll.defined(), got.terms.prior_nll.defined()) << k.name;
+    if (k.learn_priors) {
+      EXPECT_TRUE(torch::equal(want.terms.prior_nll, got.terms.prior_nll)) << k.name;
+    }
+    ASSERT_EQ(want.grads.size(), got.grads.size());
+    double norm = 0.0;
+    for (size_t i = 0; i < want.grads.size(); ++i) {
+      EXPECT_TRUE(torch::allclose(want.grads[i], got.grads[i], 1e-4, 1e-6))
+          << k.name << ": parameter " << i << " differs by " << (want.grads[i] - got.grads[i]).abs().max().item<double>();
+      norm += want.grads[i].abs().sum().item<double>();
+    }
+    EXPECT_GT(norm, 0.0) << k.name;
+  }
+}
+
+TEST(MsolFusedTerms, ATermOutsideTheLossContributesNoGradient) {
+  // Only the value enters the loss: the policy heads get nothing, exactly as with autograd.
+  models::PolicyConfig config = testing::tiny_policy_config(1, 4, 2);
+  auto policy = testing::random_policy(config, 41, 0.5);
+  torch::manual_seed(42);
+  const algos::MsolBatch batch = testing::random_batch(config, 2, 4 * 5);
+  models::PolicyPass pass(*policy, batch.obs);
+  const algos::MsolTerms t = algos::msol_terms_fused(pass, batch, algos::MsolCoefficients{});
+  for (auto& p : policy->trainable_parameters()) p.mutable_grad().reset();
+  t.value.sum().backward();
+  const torch::Tensor g = policy->option_policy_->weight_.grad();
+  EXPECT_TRUE(!g.defined() || g.abs().sum().item<double>() == 0.0);
+  EXPECT_GT(policy->value_->weight_.grad().abs().sum().item<double>(), 0.0);
 }
 
 TEST(MsolFusedLoss, OneRanksTaskWindowGetsTheGradientsOfItsTasksRows) {
