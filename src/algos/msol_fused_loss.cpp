@@ -171,13 +171,12 @@ class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
       const torch::Tensor& w = in[size_t(layout.weight[size_t(h)])];
       const torch::Tensor& d = dx[size_t(h)];
       if (layout.per_task[size_t(h)]) {
-        const int64_t tasks = layout.tasks, per = rows / tasks;
-        const torch::Tensor d3 = d.view({tasks, per, d.size(1)});
-        if (ctx->needs_input_grad(size_t(layout.weight[size_t(h)])))
-          accumulate(layout.weight[size_t(h)], torch::bmm(f.view({tasks, per, f.size(1)}).transpose(1, 2), d3));
-        accumulate(layout.bias[size_t(h)], d3.sum(1));
-        if (ctx->needs_input_grad(size_t(layout.features[size_t(h)])))
-          accumulate(layout.features[size_t(h)], torch::bmm(d3, w.transpose(1, 2)).view({rows, f.size(1)}));
+        const models::TaskHeadsImpl::Grads g =
+            models::TaskHeadsImpl::backward(f, w, d, ctx->needs_input_grad(size_t(layout.weight[size_t(h)])),
+                                            ctx->needs_input_grad(size_t(layout.features[size_t(h)])));
+        if (g.weight.defined()) accumulate(layout.weight[size_t(h)], g.weight);
+        accumulate(layout.bias[size_t(h)], g.bias);
+        if (g.x.defined()) accumulate(layout.features[size_t(h)], g.x);
       } else {
         if (ctx->needs_input_grad(size_t(layout.weight[size_t(h)]))) accumulate(layout.weight[size_t(h)], d.t().mm(f));
         accumulate(layout.bias[size_t(h)], d.sum(0));

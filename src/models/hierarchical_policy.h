@@ -130,8 +130,16 @@ class TaskHeadsImpl : public torch::nn::Module {
   int first_task() const { return window_count_ >= 0 ? window_first_ : 0; }
   int window_tasks() const { return window_count_ >= 0 ? window_count_ : tasks(); }
   std::pair<torch::Tensor, torch::Tensor> window_parameters() const;
-  // forward's product for given weights [T', in, out] and biases [T', out] on x [T'*R, in].
+  // forward's product for given weights [T', in, out] and biases [T', out] on x [T'*R, in]: row by row in plain
+  // float code (models/row_kernels.h), as one autograd node whose backward is `backward` below. With a few outputs
+  // per task this is several times faster than a batched matrix product, whose packing dominates at these shapes.
   static torch::Tensor apply(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b);
+  // The gradients of apply's product for dL/dy = dy [T'*R, out]: dW [T', in, out], db [T', out] and dx [T'*R, in]
+  // (dW and dx undefined when not asked for).
+  struct Grads {
+    torch::Tensor weight, bias, x;
+  };
+  static Grads backward(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& dy, bool weight, bool x_grad);
   torch::Tensor weight_, bias_;  // [T, in, out], [T, out]
 
  private:

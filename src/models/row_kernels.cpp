@@ -82,7 +82,19 @@ __attribute__((target("avx2"))) void relu_sum_avx2(const float* s, const float* 
   for (; i < k; ++i) y[i] = std::max(s[i] + o[i], 0.0f);
 }
 
+__attribute__((target("avx2,fma"))) void axpy_avx2(float a, const float* x, int64_t k, float* y) {
+  const __m256 va = _mm256_set1_ps(a);
+  int64_t i = 0;
+  for (; i + 8 <= k; i += 8) _mm256_storeu_ps(y + i, _mm256_fmadd_ps(va, _mm256_loadu_ps(x + i), _mm256_loadu_ps(y + i)));
+  for (; i < k; ++i) y[i] = std::fma(a, x[i], y[i]);
+}
+
 }  // namespace
+
+void axpy(float a, const float* x, int64_t k, float* y) {
+  if (has_avx2()) return axpy_avx2(a, x, k, y);
+  for (int64_t i = 0; i < k; ++i) y[i] = std::fma(a, x[i], y[i]);
+}
 
 void affine_in_major(const float* x, const float* w, const float* b, int64_t k, int64_t n, float* y) {
   has_avx2() ? affine_in_major_avx2(x, w, b, k, n, y) : affine_in_major_plain(x, w, b, k, n, y);

@@ -11,6 +11,8 @@ namespace msol::models::rows {
 void affine_in_major(const float* x, const float* w, const float* b, int64_t k, int64_t n, float* y);
 // y = b + W x for a weight stored [n, k] row-major (torch::nn::Linear's layout: outputs major).
 void affine_out_major(const float* x, const float* w, const float* b, int64_t k, int64_t n, float* y);
+// y += a x (k entries): the backward pass of the affine maps, one output at a time.
+void axpy(float a, const float* x, int64_t k, float* y);
 // y = relu(s + o): the last hidden layer of the encoder from its state and option parts.
 void relu_sum(const float* s, const float* o, int64_t k, float* y);
 // In place: x becomes log_softmax(x) (x - max - log sum exp(x - max), as LibTorch computes it).

@@ -232,16 +232,20 @@ TEST(Flat, RunsOnTheTransferTasksAloneFromScratchOrATrainedEncoder) {
 
 // CI-sized learning tests (fixed seed, about 10 s each) on Moving Bandits' fresh transfer tasks, where the
 // random policy earns about 2 per episode and the best about 45.
+//
+// Flat A2C's budget: at 30k frames per task it learned on 8 of 20 seeds only (evaluation above 5; the rest near
+// the random policy's 2), so any change in the order of float sums could flip the fixed seed. At 60k every one
+// of seeds 1-8 reached 19-43 (2026-12-17).
 TEST(Learning, FlatA2cOnMovingBanditsLearnsFromScratch) {
   const fs::path dir = fresh_dir("learn_flat");
   train::RunOptions o;
   o.quiet = true;
   o.out_dir = dir.string();
   const train::RunSummary s =
-      train::run(config_from("moving-bandits-flat.toml", {"transfer.frames_per_task=30000"}), o);
+      train::run(config_from("moving-bandits-flat.toml", {"transfer.frames_per_task=60000"}), o);
   const auto rows = read_csv(dir / "metrics.csv");
   EXPECT_LT(std::stod(rows.front().at("train_return")), 3.0);
-  EXPECT_GT(s.transfer->final_eval_return, 5.0);
+  EXPECT_GT(s.transfer->final_eval_return, 10.0);
   fs::remove_all(dir);
 }
 

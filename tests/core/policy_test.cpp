@@ -119,6 +119,38 @@ TEST(Policy, StateTablesAndDeduplicatedBatchesGiveTheSameDistributionsAsThePlain
   EXPECT_TRUE(torch::allclose(plain.prior_termination_logp(z), tabled.prior_termination_logp(z), 1e-5, 1e-5));
 }
 
+// The per-task heads' row-by-row product (TaskHeadsImpl::apply) against a batched matrix product under autograd:
+// outputs, and the gradients of weights, biases and inputs, for several widths, output counts and task counts.
+TEST(TaskHeads, RowByRowProductAndItsGradientsEqualTheBatchedMatrixProduct) {
+  torch::manual_seed(7);
+  for (int64_t tasks : {1, 3}) {
+    for (int64_t out : {1, 2, 6, 9}) {
+      for (int64_t in : {5, 16, 37}) {
+        const int64_t per_task = 4;
+        const torch::Tensor x0 = torch::randn({tasks * per_task, in}), w0 = torch::randn({tasks, in, out}),
+                            b0 = torch::randn({tasks, out}), upstream = torch::randn({tasks * per_task, out});
+        auto leaf = [](const torch::Tensor& t) { return t.clone().requires_grad_(true); };
+        torch::Tensor x1 = leaf(x0), w1 = leaf(w0), b1 = leaf(b0), x2 = leaf(x0), w2 = leaf(w0), b2 = leaf(b0);
+        const torch::Tensor want =
+            torch::baddbmm(b1.unsqueeze(1), x1.view({tasks, per_task, in}), w1).view({tasks * per_task, out});
+        const torch::Tensor got = models::TaskHeadsImpl::apply(x2, w2, b2);
+        const std::string what = std::to_string(tasks) + " tasks, " + std::to_string(in) + " -> " + std::to_string(out);
+        EXPECT_TRUE(torch::allclose(want, got, 1e-5, 1e-5)) << what;
+        (want * upstream).sum().backward();
+        (got * upstream).sum().backward();
+        EXPECT_TRUE(torch::allclose(w1.grad(), w2.grad(), 1e-5, 1e-5)) << what << ": weight";
+        EXPECT_TRUE(torch::allclose(b1.grad(), b2.grad(), 1e-5, 1e-5)) << what << ": bias";
+        EXPECT_TRUE(torch::allclose(x1.grad(), x2.grad(), 1e-5, 1e-5)) << what << ": input";
+      }
+    }
+  }
+}
+
+TEST(TaskHeads, RefuseRowsThatDoNotSplitIntoTheTasksBlocks) {
+  EXPECT_THROW(models::TaskHeadsImpl::apply(torch::randn({7, 4}), torch::randn({3, 4, 2}), torch::randn({3, 2})),
+               std::invalid_argument);
+}
+
 TEST(Policy, NewPolicyStartsWithPosteriorsEqualToPriors) {
   models::HierarchicalPolicy p(tiny());
   models::PolicyPass pass(*p, random_obs(tiny(), 9));
