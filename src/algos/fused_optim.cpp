@@ -5,6 +5,8 @@
 // they use is found once, on probe values, and mirrored; if neither matches, torch steps.
 #include "algos/fused_optim.h"
 
+#include <optional>
+
 #include <c10/util/string_utils.h>
 
 #include <immintrin.h>
@@ -215,22 +217,36 @@ torch::Tensor FusedRmsprop::step(LossClosure closure) {
   return loss;
 }
 
+namespace {
+
+// clip_grad_norm_'s total norm and coefficient, operation for operation; the fused steps scale the gradients
+// inside their pass rather than in place first. Nullopt: no parameter has a gradient.
+struct Clip {
+  float coefficient;
+  double total_norm;
+};
+std::optional<Clip> clip_of(const std::vector<torch::Tensor>& params, double max_norm) {
+  std::vector<torch::Tensor> norms;
+  for (const torch::Tensor& p : params)
+    if (p.grad().defined()) norms.push_back(p.grad().norm(2.0));
+  if (norms.empty()) return std::nullopt;
+  const torch::Tensor total = norms.size() == 1 ? norms[0] : torch::stack(norms).norm(2.0);
+  const torch::Tensor coef = torch::clamp(max_norm / (total + 1e-6), c10::nullopt, 1.0);
+  return Clip{coef.item<float>(), total.item<double>()};
+}
+
+}  // namespace
+
 double FusedRmsprop::clip_and_step(const std::vector<torch::Tensor>& params, double max_norm) {
   if (!fusable_now()) {
     const double norm = torch::nn::utils::clip_grad_norm_(params, max_norm);
     step();
     return norm;
   }
-  // clip_grad_norm_'s total norm and coefficient, operation for operation; the gradients are scaled inside the
-  // step rather than in place first.
-  std::vector<torch::Tensor> norms;
-  for (const torch::Tensor& p : params)
-    if (p.grad().defined()) norms.push_back(p.grad().norm(2.0));
-  if (norms.empty()) return 0.0;
-  const torch::Tensor total = norms.size() == 1 ? norms[0] : torch::stack(norms).norm(2.0);
-  const torch::Tensor coef = torch::clamp(max_norm / (total + 1e-6), c10::nullopt, 1.0);
-  step_fused(coef.item<float>());
-  return total.item<double>();
+  const std::optional<Clip> clip = clip_of(params, max_norm);
+  if (!clip) return 0.0;
+  step_fused(clip->coefficient);
+  return clip->total_norm;
 }
 
 namespace {
@@ -238,14 +254,16 @@ namespace {
 struct AdamScalars {
   float beta1, rest1, beta2, rest2;  // beta1, 1 - beta1, beta2, 1 - beta2
   float root_bc2, eps, step;         // sqrt(1 - beta2^t), eps, -lr / (1 - beta1^t)
+  float clip = 1.0f;                 // clip_grad_norm_'s coefficient, applied to g first (g.mul_(clip))
 };
 
 // exp_avg.mul_(beta1).add_(g, 1 - beta1); exp_avg_sq.mul_(beta2).addcmul_(g, g, 1 - beta2);
 // denom = (exp_avg_sq.sqrt() / sqrt(bc2)).add_(eps); p.addcdiv_(exp_avg, denom, -lr / bc1).
 template <bool kAddFused, bool kMulFused>
-inline void adam_one(float* w, float* m, float* v, const float* g, int64_t i, const AdamScalars& s) {
-  const float mi = kAddFused ? std::fma(g[i], s.rest1, m[i] * s.beta1) : m[i] * s.beta1 + s.rest1 * g[i];
-  const float vi = kMulFused ? std::fma(s.rest2 * g[i], g[i], v[i] * s.beta2) : v[i] * s.beta2 + s.rest2 * g[i] * g[i];
+inline void adam_one(float* w, float* m, float* v, const float* g_in, int64_t i, const AdamScalars& s) {
+  const float g = g_in[i] * s.clip;
+  const float mi = kAddFused ? std::fma(g, s.rest1, m[i] * s.beta1) : m[i] * s.beta1 + s.rest1 * g;
+  const float vi = kMulFused ? std::fma(s.rest2 * g, g, v[i] * s.beta2) : v[i] * s.beta2 + s.rest2 * g * g;
   m[i] = mi;
   v[i] = vi;
   const float denom = std::sqrt(vi) / s.root_bc2 + s.eps;
@@ -257,10 +275,10 @@ __attribute__((target("avx2,fma"))) void adam_avx2(float* w, float* m, float* v,
                                                     AdamScalars s) {
   const __m256 beta1 = _mm256_set1_ps(s.beta1), rest1 = _mm256_set1_ps(s.rest1), beta2 = _mm256_set1_ps(s.beta2),
                rest2 = _mm256_set1_ps(s.rest2), root_bc2 = _mm256_set1_ps(s.root_bc2), eps = _mm256_set1_ps(s.eps),
-               step = _mm256_set1_ps(s.step);
+               step = _mm256_set1_ps(s.step), clip = _mm256_set1_ps(s.clip);
   int64_t i = 0;
   for (; i + 8 <= n; i += 8) {
-    const __m256 gi = _mm256_loadu_ps(g + i);
+    const __m256 gi = _mm256_mul_ps(_mm256_loadu_ps(g + i), clip);
     const __m256 md = _mm256_mul_ps(_mm256_loadu_ps(m + i), beta1);
     const __m256 mi = kAddFused ? _mm256_fmadd_ps(gi, rest1, md) : _mm256_add_ps(md, _mm256_mul_ps(rest1, gi));
     const __m256 vd = _mm256_mul_ps(_mm256_loadu_ps(v + i), beta2);
@@ -286,21 +304,42 @@ bool fusable(const torch::optim::AdamOptions& o) { return o.weight_decay() == 0.
 
 }  // namespace
 
-torch::Tensor FusedAdam::step(LossClosure closure) {
-  const Rounding add = add_rounding(), mul = addcmul_rounding();
-  bool all = add != Rounding::Unknown && mul != Rounding::Unknown;
+bool FusedAdam::fusable_now() {
+  bool all = add_rounding() != Rounding::Unknown && addcmul_rounding() != Rounding::Unknown;
   for (auto& group : param_groups())
     for (auto& p : group.params())
       if (p.grad().defined() &&
           (!fusable(static_cast<torch::optim::AdamOptions&>(group.options())) || !fusable(p, p.grad())))
         all = false;
-  if (!all) return torch::optim::Adam::step(std::move(closure));
-  torch::NoGradGuard no_grad;
+  return all;
+}
+
+torch::Tensor FusedAdam::step(LossClosure closure) {
+  if (!fusable_now()) return torch::optim::Adam::step(std::move(closure));
   torch::Tensor loss;
   if (closure != nullptr) {
     at::AutoGradMode enable_grad(true);
     loss = closure();
   }
+  step_fused(1.0f);
+  return loss;
+}
+
+double FusedAdam::clip_and_step(const std::vector<torch::Tensor>& params, double max_norm) {
+  if (!fusable_now()) {
+    const double norm = torch::nn::utils::clip_grad_norm_(params, max_norm);
+    step();
+    return norm;
+  }
+  const std::optional<Clip> clip = clip_of(params, max_norm);
+  if (!clip) return 0.0;
+  step_fused(clip->coefficient);
+  return clip->total_norm;
+}
+
+void FusedAdam::step_fused(float clip) {
+  torch::NoGradGuard no_grad;
+  const Rounding add = add_rounding(), mul = addcmul_rounding();
   const bool add_fused = add == Rounding::FusedMultiplyAdd, mul_fused = mul == Rounding::FusedMultiplyAdd;
   for (auto& group : param_groups()) {
     const auto& o = static_cast<torch::optim::AdamOptions&>(group.options());
@@ -317,7 +356,7 @@ torch::Tensor FusedAdam::step(LossClosure closure) {
       const double bias_correction2 = 1 - std::pow(beta2, double(state.step()));
       const AdamScalars s{float(beta1),     float(1 - beta1), float(beta2),
                           float(1 - beta2), float(std::sqrt(bias_correction2)), float(o.eps()),
-                          float(-(o.lr() / bias_correction1))};
+                          float(-(o.lr() / bias_correction1)), clip};
       float* w = p.data_ptr<float>();
       float* m = state.exp_avg().data_ptr<float>();
       float* v = state.exp_avg_sq().data_ptr<float>();
@@ -334,7 +373,6 @@ torch::Tensor FusedAdam::step(LossClosure closure) {
       p.unsafeGetTensorImpl()->bump_version();
     }
   }
-  return loss;
 }
 
 void release_grads(const std::vector<torch::Tensor>& params) {

@@ -32,6 +32,12 @@ class FusedAdam : public torch::optim::Adam {
   FusedAdam(std::vector<torch::Tensor> params, torch::optim::AdamOptions options)
       : torch::optim::Adam(std::move(params), std::move(options)) {}
   torch::Tensor step(LossClosure closure = nullptr) override;
+  // As FusedRmsprop::clip_and_step: clip_grad_norm_ folded into the step's pass; returns the norm before clipping.
+  double clip_and_step(const std::vector<torch::Tensor>& params, double max_norm);
+
+ private:
+  bool fusable_now();
+  void step_fused(float clip);
 };
 
 // Drops the parameters' gradients (PyTorch's zero_grad(set_to_none=True)): the next backward pass writes them

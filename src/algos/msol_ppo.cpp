@@ -4,6 +4,7 @@
 #include <optional>
 #include <stdexcept>
 
+#include "algos/fused_optim.h"
 #include "algos/stage_clock.h"
 
 namespace msol::algos {
@@ -113,13 +114,19 @@ MsolPpoStats msol_ppo_update(models::HierarchicalPolicyImpl& policy, const MsolR
         loss = loss + o.coef.prior * prior;
       }
       stage.emplace(Stage::Backward);
-      optimizer.zero_grad();
+      release_grads(params);
       loss.backward();
       stage.emplace(Stage::Optimizer);
       torch::Tensor grad_norm = torch::zeros({});
-      if (o.ppo.max_grad_norm > 0.0)
-        grad_norm = torch::nn::utils::clip_grad_norm_(params, o.ppo.max_grad_norm) * torch::ones({});
-      optimizer.step();
+      if (o.ppo.max_grad_norm > 0.0) {
+        auto* fused = dynamic_cast<FusedAdam*>(&optimizer);
+        grad_norm = (fused ? fused->clip_and_step(params, o.ppo.max_grad_norm)
+                           : torch::nn::utils::clip_grad_norm_(params, o.ppo.max_grad_norm)) *
+                    torch::ones({});
+        if (!fused) optimizer.step();
+      } else {
+        optimizer.step();
+      }
       stage.emplace(Stage::Other);
       sums += torch::stack({0.5 * l.value, l.policy, prior.detach(), l.entropy, l.clip_fraction, l.approx_kl, grad_norm})
                   .to(torch::kFloat64);

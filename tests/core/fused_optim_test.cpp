@@ -116,6 +116,21 @@ TEST(FusedAdam, StepsBitForBitAsTorchAdamOverManyStepsWithTheSameState) {
   }
 }
 
+TEST(FusedAdam, ClipAndStepEqualsClipGradNormThenStepBitForBitWithAndWithoutClipping) {
+  using AdamTwins = Twins<msol::algos::FusedAdam, torch::optim::Adam, torch::optim::AdamOptions>;
+  AdamTwins t(8, torch::optim::AdamOptions(3e-4).eps(1e-8));
+  torch::manual_seed(9);
+  for (int step = 0; step < 12; ++step) {
+    const double scale = step % 2 ? 1e-4 : 1.0;  // norms far above and far below the bound of 0.5
+    t.give_gradients([&](const torch::Tensor& p) { return torch::randn_like(p) * scale; });
+    const double fused_norm = t.fused.clip_and_step(t.fused_params, 0.5);
+    const double torch_norm = torch::nn::utils::clip_grad_norm_(t.torch_params, 0.5);
+    t.reference.step();
+    EXPECT_EQ(fused_norm, torch_norm) << "step " << step;
+    t.expect_equal_parameters(step);
+  }
+}
+
 TEST(FusedAdam, AmsgradFallsBackToTorchAdam) {
   Twins<msol::algos::FusedAdam, torch::optim::Adam, torch::optim::AdamOptions> t(8,
                                                                                  torch::optim::AdamOptions(1e-2).amsgrad(true));
