@@ -335,23 +335,28 @@ StepScores score_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, 
     option_policy.logp(features.of(Role::Option, z), width, task, logq_l);
     prior_policy.logp(features.of(Role::Prior, z), width, 0, prior_l);
     alr[i] = prior_l[a] - logq_l[a];
-    // As msol_terms: ln q^L(a) + ln q^H(z) b + ln q^T(b) mask.
+    // As msol_terms: ln q^L(a) + ln q^H(z) b + ln q^T(b) mask. A term whose factor is 0 adds a zero, so its head is
+    // not evaluated (the master's where the option went on, the termination's at episode starts): the same sums.
     float log_q = logq_l[a];
+    tlr[i] = 0.0f;
     if (hier) {
       const int64_t b = bs[i] > 0.5f ? 1 : 0;
-      master.logp(features.of(Role::Master, m), width, task, logq_h);
-      termination.logp(features.of(Role::Option, zp), width, task, logq_t);
-      log_q = log_q + logq_h[z] * bs[i] + logq_t[b] * mask[i];
-      float prior_b;
-      if (o.fixed_termination_prior) {
-        prior_b = b == 1 ? log_end : log_stay;
-      } else {
-        prior_termination.logp(features.of(Role::Prior, zp), width, 0, prior_t);
-        prior_b = prior_t[b];
+      if (bs[i] != 0.0f) {
+        master.logp(features.of(Role::Master, m), width, task, logq_h);
+        log_q = log_q + logq_h[z] * bs[i];
       }
-      tlr[i] = (prior_b - logq_t[b]) * mask[i];
-    } else {
-      tlr[i] = 0.0f;
+      if (mask[i] != 0.0f) {
+        termination.logp(features.of(Role::Option, zp), width, task, logq_t);
+        log_q = log_q + logq_t[b] * mask[i];
+        float prior_b;
+        if (o.fixed_termination_prior) {
+          prior_b = b == 1 ? log_end : log_stay;
+        } else {
+          prior_termination.logp(features.of(Role::Prior, zp), width, 0, prior_t);
+          prior_b = prior_t[b];
+        }
+        tlr[i] = (prior_b - logq_t[b]) * mask[i];
+      }
     }
     q_out[i] = log_q;
   }
