@@ -106,6 +106,8 @@ class EncoderImpl : public torch::nn::Module {
   torch::nn::Linear second_{nullptr};
   torch::nn::Linear option_embed_{nullptr};  // onehot(z) -> option_embed
   torch::Tensor last_state_weight_, last_option_weight_, last_bias_;
+  torch::Tensor kept_option_part_;                // option_part() without autograd, while the versions below hold
+  std::array<std::pair<const void*, int64_t>, 3> kept_option_versions_{};
   // The state part through StateLayersNode (one-hot, autograd on); table/layers/covered: the cached activations.
   torch::Tensor state_part_node(const torch::Tensor& obs, const EncodedState* table, const StateLayers* layers,
                                 const torch::Tensor& table_rows);

@@ -151,6 +151,42 @@ TEST(TaskHeads, RefuseRowsThatDoNotSplitIntoTheTasksBlocks) {
                std::invalid_argument);
 }
 
+TEST(Policy, OptionVectorsWithoutAutogradAreKeptUntilTheirParametersChange) {
+  models::PolicyConfig c = testing::tiny_policy_config(0, 3, 2);
+  auto p = testing::random_policy(c, 21, 0.5);
+  models::EncoderImpl& e = *p->encoder(0);
+  auto fresh = [&] {
+    torch::Tensor with_grad = e.option_part();  // autograd on: always computed, never kept
+    return with_grad.detach();
+  };
+  torch::Tensor first, second;
+  {
+    torch::NoGradGuard g;
+    first = e.option_part();
+    second = e.option_part();
+  }
+  EXPECT_TRUE(first.is_same(second));
+  EXPECT_TRUE(torch::equal(first, fresh()));
+  EXPECT_TRUE(e.option_part().requires_grad());
+  auto params = e.named_parameters(true);
+  {
+    torch::NoGradGuard g;
+    params["option_embed.weight"].add_(0.25);  // an in-place step
+  }
+  torch::Tensor stepped;
+  {
+    torch::NoGradGuard g;
+    stepped = e.option_part();
+  }
+  EXPECT_FALSE(torch::equal(stepped, first));
+  EXPECT_TRUE(torch::equal(stepped, fresh()));
+  {
+    torch::NoGradGuard g;
+    params["last_option_weight"].set_data(torch::randn_like(params["last_option_weight"]));  // new storage
+    EXPECT_TRUE(torch::equal(e.option_part(), fresh()));
+  }
+}
+
 TEST(Policy, NewPolicyStartsWithPosteriorsEqualToPriors) {
   models::HierarchicalPolicy p(tiny());
   models::PolicyPass pass(*p, random_obs(tiny(), 9));
