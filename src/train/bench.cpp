@@ -59,15 +59,17 @@ class GemmList {
   std::vector<Gemm> gemms_;
 };
 
-// EncoderImpl::forward on `rows` rows.
+// EncoderImpl::forward on `rows` rows, `count` times; the option vectors `option_count` times (without autograd
+// they are computed once per parameter version: once for a whole rollout and its bootstrap).
 void add_encoder(GemmList& g, const std::string& where, const models::PolicyConfig& p, int64_t rows, int64_t count,
-                 Pass pass) {
+                 int64_t option_count, Pass pass) {
   // One-hot observations: the first layer is an embedding-row look-up and sum, no matmul (0 FLOPs counted).
   if (p.obs_active == 0) g.linear(where + " encoder.first", rows, p.obs_dim, p.hidden, count, pass, false);
   if (p.hidden2 > 0) g.linear(where + " encoder.second", rows, p.hidden, p.hidden2, count, pass);
   const int64_t state_dim = p.hidden2 > 0 ? p.hidden2 : p.hidden;
   g.linear(where + " encoder.last_state", rows, state_dim, p.features, count, pass);
-  g.linear(where + " encoder.option_part", p.num_options + 1, p.option_embed, p.features, count, pass);
+  if (option_count > 0)
+    g.linear(where + " encoder.option_part", p.num_options + 1, p.option_embed, p.features, option_count, pass);
 }
 
 // Timing loop over preallocated operands of a product list.
@@ -237,7 +239,7 @@ std::vector<Gemm> training_gemms(const TrainingShape& s) {
   GemmList g;
 
   // Rollout: one PolicyPass per step, no gradients (msol_method.cpp rollout, algos/msol_act.cpp decide).
-  add_encoder(g, "rollout", p, envs, steps, Pass::Inference);
+  add_encoder(g, "rollout", p, envs, steps, 1, Pass::Inference);
   if (s.hierarchical) {
     g.heads("rollout termination", tasks, envs, f, 2, steps, Pass::Inference);
     g.heads("rollout master", tasks, envs, f, p.num_options, steps, Pass::Inference);
@@ -246,11 +248,11 @@ std::vector<Gemm> training_gemms(const TrainingShape& s) {
   g.linear("rollout prior_action", envs, f, p.num_actions, steps, Pass::Inference);
 
   // Bootstrap V(s_{t+k}, z_{t+k-1}), once per update.
-  add_encoder(g, "bootstrap", p, envs, 1, Pass::Inference);
+  add_encoder(g, "bootstrap", p, envs, 1, 0, Pass::Inference);  // the rollout's option vectors
   g.heads("bootstrap value", tasks, envs, f, 1, 1, Pass::Inference);
 
   // The loss over the whole rollout, forward and backward (algos/msol.cpp msol_loss with learn_priors).
-  add_encoder(g, "update", p, rows, 1, Pass::Trained);
+  add_encoder(g, "update", p, rows, 1, 1, Pass::Trained);
   g.heads("update value", tasks, rows, f, 1, 1, Pass::Trained);
   g.heads("update intra_option", tasks, rows, f, p.num_actions, 1, Pass::Trained);
   g.linear("update prior_action", rows, f, p.num_actions, 1, Pass::Trained);

@@ -33,18 +33,21 @@ TrainingShape tiny_msol() {
 }
 
 TEST(BenchFlops, OneHotMsolFrameCountsRolloutBootstrapAndUpdateProductsByHand) {
-  // Multiply-adds. Encoder on X rows: look-up (0) + second X*4*3 + last_state X*3*5 + option part (2+1)*2*5.
-  auto encoder = [](int x) { return x * 4 * 3 + x * 3 * 5 + 3 * 2 * 5; };
-  // Rollout, per step on 2 rows: encoder, termination 2, master 2, intra-option 3, prior action 3 outputs.
-  const int rollout = 2 * (encoder(2) + 2 * 5 * (2 + 2 + 3 + 3));
-  // Bootstrap once: encoder and value (1 output) on 2 rows.
-  const int bootstrap = encoder(2) + 2 * 5 * 1;
+  // Multiply-adds. State layers on X rows: look-up (0) + second X*4*3 + last_state X*3*5; the option part
+  // (2+1)*2*5 once per parameter version without autograd (once for the rollout and its bootstrap) and once in
+  // the update.
+  auto states = [](int x) { return x * 4 * 3 + x * 3 * 5; };
+  const int option_part = 3 * 2 * 5;
+  // Rollout, per step on 2 rows: state layers, termination 2, master 2, intra-option 3, prior action 3 outputs.
+  const int rollout = 2 * (states(2) + 2 * 5 * (2 + 2 + 3 + 3)) + option_part;
+  // Bootstrap once: state layers and value (1 output) on 2 rows, the rollout's option part.
+  const int bootstrap = states(2) + 2 * 5 * 1;
   // Update on 4 rows: encoder; value 1, intra-option 3, prior action 3, master 2, termination 2, prior
   // termination 2; backward twice the forward (every input needs its gradient after a look-up).
-  const int update_forward = encoder(4) + 4 * 5 * (1 + 3 + 3 + 2 + 2 + 2);
+  const int update_forward = states(4) + option_part + 4 * 5 * (1 + 3 + 3 + 2 + 2 + 2);
   const int update = 3 * update_forward;
   const double expected = 2.0 * (rollout + bootstrap + update) / (2 * 2);
-  EXPECT_DOUBLE_EQ(expected, 828.0);
+  EXPECT_DOUBLE_EQ(expected, 798.0);
   EXPECT_DOUBLE_EQ(msol::train::flops_per_frame(tiny_msol()), expected);
 }
 
@@ -57,7 +60,7 @@ TEST(BenchFlops, DenseDistralSkipsMasterAndTerminationAndTheObservationGradient)
   s.envs = 1;
   s.n_steps = 1;
   const int rollout = 14 + 2 * 2 + 2 * 2;  // intra-option and prior action heads
-  const int bootstrap = 14 + 2;            // value head
+  const int bootstrap = 14 - 4 + 2;        // value head; the rollout's option part
   const int forward = 14 + 2 + 2 * 2 + 2 * 2;
   const int backward = 2 * forward - 3 * 2;  // no gradient for the observations: first layer once, not twice
   EXPECT_DOUBLE_EQ(msol::train::flops_per_frame(s), 2.0 * (rollout + bootstrap + forward + backward));
