@@ -235,18 +235,25 @@ std::optional<Clip> clip_of(const std::vector<torch::Tensor>& params, double max
   return Clip{coef.item<float>(), total.item<double>()};
 }
 
-}  // namespace
-
-double FusedRmsprop::clip_and_step(const std::vector<torch::Tensor>& params, double max_norm) {
-  if (!fusable_now()) {
+// clip_and_step of either optimiser: clip_grad_norm_ and torch's step when the fused pass does not apply.
+template <class PlainStep, class FusedStep>
+double clip_then_step(const std::vector<torch::Tensor>& params, double max_norm, bool fusable, PlainStep plain,
+                      FusedStep fused) {
+  if (!fusable) {
     const double norm = torch::nn::utils::clip_grad_norm_(params, max_norm);
-    step();
+    plain();
     return norm;
   }
   const std::optional<Clip> clip = clip_of(params, max_norm);
   if (!clip) return 0.0;
-  step_fused(clip->coefficient);
+  fused(clip->coefficient);
   return clip->total_norm;
+}
+
+}  // namespace
+
+double FusedRmsprop::clip_and_step(const std::vector<torch::Tensor>& params, double max_norm) {
+  return clip_then_step(params, max_norm, fusable_now(), [&] { step(); }, [&](float c) { step_fused(c); });
 }
 
 namespace {
@@ -326,15 +333,7 @@ torch::Tensor FusedAdam::step(LossClosure closure) {
 }
 
 double FusedAdam::clip_and_step(const std::vector<torch::Tensor>& params, double max_norm) {
-  if (!fusable_now()) {
-    const double norm = torch::nn::utils::clip_grad_norm_(params, max_norm);
-    step();
-    return norm;
-  }
-  const std::optional<Clip> clip = clip_of(params, max_norm);
-  if (!clip) return 0.0;
-  step_fused(clip->coefficient);
-  return clip->total_norm;
+  return clip_then_step(params, max_norm, fusable_now(), [&] { step(); }, [&](float c) { step_fused(c); });
 }
 
 void FusedAdam::step_fused(float clip) {

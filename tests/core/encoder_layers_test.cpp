@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "algos/msol.h"
+#include "gradient_check.h"
 #include "models/state_table_cache.h"
 #include "random_obs.h"
 #include "test_support.h"
@@ -16,24 +17,8 @@
 namespace msol {
 namespace {
 
-std::vector<torch::Tensor> grads_of(const std::vector<torch::Tensor>& params, const torch::Tensor& loss) {
-  for (auto p : params) p.mutable_grad().reset();
-  loss.backward();
-  std::vector<torch::Tensor> out;
-  for (const auto& p : params) out.push_back(p.grad().defined() ? p.grad().clone() : torch::zeros_like(p));
-  return out;
-}
-
-void expect_close(const std::vector<torch::Tensor>& want, const std::vector<torch::Tensor>& got, const std::string& what) {
-  ASSERT_EQ(want.size(), got.size()) << what;
-  double norm = 0.0;
-  for (size_t i = 0; i < want.size(); ++i) {
-    EXPECT_TRUE(torch::allclose(want[i], got[i], 1e-4, 1e-6))
-        << what << ": parameter " << i << " differs by " << (want[i] - got[i]).abs().max().item<double>();
-    norm += want[i].abs().sum().item<double>();
-  }
-  EXPECT_GT(norm, 0.0) << what << ": no gradient at all";
-}
+using testing::expect_close_gradients;
+using testing::gradients_of;
 
 TEST(EncoderLayers, TheHandDerivedNodeEqualsAutogradOnTheLayersForOneAndTwoHotEntries) {
   for (const int active : {1, 2}) {
@@ -53,11 +38,11 @@ TEST(EncoderLayers, TheHandDerivedNodeEqualsAutogradOnTheLayersForOneAndTwoHotEn
       const torch::Tensor weight = torch::randn({40, config.features});
       const std::vector<torch::Tensor> params = encoder->parameters();
       const torch::Tensor want_part = encoder->state_part(obs);  // autograd through the plain layers
-      const std::vector<torch::Tensor> want = grads_of(params, (want_part * weight).sum());
+      const std::vector<torch::Tensor> want = gradients_of(params, (want_part * weight).sum());
       const models::EncodedState got_enc = encoder->forward(obs);
       EXPECT_TRUE(got_enc.state_part.grad_fn() != nullptr) << what;
       EXPECT_TRUE(torch::allclose(want_part, got_enc.state_part, 1e-5, 1e-6)) << what;
-      expect_close(want, grads_of(params, (got_enc.state_part * weight).sum()), what);
+      expect_close_gradients(want, gradients_of(params, (got_enc.state_part * weight).sum()), what);
     }
   }
 }
@@ -109,12 +94,12 @@ TEST(EncoderLayers, TheUpdateReadingTheRolloutsTablesGetsTheSameLossAndGradients
     const std::vector<torch::Tensor> params = policy->trainable_parameters();
     models::PolicyPass plain(*policy, batch.obs);
     const algos::MsolLoss want_loss = algos::msol_loss_fused(plain, batch, c);
-    const std::vector<torch::Tensor> want = grads_of(params, want_loss.total);
+    const std::vector<torch::Tensor> want = gradients_of(params, want_loss.total);
     models::PolicyPass from_tables(*policy, batch.obs, tables);
     const algos::MsolLoss got_loss = algos::msol_loss_fused(from_tables, batch, c);
     EXPECT_TRUE(torch::allclose(want_loss.total, got_loss.total, 1e-5, 1e-6))
         << s.name << ": " << want_loss.total.item<double>() << " vs " << got_loss.total.item<double>();
-    expect_close(want, grads_of(params, got_loss.total), s.name);
+    expect_close_gradients(want, gradients_of(params, got_loss.total), s.name);
   }
 }
 

@@ -67,11 +67,11 @@ TEST(FusedRmsprop, StepsBitForBitAsTorchRmspropOverManyStepsWithTheSameState) {
   }
 }
 
-TEST(FusedRmsprop, ClipAndStepEqualsClipGradNormThenStepBitForBitWithAndWithoutClipping) {
-  Twins<> t(4, kPaperOptions);
-  torch::manual_seed(5);
+// clip_and_step against clip_grad_norm_ and then torch's step, with norms far above and far below the bound of
+// 0.5 alternating.
+template <class T>
+void expect_clip_and_step_as_torch(T& t) {
   for (int step = 0; step < 12; ++step) {
-    // Norms far above and far below the bound of 0.5 alternate.
     const double scale = step % 2 ? 1e-4 : 1.0;
     t.give_gradients([&](const torch::Tensor& p) { return torch::randn_like(p) * scale; });
     const double fused_norm = t.fused.clip_and_step(t.fused_params, 0.5);
@@ -80,6 +80,12 @@ TEST(FusedRmsprop, ClipAndStepEqualsClipGradNormThenStepBitForBitWithAndWithoutC
     EXPECT_EQ(fused_norm, torch_norm) << "step " << step;
     t.expect_equal_parameters(step);
   }
+}
+
+TEST(FusedRmsprop, ClipAndStepEqualsClipGradNormThenStepBitForBitWithAndWithoutClipping) {
+  Twins<> t(4, kPaperOptions);
+  torch::manual_seed(5);
+  expect_clip_and_step_as_torch(t);
 }
 
 TEST(FusedRmsprop, ReleasedGradientsAreWrittenAfreshByTheNextBackwardPass) {
@@ -120,15 +126,7 @@ TEST(FusedAdam, ClipAndStepEqualsClipGradNormThenStepBitForBitWithAndWithoutClip
   using AdamTwins = Twins<msol::algos::FusedAdam, torch::optim::Adam, torch::optim::AdamOptions>;
   AdamTwins t(8, torch::optim::AdamOptions(3e-4).eps(1e-8));
   torch::manual_seed(9);
-  for (int step = 0; step < 12; ++step) {
-    const double scale = step % 2 ? 1e-4 : 1.0;  // norms far above and far below the bound of 0.5
-    t.give_gradients([&](const torch::Tensor& p) { return torch::randn_like(p) * scale; });
-    const double fused_norm = t.fused.clip_and_step(t.fused_params, 0.5);
-    const double torch_norm = torch::nn::utils::clip_grad_norm_(t.torch_params, 0.5);
-    t.reference.step();
-    EXPECT_EQ(fused_norm, torch_norm) << "step " << step;
-    t.expect_equal_parameters(step);
-  }
+  expect_clip_and_step_as_torch(t);
 }
 
 TEST(FusedAdam, AmsgradFallsBackToTorchAdam) {

@@ -6,6 +6,7 @@
 #include <torch/torch.h>
 
 #include "algos/msol.h"
+#include "gradient_check.h"
 #include "random_obs.h"
 #include "test_support.h"
 
@@ -22,6 +23,44 @@ struct Case {
   bool split_encoders;
 };
 
+// Training, Distral, flat and transfer set-ups, several tasks and options, dense and one-hot encoders.
+const std::vector<Case> kCases = {
+    {"MSOL training, one-hot", 1, 3, true, true, false, false},
+    {"MSOL training, dense", 0, 2, true, true, false, false},
+    {"MSOL training, one option", 1, 1, true, true, false, false},
+    {"Distral (priors, no hierarchy)", 1, 1, false, true, false, false},
+    {"flat (no priors, no hierarchy)", 0, 1, false, false, false, false},
+    {"soft transfer, split encoders", 1, 3, true, false, true, true},
+    {"soft transfer, one encoder", 0, 2, true, false, true, false},
+};
+
+// Every trainable parameter's gradient of `loss` (zeros where none flows).
+std::vector<torch::Tensor> gradients_of(models::HierarchicalPolicyImpl& policy, const torch::Tensor& loss) {
+  return testing::gradients_of(policy.trainable_parameters(), loss);
+}
+
+// A random policy of the case (4 tasks; after transfer, posteriors away from the priors) and a random batch of
+// 9 rows per task.
+struct CaseSetup {
+  models::HierarchicalPolicy policy{nullptr};
+  algos::MsolBatch batch;
+};
+
+CaseSetup set_up(const Case& k, int seed) {
+  models::PolicyConfig config = testing::tiny_policy_config(k.obs_active, 4, k.options);
+  config.features = 13;
+  CaseSetup s;
+  s.policy = testing::random_policy(config, uint64_t(seed), 0.5);
+  if (k.transfer) {
+    s.policy->prepare_transfer({4, k.split_encoders, true, false, false});
+    torch::NoGradGuard g;
+    for (auto& t : s.policy->parameters()) t.copy_(0.5 * torch::randn_like(t));
+  }
+  torch::manual_seed(uint64_t(50 + seed));
+  s.batch = testing::random_batch(config, k.options, 4 * 9);
+  return s;
+}
+
 struct Result {
   algos::MsolLoss loss;
   std::vector<torch::Tensor> grads;
@@ -32,35 +71,16 @@ Result run(models::HierarchicalPolicyImpl& policy, const algos::MsolBatch& batch
   models::PolicyPass pass(policy, batch.obs);
   Result r;
   r.loss = fused ? algos::msol_loss_fused(pass, batch, c) : algos::msol_loss(pass, batch, c);
-  std::vector<torch::Tensor> params = policy.trainable_parameters();
-  for (auto& p : params) p.mutable_grad().reset();
-  r.loss.total.backward();
-  for (auto& p : params) r.grads.push_back(p.grad().defined() ? p.grad().clone() : torch::zeros_like(p));
+  r.grads = gradients_of(policy, r.loss.total);
   return r;
 }
 
 TEST(MsolFusedLoss, EqualsTheAutogradLossAndItsGradientsInTrainingDistralAndTransfer) {
-  const std::vector<Case> cases = {
-      {"MSOL training, one-hot", 1, 3, true, true, false, false},
-      {"MSOL training, dense", 0, 2, true, true, false, false},
-      {"MSOL training, one option", 1, 1, true, true, false, false},
-      {"Distral (priors, no hierarchy)", 1, 1, false, true, false, false},
-      {"flat (no priors, no hierarchy)", 0, 1, false, false, false, false},
-      {"soft transfer, split encoders", 1, 3, true, false, true, true},
-      {"soft transfer, one encoder", 0, 2, true, false, true, false},
-  };
   int seed = 0;
-  for (const Case& k : cases) {
-    models::PolicyConfig config = testing::tiny_policy_config(k.obs_active, 4, k.options);
-    config.features = 13;
-    auto policy = testing::random_policy(config, uint64_t(++seed), 0.5);
-    if (k.transfer) {
-      policy->prepare_transfer({4, k.split_encoders, true, false, false});
-      torch::NoGradGuard g;
-      for (auto& t : policy->parameters()) t.copy_(0.5 * torch::randn_like(t));
-    }
-    torch::manual_seed(uint64_t(50 + seed));
-    const algos::MsolBatch batch = testing::random_batch(config, k.options, 4 * 9);
+  for (const Case& k : kCases) {
+    CaseSetup set = set_up(k, ++seed);
+    auto& policy = set.policy;
+    const algos::MsolBatch& batch = set.batch;
     algos::MsolCoefficients c;
     c.hierarchical = k.hierarchical;
     c.learn_priors = k.learn_priors;
@@ -72,14 +92,7 @@ TEST(MsolFusedLoss, EqualsTheAutogradLossAndItsGradientsInTrainingDistralAndTran
                               {want.loss.policy, got.loss.policy, "policy"}, {want.loss.prior, got.loss.prior, "prior"},
                               {want.loss.entropy, got.loss.entropy, "entropy"}})
       EXPECT_TRUE(torch::equal(a, b)) << k.name << ": " << what << " " << a.item<double>() << " vs " << b.item<double>();
-    ASSERT_EQ(want.grads.size(), got.grads.size());
-    double norm = 0.0;
-    for (size_t i = 0; i < want.grads.size(); ++i) {
-      EXPECT_TRUE(torch::allclose(want.grads[i], got.grads[i], 1e-4, 1e-6))
-          << k.name << ": parameter " << i << " differs by " << (want.grads[i] - got.grads[i]).abs().max().item<double>();
-      norm += want.grads[i].abs().sum().item<double>();
-    }
-    EXPECT_GT(norm, 0.0) << k.name;
+    testing::expect_close_gradients(want.grads, got.grads, k.name);
   }
 }
 
@@ -98,33 +111,16 @@ TermsResult run_terms(models::HierarchicalPolicyImpl& policy, const algos::MsolB
   torch::Tensor loss = (weights[0] * r.terms.value.square()).sum() + (weights[1] * r.terms.log_q).sum() +
                        (weights[2] * r.terms.entropy).sum();
   if (c.learn_priors) loss = loss + (weights[3] * r.terms.prior_nll).sum();
-  std::vector<torch::Tensor> params = policy.trainable_parameters();
-  for (auto& p : params) p.mutable_grad().reset();
-  loss.backward();
-  for (auto& p : params) r.grads.push_back(p.grad().defined() ? p.grad().clone() : torch::zeros_like(p));
+  r.grads = gradients_of(policy, loss);
   return r;
 }
 
 TEST(MsolFusedTerms, EqualTheAutogradTermsAndTheirGradientsUnderAnyPerRowLoss) {
-  const std::vector<Case> cases = {
-      {"MSOL training, one-hot", 1, 3, true, true, false, false},
-      {"MSOL training, dense", 0, 2, true, true, false, false},
-      {"Distral (priors, no hierarchy)", 1, 1, false, true, false, false},
-      {"soft transfer, split encoders", 1, 3, true, false, true, true},
-      {"soft transfer, one encoder", 0, 2, true, false, true, false},
-  };
   int seed = 100;
-  for (const Case& k : cases) {
-    models::PolicyConfig config = testing::tiny_policy_config(k.obs_active, 4, k.options);
-    config.features = 13;
-    auto policy = testing::random_policy(config, uint64_t(++seed), 0.5);
-    if (k.transfer) {
-      policy->prepare_transfer({4, k.split_encoders, true, false, false});
-      torch::NoGradGuard g;
-      for (auto& t : policy->parameters()) t.copy_(0.5 * torch::randn_like(t));
-    }
-    torch::manual_seed(uint64_t(50 + seed));
-    const algos::MsolBatch batch = testing::random_batch(config, k.options, 4 * 9);
+  for (const Case& k : kCases) {
+    CaseSetup set = set_up(k, ++seed);
+    auto& policy = set.policy;
+    const algos::MsolBatch& batch = set.batch;
     const torch::Tensor weights = torch::randn({4, 4 * 9});
     algos::MsolCoefficients c;
     c.hierarchical = k.hierarchical;
@@ -138,14 +134,7 @@ TEST(MsolFusedTerms, EqualTheAutogradTermsAndTheirGradientsUnderAnyPerRowLoss) {
     if (k.learn_priors) {
       EXPECT_TRUE(torch::equal(want.terms.prior_nll, got.terms.prior_nll)) << k.name;
     }
-    ASSERT_EQ(want.grads.size(), got.grads.size());
-    double norm = 0.0;
-    for (size_t i = 0; i < want.grads.size(); ++i) {
-      EXPECT_TRUE(torch::allclose(want.grads[i], got.grads[i], 1e-4, 1e-6))
-          << k.name << ": parameter " << i << " differs by " << (want.grads[i] - got.grads[i]).abs().max().item<double>();
-      norm += want.grads[i].abs().sum().item<double>();
-    }
-    EXPECT_GT(norm, 0.0) << k.name;
+    testing::expect_close_gradients(want.grads, got.grads, k.name);
   }
 }
 
