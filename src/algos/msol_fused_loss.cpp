@@ -39,7 +39,6 @@ enum Head : int { kMaster = 0, kValue, kTermination, kAction, kPriorAction, kPri
 struct Layout {
   std::array<int, kHeads> features{}, weight{}, bias{};
   std::array<bool, kHeads> per_task{};
-  int64_t tasks = 1;
   int inputs = 0;
   bool terms = false;  // outputs the per-row terms (value, log q, entropy, prior nll) rather than the A2C loss
   MsolCoefficients coef;
@@ -194,7 +193,7 @@ class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
       for (int64_t v : {int64_t(l.features[size_t(h)]), int64_t(l.weight[size_t(h)]), int64_t(l.bias[size_t(h)]),
                         int64_t(l.per_task[size_t(h)])})
         ints.push_back(v);
-    for (int64_t v : {l.tasks, int64_t(l.inputs), int64_t(l.coef.hierarchical), int64_t(l.coef.learn_priors), int64_t(l.terms)})
+    for (int64_t v : {int64_t(l.inputs), int64_t(l.coef.hierarchical), int64_t(l.coef.learn_priors), int64_t(l.terms)})
       ints.push_back(v);
     ctx->saved_data["layout"] = ints;
     ctx->saved_data["coef"] = std::vector<double>{l.coef.value, l.coef.prior, l.coef.entropy};
@@ -214,7 +213,6 @@ class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
       l.bias[size_t(h)] = int(ints[k++]);
       l.per_task[size_t(h)] = ints[k++] != 0;
     }
-    l.tasks = ints[k++];
     l.inputs = int(ints[k++]);
     l.coef.hierarchical = ints[k++] != 0;
     l.coef.learn_priors = ints[k++] != 0;
@@ -242,7 +240,6 @@ variable_list apply_heads(models::PolicyPass& pass, const MsolBatch& batch, cons
   layout.features.fill(-1);
   layout.weight.fill(-1);
   layout.bias.fill(-1);
-  layout.tasks = policy.master_->window_tasks();
   std::vector<torch::Tensor> in;
   // Each distinct feature tensor is one input (the pass caches them: in training one encoder serves every role).
   auto feature_input = [&](const torch::Tensor& f) {
