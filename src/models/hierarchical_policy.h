@@ -133,8 +133,9 @@ class TaskHeadsImpl : public torch::nn::Module {
   int window_tasks() const { return window_count_ >= 0 ? window_count_ : tasks(); }
   std::pair<torch::Tensor, torch::Tensor> window_parameters() const;
   // forward's product for given weights [T', in, out] and biases [T', out] on x [T'*R, in]: row by row in plain
-  // float code (models/row_kernels.h), as one autograd node whose backward is `backward` below. With a few outputs
-  // per task this is several times faster than a batched matrix product, whose packing dominates at these shapes.
+  // float code (models/row_kernels.h), as one autograd node whose backward is `backward` below. With 1-6 outputs
+  // per task a batched matrix product spends most of its time packing (perf: 12% of PPO-MSOL's time went to the
+  // heads' batched products; perf-round-2 section 9).
   static torch::Tensor apply(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b);
   // The gradients of apply's product for dL/dy = dy [T'*R, out]: dW [T', in, out], db [T', out] and dx [T'*R, in]
   // (dW and dx undefined when not asked for).
