@@ -11,6 +11,7 @@
 
 #include <immintrin.h>
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <random>
@@ -219,20 +220,70 @@ torch::Tensor FusedRmsprop::step(LossClosure closure) {
 
 namespace {
 
-// clip_grad_norm_'s total norm and coefficient, operation for operation; the fused steps scale the gradients
-// inside their pass rather than in place first. Nullopt: no parameter has a gradient.
+// clip_grad_norm_'s total norm and coefficient, bit for bit; the fused steps scale the gradients inside their
+// pass rather than in place first. Nullopt: no parameter has a gradient.
 struct Clip {
   float coefficient;
   double total_norm;
 };
+
+// LibTorch's CPU 2-norm of a contiguous float vector whose length is a multiple of 8 (one thread): eight
+// float lanes of fused multiply-adds, then the lanes summed in order and the square root. Lengths with a
+// remainder, and machines where the probe below disagrees, keep torch's norm.
+__attribute__((target("avx2,fma"))) float norm_of_lanes(const float* x, int64_t n) {
+  __m256 acc = _mm256_setzero_ps();
+  for (int64_t i = 0; i < n; i += 8) {
+    const __m256 v = _mm256_loadu_ps(x + i);
+    acc = _mm256_fmadd_ps(v, v, acc);
+  }
+  alignas(32) float lanes[8];
+  _mm256_store_ps(lanes, acc);
+  float sum = lanes[0];
+  for (int j = 1; j < 8; ++j) sum = sum + lanes[j];
+  return std::sqrt(sum);
+}
+
+bool probe_norm() {
+  if (!__builtin_cpu_supports("avx2") || !__builtin_cpu_supports("fma")) return false;
+  torch::NoGradGuard no_grad;
+  std::mt19937 rng(6789);
+  std::normal_distribution<float> normal(0.0f, 1.0f);
+  for (const int64_t n : {8, 64, 1024, 4096, 32768}) {
+    for (int repeat = 0; repeat < 4; ++repeat) {
+      std::vector<float> v(static_cast<size_t>(n));
+      for (float& x : v) x = normal(rng) * std::pow(10.0f, float(repeat - 2));
+      if (torch::from_blob(v.data(), {n}, torch::kFloat).norm(2.0).item<float>() != norm_of_lanes(v.data(), n))
+        return false;
+    }
+  }
+  return true;
+}
+
+bool lanes_match_torch() {
+  static const bool matches = probe_norm();
+  return matches;
+}
+
+// t.norm(2.0) of a float tensor, as torch computes it.
+float norm2(const torch::Tensor& t) {
+  const int64_t n = t.numel();
+  if (n > 0 && n % 8 == 0 && t.scalar_type() == torch::kFloat && t.is_contiguous() && t.device().is_cpu() &&
+      (n <= at::internal::GRAIN_SIZE || at::get_num_threads() == 1) && lanes_match_torch())
+    return norm_of_lanes(t.data_ptr<float>(), n);
+  return t.norm(2.0).item<float>();
+}
+
 std::optional<Clip> clip_of(const std::vector<torch::Tensor>& params, double max_norm) {
-  std::vector<torch::Tensor> norms;
+  std::vector<float> norms;
   for (const torch::Tensor& p : params)
-    if (p.grad().defined()) norms.push_back(p.grad().norm(2.0));
+    if (p.grad().defined()) norms.push_back(norm2(p.grad()));
   if (norms.empty()) return std::nullopt;
-  const torch::Tensor total = norms.size() == 1 ? norms[0] : torch::stack(norms).norm(2.0);
-  const torch::Tensor coef = torch::clamp(max_norm / (total + 1e-6), c10::nullopt, 1.0);
-  return Clip{coef.item<float>(), total.item<double>()};
+  // torch::stack(norms).norm(2.0), then clamp(max_norm / (total + 1e-6), max 1): the scalars rounded to float
+  // as the tensor operations round them.
+  const float total =
+      norms.size() == 1 ? norms[0] : norm2(torch::from_blob(norms.data(), {int64_t(norms.size())}, torch::kFloat));
+  const float coefficient = std::min(float(max_norm) / (total + float(1e-6)), 1.0f);
+  return Clip{coefficient, double(total)};
 }
 
 // clip_and_step of either optimiser: clip_grad_norm_ and torch's step when the fused pass does not apply.

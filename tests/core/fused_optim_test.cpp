@@ -9,11 +9,12 @@
 
 namespace {
 
-// Parameter shapes of the encoder, per-task heads and priors, including sizes with a vector remainder.
+// Parameter shapes of the encoder, per-task heads and priors, including sizes with a vector remainder; eight of
+// them, so that the clipping's norm of norms has no remainder either.
 std::vector<torch::Tensor> params(uint64_t seed) {
   torch::manual_seed(seed);
   std::vector<torch::Tensor> out;
-  for (const auto& shape : std::vector<std::vector<int64_t>>{{72, 512}, {256, 512}, {12, 512, 6}, {12, 2}, {7}, {1003}})
+  for (const auto& shape : std::vector<std::vector<int64_t>>{{72, 512}, {256, 512}, {12, 512, 6}, {12, 2}, {7}, {1003}, {64, 128}, {10, 64, 2}})
     out.push_back(torch::randn(shape).requires_grad_());
   return out;
 }
@@ -68,10 +69,13 @@ TEST(FusedRmsprop, StepsBitForBitAsTorchRmspropOverManyStepsWithTheSameState) {
 }
 
 // clip_and_step against clip_grad_norm_ and then torch's step, with norms far above and far below the bound of
-// 0.5 alternating.
+// 0.5 alternating, on one intra-op thread (where the clipping computes every norm without a remainder itself)
+// and on two.
 template <class T>
 void expect_clip_and_step_as_torch(T& t) {
+  const int threads = at::get_num_threads();
   for (int step = 0; step < 12; ++step) {
+    at::set_num_threads(step < 6 ? 1 : 2);
     const double scale = step % 2 ? 1e-4 : 1.0;
     t.give_gradients([&](const torch::Tensor& p) { return torch::randn_like(p) * scale; });
     const double fused_norm = t.fused.clip_and_step(t.fused_params, 0.5);
@@ -80,6 +84,7 @@ void expect_clip_and_step_as_torch(T& t) {
     EXPECT_EQ(fused_norm, torch_norm) << "step " << step;
     t.expect_equal_parameters(step);
   }
+  at::set_num_threads(threads);
 }
 
 TEST(FusedRmsprop, ClipAndStepEqualsClipGradNormThenStepBitForBitWithAndWithoutClipping) {
