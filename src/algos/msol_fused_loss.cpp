@@ -50,6 +50,77 @@ torch::Tensor logits(const torch::Tensor& f, const torch::Tensor& w, const torch
   return per_task ? models::TaskHeadsImpl::apply(f, w, b) : torch::nn::functional::linear(f, w, b);
 }
 
+// A per-row coefficient of the backward pass: none, or one float per row.
+class Coefficients {
+ public:
+  Coefficients() = default;
+  // The rows of an upstream gradient (of any strides, e.g. a mean's expanded one), times `sign`; none if undefined.
+  static Coefficients of(const torch::Tensor& g, float sign = 1.0f) {
+    Coefficients c;
+    if (!g.defined()) return c;
+    const auto a = g.accessor<float, 1>();
+    c.v_.resize(size_t(a.size(0)));
+    for (int64_t i = 0; i < a.size(0); ++i) c.v_[size_t(i)] = sign == 1.0f ? a[i] : -a[i];
+    c.defined_ = true;
+    return c;
+  }
+  static Coefficients times(const torch::Tensor& x, float k) { return of(x).times(k); }
+  static Coefficients constant(float value, int64_t rows) {
+    Coefficients c;
+    c.v_.assign(size_t(rows), value);
+    c.defined_ = true;
+    return c;
+  }
+  bool defined() const { return defined_; }
+  float operator[](int64_t i) const { return v_[size_t(i)]; }
+  // Row by row times k, or times a float [rows] tensor (x * y as the tensors would round it); none stays none.
+  Coefficients times(float k) const {
+    Coefficients c = *this;
+    for (float& v : c.v_) v = v * k;
+    return c;
+  }
+  Coefficients times(const torch::Tensor& y) const {
+    Coefficients c = *this;
+    if (!defined_) return c;
+    const auto a = y.accessor<float, 1>();
+    for (size_t i = 0; i < c.v_.size(); ++i) c.v_[i] = c.v_[i] * a[int64_t(i)];
+    return c;
+  }
+  torch::Tensor tensor() const { return torch::tensor(v_); }
+
+ private:
+  std::vector<float> v_;
+  bool defined_ = false;
+};
+
+// dL/dx of a categorical head with probabilities p, log-probabilities l and entropies H: per row
+// s p + (e p)(l + H), then -s added at the row's index (d.scatter_add(1, index, -s)); s = 0 where undefined.
+torch::Tensor categorical_grad(const torch::Tensor& prob, const torch::Tensor& logp, const torch::Tensor& entropy,
+                               const torch::Tensor& index, const Coefficients& s, const Coefficients& e,
+                               int64_t rows) {
+  const torch::Tensor p_t = prob.contiguous(), l_t = logp.contiguous(), h_t = entropy.contiguous();
+  const torch::Tensor i_t = index.to(torch::kInt64).contiguous();
+  const int64_t k = p_t.size(1);
+  torch::Tensor out = torch::empty({rows, k});
+  const float *p = p_t.data_ptr<float>(), *l = l_t.data_ptr<float>(), *h = h_t.data_ptr<float>();
+  const int64_t* picked = i_t.data_ptr<int64_t>();
+  float* d = out.data_ptr<float>();
+  for (int64_t r = 0; r < rows; ++r) {
+    const float sr = s.defined() ? s[r] : 0.0f;
+    for (int64_t j = 0; j < k; ++j) {
+      float v = sr * p[r * k + j];
+      if (e.defined()) {
+        const float ep = e[r] * p[r * k + j];
+        v = v + ep * (l[r * k + j] + h[r]);
+      }
+      d[r * k + j] = v;
+    }
+    float& at = d[r * k + picked[r]];
+    at = at + -sr;
+  }
+  return out;
+}
+
 class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
  public:
   // Outputs: total, then (not differentiable) value, policy, prior, entropy.
@@ -121,41 +192,39 @@ class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
     auto saved = [&](const char* what, int h) { return ctx->saved_data[what + std::to_string(h)].toTensor(); };
 
     // Per row: dL/dV, and the coefficients s (on -ln q) and e (on -H) of the posteriors and s of the priors.
-    torch::Tensor dvalue, sq, eq, sp;
+    // Written as plain float loops, each one the tensor expression's operations in their order (so the values are
+    // those of the expression bit for bit: elementwise float products and sums round alike either way).
+    Coefficients dvalue, sq, eq, sp;
     if (layout.terms) {
-      dvalue = grad_out[0];
-      if (grad_out[1].defined()) sq = -grad_out[1];
-      if (grad_out[2].defined()) eq = -grad_out[2];
-      sp = grad_out[3];
+      dvalue = Coefficients::of(grad_out[0]);
+      sq = Coefficients::of(grad_out[1], -1.0f);
+      eq = Coefficients::of(grad_out[2], -1.0f);
+      sp = Coefficients::of(grad_out[3]);
     } else {
-      const torch::Tensor g = grad_out[0] / double(rows);
-      const torch::Tensor ag = ctx->saved_data["advantage"].toTensor() * g;
-      dvalue = -2.0 * c.value * ag;
-      sq = ag;
-      eq = (c.entropy * g).expand({rows});
-      if (c.learn_priors) sp = (c.prior * g).expand({rows});
+      // grad_out[0] / rows, then the advantage times it, and the scalars as float, as the tensor operations round.
+      const float g = grad_out[0].item<float>() / float(rows);
+      const torch::Tensor advantage = ctx->saved_data["advantage"].toTensor().contiguous();
+      sq = Coefficients::times(advantage, g);
+      dvalue = sq.times(float(-2.0 * c.value));
+      eq = Coefficients::constant(float(c.entropy) * g, rows);
+      if (c.learn_priors) sp = Coefficients::constant(float(c.prior) * g, rows);
     }
 
     // dL/dx per head.
     std::array<torch::Tensor, kHeads> dx;
-    auto categorical = [&](Head h, const torch::Tensor& index, torch::Tensor s, const torch::Tensor& e) {
+    auto categorical = [&](Head h, const torch::Tensor& index, const Coefficients& s, const Coefficients& e) {
       if (!s.defined() && !e.defined()) return;
-      if (!s.defined()) s = torch::zeros({rows});
-      const torch::Tensor p = saved("prob", h);
-      torch::Tensor d = s.unsqueeze(1) * p;
-      if (e.defined()) d = d + e.unsqueeze(1) * p * (saved("logp", h) + saved("entropy", h).unsqueeze(1));
-      dx[h] = d.scatter_add(1, index.unsqueeze(1), -s.unsqueeze(1));
+      dx[h] = categorical_grad(saved("prob", h), saved("logp", h), saved("entropy", h), index, s, e, rows);
     };
-    auto times = [](const torch::Tensor& x, const torch::Tensor& y) { return x.defined() ? x * y : x; };
-    if (dvalue.defined()) dx[kValue] = dvalue.unsqueeze(1);
+    if (dvalue.defined()) dx[kValue] = dvalue.tensor().unsqueeze(1);
     categorical(kAction, batch.a, sq, eq);
     if (c.hierarchical) {
-      categorical(kMaster, batch.z, times(sq, batch.b), times(eq, batch.b));
-      categorical(kTermination, batch.b.to(torch::kInt64), times(sq, batch.mask), times(eq, batch.mask));
+      categorical(kMaster, batch.z, sq.times(batch.b), eq.times(batch.b));
+      categorical(kTermination, batch.b.to(torch::kInt64), sq.times(batch.mask), eq.times(batch.mask));
     }
     if (c.learn_priors && sp.defined()) {
-      categorical(kPriorAction, batch.a, sp, torch::Tensor());
-      if (c.hierarchical) categorical(kPriorTermination, batch.b_tilde, sp * batch.mask, torch::Tensor());
+      categorical(kPriorAction, batch.a, sp, Coefficients());
+      if (c.hierarchical) categorical(kPriorTermination, batch.b_tilde, sp.times(batch.mask), Coefficients());
     }
 
     variable_list grads(size_t(layout.inputs) + 1);  // + the Layout argument
