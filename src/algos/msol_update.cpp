@@ -29,7 +29,8 @@ class A2cUpdater : public MsolUpdater {
     loss.total.backward();
     if (settings_.reduce_gradients) settings_.reduce_gradients(params_);
     stage.emplace(Stage::Optimizer);
-    const torch::Tensor grad_norm = opt_.clip_and_step(params_, settings_.max_grad_norm) * torch::ones({});
+    const torch::Tensor grad_norm =
+        torch::scalar_tensor(float(opt_.clip_and_step(params_, settings_.max_grad_norm)), torch::kFloat);
     return {loss.value.detach(), loss.policy.detach(), loss.prior.detach(), loss.entropy.detach(), grad_norm};
   }
 

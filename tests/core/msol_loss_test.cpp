@@ -43,6 +43,19 @@ TEST(Returns, NStepReturnsDiscountBootstrapAndStopAtEpisodeEnds) {
   EXPECT_NEAR(g[0][1].item<float>(), 2.0 + 0.9 * 3.0, 1e-5);
 }
 
+TEST(Returns, NStepReturnsInFloatLoopsEqualTheTensorRecursionBitForBit) {
+  // The float loop (no gradient wanted) against the tensor recursion autograd would follow (a bootstrap that
+  // requires grad), on random rewards, episode ends and a discount that does not round to a short float.
+  torch::manual_seed(3);
+  const torch::Tensor rewards = torch::randn({5, 37});
+  const torch::Tensor dones = (torch::rand({5, 37}) < 0.2).to(torch::kFloat);
+  const torch::Tensor boot = torch::randn({37}) * 10.0;
+  const torch::Tensor fast = algos::n_step_returns(rewards, dones, boot, 0.99);
+  const torch::Tensor slow = algos::n_step_returns(rewards, dones, boot.clone().requires_grad_(), 0.99);
+  EXPECT_TRUE(slow.requires_grad());
+  EXPECT_TRUE(torch::equal(fast, slow.detach()));
+}
+
 TEST(Returns, TruncatedStepBootstrapsFromTheTruncatedStateNotTheNextEpisode) {
   // Env 0 is truncated at the last rollout step; env 1 terminates there. V(s_T) = 2 for both.
   const torch::Tensor reward = torch::tensor({-0.1f, 1.9f});
