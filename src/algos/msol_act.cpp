@@ -120,6 +120,32 @@ struct Head {
   }
 };
 
+// The policy's heads for the row kernels, and where each row's task is: rows are task-major, the same count per
+// task, over the heads' window of tasks. `caller` names the kernel in the error when the rows do not split.
+struct PolicyHeads {
+  Head master, termination, option_policy, prior_policy, prior_termination, value;
+  int64_t first_task = 0, rows_per_task = 1;
+
+  PolicyHeads(models::HierarchicalPolicyImpl& policy, int64_t n, const char* caller, bool with_value)
+      : master(Head::of(*policy.master_)), termination(Head::of(*policy.termination_)),
+        option_policy(Head::of(*policy.option_policy_)), prior_policy(Head::of(*policy.prior_policy_)),
+        prior_termination(Head::of(*policy.prior_termination_)),
+        value(with_value ? Head::of(*policy.value_) : Head{}), first_task(policy.master_->first_task()) {
+    const int64_t tasks = policy.master_->window_tasks();
+    if (tasks <= 0 || n % tasks != 0)
+      throw std::invalid_argument(std::string(caller) + ": " + std::to_string(n) + " rows do not split into " +
+                                  std::to_string(tasks) +
+                                  " tasks' equal blocks (rows must be task-major, the same count per task)");
+    rows_per_task = n / tasks;
+  }
+  int64_t task_of(int64_t row) const { return first_task + row / rows_per_task; }
+  // The rows each head evaluated, to the FLOP tally.
+  void tally(int64_t width) const {
+    for (const Head* h : {&master, &termination, &option_policy, &prior_policy, &prior_termination, &value})
+      if (h->count > 0) rows::tally(h->count, width, h->out);
+  }
+};
+
 // The feature vectors relu(state_part + c_option) of one row, each (encoder, option) computed once.
 class RowFeatures {
  public:
@@ -192,14 +218,7 @@ Decision decide_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, c
   const float* u = draws > 0 ? uniforms.data_ptr<float>() + first : nullptr;
   auto uniform = [&](int draw, int64_t i) { return u[draw * total + i]; };
 
-  Head master = Head::of(*policy.master_), termination = Head::of(*policy.termination_),
-       option_policy = Head::of(*policy.option_policy_), prior_policy = Head::of(*policy.prior_policy_),
-       prior_termination = Head::of(*policy.prior_termination_);
-  const int64_t first_task = policy.master_->first_task(), tasks = policy.master_->window_tasks();
-  if (tasks <= 0 || n % tasks != 0)
-    throw std::invalid_argument("decide_rows: " + std::to_string(n) + " rows do not split into " + std::to_string(tasks) +
-                                " tasks' equal blocks (rows must be task-major, the same count per task)");
-  const int64_t rows_per_task = n / tasks;
+  PolicyHeads heads(policy, n, "decide_rows", /*with_value=*/false);
 
   Decision d;
   d.b = torch::empty({n});
@@ -230,25 +249,25 @@ Decision decide_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, c
       std::fill(y, y + actions, -1e30f);
       y[z - m] = 0.0f;
     } else {
-      prior_policy.logp(features.of(Role::Prior, z), width, 0, y);
+      heads.prior_policy.logp(features.of(Role::Prior, z), width, 0, y);
     }
   };
   for (int64_t i = 0; i < n; ++i) {
     features.start_row(i);
-    const int64_t task = first_task + i / rows_per_task, zp = z_prev[i];
+    const int64_t task = heads.task_of(i), zp = z_prev[i];
     const float forced = primitives > 0 ? std::max(start[i], zp >= m ? 1.0f : 0.0f) : start[i];
     mask[i] = 1.0f - forced;
     const int64_t z_index = primitives > 0 ? std::min(zp, m) : zp;  // a primitive's successor reads "no option"
     int64_t z = 0;
     if (hier) {
       if (tied)
-        prior_termination.logp(features.of(Role::Prior, z_index), width, 0, logq_t);
+        heads.prior_termination.logp(features.of(Role::Prior, z_index), width, 0, logq_t);
       else
-        termination.logp(features.of(Role::Option, z_index), width, task, logq_t);
+        heads.termination.logp(features.of(Role::Option, z_index), width, task, logq_t);
       const int64_t sampled_b = o.greedy ? rows::argmax(logq_t, 2) : rows::sample(logq_t, 2, uniform(u_b, i));
       b_out[i] = std::max(float(sampled_b), forced);
       const int64_t b = b_out[i] > 0.5f ? 1 : 0;
-      master.logp(features.of(Role::Master, m), width, task, logq_h);
+      heads.master.logp(features.of(Role::Master, m), width, task, logq_h);
       const int64_t choices = m + primitives;
       const int64_t z_master = o.greedy ? rows::argmax(logq_h, choices) : rows::sample(logq_h, choices, uniform(u_z, i));
       entropy[i] = rows::entropy(logq_h, choices);
@@ -258,7 +277,7 @@ Decision decide_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, c
       if (o.fixed_termination_prior) {
         prior_b = b == 1 ? log_end : log_stay;
       } else {
-        prior_termination.logp(features.of(Role::Prior, z_index), width, 0, prior_t);
+        heads.prior_termination.logp(features.of(Role::Prior, z_index), width, 0, prior_t);
         prior_b = prior_t[b];
       }
       tlr[i] = (prior_b - logq_t[b]) * mask[i];
@@ -272,16 +291,14 @@ Decision decide_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, c
     if (tied)
       prior_action(z, logq_l);
     else
-      option_policy.logp(features.of(Role::Option, z), width, task, logq_l);
+      heads.option_policy.logp(features.of(Role::Option, z), width, task, logq_l);
     int64_t a = o.greedy ? rows::argmax(logq_l, actions) : rows::sample(logq_l, actions, uniform(u_a, i));
     if (primitives > 0 && z >= m) a = z - m;  // the point mass, whatever the sampler's rounding
     a_out[i] = a;
     if (!tied) prior_action(z, prior_l);  // tied: q^L is p^L, the ratio is exactly 0
     alr[i] = tied ? logq_l[a] - logq_l[a] : prior_l[a] - logq_l[a];
   }
-  if (rows::ProductTally tally = rows::product_tally())
-    for (const Head* h : {&master, &termination, &option_policy, &prior_policy, &prior_termination})
-      if (h->count > 0) tally(h->count, width, h->out);
+  heads.tally(width);
   return d;
 }
 
@@ -304,14 +321,7 @@ StepScores score_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, 
   const int64_t *z_prev = z_prev_t.data_ptr<int64_t>(), *zs = z_t.data_ptr<int64_t>(), *as = a_t.data_ptr<int64_t>();
   const float *bs = b_t.data_ptr<float>(), *mask = mask_t.data_ptr<float>();
 
-  Head master = Head::of(*policy.master_), termination = Head::of(*policy.termination_),
-       option_policy = Head::of(*policy.option_policy_), prior_policy = Head::of(*policy.prior_policy_),
-       prior_termination = Head::of(*policy.prior_termination_), value = Head::of(*policy.value_);
-  const int64_t first_task = policy.master_->first_task(), tasks = policy.master_->window_tasks();
-  if (tasks <= 0 || n % tasks != 0)
-    throw std::invalid_argument("score_rows: " + std::to_string(n) + " rows do not split into " + std::to_string(tasks) +
-                                " tasks' equal blocks (rows must be task-major, the same count per task)");
-  const int64_t rows_per_task = n / tasks;
+  PolicyHeads heads(policy, n, "score_rows", /*with_value=*/true);
 
   StepScores out;
   out.value = torch::empty({n});
@@ -330,10 +340,10 @@ StepScores score_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, 
   RowFeatures features(pass, width);
   for (int64_t i = 0; i < n; ++i) {
     features.start_row(i);
-    const int64_t task = first_task + i / rows_per_task, zp = z_prev[i], z = zs[i], a = as[i];
-    value.apply(features.of(Role::Master, zp), width, task, v_out + i);
-    option_policy.logp(features.of(Role::Option, z), width, task, logq_l);
-    prior_policy.logp(features.of(Role::Prior, z), width, 0, prior_l);
+    const int64_t task = heads.task_of(i), zp = z_prev[i], z = zs[i], a = as[i];
+    heads.value.apply(features.of(Role::Master, zp), width, task, v_out + i);
+    heads.option_policy.logp(features.of(Role::Option, z), width, task, logq_l);
+    heads.prior_policy.logp(features.of(Role::Prior, z), width, 0, prior_l);
     alr[i] = prior_l[a] - logq_l[a];
     // As msol_terms: ln q^L(a) + ln q^H(z) b + ln q^T(b) mask. A term whose factor is 0 adds a zero, so its head is
     // not evaluated (the master's where the option went on, the termination's at episode starts): the same sums.
@@ -342,17 +352,17 @@ StepScores score_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, 
     if (hier) {
       const int64_t b = bs[i] > 0.5f ? 1 : 0;
       if (bs[i] != 0.0f) {
-        master.logp(features.of(Role::Master, m), width, task, logq_h);
+        heads.master.logp(features.of(Role::Master, m), width, task, logq_h);
         log_q = log_q + logq_h[z] * bs[i];
       }
       if (mask[i] != 0.0f) {
-        termination.logp(features.of(Role::Option, zp), width, task, logq_t);
+        heads.termination.logp(features.of(Role::Option, zp), width, task, logq_t);
         log_q = log_q + logq_t[b] * mask[i];
         float prior_b;
         if (o.fixed_termination_prior) {
           prior_b = b == 1 ? log_end : log_stay;
         } else {
-          prior_termination.logp(features.of(Role::Prior, zp), width, 0, prior_t);
+          heads.prior_termination.logp(features.of(Role::Prior, zp), width, 0, prior_t);
           prior_b = prior_t[b];
         }
         tlr[i] = (prior_b - logq_t[b]) * mask[i];
@@ -360,9 +370,7 @@ StepScores score_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, 
     }
     q_out[i] = log_q;
   }
-  if (rows::ProductTally tally = rows::product_tally())
-    for (const Head* h : {&master, &termination, &option_policy, &prior_policy, &prior_termination, &value})
-      if (h->count > 0) tally(h->count, width, h->out);
+  heads.tally(width);
   return out;
 }
 

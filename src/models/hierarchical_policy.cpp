@@ -330,10 +330,6 @@ namespace {
 // The weights out-major ([T', out, in]), so that each output is one dot product and each gradient one axpy.
 torch::Tensor out_major(const torch::Tensor& w) { return w.transpose(1, 2).contiguous(); }
 
-void tally(int64_t count, int64_t k, int64_t n) {
-  if (rows::ProductTally t = rows::product_tally()) t(count, k, n);
-}
-
 // y[r] = b[t] + x[r] W[t] for the rows r of task t, row by row.
 torch::Tensor task_heads_forward(const torch::Tensor& x_in, const torch::Tensor& w, const torch::Tensor& b_in) {
   const int64_t tasks = w.size(0), k = w.size(1), n = w.size(2), batch = x_in.size(0);
@@ -349,7 +345,7 @@ torch::Tensor task_heads_forward(const torch::Tensor& x_in, const torch::Tensor&
     const int64_t t = r / per_task;
     rows::affine_out_major(xs + r * k, ws + t * n * k, bs + t * n, k, n, ys + r * n);
   }
-  tally(batch, k, n);
+  rows::tally(batch, k, n);
   return y;
 }
 
@@ -390,7 +386,7 @@ TaskHeadsImpl::Grads TaskHeadsImpl::backward(const torch::Tensor& x_in, const to
       for (int64_t j = 0; j < n; ++j) rows::axpy(d[r * n + j], xs + r * k, k, task_dw + j * k);
     }
     g.weight = dwt.transpose(1, 2).contiguous();
-    tally(batch, k, n);
+    rows::tally(batch, k, n);
   }
   if (x_grad) {
     const torch::Tensor wt = out_major(w);
@@ -401,7 +397,7 @@ TaskHeadsImpl::Grads TaskHeadsImpl::backward(const torch::Tensor& x_in, const to
       const float* task_w = ws + (r / per_task) * n * k;
       for (int64_t j = 0; j < n; ++j) rows::axpy(d[r * n + j], task_w + j * k, k, dx + r * k);
     }
-    tally(batch, k, n);
+    rows::tally(batch, k, n);
   }
   return g;
 }

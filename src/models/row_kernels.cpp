@@ -146,4 +146,8 @@ ProductTally& product_tally() {
   return tally;
 }
 
+void tally(int64_t count, int64_t k, int64_t n) {
+  if (ProductTally t = product_tally()) t(count, k, n);
+}
+
 }  // namespace msol::models::rows

@@ -29,5 +29,7 @@ float entropy(const float* logp, int64_t n);
 // train/flop_counter.h), as `count` products [1, k] x [k, n]. Null: nothing is counted.
 using ProductTally = void (*)(int64_t count, int64_t k, int64_t n);
 ProductTally& product_tally();
+// `count` products [1, k] x [k, n] to the thread's tally, if any.
+void tally(int64_t count, int64_t k, int64_t n);
 
 }  // namespace msol::models::rows
