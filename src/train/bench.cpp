@@ -19,6 +19,7 @@
 #include "io/config.h"
 #include "train/flop_counter.h"
 #include "train/run_loop.h"
+#include "train/blas_core.h"
 #include "train/threads.h"
 
 namespace msol::train {
@@ -338,6 +339,7 @@ BenchReport run_bench(const BenchOptions& options) {
 
   BenchReport report;
   report.threads = options.threads;
+  report.blas_core = blas_core();
   report.quick = options.quick;
   const std::vector<std::string> families =
       options.only.empty() ? bench_family_names() : std::vector<std::string>{configs.front()->family};

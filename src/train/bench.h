@@ -124,6 +124,7 @@ struct PhaseBench {
 
 struct BenchReport {
   int threads = 1;
+  std::string blas_core;  // the OpenBLAS kernels (train/blas_core.h)
   bool quick = false;
   std::vector<EnvBench> envs;
   std::vector<PhaseBench> phases;

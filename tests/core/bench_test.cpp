@@ -14,6 +14,7 @@
 #include "algos/stage_clock.h"
 #include "test_support.h"
 #include "train/bench.h"
+#include "train/blas_core.h"
 #include "train/flop_counter.h"
 #include "train/run_loop.h"
 
@@ -193,6 +194,8 @@ TEST(BenchCli, QuickJsonPrintsEveryPhaseWithItsBreakdownCountsAndEfficiency) {
   ASSERT_EQ(status, 0) << out;
   const auto j = nlohmann::json::parse(out);
   EXPECT_EQ(j.at("threads"), 1);
+  // The kernels the command's OpenBLAS runs: those this process runs too (the same machine and environment).
+  EXPECT_EQ(j.at("blas_core").get<std::string>(), msol::train::blas_core());
   EXPECT_GT(j.at("env_steps_per_s").at("taxi").get<double>(), 0.0);
   EXPECT_GT(j.at("train_fps").at("taxi-msol").get<double>(), 0.0);
   EXPECT_GT(j.at("transfer_fps").at("taxi-msol").get<double>(), 0.0);
