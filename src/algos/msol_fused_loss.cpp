@@ -22,6 +22,8 @@
 #include <torch/torch.h>
 
 #include <array>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "algos/msol.h"
@@ -115,6 +117,9 @@ torch::Tensor categorical_grad(const torch::Tensor& prob, const torch::Tensor& l
       }
       d[r * k + j] = v;
     }
+    if (picked[r] < 0 || picked[r] >= k)
+      throw std::out_of_range("msol loss: row " + std::to_string(r) + " picks index " + std::to_string(picked[r]) +
+                              " of a head with " + std::to_string(k) + " outcomes");
     float& at = d[r * k + picked[r]];
     at = at + -sr;
   }
