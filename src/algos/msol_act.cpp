@@ -195,6 +195,28 @@ class RowFeatures {
   std::array<Encoder, 3> encoders_{};
 };
 
+// The termination's log-ratio in the regularised reward, (ln p^T(b|s,z_prev) - ln q^T(b|s,z_prev)) mask, from
+// q^T's log-probabilities: p^T is the fixed prior (ln alpha to continue, ln(1 - alpha) to end) or the prior head
+// on the prior's features of z_prev (into `scratch`, 2 floats).
+struct TerminationPrior {
+  bool fixed;
+  float log_stay, log_end;
+  explicit TerminationPrior(const ActOptions& o)
+      : fixed(o.fixed_termination_prior), log_stay(float(std::log(o.termination_alpha))),
+        log_end(float(std::log(1.0 - o.termination_alpha))) {}
+  float log_ratio(int64_t b, const float* logq_t, float mask, PolicyHeads& heads, RowFeatures& features,
+                  int64_t z_index, int64_t width, float* scratch) const {
+    float prior_b;
+    if (fixed) {
+      prior_b = b == 1 ? log_end : log_stay;
+    } else {
+      heads.prior_termination.logp(features.of(Role::Prior, z_index), width, 0, scratch);
+      prior_b = scratch[b];
+    }
+    return (prior_b - logq_t[b]) * mask;
+  }
+};
+
 }  // namespace
 
 Decision decide_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, const torch::Tensor& start_in,
@@ -234,7 +256,7 @@ Decision decide_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, c
         *entropy = d.master_entropy.data_ptr<float>();
   int64_t *z_out = d.z.data_ptr<int64_t>(), *a_out = d.a.data_ptr<int64_t>(), *tilde = d.b_tilde.data_ptr<int64_t>();
 
-  const float log_stay = float(std::log(o.termination_alpha)), log_end = float(std::log(1.0 - o.termination_alpha));
+  const TerminationPrior termination_prior(o);
   std::vector<float> scratch(size_t(4 * (m + primitives + c.num_actions + 2)));
   float* logq_t = scratch.data();
   float* prior_t = logq_t + 2;
@@ -273,14 +295,7 @@ Decision decide_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, c
       entropy[i] = rows::entropy(logq_h, choices);
       z = b == 1 ? z_master : zp;
       tilde[i] = rows::sample(logq_h, choices, uniform(u_tilde, i)) != zp ? 1 : 0;
-      float prior_b;
-      if (o.fixed_termination_prior) {
-        prior_b = b == 1 ? log_end : log_stay;
-      } else {
-        heads.prior_termination.logp(features.of(Role::Prior, z_index), width, 0, prior_t);
-        prior_b = prior_t[b];
-      }
-      tlr[i] = (prior_b - logq_t[b]) * mask[i];
+      tlr[i] = termination_prior.log_ratio(b, logq_t, mask[i], heads, features, z_index, width, prior_t);
     } else {
       b_out[i] = 1.0f;
       tilde[i] = 0;
@@ -330,7 +345,7 @@ StepScores score_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, 
   out.ratios.termination = torch::empty({n});
   float *v_out = out.value.data_ptr<float>(), *q_out = out.log_q.data_ptr<float>(),
         *alr = out.ratios.action.data_ptr<float>(), *tlr = out.ratios.termination.data_ptr<float>();
-  const float log_stay = float(std::log(o.termination_alpha)), log_end = float(std::log(1.0 - o.termination_alpha));
+  const TerminationPrior termination_prior(o);
   std::vector<float> scratch(size_t(2 * (m + 2 + actions) + 1));
   float* logq_t = scratch.data();
   float* prior_t = logq_t + 2;
@@ -358,14 +373,7 @@ StepScores score_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, 
       if (mask[i] != 0.0f) {
         heads.termination.logp(features.of(Role::Option, zp), width, task, logq_t);
         log_q = log_q + logq_t[b] * mask[i];
-        float prior_b;
-        if (o.fixed_termination_prior) {
-          prior_b = b == 1 ? log_end : log_stay;
-        } else {
-          heads.prior_termination.logp(features.of(Role::Prior, zp), width, 0, prior_t);
-          prior_b = prior_t[b];
-        }
-        tlr[i] = (prior_b - logq_t[b]) * mask[i];
+        tlr[i] = termination_prior.log_ratio(b, logq_t, mask[i], heads, features, zp, width, prior_t);
       }
     }
     q_out[i] = log_q;
