@@ -51,6 +51,11 @@ target_link_libraries(msol_core PUBLIC msol_envs ${TORCH_LIBRARIES} nlohmann_jso
 # USE_DISTRIBUTED), the Gloo transport in libgloo (libgloo-dev).
 find_library(MSOL_GLOO_LIBRARY gloo REQUIRED)
 target_link_libraries(msol_core PUBLIC ${MSOL_GLOO_LIBRARY})
+# The state layers' matrix products (models/gemm.cpp): oneDNN's sgemm (libdnnl-dev; LibTorch links libdnnl too).
+find_path(MSOL_DNNL_INCLUDE oneapi/dnnl/dnnl.h REQUIRED)
+find_library(MSOL_DNNL_LIBRARY dnnl REQUIRED)
+target_include_directories(msol_core SYSTEM PRIVATE ${MSOL_DNNL_INCLUDE})
+target_link_libraries(msol_core PUBLIC ${MSOL_DNNL_LIBRARY})
 
 # Experiments: planning, the local launcher and aggregation (no torch in these files; they use the config and
 # the registry of msol_core).

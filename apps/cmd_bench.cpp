@@ -83,6 +83,7 @@ nlohmann::ordered_json report_json(const train::BenchReport& r) {
   nlohmann::ordered_json j;
   j["threads"] = r.threads;
   j["blas_core"] = r.blas_core;
+  j["gemm"] = r.gemm;
   j["quick"] = r.quick;
   j["env_steps_per_s"] = env_rate;
   j["train_fps"] = train_fps;        // medians, by configuration (also in phases)
@@ -93,8 +94,8 @@ nlohmann::ordered_json report_json(const train::BenchReport& r) {
 }
 
 void print_table(const train::BenchReport& r) {
-  std::cout << fmt::format("msol bench: {} thread{}, OpenBLAS kernels {}{}\n\n", r.threads, r.threads == 1 ? "" : "s",
-                           r.blas_core, r.quick ? " (quick: too short to be accurate)" : "");
+  std::cout << fmt::format("msol bench: {} thread{}, OpenBLAS kernels {}, state-layer products on {}{}\n\n", r.threads,
+                           r.threads == 1 ? "" : "s", r.blas_core, r.gemm, r.quick ? " (quick: too short to be accurate)" : "");
   std::cout << fmt::format("{:<22} {:>6} {:>14}\n", "engine (random actions)", "envs", "env steps/s");
   for (const auto& e : r.envs) std::cout << fmt::format("{:<22} {:>6} {:>14.0f}\n", e.family, e.envs, e.steps_per_s);
   std::cout << fmt::format("\n{:<30} {:>8} {:>17} {:>9} {:>9} {:>8} {:>6}   {}\n", "configuration, phase", "frames/s",
@@ -155,7 +156,7 @@ void register_bench(CLI::App& app) {
   auto* sub = app.add_subcommand("bench", "Measure engine and training throughput, FLOP efficiency and memory");
   auto args = std::make_shared<BenchArgs>();
   sub->add_flag("--json", args->json,
-                "Print one JSON object: threads, blas_core, quick, env_steps_per_s, train_fps and transfer_fps (medians by "
+                "Print one JSON object: threads, blas_core, gemm, quick, env_steps_per_s, train_fps and transfer_fps (medians by "
                 "configuration), phases (per phase: fps, ms_per_update, executed_flops_per_frame, "
                 "paper_flops_per_frame, gemm_gflops, flop_efficiency, updates), peak_rss_mb");
   sub->add_option("--threads", args->threads, "Intra-op threads (LibTorch, OpenMP, OpenBLAS)")

@@ -1,6 +1,7 @@
 // Encoder, per-task heads and the hierarchical policy's forward pieces.
 #include "models/hierarchical_policy.h"
 
+#include "models/gemm.h"
 #include "models/row_kernels.h"
 
 #include <fmt/format.h>
@@ -116,14 +117,14 @@ class StateLayersNode : public torch::autograd::Function<StateLayersNode> {
     const torch::Tensor g = torch::zeros({distinct, grad_out[0].size(1)}).index_add_(0, inverse, grad_out[0]);
     const torch::Tensor& h = second ? h2 : h1;
     const size_t last = params.size() - 2;
-    grads[last] = g.t().mm(h);  // [out, in] contiguous, as autograd's addmm backward gives a transposed weight
+    grads[last] = gemm::mm(g.t(), h);  // [out, in] contiguous, as autograd's addmm backward gives a transposed weight
     grads[last + 1] = g.sum(0);
-    torch::Tensor dh1 = g.mm(params[last]);
+    torch::Tensor dh1 = gemm::mm(g, params[last]);
     if (second) {
       const torch::Tensor d2 = torch::threshold_backward(dh1, h2, 0);
-      grads[2] = d2.t().mm(h1);
+      grads[2] = gemm::mm(d2.t(), h1);
       grads[3] = d2.sum(0);
-      dh1 = d2.mm(params[2]);
+      dh1 = gemm::mm(d2, params[2]);
     }
     const torch::Tensor d1 = torch::threshold_backward(dh1, h1, 0);
     grads[1] = d1.sum(0);
@@ -174,12 +175,24 @@ torch::Tensor EncoderImpl::state_part(const torch::Tensor& obs, StateLayers* lay
     if (config_.obs_active > 1) h = h.view({batch, config_.obs_active, config_.hidden}).sum(1);
     h = torch::relu(h + first_bias_);
   } else {
-    h = torch::relu(torch::addmm(first_bias_, obs, first_weight_.t()));
+    h = torch::relu(gemm::addmm(first_bias_, obs, transposed_weight(0, first_weight_)));
   }
   if (layers) layers->first = h;
-  if (second_) h = torch::relu(second_->forward(h));
+  if (second_) h = torch::relu(gemm::addmm(second_->bias, h, transposed_weight(1, second_->weight)));
   if (layers && second_) layers->second = h;
-  return torch::addmm(last_bias_, h, last_state_weight_.t());
+  return gemm::addmm(last_bias_, h, transposed_weight(2, last_state_weight_));
+}
+
+torch::Tensor EncoderImpl::transposed_weight(size_t slot, const torch::Tensor& weight) {
+  if ((torch::GradMode::is_enabled() && weight.requires_grad()) || !gemm::on_onednn()) return weight.t();
+  KeptTranspose& kept = kept_in_major_.at(slot);
+  const std::pair<const void*, int64_t> version{weight.data_ptr(), weight._version()};
+  if (!kept.in_major.defined() || kept.version != version) {
+    torch::NoGradGuard no_grad;
+    kept.in_major = weight.t().contiguous();
+    kept.version = version;
+  }
+  return kept.in_major;
 }
 
 torch::Tensor EncoderImpl::state_part_node(const torch::Tensor& obs, const EncodedState* table, const StateLayers* layers,
@@ -588,6 +601,7 @@ bool tabulation_pays(const PolicyConfig& config, int64_t rows) {
 }
 
 StateTables tabulate_states(HierarchicalPolicyImpl& policy) {
+  torch::NoGradGuard no_grad;  // a rollout's tables: never differentiated
   StateTables t;
   for (int e = 0; e < policy.num_encoders(); ++e) t.per_encoder.push_back(policy.encoder(e)->forward_all_states());
   return t;

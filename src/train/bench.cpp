@@ -17,6 +17,7 @@
 #include "envs/task_family.h"
 #include "envs/vec_env.h"
 #include "io/config.h"
+#include "models/gemm.h"
 #include "train/flop_counter.h"
 #include "train/run_loop.h"
 #include "train/blas_core.h"
@@ -77,6 +78,7 @@ void add_encoder(GemmList& g, const std::string& where, const models::PolicyConf
 struct GemmOperands {
   torch::Tensor a, b, out;
   int64_t count;
+  bool onednn;
 };
 
 GemmOperands make_operands(const Gemm& g) {
@@ -85,7 +87,7 @@ GemmOperands make_operands(const Gemm& g) {
         transposed ? torch::rand({g.batch, cols, rows}).transpose(1, 2) : torch::rand({g.batch, rows, cols});
     return g.batch == 1 ? t.select(0, 0) : t;
   };
-  GemmOperands o{operand(g.m, g.k, g.trans_a), operand(g.k, g.n, g.trans_b), torch::Tensor(), g.per_update};
+  GemmOperands o{operand(g.m, g.k, g.trans_a), operand(g.k, g.n, g.trans_b), torch::Tensor(), g.per_update, g.onednn};
   o.out = g.batch == 1 ? torch::empty({g.m, g.n}) : torch::empty({g.batch, g.m, g.n});
   return o;
 }
@@ -93,7 +95,9 @@ GemmOperands make_operands(const Gemm& g) {
 void run_mix(std::vector<GemmOperands>& mix) {
   for (auto& o : mix)
     for (int64_t i = 0; i < o.count; ++i) {
-      if (o.out.dim() == 2)
+      if (o.out.dim() == 2 && o.onednn)
+        models::gemm::mm_out(o.out, o.a, o.b);
+      else if (o.out.dim() == 2)
         at::mm_out(o.out, o.a, o.b);
       else
         at::bmm_out(o.out, o.a, o.b);
@@ -210,7 +214,7 @@ PhaseBench bench_phase(const io::Config& config, const std::string& name, const 
     for (int64_t i = 0; i < b.counted_updates; ++i) m.learner->update(u++);
     counted_flops = counter.flops();
     for (const auto& [shape, count] : counter.shapes())
-      executed.push_back({"", shape.batch, shape.m, shape.k, shape.n, shape.trans_a, shape.trans_b, count});
+      executed.push_back({"", shape.batch, shape.m, shape.k, shape.n, shape.trans_a, shape.trans_b, count, shape.onednn});
   }
   b.executed_flops_per_frame = counted_flops / double(b.counted_updates * b.frames_per_update);
   b.paper_flops_per_frame = paper_flops(m.rc, phase);
@@ -340,6 +344,7 @@ BenchReport run_bench(const BenchOptions& options) {
   BenchReport report;
   report.threads = options.threads;
   report.blas_core = blas_core();
+  report.gemm = models::gemm::backend();
   report.quick = options.quick;
   const std::vector<std::string> families =
       options.only.empty() ? bench_family_names() : std::vector<std::string>{configs.front()->family};

@@ -42,6 +42,7 @@ struct Gemm {
   int64_t batch = 1, m = 0, k = 0, n = 0;
   bool trans_a = false, trans_b = false;
   int64_t per_update = 1;  // how many times one A2C update does it
+  bool onednn = false;     // timed on models/gemm.h's oneDNN products (as the implementation ran it)
   double flops() const { return 2.0 * double(batch) * double(m) * double(k) * double(n); }
 };
 
@@ -125,6 +126,7 @@ struct PhaseBench {
 struct BenchReport {
   int threads = 1;
   std::string blas_core;  // the OpenBLAS kernels (train/blas_core.h)
+  std::string gemm;       // the state layers' products: "onednn <isa>" or "torch" (models/gemm.h)
   bool quick = false;
   std::vector<EnvBench> envs;
   std::vector<PhaseBench> phases;

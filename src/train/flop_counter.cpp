@@ -4,6 +4,7 @@
 
 #include <ATen/record_function.h>
 
+#include "models/gemm.h"
 #include "models/row_kernels.h"
 
 #include <cstring>
@@ -57,18 +58,26 @@ void on_row_products(int64_t count, int64_t k, int64_t n) {
   if (t_counter) t_counter->add(GemmShape{1, count, k, n, false, false});
 }
 
+void on_gemm_products(int64_t m, int64_t k, int64_t n, bool trans_a, bool trans_b) {
+  if (t_counter) t_counter->add(GemmShape{1, m, k, n, trans_a, trans_b, true});
+}
+
 }  // namespace
 
 FlopCounter::FlopCounter() : previous_(t_counter) {
   t_counter = this;
   models::rows::product_tally() = on_row_products;
+  models::gemm::product_tally() = on_gemm_products;
   handle_ = at::addThreadLocalCallback(at::RecordFunctionCallback(on_start, on_end).needsInputs(true));
 }
 
 FlopCounter::~FlopCounter() {
   at::removeCallback(handle_);
   t_counter = previous_;
-  if (!t_counter) models::rows::product_tally() = nullptr;
+  if (!t_counter) {
+    models::rows::product_tally() = nullptr;
+    models::gemm::product_tally() = nullptr;
+  }
 }
 
 double FlopCounter::flops() const {

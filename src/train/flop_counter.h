@@ -1,5 +1,6 @@
 // Counts the matrix products LibTorch actually executes on this thread (forward and autograd's backward), by
-// shape, through the dispatcher's RecordFunction hooks: the "executed FLOPs" of `msol bench`, whatever the
+// shape, through the dispatcher's RecordFunction hooks, and those of the row kernels and of the oneDNN products
+// (models/row_kernels.h, models/gemm.h) through their tallies: the "executed FLOPs" of `msol bench`, whatever the
 // code path (tabulated states, de-duplicated encoder rows, any method). Products called from inside another
 // counted product are not counted twice.
 #pragma once
@@ -14,11 +15,13 @@ namespace msol::train {
 
 // One executed product shape: [batch x] [m, k] x [k, n]; trans_a/trans_b: the operand is a transposed view
 // (its last dimension is not contiguous).
+// onednn: computed by models/gemm.h's oneDNN products rather than LibTorch's.
 struct GemmShape {
   int64_t batch = 1, m = 0, k = 0, n = 0;
   bool trans_a = false, trans_b = false;
+  bool onednn = false;
   double flops() const { return 2.0 * double(batch) * double(m) * double(k) * double(n); }
-  auto key() const { return std::tie(batch, m, k, n, trans_a, trans_b); }
+  auto key() const { return std::tie(batch, m, k, n, trans_a, trans_b, onednn); }
   bool operator<(const GemmShape& o) const { return key() < o.key(); }
   bool operator==(const GemmShape& o) const { return key() == o.key(); }
 };

@@ -18,6 +18,7 @@
 #include "io/metrics.h"
 #include "io/progress.h"
 #include "io/tensorboard.h"
+#include "models/gemm.h"
 #include "train/distributed.h"
 #include "train/registry.h"
 #include "train/threads.h"
@@ -427,6 +428,7 @@ void Run::write_summary(const nlohmann::json& extra) const {
   j["seed"] = rc_.seed;
   j["algo"] = config_.get_string("algo");
   j["env"] = rc_.env.family;
+  j["gemm"] = models::gemm::backend();  // where the state layers' products ran (models/gemm.h: MSOL_GEMM)
   for (const auto& [key, value] : extra.items()) j[key] = value;
   const fs::path path = dir_.path() / "summary.json";
   try {

@@ -14,6 +14,7 @@
 #include "algos/stage_clock.h"
 #include "test_support.h"
 #include "train/bench.h"
+#include "models/gemm.h"
 #include "train/blas_core.h"
 #include "train/flop_counter.h"
 #include "train/run_loop.h"
@@ -175,8 +176,8 @@ TEST(StageClock, ChargesNestedStagesToTheInnerOneAndNothingWithoutAClock) {
   EXPECT_LT(s[size_t(Stage::Other)], 0.01);
 }
 
-std::string run_stdout(const std::string& args, int* status) {
-  const std::string cmd = std::string(MSOL_BINARY) + " " + args;
+std::string run_stdout(const std::string& args, int* status, const std::string& env = "") {
+  const std::string cmd = (env.empty() ? "" : env + " ") + std::string(MSOL_BINARY) + " " + args;
   FILE* p = popen(cmd.c_str(), "r");
   std::string out;
   std::array<char, 4096> buf{};
@@ -196,6 +197,7 @@ TEST(BenchCli, QuickJsonPrintsEveryPhaseWithItsBreakdownCountsAndEfficiency) {
   EXPECT_EQ(j.at("threads"), 1);
   // The kernels the command's OpenBLAS runs: those this process runs too (the same machine and environment).
   EXPECT_EQ(j.at("blas_core").get<std::string>(), msol::train::blas_core());
+  EXPECT_EQ(j.at("gemm").get<std::string>(), msol::models::gemm::backend());
   EXPECT_GT(j.at("env_steps_per_s").at("taxi").get<double>(), 0.0);
   EXPECT_GT(j.at("train_fps").at("taxi-msol").get<double>(), 0.0);
   EXPECT_GT(j.at("transfer_fps").at("taxi-msol").get<double>(), 0.0);
@@ -224,6 +226,18 @@ TEST(BenchCli, EveryMethodHasABenchConfiguration) {
   for (const char* n : {"taxi-msol", "taxi-msol-ppo", "taxi-distral", "taxi-flat", "moving-bandits-mlsh",
                         "taxi-option-critic"})
     EXPECT_NE(std::find(names.begin(), names.end(), n), names.end()) << n;
+}
+
+TEST(BenchCli, MsolGemmTorchRunsTheStateLayersProductsOnTorch) {
+  int status = -1;
+  const std::string torch_out =
+      run_stdout("bench --quick --json --only moving-bandits-msol --phase train --configs-dir " +
+                     std::string(MSOL_SOURCE_DIR) + "/configs",
+                 &status, "MSOL_GEMM=torch");
+  ASSERT_EQ(status, 0) << torch_out;
+  const auto j = nlohmann::json::parse(torch_out);
+  EXPECT_EQ(j.at("gemm").get<std::string>(), "torch");
+  EXPECT_GT(j.at("train_fps").at("moving-bandits-msol").get<double>(), 0.0);
 }
 
 TEST(BenchCli, UnknownOnlyNameExitsTwo) {

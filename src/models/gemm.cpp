@@ -1,0 +1,143 @@
+// oneDNN's sgemm behind torch-shaped calls, with a one-time probe against a double-precision reference.
+#include "models/gemm.h"
+
+#include <oneapi/dnnl/dnnl.h>
+#include <ATen/record_function.h>
+#include <torch/torch.h>
+
+#include <array>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+
+namespace msol::models::gemm {
+namespace {
+
+// One operand as sgemm reads it: row-major, 'N' as it is or 'T' as the transpose of the matrix in memory.
+struct Operand {
+  torch::Tensor data;  // keeps a contiguous copy alive when one was needed
+  char trans = 'N';
+  int64_t ld = 1;
+};
+
+Operand operand(const torch::Tensor& x) {
+  const int64_t rows = x.size(0), cols = x.size(1);
+  if (x.is_contiguous()) return {x, 'N', std::max<int64_t>(cols, 1)};
+  if (x.t().is_contiguous()) return {x, 'T', std::max<int64_t>(rows, 1)};
+  return {x.contiguous(), 'N', std::max<int64_t>(cols, 1)};
+}
+
+// c [M, N] (contiguous) = a b + beta c, reported to the tally if `counted`. False if oneDNN reported an error.
+//
+// A single row goes through oneDNN's matrix-vector path, whose sums differ from those of its matrix products
+// in the last bits: it is computed as a pair of equal rows instead, so that a row's product does not depend on
+// how many rows share the call (a state encoded alone or among the rollout's 72 gets the same floats).
+bool sgemm(const torch::Tensor& a, const torch::Tensor& b, float beta, torch::Tensor& c, bool counted = true) {
+  const int64_t m = a.size(0), k = a.size(1), n = b.size(1);
+  if (m == 1) {
+    torch::Tensor pair = c.expand({2, n}).contiguous();
+    if (!sgemm(a.expand({2, k}).contiguous(), b, beta, pair, counted)) return false;
+    c.copy_(pair[0]);
+    return true;
+  }
+  const Operand oa = operand(a), ob = operand(b);
+  if (ProductTally t = product_tally(); t && counted) t(m, k, n, oa.trans == 'T', ob.trans == 'T');
+  return dnnl_sgemm(oa.trans, ob.trans, m, n, k, 1.0f, oa.data.data_ptr<float>(), oa.ld, ob.data.data_ptr<float>(), ob.ld,
+                    beta, c.data_ptr<float>(), std::max<int64_t>(n, 1)) == dnnl_success;
+}
+
+const char* isa_name(dnnl_cpu_isa_t isa) {
+  switch (isa) {
+    case dnnl_cpu_isa_sse41: return "onednn sse41";
+    case dnnl_cpu_isa_avx: return "onednn avx";
+    case dnnl_cpu_isa_avx2: return "onednn avx2";
+    case dnnl_cpu_isa_avx2_vnni: return "onednn avx2_vnni";
+    case dnnl_cpu_isa_avx512_core: return "onednn avx512_core";
+    case dnnl_cpu_isa_avx512_core_vnni: return "onednn avx512_core_vnni";
+    case dnnl_cpu_isa_avx512_core_bf16: return "onednn avx512_core_bf16";
+    case dnnl_cpu_isa_avx512_core_amx: return "onednn avx512_core_amx";
+    default: return "onednn";
+  }
+}
+
+// The products of the shapes (and layouts) the callers use, within the float error bound of the exact sums:
+// |fl(a b) - a b| <= 2 K u (|a| |b|) elementwise, u = 2^-24, against a double-precision reference.
+bool probe() {
+  torch::NoGradGuard no_grad;
+  const at::DisableRecordFunctionGuard uncounted;  // the reference products are not the caller's
+  const auto gen = at::make_generator<at::CPUGeneratorImpl>(20201205);
+  const std::array<std::array<int64_t, 3>, 6> shapes{{{1, 512, 256}, {50, 512, 256}, {72, 256, 512}, {512, 50, 256}, {37, 128, 7}, {5, 32, 32}}};
+  for (const auto& [m, k, n] : shapes) {
+    for (int layout = 0; layout < 4; ++layout) {
+      torch::Tensor a = torch::randn({m, k}, gen), b = torch::randn({k, n}, gen);
+      if (layout & 1) a = torch::randn({k, m}, gen).t();
+      if (layout & 2) b = torch::randn({n, k}, gen).t();
+      torch::Tensor c = torch::empty({m, n});
+      if (!sgemm(a, b, 0.0f, c, /*counted=*/false)) return false;
+      const torch::Tensor exact = torch::mm(a.to(torch::kDouble), b.to(torch::kDouble));
+      const torch::Tensor bound = torch::mm(a.abs().to(torch::kDouble), b.abs().to(torch::kDouble)) * (2.0 * double(k) * 0x1p-24) + 1e-30;
+      if (!(c.to(torch::kDouble) - exact).abs().le(bound).all().item<bool>()) return false;
+    }
+  }
+  return true;
+}
+
+struct Backend {
+  bool onednn = false;
+  const char* name = "torch";
+  Backend() {
+    const char* choice = std::getenv("MSOL_GEMM");
+    if (choice != nullptr && std::strcmp(choice, "torch") == 0) return;
+    onednn = probe();
+    if (onednn) name = isa_name(dnnl_get_effective_cpu_isa());
+  }
+};
+
+const Backend& backend_state() {
+  static const Backend b;
+  return b;
+}
+
+// torch's op: with gradients wanted, other dtypes or devices, or without oneDNN.
+bool use_torch(std::initializer_list<const torch::Tensor*> xs) {
+  const bool grad = torch::GradMode::is_enabled();
+  for (const torch::Tensor* x : xs)
+    if ((grad && x->requires_grad()) || x->scalar_type() != torch::kFloat || !x->device().is_cpu()) return true;
+  return !backend_state().onednn;
+}
+
+}  // namespace
+
+at::Tensor mm(const at::Tensor& a, const at::Tensor& b) {
+  if (use_torch({&a, &b}) || a.dim() != 2 || b.dim() != 2 || a.size(1) != b.size(0)) return torch::mm(a, b);
+  torch::Tensor c = torch::empty({a.size(0), b.size(1)});
+  if (a.size(1) == 0) return c.zero_();
+  if (c.numel() == 0 || sgemm(a, b, 0.0f, c)) return c;
+  return torch::mm(a, b);
+}
+
+at::Tensor addmm(const at::Tensor& bias, const at::Tensor& a, const at::Tensor& b) {
+  if (use_torch({&bias, &a, &b}) || a.dim() != 2 || b.dim() != 2 || a.size(1) != b.size(0) || bias.dim() != 1 ||
+      bias.size(0) != b.size(1))
+    return torch::addmm(bias, a, b);
+  torch::Tensor c = torch::empty({a.size(0), b.size(1)});
+  c.copy_(bias.expand({a.size(0), b.size(1)}));  // a copy even for one row: never the bias's own storage
+  if (c.numel() == 0 || a.size(1) == 0 || sgemm(a, b, 1.0f, c)) return c;
+  return torch::addmm(bias, a, b);
+}
+
+const char* backend() { return backend_state().name; }
+
+bool on_onednn() { return backend_state().onednn; }
+
+ProductTally& product_tally() {
+  thread_local ProductTally tally = nullptr;
+  return tally;
+}
+
+at::Tensor& mm_out(at::Tensor& c, const at::Tensor& a, const at::Tensor& b) {
+  if (!backend_state().onednn || !sgemm(a, b, 0.0f, c)) at::mm_out(c, a, b);
+  return c;
+}
+
+}  // namespace msol::models::gemm

@@ -1,0 +1,38 @@
+// The matrix products of the encoders' state layers and of the fused loss node, through oneDNN's sgemm.
+//
+// LibTorch's own products go to OpenBLAS, whose kernels this machine kind pins to Haswell (AVX2:
+// OPENBLAS_CORETYPE, see train/blas_core.h). oneDNN (libdnnl, which LibTorch already links) picks its kernels
+// from the processor's instruction sets at run time; on this AVX-512 machine its sgemm ran these shapes
+// ([50-72, 512] x [512, 256] and the like) at 2.0-2.3x OpenBLAS's rate.
+//
+// The products are the same functions with a different order of float sums, so results differ from torch::mm
+// in the last bits (within the float error bound, checked by a probe once per process; if the probe fails, or
+// MSOL_GEMM=torch, every call is torch's). Without autograd only: with gradients wanted, torch's op is used.
+#pragma once
+
+#include <ATen/core/Tensor.h>
+
+#include <cstdint>
+
+namespace msol::models::gemm {
+
+// a [M, K] x b [K, N] (float, CPU). Either operand may be a transposed view of a contiguous matrix.
+at::Tensor mm(const at::Tensor& a, const at::Tensor& b);
+// c = a x b into a contiguous [M, N] c (the bench's timing loop).
+at::Tensor& mm_out(at::Tensor& c, const at::Tensor& a, const at::Tensor& b);
+// bias [N] (added to every row) + a x b, as torch::addmm(bias, a, b).
+at::Tensor addmm(const at::Tensor& bias, const at::Tensor& a, const at::Tensor& b);
+
+// "onednn <isa>" (e.g. "onednn avx512_core") when the products run on oneDNN, else "torch" (MSOL_GEMM=torch, or
+// the probe refused it, or the library reported an error).
+const char* backend();
+// True when the products above run on oneDNN (backend() is not "torch").
+bool on_onednn();
+
+// The products computed on oneDNN are reported to the thread's tally (msol bench's executed-FLOP count,
+// train/flop_counter.h) as [m, k] x [k, n] with the operands' layouts; torch's own products are seen by its
+// RecordFunction hooks instead. Null: nothing is counted.
+using ProductTally = void (*)(int64_t m, int64_t k, int64_t n, bool trans_a, bool trans_b);
+ProductTally& product_tally();
+
+}  // namespace msol::models::gemm
