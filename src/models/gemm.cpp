@@ -126,6 +126,24 @@ at::Tensor addmm(const at::Tensor& bias, const at::Tensor& a, const at::Tensor& 
   return torch::addmm(bias, a, b);
 }
 
+const at::Tensor& KeptInMajor::of(const at::Tensor& weight) {
+  if (!in_major_.defined() || !storage_.is_alias_of(weight.storage()) || data_ != weight.data_ptr() ||
+      version_ != weight._version()) {
+    torch::NoGradGuard no_grad;
+    in_major_ = weight.t().contiguous();
+    storage_ = weight.storage();
+    data_ = weight.data_ptr();
+    version_ = weight._version();
+  }
+  return in_major_;
+}
+
+at::Tensor linear(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias, KeptInMajor& kept) {
+  constexpr int64_t kSmallRows = 16;  // below this oneDNN's products with a transposed operand take other kernels
+  if (use_torch({&x, &weight, &bias}) || x.dim() != 2 || x.size(0) >= kSmallRows) return gemm::addmm(bias, x, weight.t());
+  return gemm::addmm(bias, x, kept.of(weight));
+}
+
 const char* backend() { return backend_state().name; }
 
 bool on_onednn() { return backend_state().onednn; }

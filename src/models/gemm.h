@@ -23,6 +23,25 @@ at::Tensor& mm_out(at::Tensor& c, const at::Tensor& a, const at::Tensor& b);
 // bias [N] (added to every row) + a x b, as torch::addmm(bias, a, b).
 at::Tensor addmm(const at::Tensor& bias, const at::Tensor& a, const at::Tensor& b);
 
+// A weight stored [out, in] (torch::nn::Linear's layout) copied to [in, out], kept while the weight keeps its
+// storage, offset and version (every in-place change, an optimiser step included, bumps the version). The
+// weight's storage is held, so a new storage cannot take its address.
+class KeptInMajor {
+ public:
+  const at::Tensor& of(const at::Tensor& weight);
+
+ private:
+  at::Tensor in_major_;
+  c10::Storage storage_;
+  const void* data_ = nullptr;
+  int64_t version_ = -1;
+};
+
+// bias + x W^T for a weight W stored [out, in], as torch::addmm(bias, x, W.t()). oneDNN multiplies fewer than 16
+// rows by a transposed operand with other kernels, whose sums differ in the last bits; those go through the kept
+// [in, out] copy instead, so that a row's product does not depend on how many rows share the call.
+at::Tensor linear(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias, KeptInMajor& kept);
+
 // "onednn <isa>" (e.g. "onednn avx512_core") when the products run on oneDNN, else "torch" (MSOL_GEMM=torch, or
 // the probe refused it, or the library reported an error).
 const char* backend();

@@ -1,7 +1,6 @@
 // Encoder, per-task heads and the hierarchical policy's forward pieces.
 #include "models/hierarchical_policy.h"
 
-#include "models/gemm.h"
 #include "models/row_kernels.h"
 
 #include <fmt/format.h>
@@ -175,24 +174,12 @@ torch::Tensor EncoderImpl::state_part(const torch::Tensor& obs, StateLayers* lay
     if (config_.obs_active > 1) h = h.view({batch, config_.obs_active, config_.hidden}).sum(1);
     h = torch::relu(h + first_bias_);
   } else {
-    h = torch::relu(gemm::addmm(first_bias_, obs, transposed_weight(0, first_weight_)));
+    h = torch::relu(gemm::linear(obs, first_weight_, first_bias_, kept_in_major_[0]));
   }
   if (layers) layers->first = h;
-  if (second_) h = torch::relu(gemm::addmm(second_->bias, h, transposed_weight(1, second_->weight)));
+  if (second_) h = torch::relu(gemm::linear(h, second_->weight, second_->bias, kept_in_major_[1]));
   if (layers && second_) layers->second = h;
-  return gemm::addmm(last_bias_, h, transposed_weight(2, last_state_weight_));
-}
-
-torch::Tensor EncoderImpl::transposed_weight(size_t slot, const torch::Tensor& weight) {
-  if ((torch::GradMode::is_enabled() && weight.requires_grad()) || !gemm::on_onednn()) return weight.t();
-  KeptTranspose& kept = kept_in_major_.at(slot);
-  const std::pair<const void*, int64_t> version{weight.data_ptr(), weight._version()};
-  if (!kept.in_major.defined() || kept.version != version) {
-    torch::NoGradGuard no_grad;
-    kept.in_major = weight.t().contiguous();
-    kept.version = version;
-  }
-  return kept.in_major;
+  return gemm::linear(h, last_state_weight_, last_bias_, kept_in_major_[2]);
 }
 
 torch::Tensor EncoderImpl::state_part_node(const torch::Tensor& obs, const EncodedState* table, const StateLayers* layers,

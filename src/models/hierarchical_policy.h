@@ -17,6 +17,8 @@
 #include <utility>
 #include <vector>
 
+#include "models/gemm.h"
+
 namespace msol::models {
 
 struct PolicyConfig {
@@ -108,15 +110,9 @@ class EncoderImpl : public torch::nn::Module {
   torch::Tensor last_state_weight_, last_option_weight_, last_bias_;
   torch::Tensor kept_option_part_;                // option_part() without autograd, while the versions below hold
   std::array<std::pair<const void*, int64_t>, 3> kept_option_versions_{};
-  // The state layers' weights transposed to [in, out] for the products without autograd (models/gemm.h: oneDNN's
-  // sums then do not depend on the number of rows), each kept while its weight keeps its storage and version.
-  struct KeptTranspose {
-    torch::Tensor in_major;
-    std::pair<const void*, int64_t> version{nullptr, -1};
-  };
-  std::array<KeptTranspose, 3> kept_in_major_;  // first (dense observations), second, last_state
-  // W^T for a product x W^T: the kept [in, out] copy, or W's own transposed view when autograd needs W.
-  torch::Tensor transposed_weight(size_t slot, const torch::Tensor& weight);
+  // The state layers' weights as [in, out] for products of few rows (models/gemm.h, gemm::linear): first (dense
+  // observations), second, last_state.
+  std::array<gemm::KeptInMajor, 3> kept_in_major_;
   // The state part through StateLayersNode (one-hot, autograd on); table/layers/covered: the cached activations.
   torch::Tensor state_part_node(const torch::Tensor& obs, const EncodedState* table, const StateLayers* layers,
                                 const torch::Tensor& table_rows);

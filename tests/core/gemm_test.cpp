@@ -60,21 +60,37 @@ TEST(Gemm, StridedOperandsAndEmptyShapesGiveTorchsValues) {
 
 TEST(Gemm, ProductsOfARowDoNotDependOnTheOtherRowsOfTheBatch) {
   // The rollout's tables, its lazy covers and the update's distinct rows encode the same state in batches of
-  // different sizes and positions: with the weight stored [in, out] (as the encoder keeps it for these products)
-  // each row's product is the same float, one row alone included.
+  // different sizes and positions: through gemm::linear (the encoder's layers, weights stored [out, in]) and
+  // with an operand stored [in, out], each row's product is the same float, one row alone included.
   torch::manual_seed(5);
   for (const auto& [k, n] : std::array<std::pair<int64_t, int64_t>, 3>{{{512, 256}, {256, 512}, {50, 32}}}) {
-    const torch::Tensor a = torch::randn({90, k}), w = torch::randn({k, n}), bias = torch::randn({n});
-    const torch::Tensor whole = gemm::mm(a, w), whole_biased = gemm::addmm(bias, a, w);
-    for (const int64_t rows : {1, 2, 5, 15, 17, 50, 72}) {
+    const torch::Tensor a = torch::randn({90, k}), w = torch::randn({n, k}), bias = torch::randn({n});
+    const torch::Tensor w_in_major = w.t().contiguous();
+    gemm::KeptInMajor kept;
+    const torch::Tensor whole = gemm::linear(a, w, bias, kept), whole_in_major = gemm::mm(a, w_in_major);
+    for (const int64_t rows : {1, 2, 5, 15, 16, 17, 50, 72}) {
       for (const int64_t first : {0, 3, 18}) {
         const torch::Tensor x = a.narrow(0, first, rows).contiguous();
-        EXPECT_TRUE(torch::equal(gemm::mm(x, w), whole.narrow(0, first, rows))) << k << "x" << n << ": " << rows << " rows from " << first;
-        EXPECT_TRUE(torch::equal(gemm::addmm(bias, x, w), whole_biased.narrow(0, first, rows)))
-            << k << "x" << n << ": " << rows << " rows from " << first << " with bias";
+        const std::string what = std::to_string(k) + "x" + std::to_string(n) + ": " + std::to_string(rows) + " rows from " + std::to_string(first);
+        EXPECT_TRUE(torch::equal(gemm::linear(x, w, bias, kept), whole.narrow(0, first, rows))) << what;
+        EXPECT_TRUE(torch::equal(gemm::mm(x, w_in_major), whole_in_major.narrow(0, first, rows))) << what << ", [in, out]";
       }
     }
   }
+}
+
+TEST(Gemm, TheKeptInMajorCopyFollowsEveryInPlaceChangeOfItsWeight) {
+  torch::NoGradGuard no_grad;
+  torch::Tensor w = torch::randn({6, 4});
+  gemm::KeptInMajor kept;
+  const torch::Tensor x = torch::randn({3, 4}), bias = torch::zeros({6});
+  const torch::Tensor before = gemm::linear(x, w, bias, kept);
+  EXPECT_TRUE(torch::equal(kept.of(w), w.t().contiguous()));
+  w.mul_(2.0);  // an optimiser-like in-place step
+  EXPECT_TRUE(torch::equal(kept.of(w), w.t().contiguous()));
+  EXPECT_TRUE(torch::allclose(gemm::linear(x, w, bias, kept), 2.0 * before));
+  w.set_data(torch::randn({6, 4}));  // new storage, as a checkpoint load gives
+  EXPECT_TRUE(torch::equal(kept.of(w), w.t().contiguous()));
 }
 
 TEST(Gemm, ABiasedProductOfOneRowLeavesTheBiasAlone) {
