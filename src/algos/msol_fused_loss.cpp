@@ -27,7 +27,6 @@
 #include <vector>
 
 #include "algos/msol.h"
-#include "models/gemm.h"
 
 namespace msol::algos {
 namespace {
@@ -50,7 +49,7 @@ struct Layout {
 
 // The heads' own forward products: TaskHeads' per-task one, and Linear's.
 torch::Tensor logits(const torch::Tensor& f, const torch::Tensor& w, const torch::Tensor& b, bool per_task) {
-  return per_task ? models::TaskHeadsImpl::apply(f, w, b) : models::gemm::addmm(b, f, w.t());
+  return per_task ? models::TaskHeadsImpl::apply(f, w, b) : torch::nn::functional::linear(f, w, b);
 }
 
 // A per-row coefficient of the backward pass: none, or one float per row.
@@ -252,9 +251,9 @@ class MsolHeadsLoss : public torch::autograd::Function<MsolHeadsLoss> {
         accumulate(layout.bias[size_t(h)], g.bias);
         if (g.x.defined()) accumulate(layout.features[size_t(h)], g.x);
       } else {
-        if (ctx->needs_input_grad(size_t(layout.weight[size_t(h)]))) accumulate(layout.weight[size_t(h)], models::gemm::mm(d.t(), f));
+        if (ctx->needs_input_grad(size_t(layout.weight[size_t(h)]))) accumulate(layout.weight[size_t(h)], d.t().mm(f));
         accumulate(layout.bias[size_t(h)], d.sum(0));
-        if (ctx->needs_input_grad(size_t(layout.features[size_t(h)]))) accumulate(layout.features[size_t(h)], models::gemm::mm(d, w));
+        if (ctx->needs_input_grad(size_t(layout.features[size_t(h)]))) accumulate(layout.features[size_t(h)], d.mm(w));
       }
     }
     return grads;

@@ -1,4 +1,5 @@
-// The matrix products of the encoders' state layers and of the fused loss node, through oneDNN's sgemm.
+// The matrix products of the one-hot encoders' state layers (forward and StateLayersNode's backward), through
+// oneDNN's sgemm.
 //
 // LibTorch's own products go to OpenBLAS, whose kernels this machine kind pins to Haswell (AVX2:
 // OPENBLAS_CORETYPE, see train/blas_core.h). oneDNN (libdnnl, which LibTorch already links) picks its kernels

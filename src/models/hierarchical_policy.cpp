@@ -167,19 +167,26 @@ void EncoderImpl::reset_parameters() {
 }
 
 torch::Tensor EncoderImpl::state_part(const torch::Tensor& obs, StateLayers* layers) {
+  // One-hot encoders' layers multiply on oneDNN (models/gemm.h). Dense observations (Moving Bandits) keep
+  // LibTorch's products: their 64-wide layers ran no faster on oneDNN, and with oneDNN fewer of their seeds
+  // learned (docs/results/perf-round-2.md section 11).
+  const bool dense = config_.obs_active == 0;
+  auto layer = [&](const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b, gemm::KeptInMajor& kept) {
+    return dense ? torch::addmm(b, x, w.t()) : gemm::linear(x, w, b, kept);
+  };
   torch::Tensor h;
-  if (config_.obs_active > 0) {
+  if (!dense) {
     const int64_t batch = obs.size(0);
     h = first_weight_.index_select(0, obs.reshape({-1}));
     if (config_.obs_active > 1) h = h.view({batch, config_.obs_active, config_.hidden}).sum(1);
     h = torch::relu(h + first_bias_);
   } else {
-    h = torch::relu(gemm::linear(obs, first_weight_, first_bias_, kept_in_major_[0]));
+    h = torch::relu(torch::addmm(first_bias_, obs, first_weight_.t()));
   }
   if (layers) layers->first = h;
-  if (second_) h = torch::relu(gemm::linear(h, second_->weight, second_->bias, kept_in_major_[1]));
+  if (second_) h = torch::relu(layer(h, second_->weight, second_->bias, kept_in_major_[0]));
   if (layers && second_) layers->second = h;
-  return gemm::linear(h, last_state_weight_, last_bias_, kept_in_major_[2]);
+  return layer(h, last_state_weight_, last_bias_, kept_in_major_[1]);
 }
 
 torch::Tensor EncoderImpl::state_part_node(const torch::Tensor& obs, const EncodedState* table, const StateLayers* layers,

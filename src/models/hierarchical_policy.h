@@ -110,9 +110,9 @@ class EncoderImpl : public torch::nn::Module {
   torch::Tensor last_state_weight_, last_option_weight_, last_bias_;
   torch::Tensor kept_option_part_;                // option_part() without autograd, while the versions below hold
   std::array<std::pair<const void*, int64_t>, 3> kept_option_versions_{};
-  // The state layers' weights as [in, out] for products of few rows (models/gemm.h, gemm::linear): first (dense
-  // observations), second, last_state.
-  std::array<gemm::KeptInMajor, 3> kept_in_major_;
+  // The one-hot encoder's state layers' weights as [in, out] for products of few rows (models/gemm.h,
+  // gemm::linear): second, last_state.
+  std::array<gemm::KeptInMajor, 2> kept_in_major_;
   // The state part through StateLayersNode (one-hot, autograd on); table/layers/covered: the cached activations.
   torch::Tensor state_part_node(const torch::Tensor& obs, const EncodedState* table, const StateLayers* layers,
                                 const torch::Tensor& table_rows);
