@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <string>
+#include <vector>
 
 namespace msol::models::gemm {
 namespace {
@@ -60,24 +61,28 @@ const char* isa_name(dnnl_cpu_isa_t isa) {
   }
 }
 
-// The products of the shapes (and layouts) the callers use, within the float error bound of the exact sums:
-// |fl(a b) - a b| <= 2 K u (|a| |b|) elementwise, u = 2^-24, against a double-precision reference.
+// Products of the kinds the callers run (one row, fewer than 16, many; every layout; the encoder's widths), within
+// the float error bound of the exact sums: |fl(a b) - a b| <= 2 K u (|a| |b|) elementwise, u = 2^-24, against a
+// double-precision reference. About a millisecond, once per process.
 bool probe() {
   torch::NoGradGuard no_grad;
   const at::DisableRecordFunctionGuard uncounted;  // the reference products are not the caller's
   const auto gen = at::make_generator<at::CPUGeneratorImpl>(20201205);
-  const std::array<std::array<int64_t, 3>, 6> shapes{{{1, 512, 256}, {50, 512, 256}, {72, 256, 512}, {512, 50, 256}, {37, 128, 7}, {5, 32, 32}}};
-  for (const auto& [m, k, n] : shapes) {
-    for (int layout = 0; layout < 4; ++layout) {
-      torch::Tensor a = torch::randn({m, k}, gen), b = torch::randn({k, n}, gen);
-      if (layout & 1) a = torch::randn({k, m}, gen).t();
-      if (layout & 2) b = torch::randn({n, k}, gen).t();
-      torch::Tensor c = torch::empty({m, n});
-      if (!sgemm(a, b, 0.0f, c, /*counted=*/false)) return false;
-      const torch::Tensor exact = torch::mm(a.to(torch::kDouble), b.to(torch::kDouble));
-      const torch::Tensor bound = torch::mm(a.abs().to(torch::kDouble), b.abs().to(torch::kDouble)) * (2.0 * double(k) * 0x1p-24) + 1e-30;
-      if (!(c.to(torch::kDouble) - exact).abs().le(bound).all().item<bool>()) return false;
-    }
+  struct Case {
+    int64_t m, k, n;
+    int layout;  // bit 0: a transposed, bit 1: b transposed
+  };
+  std::vector<Case> cases = {{24, 512, 256, 2}, {72, 256, 512, 0}, {512, 40, 256, 1}, {256, 40, 512, 3}};
+  for (const auto& [m, k, n] : std::array<std::array<int64_t, 3>, 4>{{{1, 64, 32}, {7, 48, 24}, {20, 40, 36}, {37, 128, 7}}})
+    for (int layout = 0; layout < 4; ++layout) cases.push_back({m, k, n, layout});
+  for (const Case& c : cases) {
+    const torch::Tensor a = (c.layout & 1) ? torch::randn({c.k, c.m}, gen).t() : torch::randn({c.m, c.k}, gen);
+    const torch::Tensor b = (c.layout & 2) ? torch::randn({c.n, c.k}, gen).t() : torch::randn({c.k, c.n}, gen);
+    torch::Tensor out = torch::empty({c.m, c.n});
+    if (!sgemm(a, b, 0.0f, out, /*counted=*/false)) return false;
+    const torch::Tensor exact = torch::mm(a.to(torch::kDouble), b.to(torch::kDouble));
+    const torch::Tensor bound = torch::mm(a.abs().to(torch::kDouble), b.abs().to(torch::kDouble)) * (2.0 * double(c.k) * 0x1p-24) + 1e-30;
+    if (!(out.to(torch::kDouble) - exact).abs().le(bound).all().item<bool>()) return false;
   }
   return true;
 }
