@@ -5,6 +5,7 @@
 #include <exception>
 
 #include "apps/commands.h"
+#include "models/gemm.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"msol: Multitask Soft Option Learning (training, transfer, baselines, environments)"};
@@ -22,6 +23,7 @@ int main(int argc, char** argv) {
     return app.exit(e) == 0 ? 0 : 2;
   }
   try {
+    msol::models::gemm::check_choice();
     return msol::apps::run_selected(app);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "msol: error: %s\n", e.what());

@@ -8,6 +8,7 @@
 #include <array>
 #include <cstdlib>
 #include <cstring>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -87,12 +88,20 @@ bool probe() {
   return true;
 }
 
+// MSOL_GEMM: unset, empty or "onednn" (false), "torch" (true).
+bool torch_chosen() {
+  const char* choice = std::getenv("MSOL_GEMM");
+  if (choice == nullptr || *choice == '\0' || std::strcmp(choice, "onednn") == 0) return false;
+  if (std::strcmp(choice, "torch") == 0) return true;
+  throw std::invalid_argument(std::string("MSOL_GEMM=") + choice +
+                              " is not a backend: set it to onednn (the default) or torch, or unset it");
+}
+
 struct Backend {
   bool onednn = false;
   const char* name = "torch";
   Backend() {
-    const char* choice = std::getenv("MSOL_GEMM");
-    if (choice != nullptr && std::strcmp(choice, "torch") == 0) return;
+    if (torch_chosen()) return;
     onednn = probe();
     if (onednn) name = isa_name(dnnl_get_effective_cpu_isa());
   }
@@ -148,6 +157,8 @@ at::Tensor linear(const at::Tensor& x, const at::Tensor& weight, const at::Tenso
   if (use_torch({&x, &weight, &bias}) || x.dim() != 2 || x.size(0) >= kSmallRows) return gemm::addmm(bias, x, weight.t());
   return gemm::addmm(bias, x, kept.of(weight));
 }
+
+void check_choice() { torch_chosen(); }
 
 const char* backend() { return backend_state().name; }
 

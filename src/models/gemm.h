@@ -46,6 +46,9 @@ at::Tensor linear(const at::Tensor& x, const at::Tensor& weight, const at::Tenso
 // "onednn <isa>" (e.g. "onednn avx512_core") when the products run on oneDNN, else "torch" (MSOL_GEMM=torch, or
 // the probe refused it, or the library reported an error).
 const char* backend();
+// Throws std::invalid_argument, naming the fix, when MSOL_GEMM holds anything but onednn or torch (the CLI checks
+// it before any command runs; the library's first product would throw the same).
+void check_choice();
 // True when the products above run on oneDNN (backend() is not "torch").
 bool on_onednn();
 

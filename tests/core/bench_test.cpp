@@ -231,13 +231,20 @@ TEST(BenchCli, EveryMethodHasABenchConfiguration) {
 TEST(BenchCli, MsolGemmTorchRunsTheStateLayersProductsOnTorch) {
   int status = -1;
   const std::string torch_out =
-      run_stdout("bench --quick --json --only moving-bandits-msol --phase train --configs-dir " +
+      run_stdout("bench --quick --json --only taxi-msol --phase train --configs-dir " +
                      std::string(MSOL_SOURCE_DIR) + "/configs",
                  &status, "MSOL_GEMM=torch");
   ASSERT_EQ(status, 0) << torch_out;
   const auto j = nlohmann::json::parse(torch_out);
   EXPECT_EQ(j.at("gemm").get<std::string>(), "torch");
-  EXPECT_GT(j.at("train_fps").at("moving-bandits-msol").get<double>(), 0.0);
+  EXPECT_GT(j.at("train_fps").at("taxi-msol").get<double>(), 0.0);
+}
+
+TEST(BenchCli, AnUnknownMsolGemmIsRefusedWithTheFixBeforeAnythingRuns) {
+  int status = -1;
+  const std::string out = run_stdout("envs 2>&1", &status, "MSOL_GEMM=blas");
+  EXPECT_EQ(status, 2) << out;
+  EXPECT_NE(out.find("MSOL_GEMM=blas is not a backend: set it to onednn (the default) or torch"), std::string::npos) << out;
 }
 
 TEST(BenchCli, UnknownOnlyNameExitsTwo) {
