@@ -1,6 +1,7 @@
 // MSOL's PPO update: regularised reward, GAE and targets re-computed per epoch; task-balanced minibatches.
 #include "algos/msol_ppo.h"
 
+#include <array>
 #include <optional>
 #include <stdexcept>
 
@@ -78,7 +79,8 @@ MsolPpoStats msol_ppo_update(models::HierarchicalPolicyImpl& policy, const MsolR
   const std::vector<int64_t> counts(size_t(r.tasks), per_task);
   const int count = minibatch_count(counts, o.ppo);
   const torch::Tensor task_offset = (torch::arange(r.tasks, torch::kInt64) * per_task).unsqueeze(1);
-  torch::Tensor sums = torch::zeros({7}, torch::kFloat64);
+  // value (0.5 (V - R)^2, as the A2C loss logs it), policy, prior, entropy, clip fraction, approx KL, grad norm
+  std::array<double, 7> sums{};
   int64_t steps = 0;
   for (int e = 0; e < o.ppo.epochs; ++e) {
     std::optional<StageScope> stage(std::in_place, Stage::Forward);
@@ -103,38 +105,38 @@ MsolPpoStats msol_ppo_update(models::HierarchicalPolicyImpl& policy, const MsolR
       s.values = terms.value;
       s.returns = batch.returns;
       s.entropy = terms.entropy;
+      if (o.coef.learn_priors) {
+        s.penalty = terms.prior_nll;
+        s.penalty_coef = o.coef.prior;
+      }
       s.weight = mb.weight.reshape({-1}) / double(r.tasks);  // the mean over tasks of each task's mean
       PpoSettings settings = o.ppo;
       settings.entropy_coef = o.entropy_coef;
       const PpoLoss l = ppo_loss(s, settings);
-      torch::Tensor loss = l.total;
-      torch::Tensor prior = torch::zeros({});
-      if (o.coef.learn_priors) {
-        prior = (s.weight * terms.prior_nll).sum();
-        loss = loss + o.coef.prior * prior;
-      }
       stage.emplace(Stage::Backward);
       release_grads(params);
-      loss.backward();
+      l.total.backward();
       stage.emplace(Stage::Optimizer);
-      torch::Tensor grad_norm = torch::zeros({});
+      double grad_norm = 0.0;
       if (o.ppo.max_grad_norm > 0.0) {
         auto* fused = dynamic_cast<FusedAdam*>(&optimizer);
-        grad_norm = (fused ? fused->clip_and_step(params, o.ppo.max_grad_norm)
-                           : torch::nn::utils::clip_grad_norm_(params, o.ppo.max_grad_norm)) *
-                    torch::ones({});
+        grad_norm = fused ? fused->clip_and_step(params, o.ppo.max_grad_norm)
+                          : torch::nn::utils::clip_grad_norm_(params, o.ppo.max_grad_norm);
         if (!fused) optimizer.step();
       } else {
         optimizer.step();
       }
       stage.emplace(Stage::Other);
-      sums += torch::stack({0.5 * l.value, l.policy, prior.detach(), l.entropy, l.clip_fraction, l.approx_kl, grad_norm})
-                  .to(torch::kFloat64);
+      const std::array<double, 7> logged = {0.5 * l.value, l.policy,  l.penalty,  l.entropy,
+                                            l.clip_fraction, l.approx_kl, grad_norm};
+      for (size_t j = 0; j < sums.size(); ++j) sums[j] += logged[j];
       ++steps;
     }
   }
-  sums /= double(std::max<int64_t>(steps, 1));
-  return {sums[0], sums[1], sums[2], sums[3], sums[4], sums[5], sums[6]};
+  std::array<torch::Tensor, 7> mean;
+  for (size_t j = 0; j < sums.size(); ++j)
+    mean[j] = torch::scalar_tensor(sums[j] / double(std::max<int64_t>(steps, 1)), torch::kFloat64);
+  return {mean[0], mean[1], mean[2], mean[3], mean[4], mean[5], mean[6]};
 }
 
 }  // namespace msol::algos

@@ -2,6 +2,9 @@
 #include "algos/ppo.h"
 
 #include <algorithm>
+#include <array>
+#include <cmath>
+#include <string>
 #include <optional>
 #include <stdexcept>
 
@@ -123,33 +126,146 @@ std::vector<Minibatch> epoch_minibatches(const std::vector<int64_t>& counts, int
   return out;
 }
 
+namespace {
+
+using torch::autograd::AutogradContext;
+using torch::autograd::variable_list;
+
+// The float [N] rows of a sample tensor (any shape with N elements), or null for an undefined one.
+const float* rows_of(const torch::Tensor& x, int64_t n, const char* what, torch::Tensor& keep) {
+  if (!x.defined()) return nullptr;
+  if (x.numel() != n) throw std::invalid_argument(std::string("ppo_loss: ") + what + " must have one entry per row");
+  keep = x.detach().to(torch::kFloat).contiguous();
+  return keep.data_ptr<float>();
+}
+
+struct PpoConstants {
+  torch::Tensor old_logp, advantages, returns, weight;
+  PpoSettings settings;
+  double penalty_coef = 0.0;
+  std::array<int, 4> input{};  // where new_logp, values, entropy and penalty sit among the inputs (-1: absent)
+};
+
+// Inputs new_logp, values, entropy, penalty (the last three may be absent: PpoConstants::input); outputs the loss and, not
+// differentiable, float64 [6]: the sums of w times the surrogate, (V - R)^2, H, the penalty, |rho - 1| > eps and
+// ln pi_old - ln pi, each divided by the number of groups present.
+class PpoLossNode : public torch::autograd::Function<PpoLossNode> {
+ public:
+  static variable_list forward(AutogradContext* ctx, at::TensorList in, const PpoConstants& k) {
+    auto input = [&](int j) { return k.input[size_t(j)] >= 0 ? in[size_t(k.input[size_t(j)])] : torch::Tensor(); };
+    const torch::Tensor new_logp = input(0), values = input(1), entropy = input(2), penalty = input(3);
+    const int64_t n = new_logp.numel();
+    std::array<torch::Tensor, 8> keep;
+    const float* lp = rows_of(new_logp, n, "new_logp", keep[0]);
+    const float* old = rows_of(k.old_logp, n, "old_logp", keep[1]);
+    const float* adv = rows_of(k.advantages, n, "advantages", keep[2]);
+    const float* w = rows_of(k.weight, n, "weight", keep[3]);
+    const float* v = rows_of(values, n, "values", keep[4]);
+    const float* ret = v ? rows_of(k.returns, n, "returns", keep[5]) : nullptr;
+    const float* h = rows_of(entropy, n, "entropy", keep[6]);
+    const float* pen = rows_of(penalty, n, "penalty", keep[7]);
+    if (v && !ret) throw std::invalid_argument("ppo_loss: values need returns");
+    // rho by LibTorch's exp (its vectorised exp and std::exp differ in the last bit): then the gradients below are
+    // those of the tensor expression bit for bit under an upstream gradient of 1, as `backward()` gives.
+    torch::Tensor ratio = torch::exp(new_logp.detach() - k.old_logp).to(torch::kFloat).contiguous();
+    const float* ratios = ratio.data_ptr<float>();
+    const auto lo = float(1.0 - k.settings.clip), hi = float(1.0 + k.settings.clip), eps = float(k.settings.clip);
+    const auto c_v = float(k.settings.value_coef), c_h = float(k.settings.entropy_coef), c_p = float(k.penalty_coef);
+    // d total / d input per row, for the backward pass: new_logp, values, entropy, penalty.
+    torch::Tensor local = torch::zeros({4, n});
+    float* d = local.data_ptr<float>();
+    double surrogate = 0.0, value = 0.0, ent = 0.0, pen_sum = 0.0, clipped = 0.0, kl = 0.0;
+    for (int64_t i = 0; i < n; ++i) {
+      const float rho = ratios[i];
+      const float unclipped = rho * adv[i], in_range = rho >= lo && rho <= hi ? 1.0f : 0.0f;
+      const float clipped_term = std::min(std::max(rho, lo), hi) * adv[i];
+      surrogate += double(w[i]) * double(std::min(unclipped, clipped_term));
+      // min's gradient goes to the smaller side (half to each on a tie); the clipped side's passes clip inside
+      // [lo, hi]. Both sides are A rho' with rho' = rho d(ln pi).
+      const float side = unclipped < clipped_term   ? 1.0f
+                         : unclipped > clipped_term ? in_range
+                                                    : 0.5f + 0.5f * in_range;
+      d[i] = -w[i] * side * adv[i] * rho;
+      clipped += std::fabs(rho - 1.0f) > eps ? double(w[i]) : 0.0;
+      kl += double(w[i]) * double(old[i] - lp[i]);
+      if (v) {
+        const float err = v[i] - ret[i];
+        value += double(w[i]) * double(err * err);
+        d[n + i] = c_v * w[i] * 2.0f * err;
+      }
+      if (h) {
+        ent += double(w[i]) * double(h[i]);
+        d[2 * n + i] = -c_h * w[i];
+      }
+      if (pen) {
+        pen_sum += double(w[i]) * double(pen[i]);
+        d[3 * n + i] = c_p * w[i];
+      }
+    }
+    const double total = -surrogate + double(c_v) * value - double(c_h) * ent + double(c_p) * pen_sum;
+    double groups = 1.0;
+    if (k.weight.dim() >= 2 && k.weight.size(0) > 0) {
+      const int64_t g = k.weight.size(0), per = n / g;
+      groups = 0.0;
+      for (int64_t j = 0; j < g; ++j) {
+        double sum = 0.0;
+        for (int64_t i = j * per; i < (j + 1) * per; ++i) sum += double(w[i]);
+        groups += sum > 0.0 ? 1.0 : 0.0;
+      }
+      groups = std::max(groups, 1.0);
+    }
+    torch::Tensor logged = torch::empty({6}, torch::kFloat64);
+    double* out = logged.data_ptr<double>();
+    const double sums[6] = {-surrogate, value, ent, pen_sum, clipped, kl};
+    for (int j = 0; j < 6; ++j) out[j] = sums[j] / groups;
+    ctx->saved_data["local"] = local;
+    ctx->saved_data["shape"] = new_logp.sizes().vec();
+    ctx->saved_data["input"] = std::vector<int64_t>(k.input.begin(), k.input.end());
+    ctx->mark_non_differentiable({logged});
+    return {torch::scalar_tensor(float(total), torch::kFloat), logged};
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grad_out) {
+    const torch::Tensor local = ctx->saved_data["local"].toTensor();
+    const int64_t n = local.size(1);
+    const std::vector<int64_t> shape = ctx->saved_data["shape"].toIntVector();
+    const float g = grad_out[0].defined() ? grad_out[0].item<float>() : 0.0f;
+    const std::vector<int64_t> input = ctx->saved_data["input"].toIntVector();
+    variable_list grads(size_t(*std::max_element(input.begin(), input.end())) + 2);  // + the constants argument
+    const float* d = local.data_ptr<float>();
+    for (size_t j = 0; j < 4; ++j) {
+      if (input[j] < 0 || !ctx->needs_input_grad(size_t(input[j]))) continue;
+      torch::Tensor out = torch::empty({n});
+      float* o = out.data_ptr<float>();
+      for (int64_t i = 0; i < n; ++i) o[i] = g * d[int64_t(j) * n + i];
+      grads[size_t(input[j])] = out.view(shape);
+    }
+    return grads;
+  }
+};
+
+}  // namespace
+
 PpoLoss ppo_loss(const PpoSamples& s, const PpoSettings& settings) {
-  const torch::Tensor& w = s.weight;
-  // Rho_t = pi(a|s) / pi_old(a|s); the surrogate is pessimistic: the smaller of the clipped and unclipped terms.
-  const torch::Tensor ratio = torch::exp(s.new_logp - s.old_logp);
-  const torch::Tensor unclipped = ratio * s.advantages;
-  const torch::Tensor clipped = torch::clamp(ratio, 1.0 - settings.clip, 1.0 + settings.clip) * s.advantages;
+  if (!s.new_logp.defined() || !s.old_logp.defined() || !s.advantages.defined() || !s.weight.defined())
+    throw std::invalid_argument("ppo_loss: new_logp, old_logp, advantages and weight are needed");
+  PpoConstants k{s.old_logp, s.advantages, s.returns, s.weight, settings, s.penalty_coef, {}};
+  std::vector<torch::Tensor> in;
+  int j = 0;
+  for (const torch::Tensor* x : {&s.new_logp, &s.values, &s.entropy, &s.penalty}) {
+    k.input[size_t(j++)] = x->defined() ? int(in.size()) : -1;
+    if (x->defined()) in.push_back(*x);
+  }
+  const variable_list out = PpoLossNode::apply(at::TensorList(in), k);
+  const double* logged = out[1].data_ptr<double>();
   PpoLoss l;
-  const torch::Tensor policy = -(w * torch::min(unclipped, clipped)).sum();
-  l.total = policy;
-  const torch::Tensor zero = torch::zeros({});
-  torch::Tensor value = zero, entropy = zero;
-  if (s.values.defined()) {
-    value = (w * (s.values - s.returns).square()).sum();  // (V - R)^2, R the lambda-return
-    l.total = l.total + settings.value_coef * value;
-  }
-  if (s.entropy.defined()) {
-    entropy = (w * s.entropy).sum();
-    l.total = l.total - settings.entropy_coef * entropy;
-  }
-  torch::NoGradGuard no_grad;
-  const torch::Tensor groups = w.dim() >= 2 ? (w.flatten(1).sum(1) > 0).sum().to(torch::kFloat).clamp_min(1.0)
-                                            : torch::ones({});
-  l.policy = policy.detach() / groups;
-  l.value = value.detach() / groups;
-  l.entropy = entropy.detach() / groups;
-  l.clip_fraction = (w * ((ratio - 1.0).abs() > settings.clip).to(torch::kFloat)).sum() / groups;
-  l.approx_kl = (w * (s.old_logp - s.new_logp)).sum().detach() / groups;
+  l.total = out[0];
+  l.policy = logged[0];
+  l.value = logged[1];
+  l.entropy = logged[2];
+  l.penalty = logged[3];
+  l.clip_fraction = logged[4];
+  l.approx_kl = logged[5];
   return l;
 }
 
@@ -161,7 +277,6 @@ PpoStats ppo_update(const std::vector<int64_t>& counts, const PpoSettings& setti
   for (int64_t n : counts) total_rows += n;
   if (total_rows == 0) return stats;
   const int count = minibatch_count(counts, settings);
-  torch::Tensor sums = torch::zeros({5}, torch::kFloat64);
   for (int e = 0; e < settings.epochs; ++e) {
     for (const Minibatch& mb : epoch_minibatches(counts, count, gen)) {
       std::optional<StageScope> stage(std::in_place, Stage::Forward);
@@ -173,17 +288,16 @@ PpoStats ppo_update(const std::vector<int64_t>& counts, const PpoSettings& setti
       if (settings.max_grad_norm > 0.0) torch::nn::utils::clip_grad_norm_(params, settings.max_grad_norm);
       optimizer.step();
       stage.reset();
-      sums += torch::stack({l.policy, l.value, l.entropy, l.clip_fraction, l.approx_kl}).to(torch::kFloat64);
+      stats.policy += l.policy;
+      stats.value += l.value;
+      stats.entropy += l.entropy;
+      stats.clip_fraction += l.clip_fraction;
+      stats.approx_kl += l.approx_kl;
       ++stats.steps;
     }
   }
-  const double* v = sums.data_ptr<double>();
   const double n = double(std::max<int64_t>(stats.steps, 1));
-  stats.policy = v[0] / n;
-  stats.value = v[1] / n;
-  stats.entropy = v[2] / n;
-  stats.clip_fraction = v[3] / n;
-  stats.approx_kl = v[4] / n;
+  for (double* v : {&stats.policy, &stats.value, &stats.entropy, &stats.clip_fraction, &stats.approx_kl}) *v /= n;
   return stats;
 }
 

@@ -75,15 +75,24 @@ struct PpoSamples {
   torch::Tensor new_logp, old_logp, advantages;
   torch::Tensor values, returns;  // undefined: no value term
   torch::Tensor entropy;          // undefined: no entropy term
+  torch::Tensor penalty;          // undefined: none; else a further per-row term minimised (MSOL's prior NLL)
+  double penalty_coef = 0.0;
   torch::Tensor weight;
 };
 
-// Scalars; `total` is differentiated, the rest (detached, averaged over the groups present) are for logs.
+// `total` is differentiated (with respect to new_logp, values, entropy and penalty); the rest, summed over the
+// groups present and divided by their number, are for logs.
 struct PpoLoss {
-  torch::Tensor total, policy, value, entropy, clip_fraction, approx_kl;
+  torch::Tensor total;
+  double policy = 0.0, value = 0.0, entropy = 0.0, penalty = 0.0, clip_fraction = 0.0, approx_kl = 0.0;
 };
 // Eq. (7) of Schulman et al. 2017 with the value and entropy terms of eq. (9), as a loss to minimise:
-//   L = sum w [ -min(rho A, clip(rho, 1-eps, 1+eps) A) + c_V (V - R)^2 - c_H H ],  rho = exp(ln pi - ln pi_old).
+//   L = sum w [ -min(rho A, clip(rho, 1-eps, 1+eps) A) + c_V (V - R)^2 - c_H H + c_P penalty ],
+//   rho = exp(ln pi - ln pi_old).
+// One autograd node whose forward and backward are float loops over the rows (the loss as tensor operations is
+// ~45 operations and ~20 autograd nodes per minibatch, most of a small network's step). Its gradient is that of
+// the tensor expression, ties included: where min's two sides are equal each gets half, and clip passes the
+// gradient at its bounds. The sums run in double. tests/core/ppo_test.cpp holds the tensor expression it equals.
 PpoLoss ppo_loss(const PpoSamples& s, const PpoSettings& settings);
 
 // Means of the logged terms over an update's minibatch steps.
@@ -92,7 +101,7 @@ struct PpoStats {
   int64_t steps = 0;
 };
 // settings.epochs epochs of minibatch steps: loss_fn(minibatch) -> loss, backward, optional norm clip, step.
-// Reads the logged scalars once at the end (no per-step synchronisation).
+// The logged terms are averaged over the steps in double.
 PpoStats ppo_update(const std::vector<int64_t>& counts, const PpoSettings& settings, torch::optim::Optimizer& optimizer,
                     const std::vector<torch::Tensor>& params, at::Generator& gen,
                     const std::function<PpoLoss(const Minibatch&)>& loss_fn);

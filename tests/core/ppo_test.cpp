@@ -59,12 +59,12 @@ TEST(PpoLossTerms, ClippedSurrogateValueAndEntropyMatchHandValues) {
   s.entropy_coef = 0.01;
   const algos::PpoLoss l = algos::ppo_loss(four_rows(new_logp), s);
   // -min(rho A, clip(rho) A): -1.2 (clipped above), -0.5, +2, +0.8 (clipped below, negative advantage).
-  EXPECT_NEAR(l.policy.item<float>(), (-1.2 - 0.5 + 2.0 + 0.8) / 4.0, 1e-6);
-  EXPECT_NEAR(l.value.item<float>(), (0.25 + 0.0 + 1.0 + 0.0) / 4.0, 1e-6);
-  EXPECT_NEAR(l.entropy.item<float>(), 1.0, 1e-6);
+  EXPECT_NEAR(l.policy, (-1.2 - 0.5 + 2.0 + 0.8) / 4.0, 1e-6);
+  EXPECT_NEAR(l.value, (0.25 + 0.0 + 1.0 + 0.0) / 4.0, 1e-6);
+  EXPECT_NEAR(l.entropy, 1.0, 1e-6);
   EXPECT_NEAR(l.total.item<float>(), 0.275 + 0.5 * 0.3125 - 0.01, 1e-6);
-  EXPECT_NEAR(l.clip_fraction.item<float>(), 0.75, 1e-6);
-  EXPECT_NEAR(l.approx_kl.item<float>(), -(std::log(1.5) + 2 * std::log(0.5)) / 4.0, 1e-6);
+  EXPECT_NEAR(l.clip_fraction, 0.75, 1e-6);
+  EXPECT_NEAR(l.approx_kl, -(std::log(1.5) + 2 * std::log(0.5)) / 4.0, 1e-6);
   l.total.backward();
   // Clipped rows give no gradient; unclipped ones give -rho A w.
   const torch::Tensor g = new_logp.grad();
@@ -72,6 +72,118 @@ TEST(PpoLossTerms, ClippedSurrogateValueAndEntropyMatchHandValues) {
   EXPECT_NEAR(g[1].item<float>(), -0.5 * 1.0 * 0.25, 1e-6);
   EXPECT_NEAR(g[2].item<float>(), -1.0 * -2.0 * 0.25, 1e-6);
   EXPECT_EQ(g[3].item<float>(), 0.0f);
+}
+
+// The loss as LibTorch operations, as ppo_loss computed it before it was one node: the reference its values and
+// gradients must equal.
+struct ReferenceLoss {
+  torch::Tensor total;
+  double policy, value, entropy, penalty, clip_fraction, approx_kl;
+};
+ReferenceLoss reference_ppo_loss(const algos::PpoSamples& s, const algos::PpoSettings& settings) {
+  const torch::Tensor& w = s.weight;
+  const torch::Tensor ratio = torch::exp(s.new_logp - s.old_logp);
+  const torch::Tensor unclipped = ratio * s.advantages;
+  const torch::Tensor clipped = torch::clamp(ratio, 1.0 - settings.clip, 1.0 + settings.clip) * s.advantages;
+  const torch::Tensor policy = -(w * torch::min(unclipped, clipped)).sum();
+  torch::Tensor total = policy, value = torch::zeros({}), entropy = torch::zeros({}), penalty = torch::zeros({});
+  if (s.values.defined()) {
+    value = (w * (s.values - s.returns).square()).sum();
+    total = total + settings.value_coef * value;
+  }
+  if (s.entropy.defined()) {
+    entropy = (w * s.entropy).sum();
+    total = total - settings.entropy_coef * entropy;
+  }
+  if (s.penalty.defined()) {
+    penalty = (w * s.penalty).sum();
+    total = total + s.penalty_coef * penalty;
+  }
+  torch::NoGradGuard no_grad;
+  const double groups =
+      w.dim() >= 2 ? std::max(1.0, (w.flatten(1).sum(1) > 0).sum().item<double>()) : 1.0;
+  return {total,
+          policy.item<double>() / groups,
+          value.item<double>() / groups,
+          entropy.item<double>() / groups,
+          penalty.item<double>() / groups,
+          (w * ((ratio - 1.0).abs() > settings.clip).to(torch::kFloat)).sum().item<double>() / groups,
+          (w * (s.old_logp - s.new_logp)).sum().item<double>() / groups};
+}
+
+TEST(PpoLossTerms, OneNodeGivesTheTensorExpressionsValuesAndGradientsBitForBitTiesAndBoundsIncluded) {
+  torch::manual_seed(17);
+  struct Case {
+    std::vector<int64_t> shape;
+    bool value, entropy, penalty;
+  };
+  const std::vector<Case> cases = {{{180}, true, true, true}, {{3, 7}, true, true, false}, {{4, 5}, false, false, false},
+                                   {{64}, true, false, true}};
+  for (const Case& c : cases) {
+    algos::PpoSettings settings;
+    settings.clip = 0.2;
+    settings.value_coef = 0.7;
+    settings.entropy_coef = 0.03;
+    const torch::Tensor old_logp = -torch::rand(c.shape) * 2.0;
+    // Ratios spread over [0.5, 1.5]; every fourth row exactly 1 (min's tie), two rows exactly at the bounds.
+    torch::Tensor delta = (torch::rand(c.shape) - 0.5).flatten();
+    for (int64_t i = 0; i < delta.numel(); i += 4) delta[i] = 0.0f;
+    delta[1] = float(std::log(0.8f)), delta[2] = float(std::log(1.2f));
+    const torch::Tensor new_logp = (old_logp + delta.view(c.shape)).detach();
+    torch::Tensor weight = torch::rand(c.shape);
+    weight = weight / weight.sum(-1, true);  // each group's mean, as the updates weigh rows
+    if (c.shape.size() == 2) weight[0].zero_();  // a group absent from the minibatch
+    torch::Tensor advantages = torch::randn(c.shape);
+    advantages.flatten()[4] = 0.0f;  // a tie with both sides zero
+    const torch::Tensor values = torch::randn(c.shape), returns = torch::randn(c.shape);
+    const torch::Tensor entropy = torch::rand(c.shape), penalty = torch::rand(c.shape);
+    auto samples = [&](std::vector<torch::Tensor>& leaves) {
+      algos::PpoSamples s;
+      auto leaf = [&](const torch::Tensor& x) {
+        leaves.push_back(x.clone().set_requires_grad(true));
+        return leaves.back();
+      };
+      s.new_logp = leaf(new_logp);
+      s.old_logp = old_logp;
+      s.advantages = advantages;
+      s.weight = weight;
+      if (c.value) {
+        s.values = leaf(values);
+        s.returns = returns;
+      }
+      if (c.entropy) s.entropy = leaf(entropy);
+      if (c.penalty) {
+        s.penalty = leaf(penalty);
+        s.penalty_coef = 0.4;
+      }
+      return s;
+    };
+    // Under backward()'s upstream gradient of 1 the gradients are the tensor expression's bit for bit; under any
+    // other, equal to rounding.
+    for (const double upstream : {1.0, 3.0}) {
+      std::vector<torch::Tensor> want_leaves, got_leaves;
+      const ReferenceLoss want = reference_ppo_loss(samples(want_leaves), settings);
+      const algos::PpoLoss got = algos::ppo_loss(samples(got_leaves), settings);
+      EXPECT_NEAR(got.total.item<double>(), want.total.item<double>(), 1e-5);
+      EXPECT_NEAR(got.policy, want.policy, 1e-5);
+      EXPECT_NEAR(got.value, want.value, 1e-5);
+      EXPECT_NEAR(got.entropy, want.entropy, 1e-5);
+      EXPECT_NEAR(got.penalty, want.penalty, 1e-5);
+      EXPECT_NEAR(got.clip_fraction, want.clip_fraction, 1e-6);
+      EXPECT_NEAR(got.approx_kl, want.approx_kl, 1e-5);
+      (upstream * want.total).backward();
+      (upstream * got.total).backward();
+      ASSERT_EQ(want_leaves.size(), got_leaves.size());
+      for (size_t i = 0; i < want_leaves.size(); ++i) {
+        ASSERT_TRUE(got_leaves[i].grad().defined()) << i;
+        EXPECT_EQ(got_leaves[i].grad().sizes(), want_leaves[i].grad().sizes()) << i;
+        if (upstream == 1.0)
+          EXPECT_TRUE(torch::equal(got_leaves[i].grad(), want_leaves[i].grad())) << "input " << i;
+        else
+          EXPECT_TRUE(torch::allclose(got_leaves[i].grad(), want_leaves[i].grad(), 1e-5, 1e-7)) << "input " << i;
+      }
+    }
+  }
 }
 
 TEST(PpoLossTerms, GroupedLossIsTheSumOfEachGroupsOwnMean) {
@@ -95,7 +207,7 @@ TEST(PpoLossTerms, GroupedLossIsTheSumOfEachGroupsOwnMean) {
     return algos::ppo_loss(h, s).total.item<float>();
   };
   EXPECT_NEAR(grouped.total.item<float>(), half(0) + half(2), 1e-6);
-  EXPECT_NEAR(grouped.policy.item<float>(), (-1.2 - 0.5 + 2.0 + 0.8) / 4.0, 1e-6);  // logged as the mean over groups
+  EXPECT_NEAR(grouped.policy, (-1.2 - 0.5 + 2.0 + 0.8) / 4.0, 1e-6);  // logged as the mean over groups
 }
 
 TEST(PpoRows, GroupRowsGathersAndScattersBackInOrder) {
