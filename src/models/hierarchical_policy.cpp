@@ -334,7 +334,8 @@ std::pair<torch::Tensor, torch::Tensor> TaskHeadsImpl::window_parameters() const
 
 namespace {
 
-// The weights out-major ([T', out, in]), so that each output is one dot product and each gradient one axpy.
+// The weights out-major ([T', out, in]), so that each output is one dot product and the inputs' gradient
+// one rows::rows_times.
 torch::Tensor out_major(const torch::Tensor& w) { return w.transpose(1, 2).contiguous(); }
 
 // y[r] = b[t] + x[r] W[t] for the rows r of task t, row by row.
@@ -388,10 +389,8 @@ TaskHeadsImpl::Grads TaskHeadsImpl::backward(const torch::Tensor& x_in, const to
     const float* xs = x.data_ptr<float>();
     torch::Tensor dwt = torch::zeros({tasks, n, k});
     float* dw = dwt.data_ptr<float>();
-    for (int64_t r = 0; r < batch; ++r) {
-      float* task_dw = dw + (r / per_task) * n * k;
-      for (int64_t j = 0; j < n; ++j) rows::axpy(d[r * n + j], xs + r * k, k, task_dw + j * k);
-    }
+    for (int64_t t = 0; t < tasks; ++t)
+      rows::rank_update(d + t * per_task * n, xs + t * per_task * k, per_task, k, n, dw + t * n * k);
     g.weight = dwt.transpose(1, 2).contiguous();
     rows::tally(batch, k, n);
   }
@@ -400,10 +399,8 @@ TaskHeadsImpl::Grads TaskHeadsImpl::backward(const torch::Tensor& x_in, const to
     const float* ws = wt.data_ptr<float>();
     g.x = torch::zeros({batch, k});
     float* dx = g.x.data_ptr<float>();
-    for (int64_t r = 0; r < batch; ++r) {
-      const float* task_w = ws + (r / per_task) * n * k;
-      for (int64_t j = 0; j < n; ++j) rows::axpy(d[r * n + j], task_w + j * k, k, dx + r * k);
-    }
+    for (int64_t t = 0; t < tasks; ++t)
+      rows::rows_times(d + t * per_task * n, ws + t * n * k, per_task, k, n, dx + t * per_task * k);
     rows::tally(batch, k, n);
   }
   return g;

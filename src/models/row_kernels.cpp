@@ -82,18 +82,94 @@ __attribute__((target("avx2"))) void relu_sum_avx2(const float* s, const float* 
   for (; i < k; ++i) y[i] = std::max(s[i] + o[i], 0.0f);
 }
 
-__attribute__((target("avx2,fma"))) void axpy_avx2(float a, const float* x, int64_t k, float* y) {
-  const __m256 va = _mm256_set1_ps(a);
-  int64_t i = 0;
-  for (; i + 8 <= k; i += 8) _mm256_storeu_ps(y + i, _mm256_fmadd_ps(va, _mm256_loadu_ps(x + i), _mm256_loadu_ps(y + i)));
-  for (; i < k; ++i) y[i] = std::fma(a, x[i], y[i]);
+// rank_update for NJ (1..8) rows of w at once: NJ x IB accumulators, IB blocks of 8 columns, run over every row
+// r (IB blocks side by side keep the FMA units busy when NJ is small: each accumulator is a chain over r).
+template <int NJ, int IB>
+__attribute__((target("avx2,fma"))) int64_t rank_update_blocks(const float* dy, int64_t ldd, const float* x, int64_t rows,
+                                                               int64_t k, float* w, int64_t i) {
+  for (; i + 8 * IB <= k; i += 8 * IB) {
+    __m256 acc[IB][NJ];
+    for (int q = 0; q < IB; ++q)
+      for (int j = 0; j < NJ; ++j) acc[q][j] = _mm256_loadu_ps(w + j * k + i + 8 * q);
+    for (int64_t r = 0; r < rows; ++r) {
+      for (int q = 0; q < IB; ++q) {
+        const __m256 xv = _mm256_loadu_ps(x + r * k + i + 8 * q);
+        for (int j = 0; j < NJ; ++j) acc[q][j] = _mm256_fmadd_ps(_mm256_set1_ps(dy[r * ldd + j]), xv, acc[q][j]);
+      }
+    }
+    for (int q = 0; q < IB; ++q)
+      for (int j = 0; j < NJ; ++j) _mm256_storeu_ps(w + j * k + i + 8 * q, acc[q][j]);
+  }
+  return i;
+}
+
+template <int NJ, int IB>
+void rank_update_avx2(const float* dy, int64_t ldd, const float* x, int64_t rows, int64_t k, float* w) {
+  int64_t i = rank_update_blocks<NJ, IB>(dy, ldd, x, rows, k, w, 0);
+  if (IB > 1) i = rank_update_blocks<NJ, 1>(dy, ldd, x, rows, k, w, i);
+  for (; i < k; ++i)
+    for (int j = 0; j < NJ; ++j) {
+      float v = w[j * k + i];
+      for (int64_t r = 0; r < rows; ++r) v = std::fma(dy[r * ldd + j], x[r * k + i], v);
+      w[j * k + i] = v;
+    }
+}
+
+// Four blocks of 8 columns of a row side by side: each accumulator is a chain over the outputs j.
+__attribute__((target("avx2,fma"))) void rows_times_avx2(const float* dy, const float* w, int64_t rows, int64_t k,
+                                                         int64_t n, float* y) {
+  for (int64_t r = 0; r < rows; ++r, y += k, dy += n) {
+    int64_t i = 0;
+    for (; i + 32 <= k; i += 32) {
+      __m256 a0 = _mm256_loadu_ps(y + i), a1 = _mm256_loadu_ps(y + i + 8), a2 = _mm256_loadu_ps(y + i + 16),
+             a3 = _mm256_loadu_ps(y + i + 24);
+      for (int64_t j = 0; j < n; ++j) {
+        const __m256 d = _mm256_set1_ps(dy[j]);
+        const float* wj = w + j * k + i;
+        a0 = _mm256_fmadd_ps(d, _mm256_loadu_ps(wj), a0);
+        a1 = _mm256_fmadd_ps(d, _mm256_loadu_ps(wj + 8), a1);
+        a2 = _mm256_fmadd_ps(d, _mm256_loadu_ps(wj + 16), a2);
+        a3 = _mm256_fmadd_ps(d, _mm256_loadu_ps(wj + 24), a3);
+      }
+      _mm256_storeu_ps(y + i, a0);
+      _mm256_storeu_ps(y + i + 8, a1);
+      _mm256_storeu_ps(y + i + 16, a2);
+      _mm256_storeu_ps(y + i + 24, a3);
+    }
+    for (; i + 8 <= k; i += 8) {
+      __m256 acc = _mm256_loadu_ps(y + i);
+      for (int64_t j = 0; j < n; ++j) acc = _mm256_fmadd_ps(_mm256_set1_ps(dy[j]), _mm256_loadu_ps(w + j * k + i), acc);
+      _mm256_storeu_ps(y + i, acc);
+    }
+    for (; i < k; ++i) {
+      float v = y[i];
+      for (int64_t j = 0; j < n; ++j) v = std::fma(dy[j], w[j * k + i], v);
+      y[i] = v;
+    }
+  }
 }
 
 }  // namespace
 
-void axpy(float a, const float* x, int64_t k, float* y) {
-  if (has_avx2()) return axpy_avx2(a, x, k, y);
-  for (int64_t i = 0; i < k; ++i) y[i] = std::fma(a, x[i], y[i]);
+void rank_update(const float* dy, const float* x, int64_t rows, int64_t k, int64_t n, float* w) {
+  if (!has_avx2()) {
+    for (int64_t r = 0; r < rows; ++r)
+      for (int64_t j = 0; j < n; ++j)
+        for (int64_t i = 0; i < k; ++i) w[j * k + i] = std::fma(dy[r * n + j], x[r * k + i], w[j * k + i]);
+    return;
+  }
+  using Block = void (*)(const float*, int64_t, const float*, int64_t, int64_t, float*);
+  static constexpr Block blocks[8] = {rank_update_avx2<1, 4>, rank_update_avx2<2, 4>, rank_update_avx2<3, 2>,
+                                      rank_update_avx2<4, 2>, rank_update_avx2<5, 2>, rank_update_avx2<6, 2>,
+                                      rank_update_avx2<7, 1>, rank_update_avx2<8, 1>};
+  for (int64_t j = 0; j < n; j += 8) blocks[std::min<int64_t>(8, n - j) - 1](dy + j, n, x, rows, k, w + j * k);
+}
+
+void rows_times(const float* dy, const float* w, int64_t rows, int64_t k, int64_t n, float* y) {
+  if (has_avx2()) return rows_times_avx2(dy, w, rows, k, n, y);
+  for (int64_t r = 0; r < rows; ++r)
+    for (int64_t j = 0; j < n; ++j)
+      for (int64_t i = 0; i < k; ++i) y[r * k + i] = std::fma(dy[r * n + j], w[j * k + i], y[r * k + i]);
 }
 
 void affine_in_major(const float* x, const float* w, const float* b, int64_t k, int64_t n, float* y) {

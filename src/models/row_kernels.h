@@ -11,8 +11,12 @@ namespace msol::models::rows {
 void affine_in_major(const float* x, const float* w, const float* b, int64_t k, int64_t n, float* y);
 // y = b + W x for a weight stored [n, k] row-major (torch::nn::Linear's layout: outputs major).
 void affine_out_major(const float* x, const float* w, const float* b, int64_t k, int64_t n, float* y);
-// y += a x (k entries): the backward pass of the affine maps, one output at a time.
-void axpy(float a, const float* x, int64_t k, float* y);
+// The backward pass of the affine maps over `rows` rows at once. Each entry is a chain of fused multiply-adds in
+// the order of the rows r, then the outputs j (as y += dy[r, j] x per (r, j) would compute it), whatever the width:
+//   w [n, k] += dy^T x   for dy [rows, n], x [rows, k] (a weight's gradient, outputs major);
+//   y [rows, k] += dy w  for dy [rows, n], w [n, k]    (the inputs' gradient).
+void rank_update(const float* dy, const float* x, int64_t rows, int64_t k, int64_t n, float* w);
+void rows_times(const float* dy, const float* w, int64_t rows, int64_t k, int64_t n, float* y);
 // y = relu(s + o): the last hidden layer of the encoder from its state and option parts.
 void relu_sum(const float* s, const float* o, int64_t k, float* y);
 // In place: x becomes log_softmax(x) (x - max - log sum exp(x - max), as LibTorch computes it).

@@ -3,6 +3,7 @@
 // entropies up to float rounding, for training and every transfer set-up, several tasks, options and encoders.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <random>
 
 #include "algos/msol.h"
@@ -35,6 +36,32 @@ TEST(RowKernels, AffineMapsEqualADoubleSumForEveryWidthAndLayout) {
         }
         EXPECT_NEAR(in_major[size_t(j)], in, 1e-4) << "k " << k << " n " << n << " j " << j;
         EXPECT_NEAR(out_major[size_t(j)], out, 1e-4) << "k " << k << " n " << n << " j " << j;
+      }
+    }
+  }
+}
+
+TEST(RowKernels, GradientKernelsAreFusedMultiplyAddChainsOverRowsThenOutputsBitForBit) {
+  std::mt19937 rng(4);
+  std::normal_distribution<float> normal;
+  for (int64_t k : {1, 7, 8, 37, 64}) {
+    for (int64_t n : {1, 2, 6, 8, 9, 17}) {
+      for (int64_t rows : {1, 5, 15}) {
+        std::vector<float> dy(size_t(rows * n)), x(size_t(rows * k)), w(size_t(n * k)), y(size_t(rows * k));
+        for (auto* v : {&dy, &x, &w, &y})
+          for (float& e : *v) e = normal(rng);
+        std::vector<float> want_w = w, want_y = y, got_w = w, got_y = y;
+        for (int64_t r = 0; r < rows; ++r)
+          for (int64_t j = 0; j < n; ++j)
+            for (int64_t i = 0; i < k; ++i) {
+              const size_t at_w = size_t(j * k + i), at_y = size_t(r * k + i);
+              want_w[at_w] = std::fma(dy[size_t(r * n + j)], x[size_t(r * k + i)], want_w[at_w]);
+              want_y[at_y] = std::fma(dy[size_t(r * n + j)], w[size_t(j * k + i)], want_y[at_y]);
+            }
+        models::rows::rank_update(dy.data(), x.data(), rows, k, n, got_w.data());
+        models::rows::rows_times(dy.data(), w.data(), rows, k, n, got_y.data());
+        EXPECT_EQ(got_w, want_w) << "rank_update k " << k << " n " << n << " rows " << rows;
+        EXPECT_EQ(got_y, want_y) << "rows_times k " << k << " n " << n << " rows " << rows;
       }
     }
   }
