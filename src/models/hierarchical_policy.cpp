@@ -305,8 +305,61 @@ void EncoderImpl::copy_master_view(EncoderImpl& from) {
   }
 }
 
+namespace {
+
+// relu(state_part + option_part.index_select(0, option)) as one node of float loops: the tensor expression's values
+// and gradients bit for bit (the option rows' gradient summed in row order, as index_add_ does), without its six
+// operations, the gathered [B, F] copy, and index_add_'s one kernel call per row (perf: 3-5% of a PPO update).
+class FeaturesNode : public torch::autograd::Function<FeaturesNode> {
+ public:
+  static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& state_part, const torch::Tensor& option_part,
+                               const torch::Tensor& option) {
+    const torch::Tensor s = state_part.contiguous(), o = option_part.contiguous(), z = option.contiguous();
+    const int64_t rows = s.size(0), width = s.size(1), options = o.size(0);
+    const int64_t* zs = z.data_ptr<int64_t>();
+    for (int64_t r = 0; r < rows; ++r)
+      if (zs[r] < 0 || zs[r] >= options)
+        throw std::out_of_range(fmt::format("features: row {} has option {}, outside 0..{}", r, zs[r], options - 1));
+    torch::Tensor out = torch::empty({rows, width});
+    const float *sp = s.data_ptr<float>(), *op = o.data_ptr<float>();
+    float* y = out.data_ptr<float>();
+    for (int64_t r = 0; r < rows; ++r) rows::relu_sum(sp + r * width, op + zs[r] * width, width, y + r * width);
+    ctx->save_for_backward({out, z});
+    ctx->saved_data["options"] = options;
+    return out;
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grad_out) {
+    const variable_list saved = ctx->get_saved_variables();
+    const torch::Tensor& out = saved[0];
+    const int64_t rows = out.size(0), width = out.size(1), options = ctx->saved_data["options"].toInt();
+    const torch::Tensor g = grad_out[0].contiguous();
+    const float *gp = g.data_ptr<float>(), *y = out.data_ptr<float>();
+    const int64_t* zs = saved[1].data_ptr<int64_t>();
+    // threshold_backward: the gradient where the output is positive; both addends receive it.
+    torch::Tensor d_state = torch::empty({rows, width});
+    float* ds = d_state.data_ptr<float>();
+    rows::relu_grad(y, gp, rows * width, ds);
+    torch::Tensor d_option;
+    if (ctx->needs_input_grad(1)) {
+      d_option = torch::zeros({options, width});
+      float* dop = d_option.data_ptr<float>();
+      for (int64_t r = 0; r < rows; ++r) rows::add(ds + r * width, width, dop + zs[r] * width);
+    }
+    return {ctx->needs_input_grad(0) ? d_state : torch::Tensor(), d_option, torch::Tensor()};
+  }
+};
+
+}  // namespace
+
 torch::Tensor EncoderImpl::features(const EncodedState& enc, const torch::Tensor& option) {
-  return torch::relu(enc.state_part + enc.option_part.index_select(0, option));
+  const torch::Tensor& s = enc.state_part;
+  const torch::Tensor& o = enc.option_part;
+  const bool plain = s.dim() == 2 && o.dim() == 2 && s.size(1) == o.size(1) && s.scalar_type() == torch::kFloat &&
+                     o.scalar_type() == torch::kFloat && option.dim() == 1 && option.scalar_type() == torch::kInt64 &&
+                     option.size(0) == s.size(0);
+  if (!plain) return torch::relu(s + o.index_select(0, option));
+  return FeaturesNode::apply(s, o, option);
 }
 
 TaskHeadsImpl::TaskHeadsImpl(int tasks, int in, int out, double gain) : gain_(gain) {

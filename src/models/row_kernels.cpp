@@ -149,6 +149,21 @@ __attribute__((target("avx2,fma"))) void rows_times_avx2(const float* dy, const 
   }
 }
 
+
+__attribute__((target("avx2"))) void relu_grad_avx2(const float* y, const float* g, int64_t k, float* d) {
+  const __m256 zero = _mm256_setzero_ps();
+  int64_t i = 0;
+  for (; i + 8 <= k; i += 8)
+    _mm256_storeu_ps(d + i, _mm256_and_ps(_mm256_cmp_ps(_mm256_loadu_ps(y + i), zero, _CMP_GT_OQ), _mm256_loadu_ps(g + i)));
+  for (; i < k; ++i) d[i] = y[i] > 0.0f ? g[i] : 0.0f;
+}
+
+__attribute__((target("avx2"))) void add_avx2(const float* x, int64_t k, float* y) {
+  int64_t i = 0;
+  for (; i + 8 <= k; i += 8) _mm256_storeu_ps(y + i, _mm256_add_ps(_mm256_loadu_ps(y + i), _mm256_loadu_ps(x + i)));
+  for (; i < k; ++i) y[i] = y[i] + x[i];
+}
+
 }  // namespace
 
 void rank_update(const float* dy, const float* x, int64_t rows, int64_t k, int64_t n, float* w) {
@@ -183,6 +198,16 @@ void affine_out_major(const float* x, const float* w, const float* b, int64_t k,
 void relu_sum(const float* s, const float* o, int64_t k, float* y) {
   if (has_avx2()) return relu_sum_avx2(s, o, k, y);
   for (int64_t i = 0; i < k; ++i) y[i] = std::max(s[i] + o[i], 0.0f);
+}
+
+void relu_grad(const float* y, const float* g, int64_t k, float* d) {
+  if (has_avx2()) return relu_grad_avx2(y, g, k, d);
+  for (int64_t i = 0; i < k; ++i) d[i] = y[i] > 0.0f ? g[i] : 0.0f;
+}
+
+void add(const float* x, int64_t k, float* y) {
+  if (has_avx2()) return add_avx2(x, k, y);
+  for (int64_t i = 0; i < k; ++i) y[i] = y[i] + x[i];
 }
 
 void log_softmax(float* x, int64_t n) {

@@ -19,6 +19,10 @@ void rank_update(const float* dy, const float* x, int64_t rows, int64_t k, int64
 void rows_times(const float* dy, const float* w, int64_t rows, int64_t k, int64_t n, float* y);
 // y = relu(s + o): the last hidden layer of the encoder from its state and option parts.
 void relu_sum(const float* s, const float* o, int64_t k, float* y);
+// Its backward: d = g where y > 0, else 0 (what threshold_backward gives).
+void relu_grad(const float* y, const float* g, int64_t k, float* d);
+// y += x.
+void add(const float* x, int64_t k, float* y);
 // In place: x becomes log_softmax(x) (x - max - log sum exp(x - max), as LibTorch computes it).
 void log_softmax(float* x, int64_t n);
 // One category by inverse CDF, exactly as models::sample_categorical: the number of cumulative

@@ -149,4 +149,34 @@ TEST(EncoderLayers, StaleTablesAreNotOfferedAndUncoveredStatesAreRefused) {
 }
 
 }  // namespace
+TEST(EncoderFeatures, TheFusedNodeGivesTheTensorExpressionsValuesAndGradientsBitForBit) {
+  torch::manual_seed(31);
+  const int64_t rows = 57, width = 37, options = 5;  // widths off the 8-lane blocks
+  for (const bool option_grad : {true, false}) {
+    const torch::Tensor state = torch::randn({rows, width}), option_part = torch::randn({options, width});
+    const torch::Tensor option = torch::randint(0, options, {rows}, torch::kInt64);  // options repeat across rows
+    const torch::Tensor upstream = torch::randn({rows, width});
+    auto leaves = [&]() {
+      return std::pair{state.clone().set_requires_grad(true), option_part.clone().set_requires_grad(option_grad)};
+    };
+    auto [ws, wo] = leaves();
+    const torch::Tensor want = torch::relu(ws + wo.index_select(0, option));
+    (want * upstream).sum().backward();
+    auto [gs, go] = leaves();
+    const torch::Tensor got = models::EncoderImpl::features(models::EncodedState{gs, go}, option);
+    (got * upstream).sum().backward();
+    EXPECT_TRUE(torch::equal(got, want));
+    EXPECT_GT((want == 0).sum().item<int64_t>(), 0);  // the relu's zero side is exercised
+    EXPECT_TRUE(torch::equal(gs.grad(), ws.grad()));
+    if (option_grad) {
+      EXPECT_TRUE(torch::equal(go.grad(), wo.grad()));
+    } else {
+      EXPECT_FALSE(go.grad().defined());
+    }
+  }
+  const torch::Tensor bad = torch::full({rows}, options, torch::kInt64);
+  EXPECT_THROW(models::EncoderImpl::features(models::EncodedState{torch::randn({rows, width}), torch::randn({options, width})}, bad),
+               std::out_of_range);
+}
+
 }  // namespace msol
