@@ -141,13 +141,10 @@ at::Tensor addmm(const at::Tensor& bias, const at::Tensor& a, const at::Tensor& 
 }
 
 const at::Tensor& KeptInMajor::of(const at::Tensor& weight) {
-  if (!in_major_.defined() || !storage_.is_alias_of(weight.storage()) || data_ != weight.data_ptr() ||
-      version_ != weight._version()) {
+  if (!in_major_.defined() || !stamp_.holds({weight})) {
     torch::NoGradGuard no_grad;
     in_major_ = weight.t().contiguous();
-    storage_ = weight.storage();
-    data_ = weight.data_ptr();
-    version_ = weight._version();
+    stamp_.take({weight});
   }
   return in_major_;
 }

@@ -15,6 +15,8 @@
 
 #include <cstdint>
 
+#include "models/parameter_stamp.h"
+
 namespace msol::models::gemm {
 
 // a [M, K] x b [K, N] (float, CPU). Either operand may be a transposed view of a contiguous matrix.
@@ -24,18 +26,15 @@ at::Tensor& mm_out(at::Tensor& c, const at::Tensor& a, const at::Tensor& b);
 // bias [N] (added to every row) + a x b, as torch::addmm(bias, a, b).
 at::Tensor addmm(const at::Tensor& bias, const at::Tensor& a, const at::Tensor& b);
 
-// A weight stored [out, in] (torch::nn::Linear's layout) copied to [in, out], kept while the weight keeps its
-// storage, offset and version (every in-place change, an optimiser step included, bumps the version). The
-// weight's storage is held, so a new storage cannot take its address.
+// A weight stored [out, in] (torch::nn::Linear's layout) copied to [in, out], kept while the weight is unchanged
+// (models/parameter_stamp.h).
 class KeptInMajor {
  public:
   const at::Tensor& of(const at::Tensor& weight);
 
  private:
   at::Tensor in_major_;
-  c10::Storage storage_;
-  const void* data_ = nullptr;
-  int64_t version_ = -1;
+  ParameterStamp stamp_;
 };
 
 // bias + x W^T for a weight W stored [out, in], as torch::addmm(bias, x, W.t()). oneDNN multiplies fewer than 16

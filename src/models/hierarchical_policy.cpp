@@ -202,20 +202,17 @@ torch::Tensor EncoderImpl::state_part_node(const torch::Tensor& obs, const Encod
 }
 
 torch::Tensor EncoderImpl::option_part() {
-  // Without autograd the vectors are kept while the three parameters they read keep their storage and version
-  // stamps (every in-place change bumps them: optimiser steps, copies; a load may swap the storage): a rollout
-  // computes them once, not per step.
+  // Without autograd the vectors are kept while the three parameters they read are unchanged
+  // (models/parameter_stamp.h): a rollout computes them once, not per step.
   const bool no_grad = !torch::GradMode::is_enabled();
-  const std::array<const torch::Tensor*, 3> read{&option_embed_->weight, &option_embed_->bias, &last_option_weight_};
-  std::array<std::pair<const void*, int64_t>, 3> versions;
-  for (size_t i = 0; i < read.size(); ++i) versions[i] = {read[i]->data_ptr(), read[i]->_version()};
-  if (no_grad && kept_option_part_.defined() && versions == kept_option_versions_) return kept_option_part_;
+  const std::array<torch::Tensor, 3> read{option_embed_->weight, option_embed_->bias, last_option_weight_};
+  if (no_grad && kept_option_part_.defined() && kept_option_stamp_.holds(read)) return kept_option_part_;
   // Row z is E onehot(z) + b_E; the last row (no option) is b_E alone.
   torch::Tensor embed = torch::cat({option_embed_->weight.t() + option_embed_->bias, option_embed_->bias.unsqueeze(0)}, 0);
   torch::Tensor out = torch::mm(embed, last_option_weight_.t());
   if (no_grad) {
     kept_option_part_ = out;
-    kept_option_versions_ = versions;
+    kept_option_stamp_.take(read);
   }
   return out;
 }

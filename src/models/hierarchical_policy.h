@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "models/gemm.h"
+#include "models/parameter_stamp.h"
 
 namespace msol::models {
 
@@ -108,8 +109,8 @@ class EncoderImpl : public torch::nn::Module {
   torch::nn::Linear second_{nullptr};
   torch::nn::Linear option_embed_{nullptr};  // onehot(z) -> option_embed
   torch::Tensor last_state_weight_, last_option_weight_, last_bias_;
-  torch::Tensor kept_option_part_;                // option_part() without autograd, while the versions below hold
-  std::array<std::pair<const void*, int64_t>, 3> kept_option_versions_{};
+  torch::Tensor kept_option_part_;  // option_part() without autograd, while its parameters are unchanged
+  ParameterStamp kept_option_stamp_;
   // The one-hot encoder's state layers' weights as [in, out] for products of few rows (models/gemm.h,
   // gemm::linear): second, last_state.
   std::array<gemm::KeptInMajor, 2> kept_in_major_;

@@ -6,25 +6,6 @@
 
 namespace msol::models {
 
-StateTableCache::Stamp StateTableCache::stamp_of(EncoderImpl& encoder) {
-  Stamp s;
-  for (const torch::Tensor& p : encoder.parameters()) {
-    s.params.push_back(p);
-    s.data.push_back(p.data_ptr());
-    s.versions.push_back(p._version());
-  }
-  return s;
-}
-
-bool StateTableCache::unchanged(const Stamp& before, const Stamp& now) {
-  if (before.params.size() != now.params.size()) return false;
-  for (size_t i = 0; i < now.params.size(); ++i)
-    if (!before.params[i].is_same(now.params[i]) || before.data[i] != now.data[i] ||
-        before.versions[i] != now.versions[i])
-      return false;
-  return true;
-}
-
 size_t StateTableCache::fit(const HierarchicalPolicyImpl& policy) {
   const size_t encoders = size_t(policy.num_encoders());
   tables_.per_encoder.resize(encoders);
@@ -36,11 +17,11 @@ size_t StateTableCache::fit(const HierarchicalPolicyImpl& policy) {
 
 bool StateTableCache::refresh(HierarchicalPolicyImpl& policy, size_t e) {
   EncoderImpl& encoder = *policy.encoder(int(e));
-  Stamp now = stamp_of(encoder);
-  if (!partial_[e] && tables_.per_encoder[e].state_part.defined() && unchanged(stamps_[e], now)) return false;
+  const std::vector<torch::Tensor> params = encoder.parameters();
+  if (!partial_[e] && tables_.per_encoder[e].state_part.defined() && stamps_[e].holds(params)) return false;
   tables_.layers[e] = StateLayers{};
   tables_.per_encoder[e] = encoder.forward_all_states(encoder.trained() ? &tables_.layers[e] : nullptr);
-  stamps_[e] = std::move(now);
+  stamps_[e].take(params);
   partial_[e] = false;
   return true;
 }
@@ -74,7 +55,7 @@ void StateTableCache::start_lazy(HierarchicalPolicyImpl& policy) {
     tables_.per_encoder[e] = EncodedState{torch::empty({rows, c.features}), encoder.option_part()};
     tables_.layers[e] = encoder.trained() ? StateLayers{torch::empty({rows, c.hidden}), c.hidden2 > 0 ? torch::empty({rows, c.hidden2}) : torch::Tensor()}
                                           : StateLayers{};
-    stamps_[e] = stamp_of(encoder);
+    stamps_[e].take(encoder.parameters());
     partial_[e] = true;
   }
   tables_.covered.assign(keyed ? 0 : size_t(c.obs_dim), 0);
@@ -140,7 +121,7 @@ void StateTableCache::grow(int64_t rows) {
 const StateTables* StateTableCache::current(HierarchicalPolicyImpl& policy) const {
   if (tables_.per_encoder.empty() || size_t(policy.num_encoders()) != tables_.per_encoder.size()) return nullptr;
   for (size_t e = 0; e < tables_.per_encoder.size(); ++e)
-    if (!tables_.per_encoder[e].state_part.defined() || !unchanged(stamps_[e], stamp_of(*policy.encoder(int(e)))))
+    if (!tables_.per_encoder[e].state_part.defined() || !stamps_[e].holds(policy.encoder(int(e))->parameters()))
       return nullptr;
   return &tables_;
 }

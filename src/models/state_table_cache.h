@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "models/hierarchical_policy.h"
+#include "models/parameter_stamp.h"
 
 namespace msol::models {
 
@@ -35,13 +36,6 @@ class StateTableCache {
   const StateTables* current(HierarchicalPolicyImpl& policy) const;
 
  private:
-  struct Stamp {
-    std::vector<torch::Tensor> params;
-    std::vector<const void*> data;  // storage (a checkpoint load may swap it)
-    std::vector<int64_t> versions;
-  };
-  static Stamp stamp_of(EncoderImpl& encoder);
-  static bool unchanged(const Stamp& before, const Stamp& now);
   size_t fit(const HierarchicalPolicyImpl& policy);  // one entry per encoder; returns their number
   // Brings encoder e's whole table up to date unless it is current (false: it was current).
   bool refresh(HierarchicalPolicyImpl& policy, size_t e);
@@ -49,7 +43,7 @@ class StateTableCache {
   static constexpr int64_t kFirstKeyedRows = 16;
   int64_t keyed_rows_ = kFirstKeyedRows;  // the keyed tables' size so far (a rollout starts with the last one's)
   StateTables tables_;
-  std::vector<Stamp> stamps_;
+  std::vector<ParameterStamp> stamps_;  // per encoder: its parameters when its table was computed
   std::vector<bool> partial_;   // the encoder's table is a lazy one (not a whole table)
   HierarchicalPolicyImpl* lazy_policy_ = nullptr;
 };
