@@ -4,9 +4,9 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <string>
 #include <optional>
 #include <stdexcept>
+#include <string>
 
 #include "algos/stage_clock.h"
 
@@ -180,8 +180,8 @@ class PpoLossNode : public torch::autograd::Function<PpoLossNode> {
       const float unclipped = rho * adv[i], in_range = rho >= lo && rho <= hi ? 1.0f : 0.0f;
       const float clipped_term = std::min(std::max(rho, lo), hi) * adv[i];
       surrogate += double(w[i]) * double(std::min(unclipped, clipped_term));
-      // min's gradient goes to the smaller side (half to each on a tie); the clipped side's passes clip inside
-      // [lo, hi]. Both sides are A rho' with rho' = rho d(ln pi).
+      // min's gradient goes to the smaller side (half to each on a tie), and the clipped side's passes the clip only
+      // inside [lo, hi]; either side is A rho, and d rho / d ln pi = rho.
       const float side = unclipped < clipped_term   ? 1.0f
                          : unclipped > clipped_term ? in_range
                                                     : 0.5f + 0.5f * in_range;

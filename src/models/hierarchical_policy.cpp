@@ -306,7 +306,8 @@ namespace {
 
 // relu(state_part + option_part.index_select(0, option)) as one node of float loops: the tensor expression's values
 // and gradients bit for bit (the option rows' gradient summed in row order, as index_add_ does), without its six
-// operations, the gathered [B, F] copy, and index_add_'s one kernel call per row (perf: 3-5% of a PPO update).
+// operations, the gathered [B, F] copy, and index_add_'s one kernel call per row (measured: 2% of PPO-MSOL's time,
+// 5% of Taxi MSOL's).
 class FeaturesNode : public torch::autograd::Function<FeaturesNode> {
  public:
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& state_part, const torch::Tensor& option_part,
