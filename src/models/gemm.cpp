@@ -141,7 +141,7 @@ at::Tensor addmm(const at::Tensor& bias, const at::Tensor& a, const at::Tensor& 
 }
 
 const at::Tensor& KeptInMajor::of(const at::Tensor& weight) {
-  if (!in_major_.defined() || !stamp_.holds({weight})) {
+  if (!stamp_.holds({weight})) {  // holds only after a take, which sets in_major_
     torch::NoGradGuard no_grad;
     in_major_ = weight.t().contiguous();
     stamp_.take({weight});

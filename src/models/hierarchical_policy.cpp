@@ -206,7 +206,7 @@ torch::Tensor EncoderImpl::option_part() {
   // (models/parameter_stamp.h): a rollout computes them once, not per step.
   const bool no_grad = !torch::GradMode::is_enabled();
   const std::array<torch::Tensor, 3> read{option_embed_->weight, option_embed_->bias, last_option_weight_};
-  if (no_grad && kept_option_part_.defined() && kept_option_stamp_.holds(read)) return kept_option_part_;
+  if (no_grad && kept_option_stamp_.holds(read)) return kept_option_part_;  // holds only after the take below
   // Row z is E onehot(z) + b_E; the last row (no option) is b_E alone.
   torch::Tensor embed = torch::cat({option_embed_->weight.t() + option_embed_->bias, option_embed_->bias.unsqueeze(0)}, 0);
   torch::Tensor out = torch::mm(embed, last_option_weight_.t());
