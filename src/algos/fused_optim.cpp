@@ -5,6 +5,8 @@
 // they use is found once, on probe values, and mirrored; if neither matches, torch steps.
 #include "algos/fused_optim.h"
 
+#include "models/simd.h"
+
 #include <optional>
 
 #include <c10/util/string_utils.h>
@@ -62,17 +64,42 @@ __attribute__((target("avx2,fma"))) void step_avx2(float* w, float* sq, const fl
   for (; i < n; ++i) step_one<kFused>(w, sq, g, i, s);
 }
 
-void step_parameter(float* w, float* sq, const float* g, int64_t n, const Scalars& s, bool fused) {
-  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) {
-    if (fused)
-      step_avx2<true>(w, sq, g, n, s);
-    else
-      step_avx2<false>(w, sq, g, n, s);
-  } else if (fused) {
-    for (int64_t i = 0; i < n; ++i) step_one<true>(w, sq, g, i, s);
-  } else {
-    for (int64_t i = 0; i < n; ++i) step_one<false>(w, sq, g, i, s);
+// sqrt of all 16 lanes. The mask form (every lane selected) is the same instruction: GCC 12 warns that the
+// unmasked _mm512_sqrt_ps's undefined pass-through may be used uninitialised.
+__attribute__((target("avx512f"))) inline __m512 sqrt16(__m512 v) { return _mm512_mask_sqrt_ps(v, __mmask16(0xFFFF), v); }
+
+// The same on 16 elements at a time (sqrt and div are most of the pass: twice the width, 0.6 of the time).
+template <bool kFused>
+__attribute__((target("avx512f"))) void step_avx512(float* w, float* sq, const float* g, int64_t n, Scalars s) {
+  const __m512 alpha = _mm512_set1_ps(s.alpha), rest = _mm512_set1_ps(s.rest), eps = _mm512_set1_ps(s.eps),
+               step = _mm512_set1_ps(s.step), clip = _mm512_set1_ps(s.clip);
+  const bool clipped = s.clip != 1.0f;
+  int64_t i = 0;
+  for (; i + 16 <= n; i += 16) {
+    __m512 gc = _mm512_loadu_ps(g + i);
+    if (clipped) gc = _mm512_mul_ps(gc, clip);
+    const __m512 decayed = _mm512_mul_ps(_mm512_loadu_ps(sq + i), alpha);
+    const __m512 v = kFused ? _mm512_fmadd_ps(_mm512_mul_ps(rest, gc), gc, decayed)
+                            : _mm512_add_ps(decayed, _mm512_mul_ps(_mm512_mul_ps(rest, gc), gc));
+    _mm512_storeu_ps(sq + i, v);
+    const __m512 avg = _mm512_add_ps(sqrt16(v), eps);
+    _mm512_storeu_ps(w + i, _mm512_add_ps(_mm512_loadu_ps(w + i), _mm512_div_ps(_mm512_mul_ps(step, gc), avg)));
   }
+  for (; i < n; ++i) step_one<kFused>(w, sq, g, i, s);
+}
+
+template <bool kFused>
+void step_parameter(float* w, float* sq, const float* g, int64_t n, const Scalars& s) {
+  switch (simd::level()) {
+    case simd::Level::Avx512: return step_avx512<kFused>(w, sq, g, n, s);
+    case simd::Level::Avx2: return step_avx2<kFused>(w, sq, g, n, s);
+    case simd::Level::Scalar: break;
+  }
+  for (int64_t i = 0; i < n; ++i) step_one<kFused>(w, sq, g, i, s);
+}
+
+void step_parameter(float* w, float* sq, const float* g, int64_t n, const Scalars& s, bool fused) {
+  fused ? step_parameter<true>(w, sq, g, n, s) : step_parameter<false>(w, sq, g, n, s);
 }
 
 __attribute__((target("fma"))) float fma_of(float a, float b, float c) { return __builtin_fmaf(a, b, c); }
@@ -351,11 +378,35 @@ __attribute__((target("avx2,fma"))) void adam_avx2(float* w, float* m, float* v,
 }
 
 template <bool kAddFused, bool kMulFused>
+__attribute__((target("avx512f"))) void adam_avx512(float* w, float* m, float* v, const float* g, int64_t n,
+                                                     AdamScalars s) {
+  const __m512 beta1 = _mm512_set1_ps(s.beta1), rest1 = _mm512_set1_ps(s.rest1), beta2 = _mm512_set1_ps(s.beta2),
+               rest2 = _mm512_set1_ps(s.rest2), root_bc2 = _mm512_set1_ps(s.root_bc2), eps = _mm512_set1_ps(s.eps),
+               step = _mm512_set1_ps(s.step), clip = _mm512_set1_ps(s.clip);
+  int64_t i = 0;
+  for (; i + 16 <= n; i += 16) {
+    const __m512 gi = _mm512_mul_ps(_mm512_loadu_ps(g + i), clip);
+    const __m512 md = _mm512_mul_ps(_mm512_loadu_ps(m + i), beta1);
+    const __m512 mi = kAddFused ? _mm512_fmadd_ps(gi, rest1, md) : _mm512_add_ps(md, _mm512_mul_ps(rest1, gi));
+    const __m512 vd = _mm512_mul_ps(_mm512_loadu_ps(v + i), beta2);
+    const __m512 vi = kMulFused ? _mm512_fmadd_ps(_mm512_mul_ps(rest2, gi), gi, vd)
+                                : _mm512_add_ps(vd, _mm512_mul_ps(_mm512_mul_ps(rest2, gi), gi));
+    _mm512_storeu_ps(m + i, mi);
+    _mm512_storeu_ps(v + i, vi);
+    const __m512 denom = _mm512_add_ps(_mm512_div_ps(sqrt16(vi), root_bc2), eps);
+    _mm512_storeu_ps(w + i, _mm512_add_ps(_mm512_loadu_ps(w + i), _mm512_div_ps(_mm512_mul_ps(step, mi), denom)));
+  }
+  for (; i < n; ++i) adam_one<kAddFused, kMulFused>(w, m, v, g, i, s);
+}
+
+template <bool kAddFused, bool kMulFused>
 void adam_parameter(float* w, float* m, float* v, const float* g, int64_t n, const AdamScalars& s) {
-  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
-    adam_avx2<kAddFused, kMulFused>(w, m, v, g, n, s);
-  else
-    for (int64_t i = 0; i < n; ++i) adam_one<kAddFused, kMulFused>(w, m, v, g, i, s);
+  switch (simd::level()) {
+    case simd::Level::Avx512: return adam_avx512<kAddFused, kMulFused>(w, m, v, g, n, s);
+    case simd::Level::Avx2: return adam_avx2<kAddFused, kMulFused>(w, m, v, g, n, s);
+    case simd::Level::Scalar: break;
+  }
+  for (int64_t i = 0; i < n; ++i) adam_one<kAddFused, kMulFused>(w, m, v, g, i, s);
 }
 
 bool fusable(const torch::optim::AdamOptions& o) { return o.weight_decay() == 0.0 && !o.amsgrad(); }

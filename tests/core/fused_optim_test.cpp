@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "algos/fused_optim.h"
+#include "models/simd.h"
 
 namespace {
 
@@ -45,27 +46,42 @@ struct Twins {
 
 const auto kPaperOptions = torch::optim::RMSpropOptions(1e-3).alpha(0.99).eps(5e-5);
 
-TEST(FusedRmsprop, StepsBitForBitAsTorchRmspropOverManyStepsWithTheSameState) {
-  Twins<> t(1, kPaperOptions);
-  torch::manual_seed(2);
-  for (int step = 0; step < 30; ++step) {
-    // Gradients of very different scales, some exactly zero.
-    t.give_gradients([&](const torch::Tensor& p) {
-      return torch::randn_like(p) * std::pow(10.0, step % 7 - 3) * (torch::rand_like(p) > 0.1).to(torch::kFloat);
-    });
-    t.fused.step();
-    t.reference.step();
-    t.expect_equal_parameters(step);
+// Runs body once at every vector width this processor has (models/simd.h: scalar, AVX2, AVX-512), then restores
+// the level: each width must give torch's values bit for bit.
+template <class F>
+void at_every_width(F body) {
+  const msol::simd::Level before = msol::simd::level();
+  for (int l = 0; l <= int(msol::simd::supported()); ++l) {
+    msol::simd::limit(msol::simd::Level(l));
+    SCOPED_TRACE(msol::simd::name(msol::simd::Level(l)));
+    body();
   }
-  ASSERT_EQ(t.fused.state().size(), t.reference.state().size());
-  for (size_t i = 0; i < t.fused_params.size(); ++i) {
-    const auto& a = static_cast<torch::optim::RMSpropParamState&>(
-        *t.fused.state().at(c10::guts::to_string(t.fused_params[i].unsafeGetTensorImpl())));
-    const auto& b = static_cast<torch::optim::RMSpropParamState&>(
-        *t.reference.state().at(c10::guts::to_string(t.torch_params[i].unsafeGetTensorImpl())));
-    EXPECT_EQ(a.step(), b.step());
-    EXPECT_TRUE(torch::equal(a.square_avg(), b.square_avg())) << "square_avg " << i;
-  }
+  msol::simd::limit(before);
+}
+
+TEST(FusedRmsprop, StepsBitForBitAsTorchRmspropOverManyStepsWithTheSameStateAtEveryVectorWidth) {
+  at_every_width([] {
+    Twins<> t(1, kPaperOptions);
+    torch::manual_seed(2);
+    for (int step = 0; step < 30; ++step) {
+      // Gradients of very different scales, some exactly zero.
+      t.give_gradients([&](const torch::Tensor& p) {
+        return torch::randn_like(p) * std::pow(10.0, step % 7 - 3) * (torch::rand_like(p) > 0.1).to(torch::kFloat);
+      });
+      t.fused.step();
+      t.reference.step();
+      t.expect_equal_parameters(step);
+    }
+    ASSERT_EQ(t.fused.state().size(), t.reference.state().size());
+    for (size_t i = 0; i < t.fused_params.size(); ++i) {
+      const auto& a = static_cast<torch::optim::RMSpropParamState&>(
+          *t.fused.state().at(c10::guts::to_string(t.fused_params[i].unsafeGetTensorImpl())));
+      const auto& b = static_cast<torch::optim::RMSpropParamState&>(
+          *t.reference.state().at(c10::guts::to_string(t.torch_params[i].unsafeGetTensorImpl())));
+      EXPECT_EQ(a.step(), b.step());
+      EXPECT_TRUE(torch::equal(a.square_avg(), b.square_avg())) << "square_avg " << i;
+    }
+  });
 }
 
 // clip_and_step against clip_grad_norm_ and then torch's step, with norms far above and far below the bound of
@@ -87,10 +103,12 @@ void expect_clip_and_step_as_torch(T& t) {
   at::set_num_threads(threads);
 }
 
-TEST(FusedRmsprop, ClipAndStepEqualsClipGradNormThenStepBitForBitWithAndWithoutClipping) {
-  Twins<> t(4, kPaperOptions);
-  torch::manual_seed(5);
-  expect_clip_and_step_as_torch(t);
+TEST(FusedRmsprop, ClipAndStepEqualsClipGradNormThenStepBitForBitWithAndWithoutClippingAtEveryVectorWidth) {
+  at_every_width([] {
+    Twins<> t(4, kPaperOptions);
+    torch::manual_seed(5);
+    expect_clip_and_step_as_torch(t);
+  });
 }
 
 TEST(FusedRmsprop, ReleasedGradientsAreWrittenAfreshByTheNextBackwardPass) {
@@ -102,36 +120,40 @@ TEST(FusedRmsprop, ReleasedGradientsAreWrittenAfreshByTheNextBackwardPass) {
   EXPECT_TRUE(torch::equal(w.grad(), torch::full({3}, 3.0f)));
 }
 
-TEST(FusedAdam, StepsBitForBitAsTorchAdamOverManyStepsWithTheSameState) {
+TEST(FusedAdam, StepsBitForBitAsTorchAdamOverManyStepsWithTheSameStateAtEveryVectorWidth) {
   using AdamTwins = Twins<msol::algos::FusedAdam, torch::optim::Adam, torch::optim::AdamOptions>;
-  for (const double eps : {1e-5, 1e-8}) {  // MLSH's and MSOL-PPO's
-    AdamTwins t(6, torch::optim::AdamOptions(3e-4).eps(eps));
-    torch::manual_seed(7);
-    for (int step = 0; step < 30; ++step) {
-      t.give_gradients([&](const torch::Tensor& p) {
-        return torch::randn_like(p) * std::pow(10.0, step % 5 - 2) * (torch::rand_like(p) > 0.1).to(torch::kFloat);
-      });
-      t.fused.step();
-      t.reference.step();
-      t.expect_equal_parameters(step);
+  at_every_width([] {
+    for (const double eps : {1e-5, 1e-8}) {  // MLSH's and MSOL-PPO's
+      AdamTwins t(6, torch::optim::AdamOptions(3e-4).eps(eps));
+      torch::manual_seed(7);
+      for (int step = 0; step < 30; ++step) {
+        t.give_gradients([&](const torch::Tensor& p) {
+          return torch::randn_like(p) * std::pow(10.0, step % 5 - 2) * (torch::rand_like(p) > 0.1).to(torch::kFloat);
+        });
+        t.fused.step();
+        t.reference.step();
+        t.expect_equal_parameters(step);
+      }
+      for (size_t i = 0; i < t.fused_params.size(); ++i) {
+        const auto& a = static_cast<torch::optim::AdamParamState&>(
+            *t.fused.state().at(c10::guts::to_string(t.fused_params[i].unsafeGetTensorImpl())));
+        const auto& b = static_cast<torch::optim::AdamParamState&>(
+            *t.reference.state().at(c10::guts::to_string(t.torch_params[i].unsafeGetTensorImpl())));
+        EXPECT_EQ(a.step(), b.step());
+        EXPECT_TRUE(torch::equal(a.exp_avg(), b.exp_avg())) << "exp_avg " << i;
+        EXPECT_TRUE(torch::equal(a.exp_avg_sq(), b.exp_avg_sq())) << "exp_avg_sq " << i;
+      }
     }
-    for (size_t i = 0; i < t.fused_params.size(); ++i) {
-      const auto& a = static_cast<torch::optim::AdamParamState&>(
-          *t.fused.state().at(c10::guts::to_string(t.fused_params[i].unsafeGetTensorImpl())));
-      const auto& b = static_cast<torch::optim::AdamParamState&>(
-          *t.reference.state().at(c10::guts::to_string(t.torch_params[i].unsafeGetTensorImpl())));
-      EXPECT_EQ(a.step(), b.step());
-      EXPECT_TRUE(torch::equal(a.exp_avg(), b.exp_avg())) << "exp_avg " << i;
-      EXPECT_TRUE(torch::equal(a.exp_avg_sq(), b.exp_avg_sq())) << "exp_avg_sq " << i;
-    }
-  }
+  });
 }
 
-TEST(FusedAdam, ClipAndStepEqualsClipGradNormThenStepBitForBitWithAndWithoutClipping) {
+TEST(FusedAdam, ClipAndStepEqualsClipGradNormThenStepBitForBitWithAndWithoutClippingAtEveryVectorWidth) {
   using AdamTwins = Twins<msol::algos::FusedAdam, torch::optim::Adam, torch::optim::AdamOptions>;
-  AdamTwins t(8, torch::optim::AdamOptions(3e-4).eps(1e-8));
-  torch::manual_seed(9);
-  expect_clip_and_step_as_torch(t);
+  at_every_width([] {
+    AdamTwins t(8, torch::optim::AdamOptions(3e-4).eps(1e-8));
+    torch::manual_seed(9);
+    expect_clip_and_step_as_torch(t);
+  });
 }
 
 TEST(FusedAdam, AmsgradFallsBackToTorchAdam) {
