@@ -1,4 +1,5 @@
-// Row kernels: AVX2/FMA where the CPU has them (chosen once), plain loops otherwise.
+// Row kernels: AVX2/FMA where the CPU has them (models/simd.h), plain loops otherwise; the gradient kernels also
+// at AVX-512.
 #include "models/row_kernels.h"
 
 #include <immintrin.h>
@@ -6,13 +7,13 @@
 #include <algorithm>
 #include <cmath>
 
+#include "models/simd.h"
+
 namespace msol::models::rows {
 namespace {
 
-bool has_avx2() {
-  static const bool yes = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  return yes;
-}
+bool has_avx2() { return simd::level() >= simd::Level::Avx2; }
+bool has_avx512() { return simd::level() >= simd::Level::Avx512; }
 
 void affine_in_major_plain(const float* x, const float* w, const float* b, int64_t k, int64_t n, float* y) {
   for (int64_t j = 0; j < n; ++j) y[j] = b[j];
@@ -150,6 +151,80 @@ __attribute__((target("avx2,fma"))) void rows_times_avx2(const float* dy, const 
   }
 }
 
+// rank_update_blocks and rows_times_avx2 on 16 columns per register. Each entry is the same chain of fused
+// multiply-adds as at 8 (the columns are independent), so the results are the same bit for bit; columns left
+// over go to the 8-wide kernels.
+template <int NJ, int IB>
+__attribute__((target("avx512f"))) int64_t rank_update_blocks16(const float* dy, int64_t ldd, const float* x,
+                                                                 int64_t rows, int64_t k, float* w, int64_t i) {
+  for (; i + 16 * IB <= k; i += 16 * IB) {
+    __m512 acc[IB][NJ];
+    for (int q = 0; q < IB; ++q)
+      for (int j = 0; j < NJ; ++j) acc[q][j] = _mm512_loadu_ps(w + j * k + i + 16 * q);
+    for (int64_t r = 0; r < rows; ++r) {
+      for (int q = 0; q < IB; ++q) {
+        const __m512 xv = _mm512_loadu_ps(x + r * k + i + 16 * q);
+        for (int j = 0; j < NJ; ++j) acc[q][j] = _mm512_fmadd_ps(_mm512_set1_ps(dy[r * ldd + j]), xv, acc[q][j]);
+      }
+    }
+    for (int q = 0; q < IB; ++q)
+      for (int j = 0; j < NJ; ++j) _mm512_storeu_ps(w + j * k + i + 16 * q, acc[q][j]);
+  }
+  return i;
+}
+
+template <int NJ, int IB>
+__attribute__((target("avx2,fma,avx512f"))) void rank_update_avx512(const float* dy, int64_t ldd, const float* x,
+                                                                   int64_t rows, int64_t k, float* w) {
+  int64_t i = rank_update_blocks16<NJ, IB>(dy, ldd, x, rows, k, w, 0);
+  if (IB > 1) i = rank_update_blocks16<NJ, 1>(dy, ldd, x, rows, k, w, i);
+  i = rank_update_blocks<NJ, 1>(dy, ldd, x, rows, k, w, i);
+  for (; i < k; ++i)
+    for (int j = 0; j < NJ; ++j) {
+      float v = w[j * k + i];
+      for (int64_t r = 0; r < rows; ++r) v = std::fma(dy[r * ldd + j], x[r * k + i], v);
+      w[j * k + i] = v;
+    }
+}
+
+__attribute__((target("avx2,fma,avx512f"))) void rows_times_avx512(const float* dy, const float* w, int64_t rows,
+                                                                  int64_t k, int64_t n, float* y) {
+  for (int64_t r = 0; r < rows; ++r, y += k, dy += n) {
+    int64_t i = 0;
+    for (; i + 64 <= k; i += 64) {
+      __m512 a0 = _mm512_loadu_ps(y + i), a1 = _mm512_loadu_ps(y + i + 16), a2 = _mm512_loadu_ps(y + i + 32),
+             a3 = _mm512_loadu_ps(y + i + 48);
+      for (int64_t j = 0; j < n; ++j) {
+        const __m512 d = _mm512_set1_ps(dy[j]);
+        const float* wj = w + j * k + i;
+        a0 = _mm512_fmadd_ps(d, _mm512_loadu_ps(wj), a0);
+        a1 = _mm512_fmadd_ps(d, _mm512_loadu_ps(wj + 16), a1);
+        a2 = _mm512_fmadd_ps(d, _mm512_loadu_ps(wj + 32), a2);
+        a3 = _mm512_fmadd_ps(d, _mm512_loadu_ps(wj + 48), a3);
+      }
+      _mm512_storeu_ps(y + i, a0);
+      _mm512_storeu_ps(y + i + 16, a1);
+      _mm512_storeu_ps(y + i + 32, a2);
+      _mm512_storeu_ps(y + i + 48, a3);
+    }
+    for (; i + 16 <= k; i += 16) {
+      __m512 acc = _mm512_loadu_ps(y + i);
+      for (int64_t j = 0; j < n; ++j) acc = _mm512_fmadd_ps(_mm512_set1_ps(dy[j]), _mm512_loadu_ps(w + j * k + i), acc);
+      _mm512_storeu_ps(y + i, acc);
+    }
+    for (; i + 8 <= k; i += 8) {
+      __m256 acc = _mm256_loadu_ps(y + i);
+      for (int64_t j = 0; j < n; ++j) acc = _mm256_fmadd_ps(_mm256_set1_ps(dy[j]), _mm256_loadu_ps(w + j * k + i), acc);
+      _mm256_storeu_ps(y + i, acc);
+    }
+    for (; i < k; ++i) {
+      float v = y[i];
+      for (int64_t j = 0; j < n; ++j) v = std::fma(dy[j], w[j * k + i], v);
+      y[i] = v;
+    }
+  }
+}
+
 __attribute__((target("avx2"))) void relu_grad_avx2(const float* y, const float* g, int64_t k, float* d) {
   const __m256 zero = _mm256_setzero_ps();
   int64_t i = 0;
@@ -177,10 +252,16 @@ void rank_update(const float* dy, const float* x, int64_t rows, int64_t k, int64
   static constexpr Block blocks[8] = {rank_update_avx2<1, 4>, rank_update_avx2<2, 4>, rank_update_avx2<3, 2>,
                                       rank_update_avx2<4, 2>, rank_update_avx2<5, 2>, rank_update_avx2<6, 2>,
                                       rank_update_avx2<7, 1>, rank_update_avx2<8, 1>};
-  for (int64_t j = 0; j < n; j += 8) blocks[std::min<int64_t>(8, n - j) - 1](dy + j, n, x, rows, k, w + j * k);
+  // With 32 registers: NJ x IB accumulators up to 16.
+  static constexpr Block blocks16[8] = {rank_update_avx512<1, 4>, rank_update_avx512<2, 4>, rank_update_avx512<3, 4>,
+                                        rank_update_avx512<4, 4>, rank_update_avx512<5, 2>, rank_update_avx512<6, 2>,
+                                        rank_update_avx512<7, 2>, rank_update_avx512<8, 2>};
+  const Block* chosen = has_avx512() ? blocks16 : blocks;
+  for (int64_t j = 0; j < n; j += 8) chosen[std::min<int64_t>(8, n - j) - 1](dy + j, n, x, rows, k, w + j * k);
 }
 
 void rows_times(const float* dy, const float* w, int64_t rows, int64_t k, int64_t n, float* y) {
+  if (has_avx512()) return rows_times_avx512(dy, w, rows, k, n, y);
   if (has_avx2()) return rows_times_avx2(dy, w, rows, k, n, y);
   for (int64_t r = 0; r < rows; ++r)
     for (int64_t j = 0; j < n; ++j)

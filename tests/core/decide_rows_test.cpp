@@ -9,6 +9,7 @@
 #include "algos/msol.h"
 #include "algos/msol_act.h"
 #include "models/row_kernels.h"
+#include "models/simd.h"
 #include "random_obs.h"
 #include "test_support.h"
 
@@ -41,30 +42,37 @@ TEST(RowKernels, AffineMapsEqualADoubleSumForEveryWidthAndLayout) {
   }
 }
 
-TEST(RowKernels, GradientKernelsAreFusedMultiplyAddChainsOverRowsThenOutputsBitForBit) {
-  std::mt19937 rng(4);
-  std::normal_distribution<float> normal;
-  for (int64_t k : {1, 7, 8, 37, 64}) {
-    for (int64_t n : {1, 2, 6, 8, 9, 17}) {
-      for (int64_t rows : {1, 5, 15}) {
-        std::vector<float> dy(size_t(rows * n)), x(size_t(rows * k)), w(size_t(n * k)), y(size_t(rows * k));
-        for (auto* v : {&dy, &x, &w, &y})
-          for (float& e : *v) e = normal(rng);
-        std::vector<float> want_w = w, want_y = y, got_w = w, got_y = y;
-        for (int64_t r = 0; r < rows; ++r)
-          for (int64_t j = 0; j < n; ++j)
-            for (int64_t i = 0; i < k; ++i) {
-              const size_t at_w = size_t(j * k + i), at_y = size_t(r * k + i);
-              want_w[at_w] = std::fma(dy[size_t(r * n + j)], x[size_t(r * k + i)], want_w[at_w]);
-              want_y[at_y] = std::fma(dy[size_t(r * n + j)], w[size_t(j * k + i)], want_y[at_y]);
-            }
-        models::rows::rank_update(dy.data(), x.data(), rows, k, n, got_w.data());
-        models::rows::rows_times(dy.data(), w.data(), rows, k, n, got_y.data());
-        EXPECT_EQ(got_w, want_w) << "rank_update k " << k << " n " << n << " rows " << rows;
-        EXPECT_EQ(got_y, want_y) << "rows_times k " << k << " n " << n << " rows " << rows;
+TEST(RowKernels, GradientKernelsAreFusedMultiplyAddChainsOverRowsThenOutputsBitForBitAtEveryVectorWidth) {
+  const simd::Level before = simd::level();
+  for (int level = 0; level <= int(simd::supported()); ++level) {
+    simd::limit(simd::Level(level));
+    SCOPED_TRACE(simd::name(simd::Level(level)));
+    std::mt19937 rng(4);
+    std::normal_distribution<float> normal;
+    // Widths through every block size: 64 and 32 columns (AVX-512, AVX2), 16, 8 and single columns.
+    for (int64_t k : {1, 7, 8, 16, 37, 64, 100, 136, 512}) {
+      for (int64_t n : {1, 2, 6, 8, 9, 17}) {
+        for (int64_t rows : {1, 5, 15}) {
+          std::vector<float> dy(size_t(rows * n)), x(size_t(rows * k)), w(size_t(n * k)), y(size_t(rows * k));
+          for (auto* v : {&dy, &x, &w, &y})
+            for (float& e : *v) e = normal(rng);
+          std::vector<float> want_w = w, want_y = y, got_w = w, got_y = y;
+          for (int64_t r = 0; r < rows; ++r)
+            for (int64_t j = 0; j < n; ++j)
+              for (int64_t i = 0; i < k; ++i) {
+                const size_t at_w = size_t(j * k + i), at_y = size_t(r * k + i);
+                want_w[at_w] = std::fma(dy[size_t(r * n + j)], x[size_t(r * k + i)], want_w[at_w]);
+                want_y[at_y] = std::fma(dy[size_t(r * n + j)], w[size_t(j * k + i)], want_y[at_y]);
+              }
+          models::rows::rank_update(dy.data(), x.data(), rows, k, n, got_w.data());
+          models::rows::rows_times(dy.data(), w.data(), rows, k, n, got_y.data());
+          EXPECT_EQ(got_w, want_w) << "rank_update k " << k << " n " << n << " rows " << rows;
+          EXPECT_EQ(got_y, want_y) << "rows_times k " << k << " n " << n << " rows " << rows;
+        }
       }
     }
   }
+  simd::limit(before);
 }
 
 TEST(RowKernels, SamplingAndLogSoftmaxAgreeWithTheTensorVersions) {
