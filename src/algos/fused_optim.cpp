@@ -5,8 +5,6 @@
 // they use is found once, on probe values, and mirrored; if neither matches, torch steps.
 #include "algos/fused_optim.h"
 
-#include "models/simd.h"
-
 #include <optional>
 
 #include <c10/util/string_utils.h>
@@ -18,6 +16,8 @@
 #include <memory>
 #include <random>
 #include <vector>
+
+#include "models/simd.h"
 
 namespace msol::algos {
 namespace {

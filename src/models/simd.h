@@ -1,7 +1,9 @@
 // Which vector instructions the float kernels use (the optimisers' passes, models/row_kernels): the widest the
-// processor has, chosen once per process. Every kernel that has several widths computes each element by the same
-// operations in the same order at every width, so the level changes speed, never a result; tests lower it to
-// check that (and an A/B measurement can). No torch here.
+// processor has, chosen once per process. The optimisers' passes and the gradient kernels (rows::rank_update,
+// rows::rows_times) compute each element by the same operations in the same order at every width, so for them the
+// level changes speed, never a result; their tests lower it to check that. The row kernels' dot products and
+// reductions (affine maps, log-softmax) are summed in another order by their plain loops than at AVX2, so results
+// there depend on the level (as they depend on the processor). No torch here.
 #pragma once
 
 namespace msol::simd {
