@@ -66,7 +66,9 @@ __attribute__((target("avx2,fma"))) void step_avx2(float* w, float* sq, const fl
 
 // sqrt of all 16 lanes. The mask form (every lane selected) is the same instruction: GCC 12 warns that the
 // unmasked _mm512_sqrt_ps's undefined pass-through may be used uninitialised.
-__attribute__((target("avx512f"))) inline __m512 sqrt16(__m512 v) { return _mm512_mask_sqrt_ps(v, __mmask16(0xFFFF), v); }
+__attribute__((target("avx512f"))) inline __m512 sqrt16(__m512 v) {
+  return _mm512_mask_sqrt_ps(v, __mmask16(0xFFFF), v);
+}
 
 // The same on 16 elements at a time (sqrt and div are most of the pass: twice the width, 0.6 of the time).
 template <bool kFused>

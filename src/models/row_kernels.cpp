@@ -106,7 +106,8 @@ __attribute__((target("avx2,fma"))) int64_t rank_update_blocks(const float* dy, 
 
 // The column tail (k not a multiple of 8) is in this fma function too, so its std::fma is the instruction.
 template <int NJ, int IB>
-__attribute__((target("avx2,fma"))) void rank_update_avx2(const float* dy, int64_t ldd, const float* x, int64_t rows, int64_t k, float* w) {
+__attribute__((target("avx2,fma"))) void rank_update_avx2(const float* dy, int64_t ldd, const float* x, int64_t rows,
+                                                         int64_t k, float* w) {
   int64_t i = rank_update_blocks<NJ, IB>(dy, ldd, x, rows, k, w, 0);
   if (IB > 1) i = rank_update_blocks<NJ, 1>(dy, ldd, x, rows, k, w, i);
   for (; i < k; ++i)
