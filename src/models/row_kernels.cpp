@@ -104,12 +104,11 @@ __attribute__((target("avx2,fma"))) int64_t rank_update_blocks(const float* dy, 
   return i;
 }
 
-// The column tail (k not a multiple of 8) is in this fma function too, so its std::fma is the instruction.
-template <int NJ, int IB>
-__attribute__((target("avx2,fma"))) void rank_update_avx2(const float* dy, int64_t ldd, const float* x, int64_t rows,
-                                                         int64_t k, float* w) {
-  int64_t i = rank_update_blocks<NJ, IB>(dy, ldd, x, rows, k, w, 0);
-  if (IB > 1) i = rank_update_blocks<NJ, 1>(dy, ldd, x, rows, k, w, i);
+// Columns i.. one by one (the tail past the last 8-wide block), in an fma function so that std::fma is the
+// instruction.
+template <int NJ>
+__attribute__((target("avx2,fma"))) void rank_update_columns(const float* dy, int64_t ldd, const float* x,
+                                                            int64_t rows, int64_t k, float* w, int64_t i) {
   for (; i < k; ++i)
     for (int j = 0; j < NJ; ++j) {
       float v = w[j * k + i];
@@ -118,38 +117,49 @@ __attribute__((target("avx2,fma"))) void rank_update_avx2(const float* dy, int64
     }
 }
 
-// Four blocks of 8 columns of a row side by side: each accumulator is a chain over the outputs j.
+template <int NJ, int IB>
+__attribute__((target("avx2,fma"))) void rank_update_avx2(const float* dy, int64_t ldd, const float* x, int64_t rows,
+                                                         int64_t k, float* w) {
+  int64_t i = rank_update_blocks<NJ, IB>(dy, ldd, x, rows, k, w, 0);
+  if (IB > 1) i = rank_update_blocks<NJ, 1>(dy, ldd, x, rows, k, w, i);
+  rank_update_columns<NJ>(dy, ldd, x, rows, k, w, i);
+}
+
+// One row from column i: four blocks of 8 columns side by side, then single blocks, then single columns; each
+// accumulator is a chain over the outputs j.
+__attribute__((target("avx2,fma"))) void rows_times_row_avx2(const float* dy, const float* w, int64_t k, int64_t n,
+                                                             float* y, int64_t i) {
+  for (; i + 32 <= k; i += 32) {
+    __m256 a0 = _mm256_loadu_ps(y + i), a1 = _mm256_loadu_ps(y + i + 8), a2 = _mm256_loadu_ps(y + i + 16),
+           a3 = _mm256_loadu_ps(y + i + 24);
+    for (int64_t j = 0; j < n; ++j) {
+      const __m256 d = _mm256_set1_ps(dy[j]);
+      const float* wj = w + j * k + i;
+      a0 = _mm256_fmadd_ps(d, _mm256_loadu_ps(wj), a0);
+      a1 = _mm256_fmadd_ps(d, _mm256_loadu_ps(wj + 8), a1);
+      a2 = _mm256_fmadd_ps(d, _mm256_loadu_ps(wj + 16), a2);
+      a3 = _mm256_fmadd_ps(d, _mm256_loadu_ps(wj + 24), a3);
+    }
+    _mm256_storeu_ps(y + i, a0);
+    _mm256_storeu_ps(y + i + 8, a1);
+    _mm256_storeu_ps(y + i + 16, a2);
+    _mm256_storeu_ps(y + i + 24, a3);
+  }
+  for (; i + 8 <= k; i += 8) {
+    __m256 acc = _mm256_loadu_ps(y + i);
+    for (int64_t j = 0; j < n; ++j) acc = _mm256_fmadd_ps(_mm256_set1_ps(dy[j]), _mm256_loadu_ps(w + j * k + i), acc);
+    _mm256_storeu_ps(y + i, acc);
+  }
+  for (; i < k; ++i) {
+    float v = y[i];
+    for (int64_t j = 0; j < n; ++j) v = std::fma(dy[j], w[j * k + i], v);
+    y[i] = v;
+  }
+}
+
 __attribute__((target("avx2,fma"))) void rows_times_avx2(const float* dy, const float* w, int64_t rows, int64_t k,
                                                          int64_t n, float* y) {
-  for (int64_t r = 0; r < rows; ++r, y += k, dy += n) {
-    int64_t i = 0;
-    for (; i + 32 <= k; i += 32) {
-      __m256 a0 = _mm256_loadu_ps(y + i), a1 = _mm256_loadu_ps(y + i + 8), a2 = _mm256_loadu_ps(y + i + 16),
-             a3 = _mm256_loadu_ps(y + i + 24);
-      for (int64_t j = 0; j < n; ++j) {
-        const __m256 d = _mm256_set1_ps(dy[j]);
-        const float* wj = w + j * k + i;
-        a0 = _mm256_fmadd_ps(d, _mm256_loadu_ps(wj), a0);
-        a1 = _mm256_fmadd_ps(d, _mm256_loadu_ps(wj + 8), a1);
-        a2 = _mm256_fmadd_ps(d, _mm256_loadu_ps(wj + 16), a2);
-        a3 = _mm256_fmadd_ps(d, _mm256_loadu_ps(wj + 24), a3);
-      }
-      _mm256_storeu_ps(y + i, a0);
-      _mm256_storeu_ps(y + i + 8, a1);
-      _mm256_storeu_ps(y + i + 16, a2);
-      _mm256_storeu_ps(y + i + 24, a3);
-    }
-    for (; i + 8 <= k; i += 8) {
-      __m256 acc = _mm256_loadu_ps(y + i);
-      for (int64_t j = 0; j < n; ++j) acc = _mm256_fmadd_ps(_mm256_set1_ps(dy[j]), _mm256_loadu_ps(w + j * k + i), acc);
-      _mm256_storeu_ps(y + i, acc);
-    }
-    for (; i < k; ++i) {
-      float v = y[i];
-      for (int64_t j = 0; j < n; ++j) v = std::fma(dy[j], w[j * k + i], v);
-      y[i] = v;
-    }
-  }
+  for (int64_t r = 0; r < rows; ++r, y += k, dy += n) rows_times_row_avx2(dy, w, k, n, y, 0);
 }
 
 // rank_update_blocks and rows_times_avx2 on 16 columns per register. Each entry is the same chain of fused
@@ -180,12 +190,7 @@ __attribute__((target("avx2,fma,avx512f"))) void rank_update_avx512(const float*
   int64_t i = rank_update_blocks16<NJ, IB>(dy, ldd, x, rows, k, w, 0);
   if (IB > 1) i = rank_update_blocks16<NJ, 1>(dy, ldd, x, rows, k, w, i);
   i = rank_update_blocks<NJ, 1>(dy, ldd, x, rows, k, w, i);
-  for (; i < k; ++i)
-    for (int j = 0; j < NJ; ++j) {
-      float v = w[j * k + i];
-      for (int64_t r = 0; r < rows; ++r) v = std::fma(dy[r * ldd + j], x[r * k + i], v);
-      w[j * k + i] = v;
-    }
+  rank_update_columns<NJ>(dy, ldd, x, rows, k, w, i);
 }
 
 __attribute__((target("avx2,fma,avx512f"))) void rows_times_avx512(const float* dy, const float* w, int64_t rows,
@@ -213,16 +218,7 @@ __attribute__((target("avx2,fma,avx512f"))) void rows_times_avx512(const float* 
       for (int64_t j = 0; j < n; ++j) acc = _mm512_fmadd_ps(_mm512_set1_ps(dy[j]), _mm512_loadu_ps(w + j * k + i), acc);
       _mm512_storeu_ps(y + i, acc);
     }
-    for (; i + 8 <= k; i += 8) {
-      __m256 acc = _mm256_loadu_ps(y + i);
-      for (int64_t j = 0; j < n; ++j) acc = _mm256_fmadd_ps(_mm256_set1_ps(dy[j]), _mm256_loadu_ps(w + j * k + i), acc);
-      _mm256_storeu_ps(y + i, acc);
-    }
-    for (; i < k; ++i) {
-      float v = y[i];
-      for (int64_t j = 0; j < n; ++j) v = std::fma(dy[j], w[j * k + i], v);
-      y[i] = v;
-    }
+    rows_times_row_avx2(dy, w, k, n, y, i);  // under 16 columns left: 8-wide blocks and single columns
   }
 }
 
