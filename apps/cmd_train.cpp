@@ -8,13 +8,16 @@
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 
 #include "apps/commands.h"
 #include "io/checkpoint_file.h"
 #include "io/config.h"
+#include "io/metrics.h"
 #include "train/distributed.h"
+#include "train/option_stats.h"
 #include "train/run_config.h"
 #include "train/run_loop.h"
 
@@ -90,6 +93,9 @@ int run_train(const TrainArgs& args) {
     if (s.transfer)
       std::printf("transfer: eval return %.3f over %lld frames per task (%.0f frames/s)\n", s.transfer->final_eval_return,
                   static_cast<long long>(s.transfer->frames_per_task), s.transfer->fps);
+    for (const std::string& alarm :
+         train::option_alarm_lines(io::read_json_file((std::filesystem::path(options.out_dir) / "summary.json").string())))
+      std::printf("option alarm: %s\n", alarm.c_str());
   } catch (const io::ConfigError& e) {
     std::fprintf(stderr, "msol: config error: %s\n", e.what());
     return 2;

@@ -1,7 +1,9 @@
 #!/usr/bin/python3
 """Draws an experiment's figure from its results folder (written by `msol experiment`): one panel per
-[[panel]], a line per method (median over seeds) with the standard deviation shaded, as in the paper, and the
-optimum of the evaluation's start states as a dashed line where it is known. Writes <name>.png and <name>.svg.
+[[panel]], a line per method (median over seeds) with the standard deviation shaded, as in the paper, a long
+run's final return as a dotted line across the panel where a curve is a limit (the paper's "Distral(+action)
+limit"), and the optimum of the evaluation's start states as a dashed line where it is known. Writes <name>.png
+and <name>.svg.
 
 Usage: plot_experiment.py RESULTS_DIR
 """
@@ -31,7 +33,13 @@ def main(results_dir: Path) -> None:
     panels = meta["panels"]
     fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 3.8), squeeze=False)
     for ax, panel in zip(axes[0], panels):
-        for method in panel["methods"]:
+        for entry in panel["methods"]:
+            method = entry["label"]
+            if entry.get("limit"):
+                if entry.get("final_median") is not None:
+                    ax.axhline(entry["final_median"], color="grey", linestyle=":", linewidth=1.4,
+                               label=f"{method} limit")
+                continue
             c = curves.get((panel["title"], method))
             if not c:
                 continue

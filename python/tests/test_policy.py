@@ -69,9 +69,13 @@ def test_load_run_reads_config_metrics_and_summary(runs):
     with open(runs["msol"] / "metrics.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(run.metrics) == len(rows) and run.metrics is run.metric_rows
-    first = run.metrics[0]
+    # The evaluation before the first update (eval.at_start): update 0, frames 0, no training numbers.
+    start = run.metrics[0]
+    assert start["phase"] == "train" and start["update"] == 0 and start["frames_per_task"] == 0
+    assert np.isnan(start["train_return"]) and not np.isnan(start["eval_return"])
+    first = run.metrics[1]
     assert first["phase"] == "train" and first["step"] == 10 and isinstance(first["frames_per_task"], int)
-    assert np.isnan(first["eval_return"])  # no evaluation at the first row
+    assert np.isnan(first["eval_return"])  # no evaluation at the first row of an update
     evals = [r["eval_return"] for r in run.metrics if r["phase"] == "train" and not np.isnan(r["eval_return"])]
     assert evals[-1] == run.summary["train_return"]
     assert run.checkpoint.name == "transfer-final.ckpt" and run.policy.phase == "transfer"

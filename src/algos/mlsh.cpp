@@ -98,6 +98,11 @@ void MlshPolicyImpl::reset_masters(at::Generator& gen) {
   master_value_->reset_parameters(gen);
 }
 
+void MlshPolicyImpl::reset_master(int task, at::Generator& gen) {
+  master_->reset_group(task, gen);
+  master_value_->reset_group(task, gen);
+}
+
 void MlshPolicyImpl::replace_masters(int num_tasks, at::Generator& gen) { build_masters(num_tasks, gen); }
 
 torch::Tensor MlshPolicyImpl::master_logp(const torch::Tensor& obs) {
@@ -129,6 +134,21 @@ MlshSchedule::Step MlshSchedule::at(int64_t rollout, bool transfer) const {
   if (transfer) return s;  // masters only, never re-initialised
   const int64_t position = rollout % int64_t(warmup + joint);
   s.reset_masters = position == 0;
+  s.update_subpolicies = position >= warmup;
+  return s;
+}
+
+int64_t MlshSchedule::offset(int task, int tasks) const {
+  return staggered && tasks > 0 ? int64_t(task) * int64_t(warmup + joint) / tasks : 0;
+}
+
+MlshSchedule::Step MlshSchedule::at_task(int64_t rollout, int task, int tasks, bool transfer) const {
+  if (!staggered || transfer) return at(rollout, transfer);
+  Step s;
+  const int64_t period = warmup + joint, since = rollout - offset(task, tasks);
+  // Before its offset a task is still warming up in its first, longer iteration.
+  const int64_t position = since < 0 ? since : since % period;
+  s.reset_masters = rollout == 0 || (since > 0 && position == 0);
   s.update_subpolicies = position >= warmup;
   return s;
 }
@@ -206,8 +226,15 @@ struct TargetRows {
 
 // Sub-policies: every step, grouped by the active sub-policy.
 void subpolicy_targets(MlshPolicyImpl& policy, const MlshRollout& ro, const MlshReturnSettings& settings,
-                       const TargetRows& r, MlshTargets& t) {
-  t.sub_rows = group_rows(r.z.data_ptr<int64_t>(), r.rows, r.m);
+                       const TargetRows& r, MlshTargets& t, const std::vector<char>* tasks) {
+  if (tasks) {
+    std::vector<int64_t> group(size_t(r.rows));
+    const int64_t* z = r.z.data_ptr<int64_t>();
+    for (int64_t row = 0; row < r.rows; ++row) group[size_t(row)] = (*tasks)[size_t((row % r.n) / r.per_task)] ? z[row] : -1;
+    t.sub_rows = group_rows(group.data(), r.rows, r.m);
+  } else {
+    t.sub_rows = group_rows(r.z.data_ptr<int64_t>(), r.rows, r.m);
+  }
   t.sub_obs = t.sub_rows.gather(r.obs);
   t.sub_action = t.sub_rows.gather(ro.a.reshape({r.rows}));
   t.sub_old_logp = torch::log_softmax(policy.subpolicy_->forward(t.sub_obs), -1)
@@ -269,7 +296,8 @@ void master_targets(MlshPolicyImpl& policy, const MlshRollout& ro, const MlshRet
 
 }  // namespace
 
-MlshTargets mlsh_targets(MlshPolicyImpl& policy, const MlshRollout& ro, const MlshReturnSettings& settings) {
+MlshTargets mlsh_targets(MlshPolicyImpl& policy, const MlshRollout& ro, const MlshReturnSettings& settings,
+                         const std::vector<char>* subpolicy_tasks) {
   torch::NoGradGuard no_grad;
   TargetRows r;
   r.steps = ro.obs.size(0);
@@ -286,7 +314,9 @@ MlshTargets mlsh_targets(MlshPolicyImpl& policy, const MlshRollout& ro, const Ml
   r.fold = settings.truncation_bootstrap && r.truncated_rows.numel() > 0;
   if (r.fold) r.final_obs = ro.final_obs.view({r.rows, r.dim}).index_select(0, r.truncated_rows);
   MlshTargets t;
-  subpolicy_targets(policy, ro, settings, r, t);
+  if (subpolicy_tasks && subpolicy_tasks->size() != size_t(r.tasks))
+    throw std::invalid_argument("mlsh_targets: one sub-policy flag per task");
+  subpolicy_targets(policy, ro, settings, r, t, subpolicy_tasks);
   master_targets(policy, ro, settings, r, t);
   return t;
 }

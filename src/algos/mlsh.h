@@ -38,6 +38,8 @@ class MlshPolicyImpl : public torch::nn::Module {
 
   // A fresh master and master value network for every task (the start of a task iteration).
   void reset_masters(at::Generator& gen);
+  // The same for task `task` alone (its own iteration starts: the staggered schedule).
+  void reset_master(int task, at::Generator& gen);
   // Transfer: masters for num_tasks new tasks; the sub-policies are kept.
   void replace_masters(int num_tasks, at::Generator& gen);
 
@@ -58,15 +60,23 @@ class MlshPolicyImpl : public torch::nn::Module {
 };
 TORCH_MODULE(MlshPolicy);
 
-// Which rollouts update what. Training: rollout r is at position r mod (W + U) of its task iteration; position 0
-// re-initialises the masters, every rollout updates the masters, positions >= W also the sub-policies.
-// Transfer: the masters learn on every rollout, nothing is re-initialised, the sub-policies never change.
+// Which rollouts update what. Training, lockstep (every task alike): rollout r is at position r mod (W + U) of
+// its task iteration; position 0 re-initialises the masters, every rollout updates the masters, positions >= W
+// also the sub-policies. Staggered (openai/mlsh master.py, the default): every task starts its first iteration
+// at rollout 0, but task k's first iteration is offset(k) = k (W + U) / tasks rollouts longer (warm-up), so
+// that the tasks' joint rollouts are spread over the period and the sub-policies step at nearly every rollout,
+// on the data of the tasks then in their joint phase. Transfer: the masters learn on every rollout, nothing is
+// re-initialised, the sub-policies never change.
 struct MlshSchedule {
   int warmup = 9, joint = 1;
+  bool staggered = true;
   struct Step {
     bool reset_masters = false, update_masters = true, update_subpolicies = false;
   };
-  Step at(int64_t rollout, bool transfer) const;
+  Step at(int64_t rollout, bool transfer) const;  // lockstep
+  // Task `task` of `tasks` at rollout `rollout` (staggered; with staggered = false, at()).
+  Step at_task(int64_t rollout, int task, int tasks, bool transfer) const;
+  int64_t offset(int task, int tasks) const;  // the extra warm-up rollouts of task's first iteration
 };
 
 // The master's choice per row: argmax (greedy) or a sample of master_logp; then, unless greedy, with
@@ -111,7 +121,10 @@ struct MlshTargets {
   // Per-step values for logs and tests, [S, N].
   torch::Tensor sub_step_advantages, sub_step_returns;
 };
-MlshTargets mlsh_targets(MlshPolicyImpl& policy, const MlshRollout& rollout, const MlshReturnSettings& settings);
+// With `subpolicy_tasks` (one flag per task), only the rows of the flagged tasks become sub-policy targets (the
+// tasks in their joint phase); advantages are computed over every row either way.
+MlshTargets mlsh_targets(MlshPolicyImpl& policy, const MlshRollout& rollout, const MlshReturnSettings& settings,
+                         const std::vector<char>* subpolicy_tasks = nullptr);
 
 // PPO on the masters (per-task minibatches) or on the sub-policies with the targets of one rollout.
 PpoStats update_masters(MlshPolicyImpl& policy, const MlshTargets& targets, const PpoSettings& settings,

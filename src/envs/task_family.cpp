@@ -99,8 +99,8 @@ class TaxiFamily final : public TaskFamily {
   }
 
   double optimal_return(const Env& env) const override {
-    // The breadth-first oracle knows plain moves only; Directional Taxi has none.
-    if (directional_) return std::numeric_limits<double>::quiet_NaN();
+    // Scrambled actions make Directional Taxi a gamble with no exact oracle here.
+    if (directional_ && settings_.scramble > 0.0) return std::numeric_limits<double>::quiet_NaN();
     return taxi_optimal_return(taxi_of(env));
   }
   std::vector<std::string> action_names() const override {
@@ -133,6 +133,7 @@ class TaxiFamily final : public TaskFamily {
     return "";
   }
   bool can_terminate() const override { return true; }
+  double floor_return() const override { return -0.1 * settings_.time_limit; }
 
   const GridMap* grid_map(Phase phase) const override {
     const bool shifted = phase == Phase::Test && settings_.shift > 0;
@@ -213,6 +214,7 @@ class MovingBanditsFamily final : public TaskFamily {
     return "";
   }
   bool can_terminate() const override { return false; }
+  double floor_return() const override { return 0.0; }
 
  private:
   std::string name_ = "moving-bandits";

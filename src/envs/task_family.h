@@ -5,6 +5,7 @@
 // nobody outside src/envs/ has to dynamic_cast to a concrete Env):
 //   name, spec, tasks(phase), make_env(task, phase), description   what the family is and builds
 //   optimal_return(env), optimal_start_return(engine)              oracle return (NaN where there is none)
+//   floor_return()                                                 the return of never succeeding (score 0)
 //   action_names, play_keys, key_hints                              action meaning and `msol play` keys
 //   state_violation(env, phase), outcome_violation(outcome)         invariants, for conformance tests
 //   grid_map(phase), place(env, cell, passenger, rot)               grid families: policy pictures per cell
@@ -76,6 +77,10 @@ class TaskFamily {
   // (the evaluation's "optimum" column); NaN if the family has no oracle. The engine's envs must be this
   // family's (e.g. VecEnv(family, phase, ...)).
   double optimal_start_return(const VecEnv& engine) const;
+  // The return of an episode that never succeeds, to the time limit: the floor of a normalised score (0 at the
+  // floor, 1 at the optimum). Taxi families: -0.1 per step over the time limit (-5 at 50 steps); Moving
+  // Bandits: 0 (never near the correct goal).
+  virtual double floor_return() const = 0;
 
   // The name of each action, indexed by action number (size spec().num_actions).
   virtual std::vector<std::string> action_names() const = 0;

@@ -1,10 +1,12 @@
 // One results folder per experiment (OUT/results/<name>/): the curves of every panel on a common frames-per-task
-// grid (median and standard deviation over seeds), a table per method (final return, frames to reach 90% of
-// the optimum, area under the curve, interquartile mean with its 95% stratified-bootstrap interval), as CSV and
-// Markdown, and the figure (PNG and SVG, drawn by scripts/plot_experiment.py with Debian's matplotlib).
+// grid (median and standard deviation over seeds), a table per method (raw final return; on normalised scores:
+// the interquartile mean with its 95% stratified-bootstrap interval, frames to reach 90% over every seed, the
+// mean score over the panel's common span), as CSV and Markdown, the machine it ran on, and the figure (PNG and
+// SVG, drawn by scripts/plot_experiment.py with Debian's matplotlib).
 #pragma once
 
 #include <filesystem>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -14,24 +16,33 @@
 
 namespace msol::exp {
 
-// One method of a panel over its seeds' finished runs.
+// One method of a panel over its seeds' finished runs. Returns are raw; scores are normalised per run, 0 at the
+// family's floor and 1 at the optimum of that run's own evaluation starts (stats.h, ScoreScale).
 struct MethodResult {
   std::string panel, label, run, phase;
+  bool limit = false;                   // drawn as its final return (a line across the panel), not a curve
   int seeds_planned = 0, seeds_finished = 0;
-  int64_t frames_per_task = 0;  // the budget of the drawn phase
-  AggregateCurve curve;
-  double final_median = 0.0, final_std = 0.0;
-  IntervalEstimate iqm;                 // over seeds x tasks of the final evaluation
-  double optimum = 0.0;                 // median of the runs' evaluation optimum (NaN: no oracle)
-  std::optional<double> frames_to_90;   // median over the seeds that reach 90% of the optimum
-  int seeds_reaching_90 = 0;
-  double auc = 0.0;                     // median over seeds of the normalised area
+  int64_t frames_per_task = 0;          // the planned budget of the drawn phase
+  double frames_done = 0.0;             // median over seeds of the frames per task the runs did
+  AggregateCurve curve;                 // raw returns
+  double final_median = 0.0, final_std = 0.0;  // raw final evaluation return over seeds
+  double optimum = 0.0;                 // median over seeds of the runs' evaluation optimum (NaN: no oracle)
+  double floor = 0.0;                   // the family's floor return (NaN: not recorded)
+  IntervalEstimate iqm;                 // of the final per-task scores over seeds x tasks
+  ReachSummary to_90;                   // frames to a score of 0.9, over every finished seed
+  Proportion final_90;                  // seeds whose final score is at least 0.9, with its Wilson interval
+  double auc = 0.0;                     // median over seeds of the mean score over the panel's span
+  double auc_span = 0.0;                // that span: [0, auc_span] frames per task
+  bool scored() const;                  // the scale is known (an optimum above the floor)
 };
 
 struct ExperimentResult {
   const ExperimentDef* def = nullptr;
   std::vector<MethodResult> methods;
   std::filesystem::path dir;  // OUT/results/<name>
+  // The vector width and GEMM backend the runs recorded, with how many runs each: per-seed numbers differ
+  // between processors (another float order), so a reader must know where they came from.
+  std::map<std::string, int> machines;
 };
 
 // A run directory's evaluation curve of `phase` (metrics.csv rows with an eval_return).

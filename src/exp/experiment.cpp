@@ -84,13 +84,17 @@ RunDef read_run(const std::string& id, const toml::table& t, const fs::path& fil
 
 ExperimentDef read_experiment(const fs::path& file) {
   const toml::table t = parse(file);
-  refuse_unknown(t, {"name", "title", "claim", "seeds", "panel", "render"}, file, "");
+  refuse_unknown(t, {"name", "title", "claim", "seeds", "panel", "render", "in_all"}, file, "");
   ExperimentDef e;
   e.name = get_string(t, "name", file, "", true);
   if (e.name != file.stem().string()) fail(file, fmt::format("name '{}' must equal the file's name", e.name));
   e.title = get_string(t, "title", file, "", true);
   e.claim = get_string(t, "claim", file, "", true);
   e.render = get_string(t, "render", file, "", false);
+  if (const toml::node* in_all = t.get("in_all")) {
+    if (!in_all->is_boolean()) fail(file, "'in_all' must be true or false");
+    e.in_all = *in_all->value<bool>();
+  }
   if (const toml::array* seeds = t["seeds"].as_array()) {
     for (const auto& s : *seeds) {
       if (!s.is_integer() || *s.value<int64_t>() < 0) fail(file, "'seeds' must be an array of integers >= 0");
@@ -115,9 +119,13 @@ ExperimentDef read_experiment(const fs::path& file) {
         const toml::table* ct = (*curves)[c].as_table();
         const std::string cw = fmt::format("{}curve[{}].", where, c);
         if (!ct) fail(file, fmt::format("'{}' must be a table", cw));
-        refuse_unknown(*ct, {"label", "run", "phase"}, file, cw);
+        refuse_unknown(*ct, {"label", "run", "phase", "limit"}, file, cw);
         CurveDef curve{get_string(*ct, "label", file, cw, true), get_string(*ct, "run", file, cw, true),
                        get_string(*ct, "phase", file, cw, false)};
+        if (const toml::node* limit = ct->get("limit")) {
+          if (!limit->is_boolean()) fail(file, fmt::format("'{}limit' must be true or false", cw));
+          curve.limit = *limit->value<bool>();
+        }
         if (curve.phase.empty()) curve.phase = phase.empty() ? "transfer" : phase;
         if (curve.phase != "train" && curve.phase != "transfer")
           fail(file, fmt::format("'{}phase' is '{}'; use train or transfer", cw, curve.phase));
@@ -138,6 +146,8 @@ io::Config resolve(const Catalogue& c, const RunDef& def, int seed, double scale
   const std::string where = fmt::format("experiments/runs.toml: run '{}'", def.id);
   try {
     config.merge_file((c.root / def.config).string());
+    // Every curve of a figure starts at frame 0, so that areas under curves compare over one span.
+    config.set_value("eval.at_start", true);
     for (const auto& s : def.sets) config.set(s);
     config.set_value("seed", int64_t(seed));
     if (scale != 1.0) {
@@ -290,7 +300,8 @@ Plan make_plan(const Catalogue& catalogue, const std::vector<std::string>& names
   plan.options = options;
   for (const auto& n : names) {
     if (n == "all") {
-      for (const auto& e : catalogue.experiments) plan.experiments.push_back(&e);
+      for (const auto& e : catalogue.experiments)
+        if (e.in_all) plan.experiments.push_back(&e);
     } else {
       plan.experiments.push_back(&catalogue.experiment(n));
     }
@@ -316,7 +327,8 @@ Plan make_plan(const Catalogue& catalogue, const std::vector<std::string>& names
       PhaseBudget b;
       b.frames_per_task = s.frames_per_task;
       b.tasks = int(family->tasks(phase).size());
-      b.evaluations = s.frames_per_task / std::max<int64_t>(1, rc.eval_interval_frames) + 1;
+      // Every interval, the last update, and (eval.at_start) before the first.
+      b.evaluations = s.frames_per_task / std::max<int64_t>(1, rc.eval_interval_frames) + 1 + (rc.eval_at_start ? 1 : 0);
       return b;
     };
     if (rc.run_train) r.train = budget(rc.train, envs::Phase::Train);

@@ -26,6 +26,9 @@ struct CurveDef {
   std::string label;  // legend and table name, e.g. "MSOL(frozen)"
   std::string run;    // a RunDef id
   std::string phase;  // "train" | "transfer": the phase whose evaluations are drawn
+  // A long run's final return drawn as a line across the panel (the paper's "Distral(+action) limit"); it is
+  // left out of the panel's common span.
+  bool limit = false;
 };
 
 struct PanelDef {
@@ -39,6 +42,7 @@ struct ExperimentDef {
   std::vector<int> seeds;       // the paper's (default for --seeds)
   std::vector<PanelDef> panels;
   std::string render;           // a RunDef id whose options `msol render-options` draws (Fig. 3); "" none
+  bool in_all = true;           // `msol experiment all` runs it (false: studies run by name, e.g. many seeds)
   std::vector<std::string> run_ids() const;  // curves' and render's runs, in order of appearance
 };
 

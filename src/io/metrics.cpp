@@ -135,11 +135,21 @@ CsvWriter::CsvWriter(std::string path, std::vector<std::string> columns, OpenMod
 
 CsvWriter CsvWriter::open_for_resume(std::string path, std::vector<std::string> columns, const std::string& key_column,
                                      double max_key) {
+  return open_for_resume(std::move(path), std::move(columns), ResumeCut{key_column, max_key, "", ""});
+}
+
+CsvWriter CsvWriter::open_for_resume(std::string path, std::vector<std::string> columns, const ResumeCut& cut) {
   check_columns(columns);
-  const auto key_it = std::find(columns.begin(), columns.end(), key_column);
-  if (key_it == columns.end())
-    throw std::invalid_argument(fmt::format("CsvWriter: key column '{}' is not one of the columns", key_column));
-  const auto key_index = size_t(key_it - columns.begin());
+  const std::string& key_column = cut.key_column;
+  const double max_key = cut.max_key;
+  const auto column_index = [&columns](const std::string& name) {
+    const auto it = std::find(columns.begin(), columns.end(), name);
+    if (it == columns.end())
+      throw std::invalid_argument(fmt::format("CsvWriter: key column '{}' is not one of the columns", name));
+    return size_t(it - columns.begin());
+  };
+  const size_t key_index = column_index(key_column);
+  const size_t drop_index = cut.drop_column.empty() ? 0 : column_index(cut.drop_column);
 
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) return CsvWriter(std::move(path), std::move(columns), OpenMode::Truncate);
@@ -170,7 +180,7 @@ CsvWriter CsvWriter::open_for_resume(std::string path, std::vector<std::string> 
     if (!parse_number(rec.cells[key_index], key))
       throw IoError(fmt::format("metrics file '{}' line {}: column '{}' holds '{}', not a number", path, rec.line,
                                 key_column, rec.cells[key_index]));
-    if (key > max_key) {
+    if (key > max_key || (!cut.drop_column.empty() && rec.cells[drop_index] == cut.drop_value)) {
       dropped = true;
       continue;
     }
@@ -211,6 +221,15 @@ void write_json_atomic(const std::string& path, const nlohmann::json& j) {
     throw IoError(fmt::format("cannot write '{}': {}", path, e.what()));
   }
   write_file_atomic(path, text);
+}
+
+nlohmann::json read_json_file(const std::string& path) {
+  const std::string text = read_file(path, "JSON file");
+  try {
+    return nlohmann::json::parse(text);
+  } catch (const nlohmann::json::exception& e) {
+    throw IoError(fmt::format("'{}' is not valid JSON ({}); the file is damaged", path, e.what()));
+  }
 }
 
 }  // namespace msol::io

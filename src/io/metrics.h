@@ -31,6 +31,14 @@ class CsvWriter {
   // by a crash. New rows are appended. A missing or empty file is created as by the constructor.
   static CsvWriter open_for_resume(std::string path, std::vector<std::string> columns, const std::string& key_column,
                                    double max_key);
+  // The same, also dropping the rows whose `drop_column` holds `drop_value` (a phase that starts again from its
+  // beginning: its rows at the resume key, such as an evaluation before its first update, are written again).
+  struct ResumeCut {
+    std::string key_column;
+    double max_key = 0.0;
+    std::string drop_column, drop_value;  // drop_column "" drops nothing more
+  };
+  static CsvWriter open_for_resume(std::string path, std::vector<std::string> columns, const ResumeCut& cut);
 
   CsvWriter(CsvWriter&&) noexcept = default;
   CsvWriter& operator=(CsvWriter&&) noexcept = default;
@@ -61,5 +69,7 @@ std::string format_csv_cell(const CsvCell& cell);
 
 // Writes j pretty-printed (2-space indent, trailing newline) so that readers never see a partial file.
 void write_json_atomic(const std::string& path, const nlohmann::json& j);
+// Reads a JSON file; IoError naming the file if it cannot be read or is not JSON.
+nlohmann::json read_json_file(const std::string& path);
 
 }  // namespace msol::io

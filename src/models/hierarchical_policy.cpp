@@ -157,7 +157,7 @@ void EncoderImpl::reset_parameters() {
   first_weight_.copy_(one_hot ? w1.t() : w1);
   first_bias_.zero_();
   if (second_) init_linear(second_, kEncoderGain);
-  init_linear(option_embed_, kEncoderGain);
+  init_linear(option_embed_, config_.option_embed_gain);
   // The last layer is one Linear on [state embedding, option embedding]; initialise it whole, then split.
   const int64_t state_dim = last_state_weight_.size(1);
   torch::Tensor w = orthogonal(config_.features, state_dim + config_.option_embed, kEncoderGain);
@@ -473,8 +473,8 @@ HierarchicalPolicyImpl::HierarchicalPolicyImpl(const PolicyConfig& c) : config_(
   prior_termination_ = register_module("prior_termination", torch::nn::Linear(c.features, 2));
   init_linear(prior_policy_, kPolicyGain);
   init_linear(prior_termination_, kPolicyGain);
-  // Posteriors start at their priors: the KL terms start at zero.
-  for (int t = 0; t < c.num_tasks; ++t) {
+  // Posteriors start at their priors (the KL terms start at zero), or keep their own initialisation.
+  for (int t = 0; t < c.num_tasks && c.posteriors_from_priors; ++t) {
     option_policy_->copy_task_from(t, prior_policy_);
     termination_->copy_task_from(t, prior_termination_);
   }

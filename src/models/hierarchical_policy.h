@@ -35,6 +35,11 @@ struct PolicyConfig {
   // Hard options + primitive actions (set by prepare_transfer): the master chooses among the m options and
   // these primitive "options" m .. m+P-1; primitive j takes action j for one step (see PolicyPass).
   int num_primitives = 0;
+  // Initialisation only (a checkpoint's parameters replace it): the option embedding's orthogonal gain (the
+  // encoder's sqrt(2) by default; the authors' code uses 1), and whether the task posteriors q^L, q^T start as
+  // copies of the priors (true: the KL terms start at zero) or with heads of their own (the authors' code).
+  double option_embed_gain = 1.4142135623730951;
+  bool posteriors_from_priors = true;
 };
 
 // The state-dependent part of the last hidden layer and the option vectors c_0..c_m (row m: no option).

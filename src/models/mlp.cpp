@@ -46,6 +46,16 @@ void GroupedMlpImpl::reset_parameters(at::Generator& gen) {
   }
 }
 
+void GroupedMlpImpl::reset_group(int group, at::Generator& gen) {
+  if (group < 0 || group >= groups_) throw std::invalid_argument("grouped mlp: no group " + std::to_string(group));
+  torch::NoGradGuard g;
+  const double hidden_gain = activation_ == Activation::Tanh ? 1.0 : std::sqrt(2.0);
+  for (size_t l = 0; l < weights_.size(); ++l) {
+    orthogonal_(weights_[l][group], l + 1 == weights_.size() ? out_gain_ : hidden_gain, gen);
+    biases_[l][group].zero_();
+  }
+}
+
 torch::Tensor GroupedMlpImpl::forward(const torch::Tensor& x) {
   torch::Tensor h = x;
   for (size_t l = 0; l < weights_.size(); ++l) {

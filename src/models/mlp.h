@@ -28,6 +28,8 @@ class GroupedMlpImpl : public torch::nn::Module {
   // x: [B, in] through every network -> [G, B, out].
   torch::Tensor forward_all(const torch::Tensor& x);
   void reset_parameters(at::Generator& gen);
+  // Re-initialises network `group` alone, as reset_parameters initialises each network.
+  void reset_group(int group, at::Generator& gen);
   int groups() const { return groups_; }
   int out_dim() const { return out_; }
 

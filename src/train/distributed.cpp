@@ -217,20 +217,26 @@ void all_reduce_gradients(const ProcessGroup& group, const std::vector<torch::Te
 }
 
 EvalResult reduce_evaluation(const ProcessGroup& group, const EvalResult& mine, const TaskRange& tasks) {
-  // [task returns..., optimum share, terminations, decisions]; every rank's optimum is its envs' mean.
-  torch::Tensor buf = torch::zeros({tasks.total + 3}, torch::kFloat64);
+  // [task returns..., optimum share, terminations, decisions, task optima...]; every rank's optimum is its envs'
+  // mean.
+  const int64_t total = tasks.total;
+  torch::Tensor buf = torch::zeros({2 * total + 3}, torch::kFloat64);
   auto* v = buf.data_ptr<double>();
-  for (int k = 0; k < tasks.count; ++k) v[tasks.first + k] = mine.task_returns[size_t(k)];
-  v[tasks.total] = mine.optimal_return * tasks.count / tasks.total;
-  v[tasks.total + 1] = mine.terminations;
-  v[tasks.total + 2] = mine.decisions;
+  for (int k = 0; k < tasks.count; ++k) {
+    v[tasks.first + k] = mine.task_returns[size_t(k)];
+    v[total + 3 + tasks.first + k] = mine.task_optimal_returns[size_t(k)];
+  }
+  v[total] = mine.optimal_return * tasks.count / tasks.total;
+  v[total + 1] = mine.terminations;
+  v[total + 2] = mine.decisions;
   group.all_reduce(buf, "the evaluation");
   EvalResult r;
-  r.task_returns.assign(v, v + tasks.total);
+  r.task_returns.assign(v, v + total);
   for (double t : r.task_returns) r.mean_return += t / double(r.task_returns.size());
-  r.optimal_return = v[tasks.total];
-  r.terminations = v[tasks.total + 1];
-  r.decisions = v[tasks.total + 2];
+  r.optimal_return = v[total];
+  r.terminations = v[total + 1];
+  r.decisions = v[total + 2];
+  r.task_optimal_returns.assign(v + total + 3, v + 2 * total + 3);
   r.termination_rate = r.decisions > 0 ? r.terminations / r.decisions : 0.0;
   return r;
 }

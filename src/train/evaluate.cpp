@@ -12,6 +12,9 @@ EvalResult evaluate(EvalActor& actor, const envs::TaskFamily& family, envs::Phas
   const int n = env.num_envs();
   EvalResult r;
   r.optimal_return = family.optimal_start_return(env);
+  r.task_optimal_returns.assign(size_t(env.num_tasks()), 0.0);
+  for (int i = 0; i < n; ++i)
+    r.task_optimal_returns[size_t(env.task_of(i))] += family.optimal_return(env.env(i)) / episodes_per_task;
   std::vector<double> returns(size_t(n), 0.0);
   std::vector<char> finished(size_t(n), 0);
   std::vector<int64_t> actions(size_t(n), 0);

@@ -18,6 +18,7 @@ struct EvalResult {
   double terminations = 0.0, decisions = 0.0;  // its numerator and denominator
   // The mean optimal return from the same start states (the family's oracle); NaN where it has none.
   double optimal_return = 0.0;
+  std::vector<double> task_optimal_returns;  // per task, over the task's episodes (NaN: no oracle)
 };
 
 // One greedy step of a method's policy for every env of an engine.

@@ -104,6 +104,12 @@ const MlshBinding& mlsh_binding() {
           "mlsh: W, warm-up rollouts per task iteration (masters only)", 0, 1000000);
     b.add("mlsh.joint", MlshField<int>([](MlshSettings& s) -> int& { return s.schedule.joint; }),
           "mlsh: U, joint rollouts per task iteration (masters and sub-policies)", 1, 1000000);
+    b.choice<bool>("mlsh.schedule", MlshField<bool>([](MlshSettings& s) -> bool& { return s.schedule.staggered; }),
+                   "mlsh: staggered = the reference's (task k's first iteration k(W+U)/tasks rollouts longer, each "
+                   "master re-initialised at its own iteration's start with the masters' Adam kept, the sub-policies "
+                   "stepping at every rollout on the joint tasks' rows); lockstep = every task in step (all masters "
+                   "and their Adam re-initialised together, the sub-policies stepping every W+U rollouts)",
+                   {{"staggered", true}, {"lockstep", false}});
     b.add("mlsh.hidden", &MlshSettings::hidden, "mlsh: width of every network's hidden layers (tanh)", 1, 65536);
     b.add("mlsh.layers", &MlshSettings::layers, "mlsh: hidden layers of every network", 0, 16);
     b.add("mlsh.gamma", MlshField<double>([](MlshSettings& s) -> double& { return s.returns.gamma; }),
@@ -249,12 +255,15 @@ void MlshLearner::collect() {
 }
 
 MlshLearner::Report MlshLearner::iterate(int64_t rollout) {
+  if (settings_.schedule.staggered && !transfer_) return iterate_staggered(rollout);
   Report r;
   r.step = settings_.schedule.at(rollout, transfer_);
   if (r.step.reset_masters) {
     policy_->reset_masters(gen_);
     new_master_optimizer();
+    r.masters_reset = env_.num_tasks();
   }
+  r.tasks = env_.num_tasks();
   collect();
   std::optional<algos::StageScope> stage(std::in_place, algos::Stage::Forward);
   const algos::MlshTargets targets = algos::mlsh_targets(*policy_, rollout_, settings_.returns);
@@ -262,13 +271,55 @@ MlshLearner::Report MlshLearner::iterate(int64_t rollout) {
   if (r.step.update_masters) r.master = algos::update_masters(*policy_, targets, settings_.master_ppo, *master_opt_, gen_);
   if (r.step.update_subpolicies)
     r.subpolicy = algos::update_subpolicies(*policy_, targets, settings_.subpolicy_ppo, *subpolicy_opt_, gen_);
+  r.usage = usage();
+  return r;
+}
+
+// The reference's schedule: each task re-initialises its master when its own iteration starts (the masters'
+// Adam carries on, as openai/mlsh's MpiAdam does), every rollout updates every master, and the sub-policies
+// learn from the rows of the tasks in their joint phase. A rollout with no task in it steps the sub-policies'
+// Adam on zero gradients as often as an update would (the reference's warming-up workers do), so that its
+// moments decay as there.
+MlshLearner::Report MlshLearner::iterate_staggered(int64_t rollout) {
+  Report r;
+  const int tasks = env_.num_tasks();
+  r.tasks = tasks;
+  std::vector<char> joint(size_t(tasks), 0);
+  for (int k = 0; k < tasks; ++k) {
+    const algos::MlshSchedule::Step s = settings_.schedule.at_task(rollout, k, tasks, false);
+    if (s.reset_masters) {
+      policy_->reset_master(k, gen_);
+      ++r.masters_reset;
+    }
+    joint[size_t(k)] = s.update_subpolicies ? 1 : 0;
+    r.step.update_subpolicies = r.step.update_subpolicies || s.update_subpolicies;
+  }
+  r.step.reset_masters = r.masters_reset > 0;
+  collect();
+  std::optional<algos::StageScope> stage(std::in_place, algos::Stage::Forward);
+  const algos::MlshTargets targets = algos::mlsh_targets(*policy_, rollout_, settings_.returns, &joint);
+  stage.reset();
+  r.master = algos::update_masters(*policy_, targets, settings_.master_ppo, *master_opt_, gen_);
+  if (r.step.update_subpolicies) {
+    r.subpolicy = algos::update_subpolicies(*policy_, targets, settings_.subpolicy_ppo, *subpolicy_opt_, gen_);
+  } else {
+    const std::vector<torch::Tensor> params = policy_->subpolicy_parameters();
+    torch::NoGradGuard no_grad;
+    for (const torch::Tensor& p : params) p.mutable_grad() = torch::zeros_like(p);
+    for (int k = 0; k < settings_.subpolicy_ppo.epochs * settings_.subpolicy_ppo.minibatches; ++k) subpolicy_opt_->step();
+    algos::release_grads(params);
+  }
+  r.usage = usage();
+  return r;
+}
+
+std::vector<double> MlshLearner::usage() const {
   torch::NoGradGuard no_grad;
   const int m = policy_->config().num_subpolicies;
   const torch::Tensor chosen =
       (torch::one_hot(rollout_.z, m).to(torch::kFloat) * rollout_.decision.unsqueeze(-1)).flatten(0, 1).sum(0).to(torch::kFloat64);
   const torch::Tensor usage = chosen / chosen.sum().clamp_min(1.0);
-  r.usage.assign(usage.data_ptr<double>(), usage.data_ptr<double>() + m);
-  return r;
+  return {usage.data_ptr<double>(), usage.data_ptr<double>() + m};
 }
 
 EvalResult evaluate_mlsh(algos::MlshPolicyImpl& policy, const envs::TaskFamily& family, envs::Phase phase,
@@ -323,13 +374,15 @@ void add_report(Window& w, const MlshLearner::Report& r) {
   };
   add_ppo(kMasterTerms, r.master);
   add_ppo(kSubTerms, r.subpolicy);
-  w.sums.data_ptr<double>()[kMastersReset] += r.step.reset_masters ? 1.0 : 0.0;  // a count over the window, not a mean
+  // Task iterations begun in the window over the number of tasks: a count of rounds, not a mean (lockstep: each
+  // re-initialisation of every master is one).
+  w.sums.data_ptr<double>()[kMastersReset] += double(r.masters_reset) / double(r.tasks);
   w.counts.data_ptr<double>()[kMastersReset] = 1.0;
   for (size_t k = 0; k < r.usage.size(); ++k) w.add(kUsage + k, r.usage[k]);
 }
 
 // The collapse measure of the sub-policies on the states of the last rollout.
-OptionPair closest_subpolicies(algos::MlshPolicyImpl& policy, const algos::MlshRollout& rollout) {
+OptionDistances subpolicy_distances(algos::MlshPolicyImpl& policy, const algos::MlshRollout& rollout) {
   torch::NoGradGuard no_grad;
   const int m = policy.config().num_subpolicies;
   const torch::Tensor obs = rollout.obs.flatten(0, 1);
@@ -337,7 +390,7 @@ OptionPair closest_subpolicies(algos::MlshPolicyImpl& policy, const algos::MlshR
   for (int k = 0; k < m; ++k)
     probs.push_back(policy.subpolicy_logp(obs, torch::full({obs.size(0)}, k, torch::kInt64)).exp());
   const torch::Tensor p = torch::stack(probs, 1).contiguous();  // [rows, m, A]
-  return option_distances(p.data_ptr<float>(), p.size(0), m, int(p.size(2))).closest;
+  return option_distances(p.data_ptr<float>(), p.size(0), m, int(p.size(2)));
 }
 
 // One MLSH phase for the run loop: the phase engine above, its metrics window and the run's RNG.
@@ -360,7 +413,8 @@ class MlshPhase : public Learner {
   }
   std::vector<double> take_window(int64_t) override {
     std::vector<double> row = window_.take();
-    report_ = {option_stats_.take(), closest_subpolicies(*policy_, learner_.rollout())};
+    const OptionDistances d = subpolicy_distances(*policy_, learner_.rollout());
+    report_ = {option_stats_.take(), d.closest, d.mean_tv};
     const std::vector<double> options =
         option_row(mlsh_option_columns(ms_.subpolicies), report_, rc_.collapse_threshold);
     row.insert(row.end(), options.begin(), options.end());
@@ -462,10 +516,13 @@ class MlshMethod : public Method {
       extra["train_ends_at_iteration_position"] = summary.train->updates % per_iteration;
     }
     // Sub-policies never change at transfer, so the goals after the run are those after option learning.
-    if (rc_.env.family == "moving-bandits")
-      extra["subpolicy_goals"] = option_goals_json(moving_bandits_option_goals(
+    if (rc_.env.family == "moving-bandits") {
+      const std::vector<OptionGoal> goals = moving_bandits_option_goals(
           mlsh_subpolicy_actor(*policy_), ms_.subpolicies, ms_.diagnostic_episodes, rc_.env.family_settings.time_limit,
-          rc_.env.family_settings.plus_action, rc_.seed, 200));
+          rc_.env.family_settings.plus_action, rc_.seed, 200);
+      extra["subpolicy_goals"] = option_goals_json(goals);
+      if (ms_.subpolicies >= 2) extra["option_goal_verdict"] = option_goal_verdict_json(option_goal_verdict(goals));
+    }
     extra["mlsh"] = {{"subpolicies", ms_.subpolicies}, {"duration", ms_.duration}, {"rollout_steps", ms_.rollout_steps},
                      {"frames_per_rollout", int64_t(rc_.env.envs_per_task) * ms_.rollout_steps},
                      {"warmup", ms_.schedule.warmup}, {"joint", ms_.schedule.joint}};

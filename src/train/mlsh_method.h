@@ -27,7 +27,7 @@ struct MlshSettings {
   double epsilon = 0.1;     // probability of a uniformly random sub-policy instead of the master's choice
   int rollout_steps = 2000; // T: steps per env per rollout
   int hidden = 32, layers = 2;
-  algos::MlshSchedule schedule;  // W = 9 warm-up, U = 1 joint rollouts
+  algos::MlshSchedule schedule;  // W = 9 warm-up, U = 1 joint rollouts, staggered over the tasks
   // Both levels share clip, epochs, value and entropy coefficients; masters step per 64 decisions per task,
   // sub-policies in 15 minibatches per epoch; no gradient clipping.
   algos::PpoSettings master_ppo{0.2, 10, 1, 64, 1.0, 0.0, true, 0.0};
@@ -46,12 +46,13 @@ class MlshLearner {
               const MlshSettings& settings, bool transfer, uint64_t seed, uint64_t stream, at::Generator& gen);
 
   struct Report {
-    algos::MlshSchedule::Step step;
+    algos::MlshSchedule::Step step;  // staggered: whether any master was re-initialised, any task was joint
+    int masters_reset = 0, tasks = 1;  // masters re-initialised at this rollout, of how many
     algos::PpoStats master, subpolicy;
     std::vector<double> usage;  // fraction of this rollout's decisions that chose each sub-policy
   };
-  // Rollout number `rollout` of the phase: re-initialise the masters if the schedule says so, collect T steps
-  // per env, update what the schedule says.
+  // Rollout number `rollout` of the phase: re-initialise the masters the schedule says, collect T steps per env,
+  // update what the schedule says.
   Report iterate(int64_t rollout);
   // Collects one rollout with the current networks (no update).
   void collect();
@@ -61,7 +62,7 @@ class MlshLearner {
   const torch::Tensor& master_entropy() const { return master_entropy_; }
   envs::VecEnv& engine() { return env_; }
   int64_t frames_per_rollout() const { return int64_t(env_.envs_per_task()) * settings_.rollout_steps; }
-  // Both optimisers (the masters' one since their last re-initialisation), the engine and each env's active
+  // Both optimisers (lockstep: the masters' one since their last re-initialisation), the engine and each env's active
   // sub-policy and steps to its next choice: what a checkpoint needs to continue the phase exactly (the RNG is
   // the run's, saved by the method's learner).
   void save(CheckpointWriter& out);
@@ -69,6 +70,8 @@ class MlshLearner {
 
  private:
   void new_master_optimizer();
+  Report iterate_staggered(int64_t rollout);
+  std::vector<double> usage() const;  // each sub-policy's share of the last rollout's decisions
 
   algos::MlshPolicy policy_;
   MlshSettings settings_;

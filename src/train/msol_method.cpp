@@ -174,7 +174,8 @@ class MsolLearner : public Learner {
   torch::Tensor obs_across_ranks() const;
   torch::Tensor rollout();  // returns the bootstrap value V(s_{t+k}, z_{t+k-1})
   void reset_tasks();
-  OptionPair closest_options();  // the collapse measure of the priors on the last rollout's states
+  OptionDistances option_distances_now();  // the collapse measure of the priors on the last rollout's states
+  double dead_features_now();              // the dead share of the last hidden layer on those states
 
   const RunConfig& rc_;
   const envs::TaskFamily& family_;
@@ -426,7 +427,8 @@ std::vector<double> MsolLearner::take_window(int64_t window_updates) {
   row.push_back(step_.coef.entropy);
   window_.zero_();
   if (option_stats_) {
-    option_report_ = {option_stats_->take(), closest_options()};
+    const OptionDistances d = option_distances_now();
+    option_report_ = {option_stats_->take(), d.closest, d.mean_tv, dead_features_now()};
     const std::vector<double> options =
         option_row(option_column_set(option_stats_->options()), option_report_, rc_.collapse_threshold);
     row.insert(row.end(), options.begin(), options.end());
@@ -434,10 +436,15 @@ std::vector<double> MsolLearner::take_window(int64_t window_updates) {
   return row;
 }
 
-OptionPair MsolLearner::closest_options() {
+double MsolLearner::dead_features_now() {
+  const torch::Tensor obs = group_ ? obs_across_ranks() : obs_;
+  return dead_feature_share(*policy_, obs.view({obs.size(0) * obs.size(1), obs.size(2)}));
+}
+
+OptionDistances MsolLearner::option_distances_now() {
   const torch::Tensor obs = group_ ? obs_across_ranks() : obs_;
   const int64_t rows = obs.size(0) * obs.size(1);
-  return prior_option_distances(*policy_, obs.view({rows, obs.size(2)})).closest;
+  return prior_option_distances(*policy_, obs.view({rows, obs.size(2)}));
 }
 
 std::string MsolLearner::non_finite() const {
@@ -452,6 +459,8 @@ PolicyStructure fresh_structure(const RunConfig& rc, const envs::EnvSpec& es, in
   PolicyStructure s;
   s.config = models::PolicyConfig{es.obs_dim,      es.obs_active,      es.num_actions,        rc.model.options, tasks,
                                   rc.model.hidden, rc.model.hidden2,   rc.model.option_embed, rc.model.features};
+  s.config.option_embed_gain = rc.model.option_embed_gain;
+  s.config.posteriors_from_priors = rc.model.posteriors_from_priors;
   return s;
 }
 
@@ -552,9 +561,11 @@ class MsolMethod : public Method {
     nlohmann::json extra = nlohmann::json::object();
     if (rc_.env.family == "moving-bandits" && summary.train) {
       // Which goal each option's prior reaches alone: the same episodes as MLSH's diagnostic (stream 200).
-      extra["option_goals"] = option_goals_json(moving_bandits_option_goals(
+      const std::vector<OptionGoal> goals = moving_bandits_option_goals(
           msol_prior_actor(*policy_), rc_.model.options, 100, rc_.env.family_settings.time_limit,
-          rc_.env.family_settings.plus_action, rc_.seed, 200));
+          rc_.env.family_settings.plus_action, rc_.seed, 200);
+      extra["option_goals"] = option_goals_json(goals);
+      if (rc_.model.options >= 2) extra["option_goal_verdict"] = option_goal_verdict_json(option_goal_verdict(goals));
     }
     return extra;
   }
@@ -652,6 +663,21 @@ OptionDistances prior_option_distances(models::HierarchicalPolicyImpl& policy, c
   }
   const torch::Tensor p = torch::stack(probs, 1).contiguous();  // [rows, m, A]
   return option_distances(p.data_ptr<float>(), rows, m, int(p.size(2)));
+}
+
+double dead_feature_share(models::HierarchicalPolicyImpl& policy, const torch::Tensor& obs) {
+  torch::NoGradGuard no_grad;
+  const int m = policy.config().num_options;
+  const int64_t rows = obs.size(0);
+  models::PolicyPass pass(policy, obs);
+  std::vector<torch::Tensor> options;
+  torch::Tensor active;
+  for (int k = 0; k <= m; ++k) {  // k = m: no option (what the master reads)
+    options.push_back(torch::full({rows}, k, torch::kInt64));
+    const torch::Tensor on = (pass.features(models::Role::Option, options.back()) > 0).any(0);
+    active = active.defined() ? active.logical_or(on) : on;
+  }
+  return 1.0 - active.to(torch::kFloat64).mean().item<double>();
 }
 
 void add_msol_keys(io::ConfigSchema&) {}

@@ -39,6 +39,9 @@ MsolCheckpoint load_msol_checkpoint(const std::string& path);
 
 // The collapse measure of the option priors p^L(.|s, z) at the observations `obs` (rows as PolicyPass takes them).
 OptionDistances prior_option_distances(models::HierarchicalPolicyImpl& policy, const torch::Tensor& obs);
+// The share of the options' last hidden layer units (the option encoder's) that are zero at every one of `obs`
+// for every option and for none: 1 when the layer is dead.
+double dead_feature_share(models::HierarchicalPolicyImpl& policy, const torch::Tensor& obs);
 
 void add_msol_keys(io::ConfigSchema& schema);
 void check_msol(const io::Config& config, const RunConfig& rc);

@@ -259,10 +259,10 @@ const std::vector<std::string>& window_names() {
 OptionColumnSet oc_option_columns(int m) { return {m, false, false}; }
 
 // The collapse measure of the intra-option policies on the states of the last rollout (with their task ids).
-OptionPair closest_intra_option_policies(models::OptionCriticNetImpl& net, const OptionCriticLearner::RolloutView& r) {
+OptionDistances intra_option_distances(models::OptionCriticNetImpl& net, const OptionCriticLearner::RolloutView& r) {
   torch::NoGradGuard no_grad;
   const torch::Tensor probs = net.forward(r.obs.flatten(0, 1), r.row_slots).action_logp.exp().contiguous();
-  return option_distances(probs.data_ptr<float>(), probs.size(0), int(probs.size(1)), int(probs.size(2))).closest;
+  return option_distances(probs.data_ptr<float>(), probs.size(0), int(probs.size(1)), int(probs.size(2)));
 }
 
 // One Option-Critic phase for the run loop: the phase engine above, its metrics window and the run's RNG.
@@ -286,7 +286,8 @@ class OptionCriticPhase : public Learner {
   std::vector<double> take_window(int64_t updates) override {
     std::vector<double> row = window_row(window_, updates, m_);
     window_.zero_();
-    report_ = {option_stats_.take(), closest_intra_option_policies(*net_, learner_.last_rollout())};
+    const OptionDistances d = intra_option_distances(*net_, learner_.last_rollout());
+    report_ = {option_stats_.take(), d.closest, d.mean_tv};
     const std::vector<double> options = option_row(oc_option_columns(m_), report_, rc_.collapse_threshold);
     row.insert(row.end(), options.begin(), options.end());
     return row;

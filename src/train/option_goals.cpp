@@ -1,11 +1,14 @@
 // The Moving Bandits option-goal diagnostic and its adapters for MLSH sub-policies and MSOL option priors.
 #include "train/option_goals.h"
 
+#include <fmt/format.h>
 #include <torch/torch.h>
 
 #include <cstring>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <set>
+#include <string>
 
 #include "algos/mlsh.h"
 #include "envs/moving_bandits.h"
@@ -93,6 +96,36 @@ OptionActor msol_prior_actor(models::HierarchicalPolicyImpl& policy) {
     const torch::Tensor z = torch::full({rows}, option, torch::kInt64);
     write_actions(pass.prior_action_logp(z).argmax(-1), actions);
   };
+}
+
+OptionGoalVerdict option_goal_verdict(const std::vector<OptionGoal>& goals) {
+  OptionGoalVerdict v;
+  std::set<int> nearest;
+  for (const OptionGoal& g : goals) {
+    const double within = g.within_goal0 + g.within_goal1;
+    if (within < 0.5) v.dead.push_back(g.option);
+    nearest.insert(g.nearest_goal0 >= g.nearest_goal1 ? 0 : 1);
+  }
+  v.same_goal = goals.size() >= 2 && nearest.size() == 1;
+  std::vector<std::string> what;
+  for (int k : v.dead) {
+    double within = 0.0;
+    for (const OptionGoal& g : goals)
+      if (g.option == k) within = g.within_goal0 + g.within_goal1;
+    what.push_back(fmt::format("option {} reaches no goal (within the radius in {:.0f}% of its episodes)", k,
+                               100.0 * within));
+  }
+  if (v.same_goal) what.push_back(fmt::format("every option ends nearest to goal {}", *nearest.begin()));
+  if (what.empty()) {
+    v.text = "each option reaches its own goal";
+  } else {
+    for (const auto& w : what) v.text += (v.text.empty() ? "" : "; ") + w;
+  }
+  return v;
+}
+
+nlohmann::json option_goal_verdict_json(const OptionGoalVerdict& v) {
+  return {{"dead_options", v.dead}, {"same_goal", v.same_goal}, {"alarm", v.alarm()}, {"text", v.text}};
 }
 
 }  // namespace msol::train

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <functional>
 #include <nlohmann/json_fwd.hpp>
+#include <string>
 #include <vector>
 
 namespace msol::algos {
@@ -32,6 +33,18 @@ using OptionActor = std::function<void(const float* obs, int64_t rows, int obs_d
 std::vector<OptionGoal> moving_bandits_option_goals(const OptionActor& act, int options, int episodes, int steps,
                                                     bool plus_action, uint64_t seed, uint64_t stream);
 nlohmann::json option_goals_json(const std::vector<OptionGoal>& goals);
+
+// Moving Bandits' outcome measure : an option is dead when it
+// ends within the reward radius of neither goal in more than half of its episodes; the options collapsed when
+// they all end nearest to the same goal.
+struct OptionGoalVerdict {
+  std::vector<int> dead;    // options that reach no goal
+  bool same_goal = false;   // every option ends nearest to one goal
+  bool alarm() const { return same_goal || !dead.empty(); }
+  std::string text;         // one line: what is wrong, or "each option reaches its own goal"
+};
+OptionGoalVerdict option_goal_verdict(const std::vector<OptionGoal>& goals);
+nlohmann::json option_goal_verdict_json(const OptionGoalVerdict& verdict);
 
 // MLSH: sub-policy k alone. MSOL: the option prior p^L(a|s, z=k) alone.
 OptionActor mlsh_subpolicy_actor(algos::MlshPolicyImpl& policy);

@@ -158,11 +158,63 @@ std::vector<double> option_row(const OptionColumnSet& set, const OptionReport& r
   return row;
 }
 
-nlohmann::json option_report_json(const OptionReport& r, double threshold, int64_t rows_collapsed,
-                                  int64_t rows_measured) {
-  nlohmann::json closest = nullptr;
-  if (r.closest.a >= 0) closest = {{"options", {r.closest.a, r.closest.b}}, {"distance", r.closest.distance}};
-  return {{"share", nullable(r.window.share)},
+std::vector<std::string> option_alarm_lines(const nlohmann::json& summary) {
+  std::vector<std::string> lines;
+  if (const auto phases = summary.find("phases"); phases != summary.end() && phases->is_object())
+    for (const auto& [phase, p] : phases->items()) {
+      if (!p.is_object() || !p.contains("options") || !p.at("options").is_object()) continue;
+      const nlohmann::json& dead = p.at("options").value("dead_features", nlohmann::json(nullptr));
+      if (dead.is_object() && dead.value("fired", false))
+        lines.push_back(fmt::format("{}: the last hidden layer is dead ({:.0f}% of its units are zero on every state "
+                                    "and option of the last rollout): every head sees only its bias", phase,
+                                    100.0 * dead.at("share").get<double>()));
+      const nlohmann::json& c = p.at("options").value("collapse", nlohmann::json::object());
+      if (!c.value("fired", false) || !c.contains("closest_used") || c.at("closest_used").is_null()) continue;
+      const nlohmann::json& pair = c.at("closest_used");
+      lines.push_back(fmt::format("{}: options {} and {} act alike (distance {:.3f} < {})", phase,
+                                  pair.at("options").at(0).get<int>(), pair.at("options").at(1).get<int>(),
+                                  pair.at("distance").get<double>(), c.value("threshold", 0.0)));
+    }
+  if (const auto v = summary.find("option_goal_verdict"); v != summary.end() && v->value("alarm", false))
+    lines.push_back("options: " + v->value("text", std::string()));
+  return lines;
+}
+
+OptionPair closest_used_pair(const OptionReport& report, double min_share) {
+  OptionPair best;
+  const size_t n = report.window.share.size();
+  if (report.mean_tv.size() != n * n) return best;
+  const auto used = [&](size_t k) { return report.window.share[k] >= min_share; };
+  for (size_t i = 0; i < n; ++i)
+    for (size_t j = i + 1; j < n; ++j) {
+      if (!used(i) || !used(j)) continue;
+      const double d = report.mean_tv[i * n + j];
+      if (best.a < 0 || d < best.distance) best = {int(i), int(j), d};
+    }
+  return best;
+}
+
+void CollapseAlarm::observe(const OptionReport& report, double threshold, int64_t frames, int64_t warmup_frames) {
+  const OptionPair used = closest_used_pair(report);
+  if (used.a < 0) return;  // fewer than two used options: nothing to compare
+  ++rows_measured;
+  if (!armed && (used.distance >= threshold || frames >= warmup_frames)) armed = true;
+  last = used;
+  on = armed && collapsed(used, threshold);
+  if (on) ++rows_fired;
+}
+
+nlohmann::json option_report_json(const OptionReport& r, double threshold, const CollapseAlarm& alarm) {
+  const auto pair_json = [](const OptionPair& p) -> nlohmann::json {
+    if (p.a < 0) return nullptr;
+    return {{"options", {p.a, p.b}}, {"distance", p.distance}};
+  };
+  const nlohmann::json closest = pair_json(r.closest);
+  nlohmann::json dead = nullptr;
+  if (!std::isnan(r.dead_features))
+    dead = {{"share", r.dead_features}, {"alarm_at", kDeadFeaturesAlarm}, {"fired", r.dead_features >= kDeadFeaturesAlarm}};
+  return {{"dead_features", dead},
+          {"share", nullable(r.window.share)},
           {"duration", nullable(r.window.duration)},
           {"termination_rate", nullable(r.window.termination_rate)},
           {"kl", nullable(r.window.kl)},
@@ -172,15 +224,17 @@ nlohmann::json option_report_json(const OptionReport& r, double threshold, int64
                         "action distributions"},
             {"threshold", threshold},
             {"closest", closest},
-            {"fired", collapsed(r.closest, threshold)},
-            {"rows_fired", rows_collapsed},
-            {"rows_measured", rows_measured}}}};
+            {"used_share", kUsedOptionShare},
+            {"closest_used", pair_json(alarm.last)},
+            {"armed", alarm.armed},
+            {"fired", alarm.on},
+            {"rows_fired", alarm.rows_fired},
+            {"rows_measured", alarm.rows_measured}}}};
 }
 
-std::string option_progress_text(const OptionPair& closest, double threshold) {
+std::string option_progress_text(const OptionPair& closest, bool alarm_on) {
   if (closest.a < 0) return "-";
-  return fmt::format("{}-{} {:.2f}{}", closest.a, closest.b, closest.distance,
-                     collapsed(closest, threshold) ? " COLLAPSE" : "");
+  return fmt::format("{}-{} {:.2f}{}", closest.a, closest.b, closest.distance, alarm_on ? " COLLAPSE" : "");
 }
 
 }  // namespace msol::train

@@ -84,8 +84,34 @@ inline bool collapsed(const OptionPair& p, double threshold) { return p.a >= 0 &
 // What a learner with options reports for the last metrics window.
 struct OptionReport {
   OptionWindow window;
-  OptionPair closest;
+  OptionPair closest;           // over every pair of options
+  std::vector<double> mean_tv;  // [options, options]: the collapse measure of every pair (empty: not measured)
+  // MSOL: the share of the last hidden layer's units that are zero on every state of the last rollout for every
+  // option (and none): 1 = the layer is dead, every head sees only its bias and nothing can be learnt (NaN: not
+  // measured).
+  double dead_features = kNoValue;
 };
+
+// The alarm on a dead last hidden layer: at least this share of its units inactive everywhere.
+constexpr double kDeadFeaturesAlarm = 0.9;
+
+// The alarm looks only at options the masters use: at least this share of the window's steps.
+constexpr double kUsedOptionShare = 0.05;
+// The closest pair among the options whose window share is at least `min_share` (no pair: a = -1).
+OptionPair closest_used_pair(const OptionReport& report, double min_share = kUsedOptionShare);
+
+// The collapse alarm over a phase. Untrained options are alike, so it is armed only once the used options have
+// separated (the closest used pair at or above the threshold) or once `warmup_frames` of the phase are done,
+// whichever comes first; armed, it is on at a row where the closest used pair is below the threshold.
+struct CollapseAlarm {
+  bool armed = false;
+  int64_t rows_fired = 0, rows_measured = 0;
+  OptionPair last;    // the closest used pair at the last measured row
+  bool on = false;    // the alarm at the last measured row
+  // One metrics row: the report of its window, the phase's frames per task done and the warm-up.
+  void observe(const OptionReport& report, double threshold, int64_t frames, int64_t warmup_frames);
+};
+
 
 // Which optional columns a method's diagnostics have.
 struct OptionColumnSet {
@@ -99,9 +125,17 @@ std::vector<std::string> option_columns(const OptionColumnSet& set);
 std::vector<double> option_row(const OptionColumnSet& set, const OptionReport& report, double threshold);
 
 // summary.json's entry for a phase: the last window's diagnostics and the alarm.
-nlohmann::json option_report_json(const OptionReport& report, double threshold, int64_t rows_collapsed,
-                                  int64_t rows_measured);
-// The progress line's field: "0-1 0.42" (the closest pair and its distance) or "0-1 0.03 COLLAPSE".
-std::string option_progress_text(const OptionPair& closest, double threshold);
+nlohmann::json option_report_json(const OptionReport& report, double threshold, const CollapseAlarm& alarm);
+
+// The progress line's field: "0-1 0.42" (the closest used pair and its distance) or "0-1 0.03 COLLAPSE" (the
+// alarm is on); "-" before a pair was measured.
+std::string option_progress_text(const OptionPair& closest, bool alarm_on);
+
+// The alarms a finished run's summary.json raises, one line each: a phase whose collapse alarm is on at its end,
+// and a Moving Bandits verdict on where the options end (option_goal_verdict). Empty when all is well.
+std::vector<std::string> option_alarm_lines(const nlohmann::json& summary);
+
+// The default of log.collapse_warmup: the alarm is armed at the latest after this share of a phase's frames.
+constexpr double kDefaultCollapseWarmup = 0.1;
 
 }  // namespace msol::train

@@ -55,6 +55,12 @@ const B& binding() {
     b.add("model.hidden", model(&ModelSettings::hidden), "first state layer width", 1, 65536);
     b.add("model.hidden2", model(&ModelSettings::hidden2), "second state layer width (0: no second layer)", 0, 65536);
     b.add("model.option_embed", model(&ModelSettings::option_embed), "width of the option embedding", 1, 65536);
+    b.add("model.option_embed_gain", F<double>([](RunConfig& r) -> double& { return r.model.option_embed_gain; }),
+          "orthogonal-initialisation gain of the option embedding (the authors' code: 1)", 0.0, 100.0, true);
+    b.choice<bool>("model.posterior_init", F<bool>([](RunConfig& r) -> bool& { return r.model.posteriors_from_priors; }),
+                   "how the task posteriors q^L, q^T start: prior = copies of the priors (the KL terms start at zero); "
+                   "independent = heads of their own (the authors' code); resets and transfer copy the priors either way",
+                   {{"prior", true}, {"independent", false}});
     b.add("model.features", model(&ModelSettings::features), "width of the last hidden layer on [state, option]", 1,
           65536);
 
@@ -131,6 +137,9 @@ const B& binding() {
     b.add("eval.interval_frames", &RunConfig::eval_interval_frames, "frames per task between deterministic evaluations", 1);
     b.add("eval.episodes_per_task", &RunConfig::eval_episodes_per_task,
           "episodes per task of each deterministic evaluation", 1, 100000);
+    b.add("eval.at_start", &RunConfig::eval_at_start,
+          "also evaluate before each phase's first update: the learning curves' point at frame 0 (its metrics row "
+          "has update 0 and no training numbers)");
     b.add("log.interval_frames", &RunConfig::log_interval_frames, "frames per task between metrics rows", 1);
     b.add("log.checkpoint_interval_frames", &RunConfig::checkpoint_interval_frames,
           "frames per task between periodic checkpoints", 1);
@@ -141,7 +150,11 @@ const B& binding() {
     b.add("log.collapse_threshold", &RunConfig::collapse_threshold,
           "option-collapse alarm: on when two options' action distributions (MSOL priors, MLSH sub-policies, "
           "Option-Critic intra-option policies) are closer than this, by the mean total-variation distance over the "
-          "states of the last rollout (0: never; 1: always)", 0.0, 1.0);
+          "states of the last rollout (0: never; 1: always once armed); only options with at least 5% of the "
+          "window's steps count", 0.0, 1.0);
+    b.add("log.collapse_warmup", &RunConfig::collapse_warmup,
+          "option-collapse alarm: armed once the used options have separated, or at the latest after this share of "
+          "a phase's frames (untrained options are alike)", 0.0, 1.0);
     b.then([](RunConfig& r) {
       r.run_train = r.phases != PhaseSelection::Transfer;
       r.run_transfer = r.phases != PhaseSelection::Train;

@@ -23,6 +23,8 @@ struct EnvSettings {
 
 struct ModelSettings {
   int options = 4, hidden = 512, hidden2 = 256, option_embed = 128, features = 512;
+  double option_embed_gain = 1.4142135623730951;  // sqrt(2), as the encoder's other layers
+  bool posteriors_from_priors = true;
 };
 
 // Settings shared by the phases' optimisation.
@@ -84,11 +86,13 @@ struct RunConfig {
   FlatSettings flat;
   int64_t eval_interval_frames = 20000;
   int eval_episodes_per_task = 10;
+  bool eval_at_start = true;  // also evaluate before the first update of each phase (the curves' frame 0)
   int64_t log_interval_frames = 5000;
   int64_t checkpoint_interval_frames = 100000;
   int keep_checkpoints = 3;
   bool tensorboard = true;  // also write the metrics rows as TensorBoard scalars
   double collapse_threshold = kDefaultCollapseThreshold;  // log.collapse_threshold (train/option_stats.h)
+  double collapse_warmup = kDefaultCollapseWarmup;        // log.collapse_warmup
 };
 
 // The schema of every key (defaults are the paper's Taxi MSOL settings).

@@ -19,6 +19,7 @@
 #include "io/progress.h"
 #include "io/tensorboard.h"
 #include "models/gemm.h"
+#include "models/simd.h"
 #include "train/distributed.h"
 #include "train/registry.h"
 #include "train/threads.h"
@@ -34,10 +35,23 @@ extern "C" void on_stop_signal(int sig) { g_stop_signal.store(sig); }
 nlohmann::json nullable(double v) { return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v); }
 double from_nullable(const nlohmann::json& j) { return j.is_null() ? kNaN : j.get<double>(); }
 
+nlohmann::json nullables(const std::vector<double>& v) {
+  nlohmann::json a = nlohmann::json::array();
+  for (double x : v) a.push_back(nullable(x));
+  return a;
+}
+
 nlohmann::json phase_summary_json(const PhaseSummary& p) {
-  return {{"eval_return", p.final_eval_return}, {"eval_task_returns", p.final_eval_task_returns},
-          {"eval_optimal_return", nullable(p.eval_optimal_return)}, {"frames_per_task", p.frames_per_task},
-          {"updates", p.updates}, {"fps", p.fps}, {"seconds", p.seconds}, {"options", p.options}};
+  return {{"eval_return", p.final_eval_return},
+          {"eval_task_returns", p.final_eval_task_returns},
+          {"eval_optimal_return", nullable(p.eval_optimal_return)},
+          {"eval_task_optimal_returns", nullables(p.eval_task_optimal_returns)},
+          {"eval_floor_return", p.eval_floor_return},
+          {"frames_per_task", p.frames_per_task},
+          {"updates", p.updates},
+          {"fps", p.fps},
+          {"seconds", p.seconds},
+          {"options", p.options}};
 }
 
 PhaseSummary phase_summary_from_json(const nlohmann::json& j) {
@@ -45,6 +59,9 @@ PhaseSummary phase_summary_from_json(const nlohmann::json& j) {
   j.at("eval_return").get_to(p.final_eval_return);
   j.at("eval_task_returns").get_to(p.final_eval_task_returns);
   p.eval_optimal_return = from_nullable(j.value("eval_optimal_return", nlohmann::json(nullptr)));
+  for (const auto& v : j.value("eval_task_optimal_returns", nlohmann::json::array()))
+    p.eval_task_optimal_returns.push_back(from_nullable(v));
+  p.eval_floor_return = from_nullable(j.value("eval_floor_return", nlohmann::json(nullptr)));
   j.at("frames_per_task").get_to(p.frames_per_task);
   j.at("updates").get_to(p.updates);
   j.at("fps").get_to(p.fps);
@@ -106,16 +123,16 @@ double recent_return(const envs::VecEnv& env) {
 }
 
 // The fields of a training progress line: the recent return, the last deterministic evaluation (NaN: none yet)
-// and frames/s; "-" where there is nothing yet. With options, the closest pair of options and its distance,
+// and frames/s; "-" where there is nothing yet. With options, the closest pair of used options and its distance,
 // flagged COLLAPSE when the alarm is on.
 std::vector<std::pair<std::string, std::string>> progress_fields(const envs::VecEnv& env, double last_eval, double fps,
-                                                                 const OptionReport* options, double threshold) {
+                                                                 const CollapseAlarm* alarm) {
   const double recent = recent_return(env);
   std::vector<std::pair<std::string, std::string>> fields = {
       {"return", std::isnan(recent) ? "-" : fmt::format("{:.2f}", recent)},
       {"eval", std::isnan(last_eval) ? "-" : fmt::format("{:.2f}", last_eval)},
       {"fps", fmt::format("{:.0f}", fps)}};
-  if (options) fields.emplace_back("options", option_progress_text(options->closest, threshold));
+  if (alarm) fields.emplace_back("options", option_progress_text(alarm->last, alarm->on));
   return fields;
 }
 
@@ -147,14 +164,15 @@ struct LoopState {
   int64_t window_updates = 0;
   double last_eval = kNaN;
   double elapsed_before = 0.0;
-  int64_t rows_collapsed = 0, rows_measured = 0;  // metrics rows of the phase with the collapse alarm on / measured
+  CollapseAlarm alarm;  // the phase's collapse alarm over its metrics rows
   explicit LoopState(const RunConfig& rc)
       : log(rc.log_interval_frames), eval(rc.eval_interval_frames), checkpoint(rc.checkpoint_interval_frames) {}
   nlohmann::json to_json() const {
     return {{"next_log", log.next},           {"next_eval", eval.next},
             {"next_checkpoint", checkpoint.next}, {"window_updates", window_updates},
             {"last_eval", nullable(last_eval)}, {"elapsed_before", elapsed_before},
-            {"rows_collapsed", rows_collapsed}, {"rows_measured", rows_measured}};
+            {"rows_collapsed", alarm.rows_fired}, {"rows_measured", alarm.rows_measured},
+            {"collapse_armed", alarm.armed}};
   }
   static LoopState from_json(const nlohmann::json& j, const RunConfig& rc) {
     LoopState s(rc);
@@ -164,8 +182,9 @@ struct LoopState {
     j.at("window_updates").get_to(s.window_updates);
     s.last_eval = from_nullable(j.at("last_eval"));
     j.at("elapsed_before").get_to(s.elapsed_before);
-    s.rows_collapsed = j.value("rows_collapsed", int64_t(0));
-    s.rows_measured = j.value("rows_measured", int64_t(0));
+    s.alarm.rows_fired = j.value("rows_collapsed", int64_t(0));
+    s.alarm.rows_measured = j.value("rows_measured", int64_t(0));
+    s.alarm.armed = j.value("collapse_armed", false);
     return s;
   }
 };
@@ -236,14 +255,18 @@ class RunDirectory {
   fs::path checkpoints() const { return dir_ / "checkpoints"; }
 
   // Creates the directory (config.toml, run.json naming --from) or reopens it, dropping metrics rows written
-  // after the resume point (run step `resumed_step`).
-  void open(const std::vector<std::string>& columns, int64_t resumed_step, bool tensorboard) {
+  // after the resume point (run step `resumed_step`) and the rows of `restarted_phase` ("" none), the phase that
+  // starts again from its first update (its evaluation before that update is written again).
+  void open(const std::vector<std::string>& columns, int64_t resumed_step, const std::string& restarted_phase,
+            bool tensorboard) {
     if (!writes_) return;
     const std::string metrics = (dir_ / "metrics.csv").string();
     columns_ = columns;
     if (resume_) {
       fs::create_directories(checkpoints());
-      csv_.emplace(io::CsvWriter::open_for_resume(metrics, columns, "step", double(resumed_step)));
+      const io::CsvWriter::ResumeCut cut{"step", double(resumed_step), restarted_phase.empty() ? "" : "phase",
+                                         restarted_phase};
+      csv_.emplace(io::CsvWriter::open_for_resume(metrics, columns, cut));
       if (tensorboard) events_.emplace(io::EventWriter::open(dir_.string(), resumed_step, true));
       return;
     }
@@ -316,6 +339,7 @@ class Run {
     }
   };
   PhaseSummary run_phase(const PhasePlan& plan, const Checkpoint* resumed);
+  void evaluate_at_start(const PhasePlan& plan, ActivePhase& p);
   void after_update(const PhasePlan& plan, ActivePhase& p, int64_t done);
   void save(const PhasePlan& plan, Learner& learner, const LoopState& loop, const std::string& file, int64_t update,
             double seconds);
@@ -387,12 +411,16 @@ RunSummary Run::execute() {
   start_networks();
 
   int64_t resumed_step = 0;
+  std::string restarted_phase;  // the phase a resume starts from its first update
   if (resume_.checkpoint) {
     const PhasePlan p = plan_of(resume_.trained ? "transfer" : resume_.checkpoint->phase());
     resumed_step = p.step_offset + (resume_.trained ? 0 : resume_.checkpoint->update());
+    if (resume_.trained) restarted_phase = "transfer";
+  } else if (options_.resume) {
+    restarted_phase = rc_.run_train ? "train" : "transfer";  // killed before its first checkpoint
   }
   try {
-    dir_.open(metric_columns(max_tasks_, method_->metric_columns()), resumed_step, rc_.tensorboard);
+    dir_.open(metric_columns(max_tasks_, method_->metric_columns()), resumed_step, restarted_phase, rc_.tensorboard);
   } catch (const io::IoError& e) {
     throw RunStopped(fmt::format("cannot open the run directory: {}", e.what()));
   }
@@ -429,6 +457,7 @@ void Run::write_summary(const nlohmann::json& extra) const {
   j["algo"] = config_.get_string("algo");
   j["env"] = rc_.env.family;
   j["gemm"] = models::gemm::backend();  // where the state layers' products ran (models/gemm.h: MSOL_GEMM)
+  j["simd"] = simd::name(simd::level());  // the float kernels' vector width: results depend on it (models/simd.h)
   for (const auto& [key, value] : extra.items()) j[key] = value;
   const fs::path path = dir_.path() / "summary.json";
   try {
@@ -491,6 +520,7 @@ PhaseSummary Run::run_phase(const PhasePlan& plan, const Checkpoint* resumed) {
   p.tasks = p.learner->num_tasks();
   if (!options_.quiet) p.progress = std::make_unique<io::Progress>(plan.name, double(p.updates * p.per_update));
   p.t0 = std::chrono::steady_clock::now();
+  if (first == 0 && rc_.eval_at_start) evaluate_at_start(plan, p);
   for (int64_t u = first; u < p.updates; ++u) {
     p.learner->update(u);
     ++updates_here_;
@@ -504,16 +534,33 @@ PhaseSummary Run::run_phase(const PhasePlan& plan, const Checkpoint* resumed) {
   s.final_eval_return = p.final_eval.mean_return;
   s.final_eval_task_returns = p.final_eval.task_returns;
   s.eval_optimal_return = p.final_eval.optimal_return;
+  s.eval_task_optimal_returns = p.final_eval.task_optimal_returns;
+  s.eval_floor_return = family_->floor_return();
   s.updates = p.updates;
   s.frames_per_task = p.updates * p.per_update;
   s.seconds = p.elapsed();
   s.fps = double(s.frames_per_task) * p.tasks / std::max(s.seconds, 1e-9);
   if (const OptionReport* r = p.learner->option_report())
-    s.options = option_report_json(*r, rc_.collapse_threshold, p.loop.rows_collapsed, p.loop.rows_measured);
+    s.options = option_report_json(*r, rc_.collapse_threshold, p.loop.alarm);
   phases_[plan.name] = phase_summary_json(s);
   guard(plan, *p.learner, p.updates, true);
   save(plan, *p.learner, p.loop, plan.name + "-final.ckpt", p.updates, s.seconds);
   return s;
+}
+
+// The evaluation before the first update (eval.at_start): the curve's point at frame 0, where every method of a
+// figure starts, so that areas under curves compare over one span. Its row has no training numbers (NaN); it
+// reads the policy without changing it (evaluations run on fresh environments with their own generators).
+void Run::evaluate_at_start(const PhasePlan& plan, ActivePhase& p) {
+  p.final_eval = p.learner->evaluate();
+  p.loop.last_eval = p.final_eval.mean_return;
+  const MetricRow row{plan.step_offset, plan.name, 0, 0, p.loop.last_eval,
+                      std::vector<double>(method_->metric_columns().size(), kNaN), 0.0, p.elapsed()};
+  try {
+    dir_.write_row(row.step, csv_row(row, {}, max_tasks_));
+  } catch (const io::IoError& e) {
+    stop_on_write_failure(plan.name, 0, e, dir_.path());
+  }
 }
 
 // After update number `done` (from 1): evaluation, metrics row, checkpoint and stop signal when due.
@@ -536,10 +583,9 @@ void Run::after_update(const PhasePlan& plan, ActivePhase& p, int64_t done) {
       stop_on_write_failure(plan.name, done, e, dir_.path());
     }
     p.loop.window_updates = 0;
-    if (const OptionReport* r = p.learner->option_report(); r && r->closest.a >= 0) {
-      ++p.loop.rows_measured;
-      if (collapsed(r->closest, rc_.collapse_threshold)) ++p.loop.rows_collapsed;
-    }
+    if (const OptionReport* r = p.learner->option_report())
+      p.loop.alarm.observe(*r, rc_.collapse_threshold, frames,
+                           int64_t(rc_.collapse_warmup * double(p.updates * p.per_update)));
   }
   const bool caller_stops =
       options_.on_progress && !options_.on_progress({plan.name, done, p.updates, frames, p.updates * p.per_update,
@@ -565,7 +611,7 @@ void Run::after_update(const PhasePlan& plan, ActivePhase& p, int64_t done) {
   }
   if (p.progress)
     p.progress->update(double(frames), progress_fields(p.learner->engine(), p.loop.last_eval, fps,
-                                                       p.learner->option_report(), rc_.collapse_threshold));
+                                                       p.learner->option_report() ? &p.loop.alarm : nullptr));
 }
 
 }  // namespace

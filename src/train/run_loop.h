@@ -83,6 +83,8 @@ struct PhaseSummary {
   double final_eval_return = 0.0;
   std::vector<double> final_eval_task_returns;
   double eval_optimal_return = 0.0;  // the optimum of the evaluation's start states (NaN: no oracle)
+  std::vector<double> eval_task_optimal_returns;  // the same per task
+  double eval_floor_return = 0.0;    // the family's return of never succeeding (a normalised score's 0)
   int64_t frames_per_task = 0;
   int64_t updates = 0;
   double fps = 0.0;      // env frames per second, all tasks together

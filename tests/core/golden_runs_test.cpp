@@ -1,7 +1,9 @@
 // Golden runs: for every method a short fixed-seed run of the `msol` binary (one thread) whose metrics.csv (all
 // columns but fps and elapsed_s) and final parameters must stay bitwise equal to the files recorded in
 // tests/data/golden/ by the build before the run-loop redesign. A change that alters numbers on purpose
-// re-records them with MSOL_GOLDEN_RECORD=1 and says why in its commit.
+// re-records them with MSOL_GOLDEN_RECORD=1 and says why in its commit. The recorded runs have no evaluation
+// before their first update (eval.at_start = false); a second test runs each with it and finds every other row
+// and the parameters unchanged.
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 #include <zlib.h>
@@ -33,7 +35,8 @@ struct GoldenRun {
 const std::vector<std::string> kSmallTaxi = {
     "model.hidden=32", "model.hidden2=16", "model.option_embed=8", "model.features=32",
     "train.frames_per_task=600", "transfer.frames_per_task=300", "log.interval_frames=60",
-    "eval.interval_frames=300", "eval.episodes_per_task=2", "log.checkpoint_interval_frames=150", "threads=1"};
+    "eval.interval_frames=300", "eval.episodes_per_task=2", "log.checkpoint_interval_frames=150", "threads=1",
+    "eval.at_start=false"};
 
 const std::vector<GoldenRun>& golden_runs() {
   static const std::vector<GoldenRun> runs = {
@@ -46,7 +49,14 @@ const std::vector<GoldenRun>& golden_runs() {
       {"hard-primitives", "taxi-msol-frozen-primitives.toml", {}, "", "transfer-final.ckpt"},
       {"flat", "taxi-flat.toml", {}, "", "transfer-final.ckpt"},
       {"flat-encoder", "taxi-flat-encoder.toml", {}, "msol-a2c", "transfer-final.ckpt"},
+      // Recorded before the staggered schedule existed: the lockstep one, unchanged.
       {"mlsh", "moving-bandits-mlsh.toml",
+       {"env.bandit_tasks=3", "mlsh.rollout_steps=20", "mlsh.warmup=2", "mlsh.joint=1", "mlsh.epochs=2",
+        "mlsh.master_minibatch=8", "mlsh.subpolicy_minibatches=3", "mlsh.goal_episodes=4",
+        "train.frames_per_task=600", "transfer.frames_per_task=120", "log.interval_frames=60",
+        "mlsh.schedule=lockstep"},
+       "", "transfer-final.ckpt"},
+      {"mlsh-staggered", "moving-bandits-mlsh.toml",
        {"env.bandit_tasks=3", "mlsh.rollout_steps=20", "mlsh.warmup=2", "mlsh.joint=1", "mlsh.epochs=2",
         "mlsh.master_minibatch=8", "mlsh.subpolicy_minibatches=3", "mlsh.goal_episodes=4",
         "train.frames_per_task=600", "transfer.frames_per_task=120", "log.interval_frames=60"},
@@ -108,11 +118,8 @@ std::string read_text(const fs::path& p) {
 
 class GoldenRunTest : public ::testing::TestWithParam<GoldenRun> {};
 
-TEST_P(GoldenRunTest, MetricsAndFinalParametersEqualTheRecordedRun) {
-  const GoldenRun& run = GetParam();
-  const fs::path root = testing::fresh_dir("golden");
-  fs::create_directories(root);
-  // A run started from another golden run (--from) trains that one first, in the same scratch root.
+// Runs `run` (and first the run it starts from, in the same scratch root) with `extra` sets after its own.
+void run_chain(const GoldenRun& run, const fs::path& root, const std::vector<std::string>& extra) {
   std::vector<const GoldenRun*> chain = {&run};
   while (!chain.back()->from.empty())
     for (const auto& r : golden_runs())
@@ -123,10 +130,43 @@ TEST_P(GoldenRunTest, MetricsAndFinalParametersEqualTheRecordedRun) {
                       (root / r.name).string();
     for (const auto& s : kSmallTaxi) cmd += " --set " + s;
     for (const auto& s : r.sets) cmd += " --set " + s;
+    for (const auto& s : extra) cmd += " --set " + s;
     if (!r.from.empty()) cmd += " --from " + (root / r.from).string();
     cmd += " > " + (root / (r.name + ".log")).string() + " 2>&1";
     ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd << "\n" << read_text(root / (r.name + ".log"));
   }
+}
+
+// The rows of a metrics text (header first) whose `column` holds `value`, and the text without them.
+struct SplitRows {
+  std::vector<std::string> matching;
+  std::string rest;
+};
+SplitRows split_rows(const std::string& text, const std::string& column, const std::string& value) {
+  std::stringstream in(text);
+  std::string line;
+  std::getline(in, line);
+  SplitRows out{{}, line + "\n"};
+  size_t index = 0;
+  for (std::stringstream hs(line); std::getline(hs, line, ',') && line != column;) ++index;
+  for (std::string row; std::getline(in, row);) {
+    std::vector<std::string> cells;
+    std::stringstream rs(row);
+    for (std::string cell; std::getline(rs, cell, ',');) cells.push_back(cell);
+    if (index < cells.size() && cells[index] == value)
+      out.matching.push_back(row);
+    else
+      out.rest += row + "\n";
+  }
+  return out;
+}
+
+TEST_P(GoldenRunTest, MetricsAndFinalParametersEqualTheRecordedRun) {
+  const GoldenRun& run = GetParam();
+  const fs::path root = testing::fresh_dir("golden");
+  fs::create_directories(root);
+  run_chain(run, root, {});
+  if (HasFatalFailure()) return;
   const fs::path dir = root / run.name;
   const std::string metrics = metrics_without_timing(dir / "metrics.csv");
   const std::string params = parameter_digest(dir / "checkpoints" / run.final_checkpoint);
@@ -141,6 +181,28 @@ TEST_P(GoldenRunTest, MetricsAndFinalParametersEqualTheRecordedRun) {
   ASSERT_TRUE(fs::exists(golden / "metrics.csv")) << "no golden files for " << run.name;
   EXPECT_EQ(metrics, read_text(golden / "metrics.csv")) << run.name << ": metrics differ from the recorded run";
   EXPECT_EQ(params, read_text(golden / "params.txt")) << run.name << ": final parameters differ from the recorded run";
+  fs::remove_all(root);
+}
+
+// An evaluation before each phase's first update (the curves' frame 0, eval.at_start) adds one row per phase
+// with frames 0 and changes nothing after it: the other rows and the final parameters equal the recorded run.
+TEST_P(GoldenRunTest, AnEvaluationBeforeTheFirstUpdateChangesNoOtherRowNorTheParameters) {
+  const GoldenRun& run = GetParam();
+  if (recording()) GTEST_SKIP() << "recording";
+  const fs::path root = testing::fresh_dir("golden-at-start");
+  fs::create_directories(root);
+  run_chain(run, root, {"eval.at_start=true"});
+  if (HasFatalFailure()) return;
+  const fs::path dir = root / run.name;
+  const SplitRows rows = split_rows(metrics_without_timing(dir / "metrics.csv"), "update", "0");
+  EXPECT_EQ(rows.rest, read_text(golden_dir() / run.name / "metrics.csv")) << run.name;
+  EXPECT_EQ(parameter_digest(dir / "checkpoints" / run.final_checkpoint),
+            read_text(golden_dir() / run.name / "params.txt")) << run.name;
+  const std::string phases = run.config.find("flat") != std::string::npos || !run.from.empty() ? "transfer" : "both";
+  ASSERT_EQ(rows.matching.size(), phases == "both" ? 2u : 1u) << run.name;
+  for (const std::string& row : rows.matching) {
+    EXPECT_NE(row.find(",0,0,nan,"), std::string::npos) << row;  // update 0, frames 0, no training return
+  }
   fs::remove_all(root);
 }
 

@@ -10,6 +10,7 @@
 #include "io/checkpoint_file.h"
 #include "models/hierarchical_policy.h"
 #include "test_support.h"
+#include "update_rows.h"
 #include "algos/msol_act.h"
 #include "train/msol_method.h"
 #include "train/run_config.h"
@@ -243,7 +244,7 @@ TEST(Learning, FlatA2cOnMovingBanditsLearnsFromScratch) {
   o.out_dir = dir.string();
   const train::RunSummary s =
       train::run(config_from("moving-bandits-flat.toml", {"transfer.frames_per_task=60000"}), o);
-  const auto rows = read_csv(dir / "metrics.csv");
+  const auto rows = testing::update_rows(read_csv(dir / "metrics.csv"));
   EXPECT_LT(std::stod(rows.front().at("train_return")), 3.0);
   EXPECT_GT(s.transfer->final_eval_return, 10.0);
   fs::remove_all(dir);

@@ -182,10 +182,72 @@ TEST(MlshSchedule, EachTaskIterationResetsTheMastersThenWarmsUpThenTrainsJointly
   EXPECT_TRUE(two.at(5, false).reset_masters);
 }
 
+TEST(MlshSchedule, StaggeredTasksStartTogetherButTheirFirstIterationIsLongerByTheirOffset) {
+  // openai/mlsh: 10 tasks, W = 9, U = 1: task k's first iteration is k rollouts longer, so from rollout 9 on
+  // exactly one task is in its joint rollout at every rollout.
+  const algos::MlshSchedule s{9, 1, true};
+  for (int k = 0; k < 10; ++k) EXPECT_EQ(s.offset(k, 10), k);
+  for (int64_t r = 0; r < 40; ++r) {
+    int joint = 0, resets = 0;
+    for (int k = 0; k < 10; ++k) {
+      const auto step = s.at_task(r, k, 10, false);
+      joint += step.update_subpolicies;
+      resets += step.reset_masters;
+      EXPECT_TRUE(step.update_masters);
+      // Resets at 0 for all, then at k + 10, k + 20, ...; the joint rollout is the last of each iteration.
+      EXPECT_EQ(step.reset_masters, r == 0 || (r > k && (r - k) % 10 == 0)) << r << " " << k;
+      EXPECT_EQ(step.update_subpolicies, r >= k + 9 && (r - k) % 10 == 9) << r << " " << k;
+      EXPECT_FALSE(s.at_task(r, k, 10, true).reset_masters || s.at_task(r, k, 10, true).update_subpolicies);
+    }
+    EXPECT_EQ(joint, r >= 9 ? 1 : 0) << r;
+    EXPECT_EQ(resets, r == 0 ? 10 : r >= 10 ? 1 : 0) << r;
+  }
+  // 12 tasks over a period of 10: offsets k * 10 / 12.
+  EXPECT_EQ(s.offset(11, 12), 9);
+  EXPECT_EQ(s.offset(6, 12), 5);
+  // Lockstep: every task as at().
+  const algos::MlshSchedule lockstep{9, 1, false};
+  for (int64_t r = 0; r < 20; ++r)
+    EXPECT_EQ(lockstep.at_task(r, 7, 10, false).reset_masters, lockstep.at(r, false).reset_masters);
+}
+
+TEST(MlshSchedule, StaggeredSubPoliciesLearnFromTheJointTasksRowsAndEachMasterResetsAlone) {
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(2);
+  const auto family = envs::make_family("moving-bandits", {});
+  train::MlshSettings s = train::mlsh_settings(bandits_config({}));
+  s.rollout_steps = 60;
+  s.schedule = {2, 1, true};  // period 3 over 10 tasks: offsets 0,0,0,0,1,1,1,2,2,2
+  s.master_ppo.epochs = s.subpolicy_ppo.epochs = 2;
+  algos::MlshPolicy p(algos::MlshNetConfig{6, 5, 2, 10, 8, 2}, gen);
+  train::MlshLearner learner(p, *family, envs::Phase::Train, 2, s, false, 1, 0, gen);
+  const auto subs = snapshot(p->subpolicy_parameters());
+  for (int64_t r = 0; r < 2; ++r) {  // no task joint yet: zero-gradient steps move nothing
+    const auto report = learner.iterate(r);
+    EXPECT_EQ(report.masters_reset, r == 0 ? 10 : 0);
+    EXPECT_EQ(report.subpolicy.steps, 0);
+    EXPECT_TRUE(same(subs, snapshot(p->subpolicy_parameters())));
+  }
+  const auto joint = learner.iterate(2);  // tasks 0-3 joint
+  EXPECT_GT(joint.subpolicy.steps, 0);
+  EXPECT_FALSE(same(subs, snapshot(p->subpolicy_parameters())));
+  EXPECT_EQ(learner.iterate(3).masters_reset, 4);  // tasks 0-3 start their second iteration
+  // One task's re-initialisation leaves every other task's master as it was.
+  const std::vector<torch::Tensor> before = snapshot(p->master_parameters());
+  p->reset_master(5, gen);
+  const std::vector<torch::Tensor> after = snapshot(p->master_parameters());
+  for (size_t i = 0; i < before.size(); ++i)
+    for (int k = 0; k < 10; ++k) {
+      const bool equal = torch::equal(before[i][k], after[i][k]);
+      const bool bias = before[i].size(1) == 1;  // biases start at zero, and may still be
+      if (k != 5) EXPECT_TRUE(equal) << "task " << k << " tensor " << i;
+      if (k == 5 && !bias) EXPECT_FALSE(equal) << "tensor " << i;
+    }
+}
+
 train::MlshSettings small_settings(int rollout_steps) {
   train::MlshSettings s = train::mlsh_settings(bandits_config({}));
   s.rollout_steps = rollout_steps;
-  s.schedule = {2, 1};
+  s.schedule = {2, 1, false};
   s.master_ppo.epochs = s.subpolicy_ppo.epochs = 2;
   return s;
 }
@@ -326,7 +388,7 @@ TEST(MlshRun, WritesTheSameRunDirectoryAsMsolWithTheSubPolicyGoalDiagnostic) {
   EXPECT_NE(header.find(",option_collapse,fps,elapsed_s"), std::string::npos);
   int rows = 0;
   while (std::getline(mf, line)) ++rows;
-  EXPECT_EQ(rows, 6 + 3);
+  EXPECT_EQ(rows, 1 + 6 + 1 + 3);  // an evaluation row before each phase's first update
   std::ifstream sf(dir / "summary.json");
   const nlohmann::json j = nlohmann::json::parse(sf);
   EXPECT_NEAR(j.at("train_return").get<double>(), s.train->final_eval_return, 1e-9);

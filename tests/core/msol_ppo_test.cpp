@@ -7,6 +7,7 @@
 #include "algos/msol.h"
 #include "models/hierarchical_policy.h"
 #include "test_support.h"
+#include "update_rows.h"
 #include "algos/msol_ppo.h"
 #include "train/run_loop.h"
 
@@ -161,7 +162,7 @@ TEST(Learning, MsolWithPpoOnTaxiLearnsWithinASmallBudget) {
                                                               {"phases=train", "train.frames_per_task=12000",
                                                                "eval.interval_frames=6000", "log.interval_frames=3000"}),
                                          o);
-  const auto rows = testing::read_csv(dir / "metrics.csv");
+  const auto rows = testing::update_rows(testing::read_csv(dir / "metrics.csv"));
   EXPECT_LT(std::stod(rows.front().at("train_return")), -3.0);
   EXPECT_GT(s.train->final_eval_return, -2.0);
   fs::remove_all(dir);

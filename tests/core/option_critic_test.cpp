@@ -188,7 +188,7 @@ TEST(OptionCriticRun, WritesTheSameRunDirectoryAsMsol) {
   EXPECT_NE(header.find("eval_return,value_loss,policy_loss,termination_loss,entropy,termination_rate"), std::string::npos);
   int rows = 0;
   while (std::getline(mf, line)) ++rows;
-  EXPECT_EQ(rows, 4 + 2);
+  EXPECT_EQ(rows, 1 + 4 + 1 + 2);  // an evaluation row before each phase's first update
   std::ifstream sf(dir / "summary.json");
   const nlohmann::json j = nlohmann::json::parse(sf);
   EXPECT_NEAR(j.at("train_return").get<double>(), s.train->final_eval_return, 1e-9);

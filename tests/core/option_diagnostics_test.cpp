@@ -14,6 +14,7 @@
 #include "envs/task_family.h"
 #include "envs/vec_env.h"
 #include "test_support.h"
+#include "update_rows.h"
 #include "train/msol_method.h"
 #include "train/option_goals.h"
 #include "train/option_stats.h"
@@ -40,7 +41,7 @@ RunOutput run(const std::string& name, const std::string& config, std::vector<st
   o.out_dir = testing::fresh_dir(name).string();
   o.quiet = true;
   train::run(testing::config_from(config, all), o);
-  RunOutput out{testing::read_csv(fs::path(o.out_dir) / "metrics.csv"), nullptr};
+  RunOutput out{testing::update_rows(testing::read_csv(fs::path(o.out_dir) / "metrics.csv")), nullptr};
   std::ifstream f(fs::path(o.out_dir) / "summary.json");
   out.summary = nlohmann::json::parse(f);
   fs::remove_all(o.out_dir);
@@ -84,14 +85,17 @@ TEST(OptionDiagnostics, MsolTaxiRowsHaveSharesSummingToOneRatesAndTheAlarmInTheS
     const nlohmann::json& c = r.summary.at("phases").at(phase).at("options").at("collapse");
     EXPECT_EQ(c.at("threshold").get<double>(), train::kDefaultCollapseThreshold);
     EXPECT_EQ(c.at("closest").at("options").size(), 2u);
-    EXPECT_EQ(c.at("fired").get<bool>(), c.at("closest").at("distance").get<double>() < train::kDefaultCollapseThreshold);
+    const bool below = c.at("closest_used").at("distance").get<double>() < train::kDefaultCollapseThreshold;
+    EXPECT_EQ(c.at("fired").get<bool>(), below && c.at("armed").get<bool>());
     EXPECT_GT(c.at("rows_measured").get<int64_t>(), 0);
     EXPECT_EQ(r.summary.at("phases").at(phase).at("options").at("share").size(), 4u);
   }
 }
 
 TEST(OptionDiagnostics, TheThresholdKeyDecidesWhenTheAlarmFires) {
-  const RunOutput always = run("diag_always", "taxi-msol.toml", {"phases=train", "log.collapse_threshold=1"});
+  // Armed from the first row (no warm-up): a threshold of 1 fires at every row, 0 never.
+  const RunOutput always =
+      run("diag_always", "taxi-msol.toml", {"phases=train", "log.collapse_threshold=1", "log.collapse_warmup=0"});
   const RunOutput never = run("diag_never", "taxi-msol.toml", {"phases=train", "log.collapse_threshold=0"});
   const nlohmann::json& a = always.summary.at("phases").at("train").at("options").at("collapse");
   const nlohmann::json& n = never.summary.at("phases").at("train").at("options").at("collapse");
@@ -100,6 +104,19 @@ TEST(OptionDiagnostics, TheThresholdKeyDecidesWhenTheAlarmFires) {
   EXPECT_FALSE(n.at("fired").get<bool>());
   EXPECT_EQ(n.at("rows_fired").get<int64_t>(), 0);
   for (const auto& row : always.rows) EXPECT_EQ(cell(row, "option_collapse"), 1.0);
+}
+
+TEST(OptionDiagnostics, TheAlarmWaitsForTheWarmUpShareOfThePhase) {
+  // Options never farther apart than 1: the alarm arms only at half the phase, so it fires on the later rows.
+  const RunOutput r =
+      run("diag_warmup", "taxi-msol.toml", {"phases=train", "log.collapse_threshold=1", "log.collapse_warmup=0.5"});
+  const nlohmann::json& c = r.summary.at("phases").at("train").at("options").at("collapse");
+  EXPECT_TRUE(c.at("armed").get<bool>());
+  EXPECT_TRUE(c.at("fired").get<bool>());
+  const int64_t fired = c.at("rows_fired").get<int64_t>(), measured = c.at("rows_measured").get<int64_t>();
+  EXPECT_GT(fired, 0);
+  EXPECT_LT(fired, measured);
+  EXPECT_NEAR(double(fired) / double(measured), 0.5, 0.2);
 }
 
 TEST(OptionDiagnostics, MlshSubPoliciesRunForExactlyTheFixedDurationOfTen) {
@@ -235,6 +252,51 @@ TEST(CollapseAlarm, FiresOnTwoIdenticalPriors) {
   EXPECT_EQ(d.closest.b, 1);
   EXPECT_NEAR(d.closest.distance, 0.0, 1e-6);
   EXPECT_TRUE(train::collapsed(d.closest, train::kDefaultCollapseThreshold));
+  // Where the options end says the same: both at goal 0.
+  const train::OptionGoalVerdict v = train::option_goal_verdict(
+      train::moving_bandits_option_goals(train::msol_prior_actor(*policy), 2, 50, 50, false, 1, 200));
+  EXPECT_TRUE(v.same_goal);
+  EXPECT_TRUE(v.alarm());
+}
+
+TEST(DeadFeatures, ALastHiddenLayerPushedBelowZeroIsDeadAndAFreshOneIsNot) {
+  models::HierarchicalPolicy policy = priors_for_different_goals();
+  const torch::Tensor states = visited_states(*policy);
+  EXPECT_LT(train::dead_feature_share(*policy, states), 0.5);
+  {
+    // A bias of -100 on the last hidden layer: relu(...) is zero at every state and option.
+    torch::NoGradGuard no_grad;
+    for (auto& p : policy->encoder(0)->named_parameters())
+      if (p.key() == "last_bias") p.value().fill_(-100.0f);
+  }
+  EXPECT_DOUBLE_EQ(train::dead_feature_share(*policy, states), 1.0);
+}
+
+train::OptionGoal goal(int option, double nearest0, double within0, double within1) {
+  return {option, 100, nearest0, 1.0 - nearest0, within0, within1};
+}
+
+TEST(OptionGoalVerdict, SilentWhenEachOptionReachesItsOwnGoal) {
+  const train::OptionGoalVerdict v = train::option_goal_verdict({goal(0, 0.99, 1.0, 0.05), goal(1, 0.02, 0.05, 1.0)});
+  EXPECT_FALSE(v.alarm());
+  EXPECT_TRUE(v.dead.empty());
+  EXPECT_EQ(v.text, "each option reaches its own goal");
+}
+
+TEST(OptionGoalVerdict, NamesAnOptionThatReachesNoGoal) {
+  // Option 1 wanders: inside a radius in 3% of its episodes (the failure the collapse measure cannot see).
+  const train::OptionGoalVerdict v = train::option_goal_verdict({goal(0, 0.99, 1.0, 0.05), goal(1, 0.4, 0.02, 0.01)});
+  EXPECT_TRUE(v.alarm());
+  EXPECT_EQ(v.dead, std::vector<int>{1});
+  EXPECT_FALSE(v.same_goal);
+  EXPECT_EQ(v.text, "option 1 reaches no goal (within the radius in 3% of its episodes)");
+}
+
+TEST(OptionGoalVerdict, NamesOptionsThatAllEndAtOneGoal) {
+  const train::OptionGoalVerdict v = train::option_goal_verdict({goal(0, 0.99, 1.0, 0.05), goal(1, 0.9, 0.8, 0.1)});
+  EXPECT_TRUE(v.same_goal);
+  EXPECT_TRUE(v.dead.empty());
+  EXPECT_EQ(v.text, "every option ends nearest to goal 0");
 }
 
 }  // namespace

@@ -1,8 +1,10 @@
 // Option diagnostics on hand-built rollouts: known option sequences give known shares, durations and
-// termination rates; the collapse measure of known distributions; the metrics columns and their row.
+// termination rates; the collapse measure of known distributions; the metrics columns and their row; the alarm
+// armed only after separation or warm-up and blind to unused options; the alarm lines of a summary.
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <nlohmann/json.hpp>
 #include <vector>
 
 #include "train/option_stats.h"
@@ -171,7 +173,7 @@ TEST(OptionDistances, OneOptionHasNoPair) {
   const OptionDistances d = option_distances(probs.data(), 1, 1, 2);
   EXPECT_EQ(d.closest.a, -1);
   EXPECT_FALSE(collapsed(d.closest, 1.0));
-  EXPECT_EQ(option_progress_text(d.closest, 0.1), "-");
+  EXPECT_EQ(option_progress_text(d.closest, false), "-");
 }
 
 TEST(OptionColumns, RowMatchesTheColumnsAndFlagsTheAlarm) {
@@ -186,8 +188,82 @@ TEST(OptionColumns, RowMatchesTheColumnsAndFlagsTheAlarm) {
   EXPECT_EQ(columns.back(), "option_collapse");
   EXPECT_EQ(row.back(), 1.0);
   EXPECT_EQ(option_row(set, report, 0.01).back(), 0.0);
-  EXPECT_EQ(option_progress_text(report.closest, 0.1), "0-1 0.05 COLLAPSE");
+  EXPECT_EQ(option_progress_text(report.closest, true), "0-1 0.05 COLLAPSE");
+  EXPECT_EQ(option_progress_text(report.closest, false), "0-1 0.05");
   EXPECT_EQ(option_columns({2, false, false}).size(), columns.size() - 3);
+}
+
+// A report of three options with the given window shares and pairwise distances (0-1, 0-2, 1-2).
+OptionReport three_options(std::vector<double> share, double d01, double d02, double d12) {
+  OptionReport r;
+  r.window.share = std::move(share);
+  r.mean_tv = {0, d01, d02, d01, 0, d12, d02, d12, 0};
+  r.closest = {0, 1, d01};
+  return r;
+}
+
+TEST(CollapseAlarm, TheClosestPairCountsOnlyOptionsTheMastersUse) {
+  // Options 0 and 1 identical, but option 1 runs 1% of the steps: the used pair is 0-2.
+  const OptionReport r = three_options({0.59, 0.01, 0.4}, 0.0, 0.6, 0.5);
+  const OptionPair used = closest_used_pair(r);
+  EXPECT_EQ(used.a, 0);
+  EXPECT_EQ(used.b, 2);
+  EXPECT_DOUBLE_EQ(used.distance, 0.6);
+  EXPECT_EQ(closest_used_pair(three_options({0.98, 0.01, 0.01}, 0.0, 0.0, 0.0)).a, -1);  // one used option
+  EXPECT_EQ(closest_used_pair(OptionReport{}).a, -1);                                     // not measured
+}
+
+TEST(CollapseAlarm, UntrainedLookalikeOptionsDoNotFireBeforeTheWarmUp) {
+  // Alike (0.02 < 0.1) from the first row: armed only at the warm-up's 100 frames, then on.
+  CollapseAlarm alarm;
+  const OptionReport alike = three_options({0.3, 0.3, 0.4}, 0.02, 0.5, 0.5);
+  alarm.observe(alike, 0.1, 50, 100);
+  EXPECT_FALSE(alarm.armed);
+  EXPECT_FALSE(alarm.on);
+  alarm.observe(alike, 0.1, 100, 100);
+  EXPECT_TRUE(alarm.armed);
+  EXPECT_TRUE(alarm.on);
+  EXPECT_EQ(alarm.rows_fired, 1);
+  EXPECT_EQ(alarm.rows_measured, 2);
+  EXPECT_EQ(alarm.last.a, 0);
+  EXPECT_EQ(alarm.last.b, 1);
+}
+
+TEST(CollapseAlarm, OptionsThatSeparatedArmItAndFireIfTheyMergeAgain) {
+  CollapseAlarm alarm;
+  alarm.observe(three_options({0.3, 0.3, 0.4}, 0.3, 0.5, 0.5), 0.1, 10, 1000);  // separated: armed, off
+  EXPECT_TRUE(alarm.armed);
+  EXPECT_FALSE(alarm.on);
+  alarm.observe(three_options({0.3, 0.3, 0.4}, 0.05, 0.5, 0.5), 0.1, 20, 1000);  // merged long before the warm-up
+  EXPECT_TRUE(alarm.on);
+  // A pair drops out of use: the alarm looks at the used ones, which are apart.
+  alarm.observe(three_options({0.5, 0.0, 0.5}, 0.05, 0.5, 0.5), 0.1, 30, 1000);
+  EXPECT_FALSE(alarm.on);
+  EXPECT_EQ(alarm.rows_fired, 1);
+  // Fewer than two used options: nothing measured, the last verdict stands.
+  alarm.observe(three_options({1.0, 0.0, 0.0}, 0.0, 0.0, 0.0), 0.1, 40, 1000);
+  EXPECT_EQ(alarm.rows_measured, 3);
+}
+
+TEST(OptionAlarmLines, ASummaryNamesTheCollapsedPairAndTheGoalVerdict) {
+  const nlohmann::json quiet = {
+      {"phases", {{"train", {{"options", {{"collapse", {{"fired", false}, {"closest_used", nullptr}}}}}}},
+                  {"transfer", nullptr}}}};
+  EXPECT_TRUE(option_alarm_lines(quiet).empty());
+  const nlohmann::json loud = {
+      {"phases",
+       {{"train",
+         {{"options",
+           {{"dead_features", {{"share", 1.0}, {"fired", true}}},
+            {"collapse",
+             {{"fired", true}, {"threshold", 0.1}, {"closest_used", {{"options", {0, 1}}, {"distance", 0.031}}}}}}}}}}},
+      {"option_goal_verdict", {{"alarm", true}, {"text", "option 1 reaches no goal"}}}};
+  const std::vector<std::string> lines = option_alarm_lines(loud);
+  ASSERT_EQ(lines.size(), 3u);
+  EXPECT_EQ(lines[0], "train: the last hidden layer is dead (100% of its units are zero on every state and option of "
+                      "the last rollout): every head sees only its bias");
+  EXPECT_EQ(lines[1], "train: options 0 and 1 act alike (distance 0.031 < 0.1)");
+  EXPECT_EQ(lines[2], "options: option 1 reaches no goal");
 }
 
 }  // namespace

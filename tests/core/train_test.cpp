@@ -15,6 +15,7 @@
 #include "train/run_config.h"
 #include "train/run_loop.h"
 #include "test_support.h"
+#include "update_rows.h"
 
 namespace msol {
 namespace {
@@ -41,12 +42,20 @@ TEST(Train, RunDirectoryHoldsResolvedConfigMetricsCheckpointsAndSummary) {
   reread.merge_file((dir / "config.toml").string());
   EXPECT_TRUE(reread == c);
 
+  // Before each phase's first update one evaluation row (update 0, frames 0, no training numbers), then the
+  // phase's rows: 1 + 4 for option learning, 1 + 2 for the transfer.
   const auto rows = read_csv(dir / "metrics.csv");
-  ASSERT_EQ(rows.size(), 4u + 2u);
-  EXPECT_EQ(rows.front().at("phase"), "train");
+  ASSERT_EQ(rows.size(), 1u + 4u + 1u + 2u);
+  for (size_t at : {size_t(0), size_t(5)}) {
+    EXPECT_EQ(rows.at(at).at("phase"), at == 0 ? "train" : "transfer");
+    EXPECT_EQ(rows.at(at).at("update"), "0");
+    EXPECT_EQ(rows.at(at).at("frames_per_task"), "0");
+    EXPECT_EQ(rows.at(at).at("train_return"), "nan");
+    EXPECT_NE(rows.at(at).at("eval_return"), "nan");
+  }
   EXPECT_EQ(rows.back().at("phase"), "transfer");
-  EXPECT_EQ(rows.at(3).at("frames_per_task"), "600");
-  EXPECT_NE(rows.at(3).at("eval_return"), "nan");
+  EXPECT_EQ(rows.at(4).at("frames_per_task"), "600");
+  EXPECT_NE(rows.at(4).at("eval_return"), "nan");
   EXPECT_TRUE(fs::exists(dir / "checkpoints" / "train-final.ckpt"));
   EXPECT_TRUE(fs::exists(dir / "checkpoints" / "transfer-final.ckpt"));
 
@@ -165,7 +174,7 @@ TEST(Learning, MsolOnTaxiImprovesTheTrainingReturnClearlyWithinASmallBudget) {
   o.out_dir = dir.string();
   const train::RunSummary s = train::run(config_with({"phases=train", "train.frames_per_task=24000",
                                                       "eval.interval_frames=6000", "log.interval_frames=3000"}), o);
-  const auto rows = read_csv(dir / "metrics.csv");
+  const auto rows = testing::update_rows(read_csv(dir / "metrics.csv"));
   const double first = std::stod(rows.front().at("train_return"));
   const double last = std::stod(rows.back().at("train_return"));
   EXPECT_LT(first, -4.0);

@@ -16,7 +16,7 @@ namespace msol::envs {
 namespace {
 
 TEST(FamilyKnowledge, TaxiOptimalReturnIsTheOraclesOnEveryState) {
-  for (const std::string name : {"taxi", "taxi-large"}) {
+  for (const std::string name : {"taxi", "taxi-large", "taxi-directional"}) {
     SCOPED_TRACE(name);
     const auto family = make_family(name);
     Rng rng(5);
@@ -26,7 +26,7 @@ TEST(FamilyKnowledge, TaxiOptimalReturnIsTheOraclesOnEveryState) {
         env->reset(rng);
         const double expected = taxi_optimal_return(dynamic_cast<const TaxiEnv&>(*env));
         EXPECT_EQ(family->optimal_return(*env), expected);
-        for (int s = 0; s < 3; ++s) env->step(int(rng() % 6), rng);
+        for (int s = 0; s < 3; ++s) env->step(int(rng() % uint64_t(family->spec().num_actions)), rng);
         EXPECT_EQ(family->optimal_return(*env), taxi_optimal_return(dynamic_cast<const TaxiEnv&>(*env)));
       }
     }
@@ -34,9 +34,12 @@ TEST(FamilyKnowledge, TaxiOptimalReturnIsTheOraclesOnEveryState) {
 }
 
 TEST(FamilyKnowledge, OptimalReturnIsNanWhereThereIsNoOracle) {
+  // Scrambled Directional Taxi: actions ignored at random, no exact optimum.
+  FamilySettings scrambled;
+  scrambled.scramble = 0.1;
   for (const std::string name : {"taxi-directional"}) {
     SCOPED_TRACE(name);
-    const auto family = make_family(name);
+    const auto family = make_family(name, scrambled);
     VecEnv engine(*family, Phase::Train, 2, 9);
     engine.reset();
     EXPECT_TRUE(std::isnan(family->optimal_return(engine.env(0))));

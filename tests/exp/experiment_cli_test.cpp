@@ -45,7 +45,7 @@ TEST(ExperimentCli, ATinyExperimentRunsItsSeedsInParallelAndWritesTablesAndAFigu
   for (const char* m : {"\"soft\"", "\"hard\"", "\"flat\""}) {
     const auto at = table.find(m);
     ASSERT_NE(at, std::string::npos) << table;
-    EXPECT_NE(table.substr(at).find(",transfer,2,2,300,"), std::string::npos) << table;  // 2 of 2 seeds, 300 frames
+    EXPECT_NE(table.substr(at).find(",transfer,false,2,2,300,"), std::string::npos) << table;  // 2 of 2 seeds, 300 frames
   }
   EXPECT_GT(count_lines(slurp(results / "curves.csv")), 3);
   EXPECT_NE(slurp(results / "table.md").find("| soft | 2/2 | 300 |"), std::string::npos) << slurp(results / "table.md");

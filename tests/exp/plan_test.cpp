@@ -56,7 +56,7 @@ TEST(ExperimentPlan, BudgetScaleMultipliesBudgetsIntervalsAndTaskResets) {
   ASSERT_TRUE(r.train.has_value());
   EXPECT_EQ(r.train->frames_per_task, 300);
   EXPECT_EQ(r.train->frames(), 300 * 12);
-  EXPECT_EQ(r.train->evaluations, 300 / 75 + 1);
+  EXPECT_EQ(r.train->evaluations, 1 + 300 / 75 + 1);  // before the first update, every 75 frames, the last
   for (const char* line : {"interval_frames = 75", "interval_frames = 30", "checkpoint_interval_frames = 75",
                            "task_reset_interval = 5"})
     EXPECT_NE(r.config_toml.find(line), std::string::npos) << line;

@@ -1,0 +1,152 @@
+// An experiment's table from run directories written by hand: normalised scores with each run's own optimum and
+// the family's floor, frames to a score of 0.9 over every seed, the area over the panel's common span, limits
+// left out of that span, the planned and done budgets and the machine each run recorded.
+#include "exp/aggregate.h"
+
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "exp_fixture.h"
+
+namespace msol::exp {
+namespace {
+namespace fs = std::filesystem;
+using testing::slurp;
+using testing::write;
+
+// A finished run: metrics.csv with the transfer evaluations and summary.json with the final evaluation.
+void fake_run(PlannedRun& r, const std::vector<double>& frames, const std::vector<double>& returns,
+              const std::vector<double>& task_returns, double optimum, const nlohmann::json& task_optima,
+              int64_t frames_done) {
+  std::string csv = "step,phase,update,frames_per_task,train_return,eval_return,fps,elapsed_s\n";
+  for (size_t k = 0; k < frames.size(); ++k)
+    csv += fmt::format("{},transfer,{},{},nan,{},1,1\n", k, k, frames[k], returns[k]);
+  csv += "99,transfer,99,999,nan,nan,1,1\n";  // a row without an evaluation is not a point of the curve
+  write(r.dir / "metrics.csv", csv);
+  nlohmann::json phase = {{"eval_return", returns.back()},   {"eval_task_returns", task_returns},
+                          {"eval_optimal_return", optimum},  {"eval_floor_return", -5.0},
+                          {"frames_per_task", frames_done}};
+  if (!task_optima.is_null()) phase["eval_task_optimal_returns"] = task_optima;
+  write(r.dir / "summary.json",
+        nlohmann::json{{"phases", {{"train", nullptr}, {"transfer", phase}}}, {"simd", "avx512"}, {"gemm", "onednn"}}
+            .dump());
+  r.state = RunState::Finished;
+}
+
+const MethodResult& method(const ExperimentResult& r, const std::string& label) {
+  for (const auto& m : r.methods)
+    if (m.label == label) return m;
+  throw std::runtime_error("no method " + label);
+}
+
+TEST(ExperimentAggregate, ScoresFramesToNinetyAndAreaFromHandMadeRuns) {
+  testing::Planned p;
+  Plan plan = p.plan({"tiny"});
+  auto run = [&plan](const std::string& id, int seed) -> PlannedRun& { return plan.runs[size_t(plan.index_of(id, seed))]; };
+  // soft: seed 1 reaches scores 0, 0.5, 0.9, 1 at 0, 100, 200, 300; seed 2 stays at the floor.
+  fake_run(run("soft", 1), {0, 100, 200, 300}, {-5.0, -2.205, 0.031, 0.59}, {0.59, 0.031}, 0.59,
+           nlohmann::json::array({0.59, 0.59}), 300);
+  fake_run(run("soft", 2), {0, 100, 200, 300}, {-5, -5, -5, -5}, {-5, -5}, 0.59, nullptr, 300);
+  // hard: each seed with its own optimum (1.0 and 0.0), reaching 0.9 at 100 and at 300.
+  fake_run(run("hard", 1), {0, 100, 300}, {-5.0, 0.4, 1.0}, {1.0, 1.0}, 1.0, nullptr, 300);
+  fake_run(run("hard", 2), {0, 100, 300}, {-5.0, -4.0, -0.5}, {-0.5, -0.5}, 0.0, nullptr, 300);
+  // flat: one seed finished, stopped early at 200 of its 300 frames: the panel's span ends there.
+  fake_run(run("flat", 1), {0, 200}, {-5.0, 0.59}, {0.59, 0.59}, 0.59, nullptr, 200);
+
+  const ExperimentResult r = aggregate_experiment(plan, p.catalogue.experiment("tiny"));
+  const MethodResult& soft = method(r, "soft");
+  EXPECT_EQ(soft.seeds_finished, 2);
+  EXPECT_DOUBLE_EQ(soft.floor, -5.0);
+  EXPECT_DOUBLE_EQ(soft.optimum, 0.59);
+  EXPECT_FALSE(soft.to_90.median.has_value());  // 200 and never: never
+  EXPECT_EQ(soft.to_90.reached, 1);
+  // Final task scores 1, 0.9 (seed 1, per-task optima) and 0, 0 (seed 2): IQM = mean of 0 and 0.9.
+  EXPECT_NEAR(soft.iqm.point, 0.45, 1e-12);
+  EXPECT_DOUBLE_EQ(soft.auc_span, 200.0);
+  EXPECT_NEAR(soft.auc, 0.5 * ((25.0 + 70.0) / 200.0 + 0.0), 1e-12);  // seed 1: 0 -> 0.5 -> 0.9 over 0-200
+  const MethodResult& hard = method(r, "hard");
+  ASSERT_TRUE(hard.to_90.median.has_value());
+  // Seed 1 (optimum 1): score 0.9 is a return of 0.4 at 100. Seed 2 (optimum 0): 0.9 is -0.5, at 300.
+  EXPECT_NEAR(*hard.to_90.median, 200.0, 1e-9);
+  EXPECT_EQ(hard.to_90.reached, 2);
+  const MethodResult& flat = method(r, "flat");
+  EXPECT_EQ(flat.seeds_finished, 1);
+  EXPECT_DOUBLE_EQ(flat.frames_done, 200.0);
+  EXPECT_EQ(flat.frames_per_task, 300);
+  EXPECT_TRUE(std::isfinite(flat.iqm.point));
+  EXPECT_TRUE(std::isnan(flat.iqm.low));  // one run: no interval
+  EXPECT_EQ(r.machines.at("vector width avx512, GEMM onednn"), 5);
+
+  const std::string md = write_results(r);
+  EXPECT_NE(md.find("| soft | 2/2 | 300 | -2.205 ± 2.795 | 0.450 ["), std::string::npos) << md;
+  EXPECT_NE(md.find("| 1/2 [0.09, 0.91] | never (1/2 seeds) | 0.2"), std::string::npos) << md;  // seed 1 ends at 1
+  EXPECT_NE(md.find("| flat | 1/2 | 200 of 300 |"), std::string::npos) << md;
+  EXPECT_NE(md.find("[n/a]"), std::string::npos) << md;
+  EXPECT_NE(md.find("mean score, 0-200 frames"), std::string::npos) << md;
+  EXPECT_NE(md.find("Ran with: vector width avx512, GEMM onednn (5 runs)"), std::string::npos) << md;
+  const std::string csv = slurp(r.dir / "table.csv");
+  EXPECT_NE(csv.find("\"soft\",transfer,false,2,2,300,300,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find(",never,1,"), std::string::npos) << csv;
+  const nlohmann::json meta = nlohmann::json::parse(slurp(r.dir / "results.json"));
+  const auto& methods = meta.at("panels").at(0).at("methods");
+  EXPECT_EQ(methods.at(2).at("label"), "flat");
+  EXPECT_EQ(methods.at(2).at("frames_per_task_done"), 200.0);
+  EXPECT_EQ(methods.at(2).at("frames_per_task_planned"), 300);
+  EXPECT_EQ(methods.at(1).at("optimum"), 0.5);  // median of the hard seeds' optima 1 and 0
+}
+
+TEST(ExperimentAggregate, ALimitIsLeftOutOfThePanelsSpan) {
+  testing::Planned p;
+  write(p.tmp.path() / "experiments/limit.toml", R"x(
+name = "limit"
+title = "A limit line"
+claim = "Long training catches up."
+seeds = [1]
+
+[[panel]]
+title = "Taxi"
+curve = [
+  { label = "soft", run = "soft" },
+  { label = "flat", run = "flat", limit = true },
+]
+)x");
+  const Catalogue catalogue = Catalogue::load(p.tmp.path() / "experiments");
+  PlanOptions o;
+  o.out = p.tmp.path() / "out";
+  Plan plan = make_plan(catalogue, {"limit"}, o);
+  fake_run(plan.runs[size_t(plan.index_of("soft", 1))], {0, 100}, {-5.0, 0.59}, {0.59}, 0.59, nullptr, 100);
+  fake_run(plan.runs[size_t(plan.index_of("flat", 1))], {0, 50, 1000}, {-5.0, -5.0, 0.59}, {0.59}, 0.59, nullptr, 1000);
+  const ExperimentResult r = aggregate_experiment(plan, catalogue.experiment("limit"));
+  EXPECT_DOUBLE_EQ(method(r, "soft").auc_span, 100.0);  // not 50: the limit's curve does not bound the span
+  EXPECT_TRUE(method(r, "flat").limit);
+  EXPECT_NE(write_results(r).find("| flat (limit) |"), std::string::npos);
+  const nlohmann::json meta = nlohmann::json::parse(slurp(r.dir / "results.json"));
+  EXPECT_EQ(meta.at("panels").at(0).at("methods").at(1).at("limit"), true);
+  EXPECT_EQ(meta.at("panels").at(0).at("optimum"), 0.59);
+}
+
+TEST(ExperimentAggregate, ALimitThatIsNotABooleanIsRefusedNamingTheKey) {
+  testing::Planned p;
+  write(p.tmp.path() / "experiments/bad.toml", R"x(
+name = "bad"
+title = "t"
+claim = "c"
+seeds = [1]
+
+[[panel]]
+title = "Taxi"
+curve = [{ label = "soft", run = "soft", limit = "yes" }]
+)x");
+  try {
+    Catalogue::load(p.tmp.path() / "experiments");
+    FAIL() << "loaded";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("'panel[0].curve[0].limit' must be true or false"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace msol::exp
