@@ -35,8 +35,10 @@ target_include_directories(msol_envs PUBLIC src)
 target_compile_options(msol_envs PRIVATE ${MSOL_WARNINGS})
 target_link_libraries(msol_envs PUBLIC fmt::fmt)
 
-# Everything that learns: models, algorithms, training, io.
-file(GLOB MSOL_CORE_SOURCES CONFIGURE_DEPENDS src/models/*.cpp src/algos/*.cpp src/train/*.cpp src/io/*.cpp)
+# Everything that learns, bottom up: io, models, algos, diag (option diagnostics), dist (collectives), train (the
+# loop, methods, checkpoint, registry), inspect (a trained run's replay and maps), perf (the bench).
+file(GLOB MSOL_CORE_SOURCES CONFIGURE_DEPENDS src/io/*.cpp src/models/*.cpp src/algos/*.cpp src/diag/*.cpp src/dist/*.cpp
+  src/train/*.cpp src/inspect/*.cpp src/perf/*.cpp)
 add_library(msol_core STATIC ${MSOL_CORE_SOURCES})
 target_include_directories(msol_core PUBLIC src)
 # Torch headers trip -Wshadow/-Wconversion; keep ours strict but silence theirs via SYSTEM includes.
@@ -46,7 +48,7 @@ target_compile_options(msol_core PRIVATE ${MSOL_WARNINGS})
 target_precompile_headers(msol_core PRIVATE <torch/torch.h>)
 target_link_libraries(msol_core PUBLIC msol_envs ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json
   tomlplusplus::tomlplusplus fmt::fmt ZLIB::ZLIB Threads::Threads ${CMAKE_DL_LIBS})
-# One run across processes (train/distributed.cpp, the only file that includes the c10d headers): c10d's
+# One run across processes (dist/distributed.cpp, the only file that includes the c10d headers): c10d's
 # ProcessGroupGloo is in Debian's libtorch_cpu (Torch's targets already define USE_C10D_GLOO and
 # USE_DISTRIBUTED), the Gloo transport in libgloo (libgloo-dev).
 find_library(MSOL_GLOO_LIBRARY gloo REQUIRED)

@@ -15,7 +15,7 @@
 
 #include "apps/commands.h"
 #include "io/config.h"
-#include "train/bench.h"
+#include "perf/bench.h"
 
 namespace msol::apps {
 namespace {

@@ -22,9 +22,9 @@
 #include "exp/launcher.h"
 #include "exp/slurm.h"
 #include "exp/status.h"
+#include "inspect/option_maps.h"
 #include "io/config.h"
 #include "io/fs.h"
-#include "train/option_maps.h"
 #include "train/run_config.h"
 #include "train/run_loop.h"
 

@@ -7,7 +7,7 @@
 #include <fmt/format.h>
 
 #include "apps/commands.h"
-#include "train/option_maps.h"
+#include "inspect/option_maps.h"
 
 namespace msol::apps {
 namespace fs = std::filesystem;

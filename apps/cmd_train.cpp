@@ -1,6 +1,6 @@
 // `msol train [CONFIG.toml] [--set section.key=value ...] [--out DIR] [--from CHECKPOINT]`: runs the phases the
 // config names and writes the run directory; with WORLD_SIZE (torchrun) or in a Slurm step of several tasks, as
-// one rank of a run across processes (train/distributed.h).
+// one rank of a run across processes (dist/distributed.h).
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
@@ -12,9 +12,9 @@
 #include <string>
 
 #include "apps/commands.h"
+#include "dist/distributed.h"
 #include "io/checkpoint_file.h"
 #include "io/config.h"
-#include "train/distributed.h"
 #include "train/run_config.h"
 #include "train/run_loop.h"
 

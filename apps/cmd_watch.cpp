@@ -1,5 +1,5 @@
 // `msol watch RUN`: replays episodes of a trained run in the terminal (the frame, the active option, where it
-// terminates and the master chooses, the reward so far) or as one JSON object per step; train/replay.h plays.
+// terminates and the master chooses, the reward so far) or as one JSON object per step; inspect/replay.h plays.
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 #include <unistd.h>
@@ -13,7 +13,7 @@
 #include <thread>
 
 #include "apps/commands.h"
-#include "train/replay.h"
+#include "inspect/replay.h"
 
 namespace msol::apps {
 namespace {

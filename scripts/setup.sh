@@ -8,7 +8,7 @@ PACKAGES=(
   libtorch-dev libopenblas0-pthread      # LibTorch 1.13 (CPU); OpenBLAS replaces the slow reference BLAS
   libcli11-dev libtomlplusplus-dev nlohmann-json3-dev libfmt-dev libspdlog-dev zlib1g-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  libgloo-dev                            # one run across processes (c10d ProcessGroupGloo, train/distributed.cpp)
+  libgloo-dev                            # one run across processes (c10d ProcessGroupGloo, dist/distributed.cpp)
   libdnnl-dev                            # oneDNN's sgemm for the state layers (models/gemm.cpp)
   python3-matplotlib                     # the figures of `msol experiment` and `msol render-options`
   pybind11-dev python3-dev python3-numpy python3-torch python3-pytest   # the Python API (build/python/msol)

@@ -42,7 +42,7 @@ class MsolUpdater {
 struct A2cSettings {
   double lr = 1e-3, rms_alpha = 0.99, rms_eps = 5e-5, max_grad_norm = 0.5, gamma = 0.95;
   // A run across processes: sums the parameters' gradients over the ranks after backward, before the clip
-  // (train/distributed.h); empty in one process.
+  // (dist/distributed.h); empty in one process.
   std::function<void(const std::vector<torch::Tensor>& params)> reduce_gradients;
 };
 std::unique_ptr<MsolUpdater> make_a2c_updater(std::vector<torch::Tensor> params, const A2cSettings& settings);

@@ -2,7 +2,7 @@
 // oneDNN's sgemm.
 //
 // LibTorch's own products go to OpenBLAS, whose kernels this machine kind pins to Haswell (AVX2:
-// OPENBLAS_CORETYPE, see train/blas_core.h). oneDNN (libdnnl, which LibTorch already links) picks its kernels
+// OPENBLAS_CORETYPE, see perf/blas_core.h). oneDNN (libdnnl, which LibTorch already links) picks its kernels
 // from the processor's instruction sets at run time; on this AVX-512 machine its sgemm ran these shapes
 // ([50-72, 512] x [512, 256] and the like) at 2.0-2.3x OpenBLAS's rate.
 //
@@ -52,7 +52,7 @@ void check_choice();
 bool on_onednn();
 
 // The products computed on oneDNN are reported to the thread's tally (msol bench's executed-FLOP count,
-// train/flop_counter.h) as [m, k] x [k, n] with the operands' layouts; torch's own products are seen by its
+// perf/flop_counter.h) as [m, k] x [k, n] with the operands' layouts; torch's own products are seen by its
 // RecordFunction hooks instead. Null: nothing is counted.
 using ProductTally = void (*)(int64_t m, int64_t k, int64_t n, bool trans_a, bool trans_b);
 ProductTally& product_tally();

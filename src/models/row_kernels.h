@@ -34,7 +34,7 @@ int64_t argmax(const float* x, int64_t n);
 float entropy(const float* logp, int64_t n);
 
 // Products computed here are reported to the thread's tally (msol bench's executed-FLOP count,
-// train/flop_counter.h), as `count` products [1, k] x [k, n]. Null: nothing is counted.
+// perf/flop_counter.h), as `count` products [1, k] x [k, n]. Null: nothing is counted.
 using ProductTally = void (*)(int64_t count, int64_t k, int64_t n);
 ProductTally& product_tally();
 // `count` products [1, k] x [k, n] to the thread's tally, if any.

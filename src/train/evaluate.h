@@ -31,7 +31,7 @@ class EvalActor {
 
 // Runs episodes_per_task episodes per task on fresh environments seeded from (seed, stream). With
 // task_count >= 0, only tasks first_task .. first_task+task_count-1 (one rank of a run across processes; the
-// result is then that rank's part, train/distributed.h sums the parts).
+// result is then that rank's part, dist/distributed.h sums the parts).
 EvalResult evaluate(EvalActor& actor, const envs::TaskFamily& family, envs::Phase phase, int episodes_per_task,
                     uint64_t seed, uint64_t stream, int first_task = 0, int task_count = -1);
 

@@ -16,8 +16,8 @@
 #include "io/bind.h"
 #include "models/categorical.h"
 #include "train/obs.h"
-#include "train/option_goals.h"
-#include "train/option_stats.h"
+#include "diag/option_goals.h"
+#include "diag/option_stats.h"
 #include "train/run_config.h"
 #include "train/run_loop.h"
 

@@ -9,9 +9,9 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "diag/option_stats.h"
 #include "io/config.h"
 #include "models/hierarchical_policy.h"
-#include "train/option_stats.h"
 #include "train/registry.h"
 
 namespace msol::train {

@@ -15,9 +15,9 @@
 #include "algos/fused_optim.h"
 #include "algos/returns.h"
 #include "algos/stage_clock.h"
+#include "diag/option_stats.h"
 #include "io/bind.h"
 #include "train/obs.h"
-#include "train/option_stats.h"
 #include "train/run_loop.h"
 
 namespace msol::train {

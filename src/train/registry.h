@@ -22,7 +22,7 @@ struct MethodContext {
   const io::Config& config;
   const RunConfig& rc;
   const envs::TaskFamily& family;
-  const ProcessGroup* group = nullptr;  // one rank of a run across processes (train/distributed.h)
+  const ProcessGroup* group = nullptr;  // one rank of a run across processes (dist/distributed.h)
 };
 
 struct MethodInfo {

@@ -5,9 +5,9 @@
 #include <cstdint>
 #include <string>
 
+#include "diag/option_stats.h"
 #include "envs/task_family.h"
 #include "io/config.h"
-#include "train/option_stats.h"
 
 namespace msol::train {
 
@@ -88,7 +88,7 @@ struct RunConfig {
   int64_t checkpoint_interval_frames = 100000;
   int keep_checkpoints = 3;
   bool tensorboard = true;  // also write the metrics rows as TensorBoard scalars
-  double collapse_threshold = kDefaultCollapseThreshold;  // log.collapse_threshold (train/option_stats.h)
+  double collapse_threshold = kDefaultCollapseThreshold;  // log.collapse_threshold (diag/option_stats.h)
 };
 
 // The schema of every key (defaults are the paper's Taxi MSOL settings).

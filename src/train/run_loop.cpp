@@ -14,12 +14,12 @@
 #include <thread>
 #include <vector>
 
+#include "dist/distributed.h"
 #include "io/checkpoint_file.h"
 #include "io/metrics.h"
 #include "io/progress.h"
 #include "io/tensorboard.h"
 #include "models/gemm.h"
-#include "train/distributed.h"
 #include "train/registry.h"
 #include "train/threads.h"
 

@@ -14,17 +14,17 @@
 #include <string>
 #include <vector>
 
+#include "diag/option_stats.h"
 #include "envs/task_family.h"
 #include "envs/vec_env.h"
 #include "io/config.h"
 #include "train/checkpoint.h"
 #include "train/evaluate.h"
-#include "train/option_stats.h"
 #include "train/run_config.h"
 
 namespace msol::train {
 
-class ProcessGroup;  // train/distributed.h
+class ProcessGroup;  // dist/distributed.h
 
 // Where a phase stands after an update, for a caller's own progress display (the Python API's callback).
 struct ProgressReport {
@@ -47,7 +47,7 @@ struct RunOptions {
   int64_t poison_after_updates = -1;
   // Called after every update; returning false stops the run as SIGTERM does (checkpoint written, Interrupted).
   std::function<bool(const ProgressReport&)> on_progress;
-  // One rank of a run across processes (train/distributed.h); null: the run is this process alone. Rank 0
+  // One rank of a run across processes (dist/distributed.h); null: the run is this process alone. Rank 0
   // writes the run directory; every rank reads it to resume.
   const ProcessGroup* group = nullptr;
 };
@@ -122,7 +122,7 @@ class Learner {
   // The first quantity of the window that is not finite ("value_loss"), or empty: the divergence guard.
   virtual std::string non_finite() const = 0;
   virtual EvalResult evaluate() = 0;
-  // A method with options: the diagnostics of the window last taken (train/option_stats.h); null without options.
+  // A method with options: the diagnostics of the window last taken (diag/option_stats.h); null without options.
   virtual const OptionReport* option_report() const { return nullptr; }
   // Everything besides the networks and the loop's own bookkeeping that continues the phase exactly.
   virtual void save(CheckpointWriter& out) = 0;

@@ -12,11 +12,11 @@
 #include <sys/wait.h>
 
 #include "algos/stage_clock.h"
-#include "test_support.h"
-#include "train/bench.h"
 #include "models/gemm.h"
-#include "train/blas_core.h"
-#include "train/flop_counter.h"
+#include "perf/bench.h"
+#include "perf/blas_core.h"
+#include "perf/flop_counter.h"
+#include "test_support.h"
 #include "train/run_loop.h"
 
 namespace {

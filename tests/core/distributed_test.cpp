@@ -25,8 +25,8 @@
 #include "../common/shell.h"
 #include "../common/tiny_networks.h"
 #include "../io/temp_dir.h"
+#include "dist/distributed.h"
 #include "test_support.h"
-#include "train/distributed.h"
 
 extern char** environ;
 

@@ -8,7 +8,7 @@
 #include <string>
 
 #include "models/gemm.h"
-#include "train/flop_counter.h"
+#include "perf/flop_counter.h"
 
 namespace {
 

@@ -15,8 +15,8 @@
 #include "envs/vec_env.h"
 #include "test_support.h"
 #include "train/msol_method.h"
-#include "train/option_goals.h"
-#include "train/option_stats.h"
+#include "diag/option_goals.h"
+#include "diag/option_stats.h"
 #include "train/run_loop.h"
 
 namespace msol {

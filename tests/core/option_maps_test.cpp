@@ -7,10 +7,10 @@
 #include <filesystem>
 #include <fstream>
 
-#include "train/msol_method.h"
-#include "train/option_maps.h"
-#include "train/run_loop.h"
+#include "inspect/option_maps.h"
 #include "test_support.h"
+#include "train/msol_method.h"
+#include "train/run_loop.h"
 
 namespace msol {
 namespace {

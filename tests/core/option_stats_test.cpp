@@ -5,7 +5,7 @@
 #include <cmath>
 #include <vector>
 
-#include "train/option_stats.h"
+#include "diag/option_stats.h"
 
 namespace msol::train {
 namespace {

@@ -5,8 +5,8 @@
 #include <torch/torch.h>
 
 #include "models/state_table_cache.h"
+#include "perf/flop_counter.h"
 #include "test_support.h"
-#include "train/flop_counter.h"
 
 namespace {
 

@@ -1,7 +1,7 @@
 // The replay of a trained run: its config and checkpoint read back, the watched task's environment (seeded as
 // `msol play` seeds it), and the hierarchical policy's decisions on it. The per-task heads take one row per task,
 // so every row of the batch holds the watched observation and the watched task's row is used.
-#include "train/replay.h"
+#include "inspect/replay.h"
 
 #include <fmt/format.h>
 

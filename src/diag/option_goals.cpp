@@ -1,5 +1,5 @@
 // The Moving Bandits option-goal diagnostic and its adapters for MLSH sub-policies and MSOL option priors.
-#include "train/option_goals.h"
+#include "diag/option_goals.h"
 
 #include <torch/torch.h>
 

@@ -1,6 +1,6 @@
 // Option diagnostics: window sums over rollouts, the per-env open activations, the collapse measure and the
 // metrics columns and summary entries they become.
-#include "train/option_stats.h"
+#include "diag/option_stats.h"
 
 #include <fmt/format.h>
 

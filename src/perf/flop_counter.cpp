@@ -1,6 +1,6 @@
 // The RecordFunction hook behind FlopCounter: reads the operand shapes of every dispatched mm, addmm, bmm and
 // baddbmm at its start.
-#include "train/flop_counter.h"
+#include "perf/flop_counter.h"
 
 #include <ATen/record_function.h>
 

@@ -1,5 +1,5 @@
 // Per-cell pictures of trained options (msol render-options): see option_maps.h.
-#include "train/option_maps.h"
+#include "inspect/option_maps.h"
 
 #include <fmt/format.h>
 #include <torch/torch.h>

@@ -1,5 +1,5 @@
 // The Gloo process group, its TCPStore rendezvous from the environment, and the learner's collectives.
-#include "train/distributed.h"
+#include "dist/distributed.h"
 
 #include <fmt/format.h>
 #include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>

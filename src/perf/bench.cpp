@@ -1,7 +1,7 @@
 // Measurements of `msol bench`: per phase of each paper configuration, repeated timings with the stage
 // breakdown, the counted executed FLOPs and the GEMM rate of their shapes; the analytic paper-architecture
 // count (convention in bench.h), engine throughput, peak memory.
-#include "train/bench.h"
+#include "perf/bench.h"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -18,9 +18,9 @@
 #include "envs/vec_env.h"
 #include "io/config.h"
 #include "models/gemm.h"
-#include "train/flop_counter.h"
+#include "perf/blas_core.h"
+#include "perf/flop_counter.h"
 #include "train/run_loop.h"
-#include "train/blas_core.h"
 #include "train/threads.h"
 
 namespace msol::train {

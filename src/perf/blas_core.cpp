@@ -1,4 +1,5 @@
-#include "train/blas_core.h"
+// The OpenBLAS core name, read through dlsym so that a BLAS without openblas_get_corename links too.
+#include "perf/blas_core.h"
 
 #include <dlfcn.h>
 

@@ -1,6 +1,6 @@
 // What `msol bench` measures, per phase of each paper configuration: frames/s (median and range of repeated
 // timings), where an update's time goes (algos/stage_clock.h), the FLOPs the implementation executes per frame
-// (counted: train/flop_counter.h), the float32 GEMM rate of exactly those shapes and the efficiency against it;
+// (counted: perf/flop_counter.h), the float32 GEMM rate of exactly those shapes and the efficiency against it;
 // beside them the analytic per-row count of the paper's architecture, engine throughput and peak memory.
 //
 // FLOP convention: 2 x multiply-adds of every matrix product, nothing else (softmax, sampling, RMSprop and other
@@ -125,7 +125,7 @@ struct PhaseBench {
 
 struct BenchReport {
   int threads = 1;
-  std::string blas_core;  // the OpenBLAS kernels (train/blas_core.h)
+  std::string blas_core;  // the OpenBLAS kernels (perf/blas_core.h)
   std::string gemm;       // the state layers' products: "onednn <isa>" or "torch" (models/gemm.h)
   bool quick = false;
   std::vector<EnvBench> envs;
