@@ -10,6 +10,17 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 
+# The compiler cache (ccache, installed by scripts/setup.sh) when it is there: a rebuild of unchanged units, in any
+# build directory of any clone, is a cache hit. The precompiled headers below are found by -include, which ccache
+# follows with this sloppiness (its documented condition for PCH); MSOL_CCACHE=OFF compiles without it.
+option(MSOL_CCACHE "Compile through ccache when it is installed" ON)
+find_program(MSOL_CCACHE_PROGRAM ccache)
+if(MSOL_CCACHE AND MSOL_CCACHE_PROGRAM AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CMAKE_COMMAND} -E env
+    CCACHE_SLOPPINESS=pch_defines,time_macros,include_file_mtime,include_file_ctime CCACHE_BASEDIR=${CMAKE_SOURCE_DIR}
+    ${MSOL_CCACHE_PROGRAM})
+endif()
+
 option(MSOL_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(MSOL_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(MSOL_BUILD_BENCH "Build the Google Benchmark benches" ON)
@@ -33,11 +44,19 @@ file(GLOB MSOL_ENV_SOURCES CONFIGURE_DEPENDS src/envs/*.cpp)
 add_library(msol_envs STATIC ${MSOL_ENV_SOURCES})
 target_include_directories(msol_envs PUBLIC src)
 target_compile_options(msol_envs PRIVATE ${MSOL_WARNINGS})
-target_link_libraries(msol_envs PUBLIC fmt::fmt)
+target_link_libraries(msol_envs PUBLIC fmt::fmt nlohmann_json::nlohmann_json)
 
-# Everything that learns, bottom up: io, models, algos, diag (option diagnostics), dist (collectives), train (the
-# loop, methods, checkpoint, registry), inspect (a trained run's replay and maps), perf (the bench).
-file(GLOB MSOL_CORE_SOURCES CONFIGURE_DEPENDS src/io/*.cpp src/models/*.cpp src/algos/*.cpp src/diag/*.cpp src/dist/*.cpp
+# Files and formats: the config, the checkpoint envelope, metrics, TensorBoard events, progress, atomic writes. No
+# torch either, so no precompiled torch header to load (about 8 s per file here).
+file(GLOB MSOL_IO_SOURCES CONFIGURE_DEPENDS src/io/*.cpp)
+add_library(msol_io STATIC ${MSOL_IO_SOURCES})
+target_include_directories(msol_io PUBLIC src)
+target_compile_options(msol_io PRIVATE ${MSOL_WARNINGS})
+target_link_libraries(msol_io PUBLIC nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus fmt::fmt ZLIB::ZLIB)
+
+# Everything that learns, bottom up: models, algos, diag (option diagnostics), dist (collectives), train (the loop,
+# methods, checkpoint, registry), inspect (a trained run's replay and maps), perf (the bench).
+file(GLOB MSOL_CORE_SOURCES CONFIGURE_DEPENDS src/models/*.cpp src/algos/*.cpp src/diag/*.cpp src/dist/*.cpp
   src/train/*.cpp src/inspect/*.cpp src/perf/*.cpp)
 add_library(msol_core STATIC ${MSOL_CORE_SOURCES})
 target_include_directories(msol_core PUBLIC src)
@@ -46,7 +65,7 @@ target_include_directories(msol_core SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
 target_compile_options(msol_core PRIVATE ${MSOL_WARNINGS})
 # <torch/torch.h> alone costs about 13 s of compile time per file on this machine: parse it once.
 target_precompile_headers(msol_core PRIVATE <torch/torch.h>)
-target_link_libraries(msol_core PUBLIC msol_envs ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json
+target_link_libraries(msol_core PUBLIC msol_envs msol_io ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json
   tomlplusplus::tomlplusplus fmt::fmt ZLIB::ZLIB Threads::Threads ${CMAKE_DL_LIBS})
 # One run across processes (dist/distributed.cpp, the only file that includes the c10d headers): c10d's
 # ProcessGroupGloo is in Debian's libtorch_cpu (Torch's targets already define USE_C10D_GLOO and
@@ -130,8 +149,9 @@ if(MSOL_PYTHON)
   endif()
   # The extension is a shared object: the static libraries it links must be position independent. No symbol of
   # ours is ever interposed, so keep the compiler's inlining as without -fPIC.
-  set_target_properties(msol_envs msol_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  set_target_properties(msol_envs msol_io msol_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
   target_compile_options(msol_envs PRIVATE -fno-semantic-interposition)
+  target_compile_options(msol_io PRIVATE -fno-semantic-interposition)
   target_compile_options(msol_core PRIVATE -fno-semantic-interposition)
   add_subdirectory(python)
 endif()

@@ -15,8 +15,9 @@
 #include "dist/distributed.h"
 #include "io/checkpoint_file.h"
 #include "io/config.h"
+#include "train/registry.h"
+#include "train/run.h"
 #include "train/run_config.h"
-#include "train/run_loop.h"
 
 namespace msol::apps {
 namespace {

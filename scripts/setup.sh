@@ -5,6 +5,7 @@ cd "$(dirname "$0")/.."
 
 PACKAGES=(
   cmake ninja-build g++ pkg-config
+  ccache                                 # the compiler cache: warm rebuilds and CI (CMakeLists.txt, MSOL_CCACHE)
   libtorch-dev libopenblas0-pthread      # LibTorch 1.13 (CPU); OpenBLAS replaces the slow reference BLAS
   libcli11-dev libtomlplusplus-dev nlohmann-json3-dev libfmt-dev libspdlog-dev zlib1g-dev
   libgtest-dev libgmock-dev libbenchmark-dev

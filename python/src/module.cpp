@@ -5,7 +5,7 @@
 #include "bindings.h"
 #include "io/checkpoint_file.h"
 #include "io/config.h"
-#include "train/run_loop.h"
+#include "train/run.h"
 
 namespace py = pybind11;
 

@@ -13,8 +13,8 @@
 
 #include "bindings.h"
 #include "io/config.h"
+#include "train/run.h"
 #include "train/run_config.h"
-#include "train/run_loop.h"
 
 namespace py = pybind11;
 

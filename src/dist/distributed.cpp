@@ -10,10 +10,6 @@
 #include <cstdlib>
 #include <nlohmann/json.hpp>
 
-#include "envs/task_family.h"
-#include "train/registry.h"
-#include "train/run_config.h"
-
 namespace msol::train {
 namespace {
 
@@ -98,26 +94,6 @@ std::optional<DistributedSetup> distributed_setup_from_env(const std::function<c
 TaskRange split_tasks(int tasks, int rank, int world) {
   const int base = tasks / world, extra = tasks % world;
   return {rank * base + std::min(rank, extra), base + (rank < extra ? 1 : 0), tasks};
-}
-
-void check_distributed_config(const io::Config& config, int world) {
-  const std::string algo = config.get_string("algo");
-  if (algo != "msol" && algo != "distral" && algo != "flat")
-    throw io::ConfigError(fmt::format("algo = \"{}\" cannot run across processes (WORLD_SIZE={}): only msol, distral "
-                                      "and flat can; run it in one process, without WORLD_SIZE",
-                                      algo, world));
-  const RunConfig rc = resolve_run_config(config);
-  if (rc.ppo.enabled)
-    throw io::ConfigError(fmt::format("optim.method = \"ppo\" cannot run across processes (WORLD_SIZE={}) yet: use "
-                                      "optim.method = \"a2c\", or run it in one process, without WORLD_SIZE",
-                                      world));
-  const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
-  for (const auto& [on, phase] : {std::pair{rc.run_train, envs::Phase::Train}, std::pair{rc.run_transfer, envs::Phase::Test}}) {
-    const int tasks = int(family->tasks(phase).size());
-    if (on && tasks < world)
-      throw io::ConfigError(fmt::format("WORLD_SIZE={} is more ranks than the {} {} tasks of env.family = \"{}\"; run at "
-                                        "most {} ranks", world, tasks, envs::phase_name(phase), rc.env.family, tasks));
-  }
 }
 
 struct ProcessGroup::Impl {
@@ -214,25 +190,6 @@ void all_reduce_gradients(const ProcessGroup& group, const std::vector<torch::Te
     p.mutable_grad().copy_(flat.narrow(0, at, n).view_as(p.grad()));
     at += n;
   }
-}
-
-EvalResult reduce_evaluation(const ProcessGroup& group, const EvalResult& mine, const TaskRange& tasks) {
-  // [task returns..., optimum share, terminations, decisions]; every rank's optimum is its envs' mean.
-  torch::Tensor buf = torch::zeros({tasks.total + 3}, torch::kFloat64);
-  auto* v = buf.data_ptr<double>();
-  for (int k = 0; k < tasks.count; ++k) v[tasks.first + k] = mine.task_returns[size_t(k)];
-  v[tasks.total] = mine.optimal_return * tasks.count / tasks.total;
-  v[tasks.total + 1] = mine.terminations;
-  v[tasks.total + 2] = mine.decisions;
-  group.all_reduce(buf, "the evaluation");
-  EvalResult r;
-  r.task_returns.assign(v, v + tasks.total);
-  for (double t : r.task_returns) r.mean_return += t / double(r.task_returns.size());
-  r.optimal_return = v[tasks.total];
-  r.terminations = v[tasks.total + 1];
-  r.decisions = v[tasks.total + 2];
-  r.termination_rate = r.decisions > 0 ? r.terminations / r.decisions : 0.0;
-  return r;
 }
 
 std::vector<envs::TaskEpisodeStats> reduce_task_stats(const ProcessGroup& group,

@@ -15,8 +15,6 @@
 #include <vector>
 
 #include "envs/vec_env.h"
-#include "io/config.h"
-#include "train/evaluate.h"
 
 namespace msol::train {
 
@@ -50,10 +48,6 @@ struct TaskRange {
 };
 TaskRange split_tasks(int tasks, int rank, int world);
 
-// Refuses (io::ConfigError, one line) what cannot run across `world` processes: a method other than msol,
-// distral and flat, PPO, or fewer tasks in a phase than ranks. Checked before any rendezvous.
-void check_distributed_config(const io::Config& config, int world);
-
 // A Gloo process group over a TCPStore rendezvous. Every call is a collective: all ranks make it in order.
 class ProcessGroup {
  public:
@@ -85,8 +79,6 @@ class ProcessGroup {
 // Sums every parameter's gradient over the ranks as one flat buffer, after scaling this rank's by `share` (its
 // rows / all rows, so that the sum is the gradient of the mean over all rows).
 void all_reduce_gradients(const ProcessGroup& group, const std::vector<torch::Tensor>& params, double share);
-// The evaluation of all tasks from each rank's part (task_returns of this rank's tasks, the rest summed).
-EvalResult reduce_evaluation(const ProcessGroup& group, const EvalResult& mine, const TaskRange& tasks);
 // Every task's episode statistics from each rank's own tasks'.
 std::vector<envs::TaskEpisodeStats> reduce_task_stats(const ProcessGroup& group,
                                                       const std::vector<envs::TaskEpisodeStats>& mine,

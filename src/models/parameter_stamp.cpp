@@ -1,3 +1,4 @@
+// ParameterStamp::holds and take: the identity, storage, data pointer and version counter of each tensor.
 #include "models/parameter_stamp.h"
 
 namespace msol::models {

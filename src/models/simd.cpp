@@ -1,3 +1,4 @@
+// The vector width of the float kernels: probed once from the processor, lowered by tests.
 #include "models/simd.h"
 
 #include <algorithm>

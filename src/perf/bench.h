@@ -30,7 +30,7 @@
 
 #include "algos/stage_clock.h"
 #include "io/config.h"
-#include "models/hierarchical_policy.h"
+#include "models/policy_config.h"
 #include "train/run_config.h"
 
 namespace msol::train {

@@ -27,6 +27,26 @@
 namespace msol::train {
 namespace {
 
+// The evaluation of all tasks from each rank's part (task_returns of this rank's tasks, the rest summed).
+EvalResult reduce_evaluation(const ProcessGroup& group, const EvalResult& mine, const TaskRange& tasks) {
+  // [task returns..., optimum share, terminations, decisions]; every rank's optimum is its envs' mean.
+  torch::Tensor buf = torch::zeros({tasks.total + 3}, torch::kFloat64);
+  auto* v = buf.data_ptr<double>();
+  for (int k = 0; k < tasks.count; ++k) v[tasks.first + k] = mine.task_returns[size_t(k)];
+  v[tasks.total] = mine.optimal_return * tasks.count / tasks.total;
+  v[tasks.total + 1] = mine.terminations;
+  v[tasks.total + 2] = mine.decisions;
+  group.all_reduce(buf, "the evaluation");
+  EvalResult r;
+  r.task_returns.assign(v, v + tasks.total);
+  for (double t : r.task_returns) r.mean_return += t / double(r.task_returns.size());
+  r.optimal_return = v[tasks.total];
+  r.terminations = v[tasks.total + 1];
+  r.decisions = v[tasks.total + 2];
+  r.termination_rate = r.decisions > 0 ? r.terminations / r.decisions : 0.0;
+  return r;
+}
+
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 // Sums over the updates since the last metrics row, kept as one tensor to avoid per-update reads.

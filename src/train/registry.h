@@ -30,9 +30,11 @@ struct MethodInfo {
   std::string description;
   // Adds the method's own section (e.g. mlsh.*) to the run-config schema; may be empty.
   std::function<void(io::ConfigSchema&)> add_keys;
-  // Cross-key checks of a resolved config for this method; throws io::ConfigError naming the key.
+  // Cross-key checks of a resolved config for this method; throws io::ConfigError naming the key. May be empty.
   std::function<void(const io::Config&, const RunConfig&)> check;
   std::function<std::unique_ptr<Method>(const MethodContext&)> make;
+  // Whether one run of it may span processes (dist/distributed.h: its learner makes the collectives).
+  bool across_processes = false;
 };
 
 // Every method, in the order `msol train --help` and the schema list them.
@@ -40,6 +42,10 @@ const std::vector<MethodInfo>& methods();
 // Throws io::ConfigError listing the known names.
 const MethodInfo& method_info(const std::string& name);
 std::vector<std::string> method_names();
+
+// Refuses (io::ConfigError, one line) what cannot run across `world` processes: a method whose registry line
+// does not say `across_processes`, PPO, or fewer tasks in a phase than ranks. Checked before any rendezvous.
+void check_distributed_config(const io::Config& config, int world);
 
 // Where a method has a training phase, a transfer-only run starts from a trained checkpoint.
 void require_trained_for_transfer(const RunConfig& rc, bool has_from);

@@ -180,7 +180,7 @@ RunConfig resolve_run_config(const io::Config& c) {
                                         frames_per_update));
   }
   if (r.train.tasks_per_reset < 1) throw io::ConfigError("train.tasks_per_reset must be at least 1");
-  method_info(r.algo).check(c, r);
+  if (const MethodInfo& m = method_info(r.algo); m.check) m.check(c, r);  // add_keys and check may be empty
   // Family settings are validated by the family itself; report them as config errors.
   try {
     envs::make_family(r.env.family, r.env.family_settings);
