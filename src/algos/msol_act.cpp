@@ -217,6 +217,48 @@ struct TerminationPrior {
   }
 };
 
+// The draws of decide_tensors, in its order: b, the master's z, the fresh master sample of b~, a (argmax
+// choices draw nothing; b~ always draws). One uniform per row of the whole draw (every rank's rows).
+struct RowUniforms {
+  RowUniforms(const ActOptions& o, int64_t n, bool hier, at::Generator& gen)
+      : total(o.rows.total > 0 ? o.rows.total : n), first(o.rows.total > 0 ? o.rows.first : 0) {
+    const int count = hier ? (o.greedy ? 1 : 4) : (o.greedy ? 0 : 1);
+    if (count > 0) uniforms = torch::rand({count, total}, gen, torch::kFloat);
+    u = count > 0 ? uniforms.data_ptr<float>() + first : nullptr;
+  }
+  float at(int draw, int64_t i) const { return u[draw * total + i]; }
+  int64_t total, first;
+  torch::Tensor uniforms;
+  const float* u = nullptr;
+};
+
+// One row's distributions: ln q^T (2), ln p^T (2), ln q^H over the choices, ln q^L and ln p^L over the actions.
+struct RowScratch {
+  RowScratch(int64_t choices, int64_t actions) : buffer(size_t(4 * (choices + actions + 2))) {
+    logq_t = buffer.data();
+    prior_t = logq_t + 2;
+    logq_h = prior_t + 2;
+    logq_l = logq_h + choices;
+    prior_l = logq_l + actions;
+  }
+  std::vector<float> buffer;
+  float *logq_t, *prior_t, *logq_h, *logq_l, *prior_l;
+};
+
+// The decision's tensors for n rows, to be filled row by row.
+Decision empty_decision(int64_t n) {
+  Decision d;
+  d.b = torch::empty({n});
+  d.z = torch::empty({n}, torch::kInt64);
+  d.a = torch::empty({n}, torch::kInt64);
+  d.b_tilde = torch::empty({n}, torch::kInt64);
+  d.action_log_ratio = torch::empty({n});
+  d.termination_log_ratio = torch::empty({n});
+  d.mask = torch::empty({n});
+  d.master_entropy = torch::empty({n});
+  return d;
+}
+
 }  // namespace
 
 Decision decide_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, const torch::Tensor& start_in,
@@ -231,38 +273,22 @@ Decision decide_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, c
   const int64_t* z_prev = z_prev_t.data_ptr<int64_t>();
   const float* start = start_t.data_ptr<float>();
 
-  // The draws of decide_tensors, in its order: b, the master's z, the fresh master sample of b~, a (argmax
-  // choices draw nothing; b~ always draws). One uniform per row of the whole draw (every rank's rows).
-  const int64_t total = o.rows.total > 0 ? o.rows.total : n, first = o.rows.total > 0 ? o.rows.first : 0;
-  const int draws = hier ? (o.greedy ? 1 : 4) : (o.greedy ? 0 : 1);
+  const RowUniforms draws(o, n, hier, gen);
   const int u_b = 0, u_z = 1, u_tilde = o.greedy ? 0 : 2, u_a = hier ? 3 : 0;
-  const torch::Tensor uniforms = draws > 0 ? torch::rand({draws, total}, gen, torch::kFloat) : torch::Tensor();
-  const float* u = draws > 0 ? uniforms.data_ptr<float>() + first : nullptr;
-  auto uniform = [&](int draw, int64_t i) { return u[draw * total + i]; };
+  auto uniform = [&](int draw, int64_t i) { return draws.at(draw, i); };
 
   PolicyHeads heads(policy, n, "decide_rows", /*with_value=*/false);
 
-  Decision d;
-  d.b = torch::empty({n});
-  d.z = torch::empty({n}, torch::kInt64);
-  d.a = torch::empty({n}, torch::kInt64);
-  d.b_tilde = torch::empty({n}, torch::kInt64);
-  d.action_log_ratio = torch::empty({n});
-  d.termination_log_ratio = torch::empty({n});
-  d.mask = torch::empty({n});
-  d.master_entropy = torch::empty({n});
+  Decision d = empty_decision(n);
   float *b_out = d.b.data_ptr<float>(), *alr = d.action_log_ratio.data_ptr<float>(),
         *tlr = d.termination_log_ratio.data_ptr<float>(), *mask = d.mask.data_ptr<float>(),
         *entropy = d.master_entropy.data_ptr<float>();
   int64_t *z_out = d.z.data_ptr<int64_t>(), *a_out = d.a.data_ptr<int64_t>(), *tilde = d.b_tilde.data_ptr<int64_t>();
 
   const TerminationPrior termination_prior(o);
-  std::vector<float> scratch(size_t(4 * (m + primitives + c.num_actions + 2)));
-  float* logq_t = scratch.data();
-  float* prior_t = logq_t + 2;
-  float* logq_h = prior_t + 2;
-  float* logq_l = logq_h + m + primitives;
-  float* prior_l = logq_l + c.num_actions;
+  RowScratch scratch(m + primitives, c.num_actions);
+  float *logq_t = scratch.logq_t, *prior_t = scratch.prior_t, *logq_h = scratch.logq_h, *logq_l = scratch.logq_l,
+        *prior_l = scratch.prior_l;
   RowFeatures features(pass, width);
   const int64_t actions = c.num_actions;
   // ln p^L(.|s,z) into y: the point mass of a primitive z, else the prior head on the prior's features.
@@ -296,11 +322,8 @@ Decision decide_rows(models::PolicyPass& pass, const torch::Tensor& z_prev_in, c
       z = b == 1 ? z_master : zp;
       tilde[i] = rows::sample(logq_h, choices, uniform(u_tilde, i)) != zp ? 1 : 0;
       tlr[i] = termination_prior.log_ratio(b, logq_t, mask[i], heads, features, z_index, width, prior_t);
-    } else {
-      b_out[i] = 1.0f;
-      tilde[i] = 0;
-      tlr[i] = 0.0f;
-      entropy[i] = 0.0f;
+    } else {  // one option (Distral, flat): b = 1 at every step, no master
+      b_out[i] = 1.0f, tilde[i] = 0, tlr[i] = 0.0f, entropy[i] = 0.0f;
     }
     z_out[i] = z;
     if (tied)

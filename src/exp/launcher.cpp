@@ -15,6 +15,7 @@
 #include <csignal>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <sstream>
 #include <thread>
@@ -219,6 +220,123 @@ double predict_wall_seconds(const Plan& plan, const std::vector<double>& seconds
   return slots.empty() ? 0.0 : *std::max_element(slots.begin(), slots.end());
 }
 
+namespace {
+
+// The launch's runs while it goes: which wait, run, are done, failed, or cannot run (their dependency failed),
+// the children running them, and the lines it prints between progress updates.
+class RunPool {
+ public:
+  enum class Slot { Waiting, Running, Done, Failed, Blocked };
+
+  RunPool(Plan& plan, const LaunchOptions& options) : plan_(plan), options_(options), slot_(plan.runs.size()) {
+    for (size_t i = 0; i < slot_.size(); ++i) {
+      total_ += plan.runs[i].frames();
+      slot_[i] = Slot::Waiting;
+      if (plan.runs[i].state == RunState::Finished) {
+        slot_[i] = Slot::Done;
+        ++result_.skipped;
+        ++finished_;
+      }
+      done_at_start_ += done_frames(plan.runs[i]);
+    }
+  }
+  int64_t frames_to_run() const { return total_ - done_at_start_; }
+  bool idle() const { return running_.empty(); }
+
+  // Every child is asked to stop at its next update (each writes a checkpoint).
+  void stop(int signal, const std::function<void(const std::string&)>& note) {
+    stopping_ = true;
+    result_.signal = signal;
+    note(fmt::format("msol experiment: signal {}: stopping {} running run(s) at their next update", signal,
+                     running_.size()));
+    for (const auto& [pid, i] : running_) kill(pid, SIGTERM);
+  }
+  bool stopping() const { return stopping_; }
+
+  // Starts runs whose dependency has finished, in plan order, while there are free jobs.
+  void start_ready() {
+    while (!stopping_ && int(running_.size()) < options_.jobs) {
+      const size_t next = next_ready();
+      if (next == slot_.size()) return;
+      PlannedRun& r = plan_.runs[next];
+      if (r.state == RunState::NotStarted && fs::exists(r.dir) && fs::is_empty(r.dir)) fs::remove(r.dir);
+      const fs::path from = r.depends_on >= 0 ? plan_.runs[size_t(r.depends_on)].dir : fs::path();
+      const pid_t pid = spawn_run(train_args(r, from, options_.msol_binary), log_file(plan_, r), true);
+      running_[pid] = next;
+      record_status(plan_, r, {"running", "", this_host(), int64_t(pid), ""});
+      slot_[next] = Slot::Running;
+    }
+  }
+
+  // A child that ended: finished (with its summary), interrupted by the launch's stop, or failed.
+  bool reap(pid_t pid, int status, const std::function<void(const std::string&)>& note) {
+    if (!running_.count(pid)) return false;
+    const size_t i = running_.at(pid);
+    running_.erase(pid);
+    PlannedRun& r = plan_.runs[i];
+    if (WIFEXITED(status) && WEXITSTATUS(status) == 0 && fs::exists(r.dir / "summary.json")) {
+      r.state = RunState::Finished;
+      slot_[i] = Slot::Done;
+      ++result_.finished;
+      ++finished_;
+      record_status(plan_, r, {"finished", "", this_host(), 0, ""});
+      note(fmt::format("msol experiment: {} finished ({}/{} runs)", r.label(), finished_, slot_.size()));
+    } else if (stopping_) {
+      r.state = fs::exists(r.dir / "config.toml") ? RunState::Interrupted : RunState::NotStarted;
+      slot_[i] = Slot::Blocked;
+      record_status(plan_, r, {"interrupted", "", this_host(), 0, exit_text(status)});
+    } else {
+      slot_[i] = Slot::Failed;
+      ++result_.failed;
+      const std::string why = fmt::format("{}: {}: {} (log: {})", r.label(), exit_text(status),
+                                          last_line(log_file(plan_, r)), log_file(plan_, r).string());
+      result_.failures.push_back(why);
+      record_status(plan_, r, {"failed", "", this_host(), 0, why});
+      note("msol experiment: failed: " + why);
+    }
+    return true;
+  }
+
+  void update(io::Progress& progress) const {
+    int64_t done = 0;
+    for (const auto& r : plan_.runs) done += done_frames(r);
+    progress.update(double(done - done_at_start_), {{"runs", fmt::format("{}/{}", finished_, slot_.size())},
+                                                    {"running", std::to_string(running_.size())}});
+  }
+
+  LaunchResult result() {
+    for (const Slot s : slot_)
+      if (s == Slot::Blocked || s == Slot::Waiting) ++result_.not_run;
+    return result_;
+  }
+
+ private:
+  // The first waiting run whose dependency is done; a run whose dependency failed is blocked on the way.
+  size_t next_ready() {
+    for (size_t i = 0; i < slot_.size(); ++i) {
+      if (slot_[i] != Slot::Waiting) continue;
+      const int dep = plan_.runs[i].depends_on;
+      if (dep >= 0 && (slot_[size_t(dep)] == Slot::Failed || slot_[size_t(dep)] == Slot::Blocked)) {
+        slot_[i] = Slot::Blocked;
+        continue;
+      }
+      if (dep < 0 || slot_[size_t(dep)] == Slot::Done) return i;
+    }
+    return slot_.size();
+  }
+
+  Plan& plan_;
+  const LaunchOptions& options_;
+  std::vector<Slot> slot_;
+  std::map<pid_t, size_t> running_;
+  LaunchResult result_;
+  int64_t total_ = 0, done_at_start_ = 0;
+  size_t finished_ = 0;
+  bool stopping_ = false;
+};
+
+}  // namespace
+
 LaunchResult launch(Plan& plan, const LaunchOptions& options) {
   const OutputLock lock(plan.options.out, options.out);
   // Runs of a Slurm submission into the same folder (the local launch's own runs are kept apart by the lock).
@@ -226,99 +344,27 @@ LaunchResult launch(Plan& plan, const LaunchOptions& options) {
   refresh_states(plan);  // runs of an earlier launch may have ended while this one waited for the lock
   write_planned_configs(plan);
   fs::create_directories(plan.options.out / "logs");
-  LaunchResult result;
-  const size_t n = plan.runs.size();
-  enum class Slot { Waiting, Running, Done, Failed, Blocked };
-  std::vector<Slot> slot(n, Slot::Waiting);
-  int64_t total = 0, done_at_start = 0;
-  int finished_count = 0;
-  for (size_t i = 0; i < n; ++i) {
-    total += plan.runs[i].frames();
-    if (plan.runs[i].state == RunState::Finished) {
-      slot[i] = Slot::Done;
-      ++result.skipped;
-      ++finished_count;
-    }
-    done_at_start += done_frames(plan.runs[i]);
-  }
-  std::map<pid_t, size_t> running;
+  RunPool pool(plan, options);
   StopHandlers handlers;
-  io::Progress progress("experiment", double(total - done_at_start), options.out,
+  io::Progress progress("experiment", double(pool.frames_to_run()), options.out,
                         io::ProgressOptions{options.quiet ? io::ProgressMode::Plain : io::ProgressMode::Auto, {}, 0});
-  auto note = [&](const std::string& line) {
+  const auto note = [&](const std::string& line) {
     if (progress.live()) std::fprintf(options.out, "\r\033[K");
     std::fprintf(options.out, "%s\n", line.c_str());
     std::fflush(options.out);
   };
-  bool stopping = false;
   for (;;) {
-    if (g_stop_signal && !stopping) {
-      stopping = true;
-      result.signal = g_stop_signal;
-      note(fmt::format("msol experiment: signal {}: stopping {} running run(s) at their next update", int(g_stop_signal),
-                       running.size()));
-      for (const auto& [pid, i] : running) kill(pid, SIGTERM);
-    }
-    // Start what is ready.
-    while (!stopping && int(running.size()) < options.jobs) {
-      size_t next = n;
-      for (size_t i = 0; i < n && next == n; ++i) {
-        if (slot[i] != Slot::Waiting) continue;
-        const int dep = plan.runs[i].depends_on;
-        if (dep >= 0 && (slot[size_t(dep)] == Slot::Failed || slot[size_t(dep)] == Slot::Blocked)) {
-          slot[i] = Slot::Blocked;
-          continue;
-        }
-        if (dep < 0 || slot[size_t(dep)] == Slot::Done) next = i;
-      }
-      if (next == n) break;
-      PlannedRun& r = plan.runs[next];
-      if (r.state == RunState::NotStarted && fs::exists(r.dir) && fs::is_empty(r.dir)) fs::remove(r.dir);
-      const fs::path from = r.depends_on >= 0 ? plan.runs[size_t(r.depends_on)].dir : fs::path();
-      const pid_t pid = spawn_run(train_args(r, from, options.msol_binary), log_file(plan, r), true);
-      running[pid] = next;
-      record_status(plan, r, {"running", "", this_host(), int64_t(pid), ""});
-      slot[next] = Slot::Running;
-    }
-    if (running.empty()) break;
-    // Reap.
+    if (g_stop_signal && !pool.stopping()) pool.stop(int(g_stop_signal), note);
+    pool.start_ready();
+    if (pool.idle()) break;
     int status = 0;
     const pid_t pid = waitpid(-1, &status, WNOHANG);
-    if (pid > 0 && running.count(pid)) {
-      const size_t i = running.at(pid);
-      running.erase(pid);
-      PlannedRun& r = plan.runs[i];
-      if (WIFEXITED(status) && WEXITSTATUS(status) == 0 && fs::exists(r.dir / "summary.json")) {
-        r.state = RunState::Finished;
-        slot[i] = Slot::Done;
-        ++result.finished;
-        ++finished_count;
-        record_status(plan, r, {"finished", "", this_host(), 0, ""});
-        note(fmt::format("msol experiment: {} finished ({}/{} runs)", r.label(), finished_count, n));
-      } else if (stopping) {
-        r.state = fs::exists(r.dir / "config.toml") ? RunState::Interrupted : RunState::NotStarted;
-        slot[i] = Slot::Blocked;
-        record_status(plan, r, {"interrupted", "", this_host(), 0, exit_text(status)});
-      } else {
-        slot[i] = Slot::Failed;
-        ++result.failed;
-        const std::string why = fmt::format("{}: {}: {} (log: {})", r.label(), exit_text(status),
-                                            last_line(log_file(plan, r)), log_file(plan, r).string());
-        result.failures.push_back(why);
-        record_status(plan, r, {"failed", "", this_host(), 0, why});
-        note("msol experiment: failed: " + why);
-      }
-      continue;
-    }
+    if (pid > 0 && pool.reap(pid, status, note)) continue;
     if (pid < 0 && errno == ECHILD) break;
-    int64_t done = 0;
-    for (const auto& r : plan.runs) done += done_frames(r);
-    progress.update(double(done - done_at_start),
-                    {{"runs", fmt::format("{}/{}", finished_count, n)}, {"running", std::to_string(running.size())}});
+    pool.update(progress);
     std::this_thread::sleep_for(std::chrono::milliseconds(250));
   }
-  for (size_t i = 0; i < n; ++i)
-    if (slot[i] == Slot::Blocked || slot[i] == Slot::Waiting) ++result.not_run;
+  const LaunchResult result = pool.result();
   if (!result.signal) progress.finish();
   return result;
 }

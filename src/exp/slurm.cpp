@@ -131,6 +131,88 @@ std::optional<std::map<std::string, std::string>> slurm_queue(const std::string&
   return jobs;
 }
 
+namespace {
+
+// Levels: a run goes one level after the unfinished run it starts from; -1 for a finished run.
+std::vector<int> submission_levels(const Plan& plan, SlurmSubmission& sub, int& levels) {
+  std::vector<int> level(plan.runs.size(), -1);
+  levels = 0;
+  for (size_t i = 0; i < plan.runs.size(); ++i) {
+    const PlannedRun& r = plan.runs[i];
+    if (r.state == RunState::Finished) {
+      ++sub.finished;
+      continue;
+    }
+    const int dep = r.depends_on;
+    level[i] = dep >= 0 && level[size_t(dep)] >= 0 ? level[size_t(dep)] + 1 : 0;
+    levels = std::max(levels, level[i] + 1);
+  }
+  return level;
+}
+
+// One level's job array, held until its elements' records say queued: the manifest the elements read, the
+// sbatch script, the submission (after the previous level's array) and the records. Returns the job id.
+std::string submit_level(Plan& plan, const SlurmOptions& o, SlurmSubmission& sub, const std::vector<int>& level, int l,
+                         const std::string& directives, const std::string& previous) {
+  const fs::path out = plan.options.out;
+  nlohmann::json runs = nlohmann::json::array();
+  std::vector<size_t> members;
+  for (size_t i = 0; i < plan.runs.size(); ++i) {
+    if (level[i] != l) continue;
+    const PlannedRun& r = plan.runs[i];
+    const PlannedRun* from = r.depends_on >= 0 ? &plan.runs[size_t(r.depends_on)] : nullptr;
+    runs.push_back({{"label", r.label()}, {"dir", r.dir.string()}, {"config", r.config_file.string()},
+                    {"from", from ? from->dir.string() : ""}, {"from_label", from ? from->label() : ""},
+                    {"log", log_file(plan, r).string()}, {"status", status_file(plan, r).string()}});
+    members.push_back(i);
+  }
+  const fs::path manifest = sub.dir / fmt::format("level{}.json", l);
+  io::write_file_atomic(manifest.string(), nlohmann::json{{"msol", o.msol_binary.string()}, {"runs", runs}}.dump(2) + "\n");
+  const fs::path script = sub.dir / fmt::format("level{}.sbatch", l);
+  io::write_file_atomic(
+      script.string(),
+      fmt::format("#!/bin/bash\n"
+                  "# msol experiment: {} run(s), one per array element (written by `msol experiment --launcher "
+                  "slurm`; submitting it again by hand is safe: finished runs are skipped, others resumed).\n"
+                  "#SBATCH --job-name=msol-level{}\n#SBATCH --array=0-{}\n#SBATCH --ntasks=1\n"
+                  "#SBATCH --cpus-per-task=1\n#SBATCH --output={}/%x-%A_%a.out\n#SBATCH --open-mode=append\n"
+                  "#SBATCH --requeue\n{}{}"
+                  "exec {} experiment element {}\n",
+                  members.size(), l, members.size() - 1, (out / "logs" / "slurm").string(),
+                  o.time.empty() ? "" : fmt::format("#SBATCH --time={}\n", o.time), directives,
+                  quoted(o.msol_binary.string()), quoted(manifest.string())));
+  std::vector<std::string> extra = {"--hold"};  // released once its elements' records say queued
+  if (!previous.empty()) extra.push_back("--dependency=afterany:" + previous);
+  const std::string job = sbatch(o, extra, script);
+  for (size_t k = 0; k < members.size(); ++k)
+    record_status(plan, plan.runs[members[k]], {"queued", fmt::format("{}_{}", job, k), "", 0, ""});
+  sub.array_jobs.push_back(job);
+  sub.array_sizes.push_back(int(members.size()));
+  sub.submitted += int(members.size());
+  return job;
+}
+
+// The aggregation job after every array, then the arrays released.
+void submit_aggregation(const Plan& plan, const SlurmOptions& o, SlurmSubmission& sub, const std::string& directives) {
+  std::string command = quoted(o.msol_binary.string());
+  for (const auto& a : o.aggregate_args) command += " " + quoted(a);
+  const fs::path script = sub.dir / "aggregate.sbatch";
+  io::write_file_atomic(script.string(),
+                        fmt::format("#!/bin/bash\n# msol experiment: curves, tables and figures of the finished runs.\n"
+                                    "#SBATCH --job-name=msol-aggregate\n#SBATCH --ntasks=1\n#SBATCH --cpus-per-task=1\n"
+                                    "#SBATCH --output={}/aggregate-%j.out\n{}exec {}\n",
+                                    (plan.options.out / "logs" / "slurm").string(), directives, command));
+  std::string deps = "--dependency=afterany";
+  for (const auto& j : sub.array_jobs) deps += ":" + j;
+  sub.aggregate_job = sbatch(o, {deps}, script);
+  for (const auto& job : sub.array_jobs) {
+    const Captured c = capture({o.scontrol, "release", job});
+    if (c.status != 0) throw std::runtime_error(fmt::format("scontrol release {} failed: {}", job, first_line(c.out)));
+  }
+}
+
+}  // namespace
+
 SlurmSubmission submit_slurm(Plan& plan, const SlurmOptions& o) {
   const fs::path out = plan.options.out;
   if (local_launch_running(out))
@@ -144,76 +226,14 @@ SlurmSubmission submit_slurm(Plan& plan, const SlurmOptions& o) {
   SlurmSubmission sub;
   sub.dir = next_submission_dir(out);
   fs::create_directories(sub.dir);
-  // Levels: a run goes one level after the unfinished run it starts from.
-  std::vector<int> level(plan.runs.size(), -1);
   int levels = 0;
-  for (size_t i = 0; i < plan.runs.size(); ++i) {
-    const PlannedRun& r = plan.runs[i];
-    if (r.state == RunState::Finished) {
-      ++sub.finished;
-      continue;
-    }
-    const int dep = r.depends_on;
-    level[i] = dep >= 0 && level[size_t(dep)] >= 0 ? level[size_t(dep)] + 1 : 0;
-    levels = std::max(levels, level[i] + 1);
-  }
+  const std::vector<int> level = submission_levels(plan, sub, levels);
   try {
     const std::string directives = common_directives(o);
     std::string previous;
-    for (int l = 0; l < levels; ++l) {
-      nlohmann::json runs = nlohmann::json::array();
-      std::vector<size_t> members;
-      for (size_t i = 0; i < plan.runs.size(); ++i) {
-        if (level[i] != l) continue;
-        const PlannedRun& r = plan.runs[i];
-        const PlannedRun* from = r.depends_on >= 0 ? &plan.runs[size_t(r.depends_on)] : nullptr;
-        runs.push_back({{"label", r.label()}, {"dir", r.dir.string()}, {"config", r.config_file.string()},
-                        {"from", from ? from->dir.string() : ""}, {"from_label", from ? from->label() : ""},
-                        {"log", log_file(plan, r).string()}, {"status", status_file(plan, r).string()}});
-        members.push_back(i);
-      }
-      const fs::path manifest = sub.dir / fmt::format("level{}.json", l);
-      io::write_file_atomic(manifest.string(),
-                            nlohmann::json{{"msol", o.msol_binary.string()}, {"runs", runs}}.dump(2) + "\n");
-      const fs::path script = sub.dir / fmt::format("level{}.sbatch", l);
-      io::write_file_atomic(
-          script.string(),
-          fmt::format("#!/bin/bash\n"
-                      "# msol experiment: {} run(s), one per array element (written by `msol experiment --launcher "
-                      "slurm`; submitting it again by hand is safe: finished runs are skipped, others resumed).\n"
-                      "#SBATCH --job-name=msol-level{}\n#SBATCH --array=0-{}\n#SBATCH --ntasks=1\n"
-                      "#SBATCH --cpus-per-task=1\n#SBATCH --output={}/%x-%A_%a.out\n#SBATCH --open-mode=append\n"
-                      "#SBATCH --requeue\n{}{}"
-                      "exec {} experiment element {}\n",
-                      members.size(), l, members.size() - 1, (out / "logs" / "slurm").string(),
-                      o.time.empty() ? "" : fmt::format("#SBATCH --time={}\n", o.time), directives,
-                      quoted(o.msol_binary.string()), quoted(manifest.string())));
-      std::vector<std::string> extra = {"--hold"};  // released once its elements' records say queued
-      if (!previous.empty()) extra.push_back("--dependency=afterany:" + previous);
-      const std::string job = sbatch(o, extra, script);
-      for (size_t k = 0; k < members.size(); ++k)
-        record_status(plan, plan.runs[members[k]], {"queued", fmt::format("{}_{}", job, k), "", 0, ""});
-      sub.array_jobs.push_back(job);
-      sub.array_sizes.push_back(int(members.size()));
-      sub.submitted += int(members.size());
-      previous = job;
-    }
+    for (int l = 0; l < levels; ++l) previous = submit_level(plan, o, sub, level, l, directives, previous);
     if (sub.array_jobs.empty()) return sub;
-    std::string command = quoted(o.msol_binary.string());
-    for (const auto& a : o.aggregate_args) command += " " + quoted(a);
-    const fs::path script = sub.dir / "aggregate.sbatch";
-    io::write_file_atomic(script.string(),
-                          fmt::format("#!/bin/bash\n# msol experiment: curves, tables and figures of the finished runs.\n"
-                                      "#SBATCH --job-name=msol-aggregate\n#SBATCH --ntasks=1\n#SBATCH --cpus-per-task=1\n"
-                                      "#SBATCH --output={}/aggregate-%j.out\n{}exec {}\n",
-                                      (out / "logs" / "slurm").string(), directives, command));
-    std::string deps = "--dependency=afterany";
-    for (const auto& j : sub.array_jobs) deps += ":" + j;
-    sub.aggregate_job = sbatch(o, {deps}, script);
-    for (const auto& job : sub.array_jobs) {
-      const Captured c = capture({o.scontrol, "release", job});
-      if (c.status != 0) throw std::runtime_error(fmt::format("scontrol release {} failed: {}", job, first_line(c.out)));
-    }
+    submit_aggregation(plan, o, sub, directives);
   } catch (const std::exception&) {
     // Nothing half-submitted stays behind: the arrays submitted so far are still held; cancel them.
     for (const auto& job : sub.array_jobs) capture({o.scancel, job});

@@ -51,9 +51,13 @@ Distributions option_distributions(models::HierarchicalPolicyImpl& policy, const
   return {a.slice(0, row, row + n), b.slice(0, row, row + n).select(1, 1).exp()};
 }
 
-}  // namespace
+// The run a request names, checked: its resolved config and the checkpoint of the phase (final, else the newest).
+struct TrainedRun {
+  RunConfig rc;
+  std::string checkpoint;
+};
 
-OptionMaps option_maps(const OptionMapRequest& request) {
+TrainedRun read_trained_run(const OptionMapRequest& request) {
   const fs::path dir(request.run_dir);
   if (!fs::exists(dir / "config.toml"))
     throw std::runtime_error(fmt::format("{}: not a run directory (no config.toml)", request.run_dir));
@@ -61,96 +65,85 @@ OptionMaps option_maps(const OptionMapRequest& request) {
     throw std::runtime_error(fmt::format("--phase {}: use train or transfer", request.phase));
   io::Config config(run_config_schema());
   config.merge_file((dir / "config.toml").string());
-  const RunConfig rc = resolve_run_config(config);
-  if (rc.algo != "msol" && rc.algo != "distral")
+  TrainedRun run{resolve_run_config(config), (dir / "checkpoints" / (request.phase + "-final.ckpt")).string()};
+  if (run.rc.algo != "msol" && run.rc.algo != "distral")
     throw std::runtime_error(fmt::format("{} is an algo = \"{}\" run; render-options draws the options of msol and "
-                                         "distral runs", request.run_dir, rc.algo));
-  std::string checkpoint = (dir / "checkpoints" / (request.phase + "-final.ckpt")).string();
-  if (!fs::exists(checkpoint)) {
+                                         "distral runs", request.run_dir, run.rc.algo));
+  if (!fs::exists(run.checkpoint)) {
     const auto periodic = io::list_checkpoints((dir / "checkpoints").string(), request.phase);
     if (periodic.empty())
       throw std::runtime_error(fmt::format("{} has no {} checkpoint yet (it has not run its {} phase)", request.run_dir,
                                            request.phase, request.phase));
-    checkpoint = periodic.back();
+    run.checkpoint = periodic.back();
   }
-  MsolCheckpoint ck = load_msol_checkpoint(checkpoint);
-  models::HierarchicalPolicyImpl& policy = *ck.policy;
-  policy.eval();
-  torch::NoGradGuard no_grad;
+  return run;
+}
 
-  const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
-  const envs::Phase phase = request.phase == "train" ? envs::Phase::Train : envs::Phase::Test;
-  const std::vector<std::string> tasks = family->tasks(phase);
-  const int num_tasks = policy.config().num_tasks;
-  if (request.task >= num_tasks || request.task >= int(tasks.size()))
-    throw std::runtime_error(fmt::format("--task {}: the {} phase has tasks 0..{}", request.task, request.phase,
-                                         std::min<int>(num_tasks, int(tasks.size())) - 1));
-  OptionMaps out;
-  out.family = rc.env.family;
-  out.checkpoint = checkpoint;
-  out.policy = request.task < 0 ? "priors" : fmt::format("task {} posteriors", tasks[size_t(request.task)]);
-  out.num_options = policy.config().num_options;
-  out.action_names = family->action_names();
-  const envs::EnvSpec& spec = family->spec();
-
-  if (const envs::GridMap* map = family->grid_map(phase)) {
-    std::string ascii = map->ascii();
-    for (size_t p = 0; (p = ascii.find('\n')) != std::string::npos;) {
-      out.map_rows.push_back(ascii.substr(0, p));
-      ascii.erase(0, p + 1);
-    }
-    if (!ascii.empty()) out.map_rows.push_back(ascii);
-    std::vector<std::unique_ptr<envs::Env>> cells;
-    std::vector<OptionCell> where;
-    for (bool passenger : {false, true})
-      for (int y = 1; y <= map->height(); ++y)
-        for (int x = 1; x <= map->width(); ++x) {
-          if (map->blocked(x, y)) continue;
-          cells.push_back(family->make_env(0, phase));
-          family->place(*cells.back(), envs::Cell{x, y}, passenger, 0);
-          OptionCell c;
-          c.passenger = passenger;
-          c.x = x;
-          c.y = y;
-          where.push_back(c);
-        }
-    const int64_t n = int64_t(cells.size());
-    const torch::Tensor obs = observations(cells, spec, num_tasks);
-    for (int z = 0; z < out.num_options; ++z) {
-      const Distributions d = option_distributions(policy, obs, n, z, request.task);
-      const auto [best, arg] = d.action_logp.max(1);
-      const auto best_a = best.exp().contiguous(), arg_a = arg.contiguous(), term = d.terminate_prob.contiguous();
-      for (int64_t i = 0; i < n; ++i) {
-        OptionCell c = where[size_t(i)];
-        c.option = z;
-        c.action = int(arg_a[i].item<int64_t>());
-        c.action_prob = best_a[i].item<float>();
-        c.termination = term[i].item<float>();
-        out.cells.push_back(c);
+// Every walkable cell of the map, without and with the passenger: each option's likeliest action there, its
+// probability, and the option's termination probability.
+void add_grid_cells(OptionMaps& out, const envs::GridMap& map, const envs::TaskFamily& family, envs::Phase phase,
+                    models::HierarchicalPolicyImpl& policy, int task) {
+  std::string ascii = map.ascii();
+  for (size_t p = 0; (p = ascii.find('\n')) != std::string::npos;) {
+    out.map_rows.push_back(ascii.substr(0, p));
+    ascii.erase(0, p + 1);
+  }
+  if (!ascii.empty()) out.map_rows.push_back(ascii);
+  std::vector<std::unique_ptr<envs::Env>> cells;
+  std::vector<OptionCell> where;
+  for (bool passenger : {false, true})
+    for (int y = 1; y <= map.height(); ++y)
+      for (int x = 1; x <= map.width(); ++x) {
+        if (map.blocked(x, y)) continue;
+        cells.push_back(family.make_env(0, phase));
+        family.place(*cells.back(), envs::Cell{x, y}, passenger, 0);
+        OptionCell c;
+        c.passenger = passenger;
+        c.x = x;
+        c.y = y;
+        where.push_back(c);
       }
+  const int64_t n = int64_t(cells.size());
+  const torch::Tensor obs = observations(cells, family.spec(), policy.config().num_tasks);
+  for (int z = 0; z < out.num_options; ++z) {
+    const Distributions d = option_distributions(policy, obs, n, z, task);
+    const auto [best, arg] = d.action_logp.max(1);
+    const auto best_a = best.exp().contiguous(), arg_a = arg.contiguous(), term = d.terminate_prob.contiguous();
+    for (int64_t i = 0; i < n; ++i) {
+      OptionCell c = where[size_t(i)];
+      c.option = z;
+      c.action = int(arg_a[i].item<int64_t>());
+      c.action_prob = best_a[i].item<float>();
+      c.termination = term[i].item<float>();
+      out.cells.push_back(c);
     }
-    return out;
   }
-  // No grid (Moving Bandits): follow each option's most likely action from a few starts.
+}
+
+// No grid (Moving Bandits): each option's most likely actions followed from a few start layouts.
+void add_option_paths(OptionMaps& out, const envs::TaskFamily& family, envs::Phase phase,
+                      models::HierarchicalPolicyImpl& policy, int task, uint64_t seed) {
+  const envs::EnvSpec& spec = family.spec();
+  const int num_tasks = policy.config().num_tasks;
+  const auto value = [](const envs::Env& e, const char* name) {
+    for (const auto& [k, v] : e.readable_state())
+      if (k == name) return v;
+    return 0.0;
+  };
   for (uint64_t layout = 0; layout < 4; ++layout) {
-    envs::Rng rng(envs::derive_seed(rc.seed, 900 + layout));
-    auto start = family->make_env(0, phase);
+    envs::Rng rng(envs::derive_seed(seed, 900 + layout));
+    auto start = family.make_env(0, phase);
     start->reset(rng);
     OptionPathLayout l;
-    const auto value = [](const envs::Env& e, const char* name) {
-      for (const auto& [k, v] : e.readable_state())
-        if (k == name) return v;
-      return 0.0;
-    };
     l.goals[0] = {value(*start, "g0x"), value(*start, "g0y")};
     l.goals[1] = {value(*start, "g1x"), value(*start, "g1y")};
     for (int z = 0; z < out.num_options; ++z) {
       std::vector<std::unique_ptr<envs::Env>> one;
-      one.push_back(family->make_env(0, phase));
+      one.push_back(family.make_env(0, phase));
       one.back()->load_state(start->save_state());
       std::vector<std::pair<double, double>> path = {{value(*one[0], "x"), value(*one[0], "y")}};
       for (int t = 0; t < spec.time_limit; ++t) {
-        const Distributions d = option_distributions(policy, observations(one, spec, num_tasks), 1, z, request.task);
+        const Distributions d = option_distributions(policy, observations(one, spec, num_tasks), 1, z, task);
         const auto out_of_step = one[0]->step(int(d.action_logp.argmax(1)[0].item<int64_t>()), rng);
         path.emplace_back(value(*one[0], "x"), value(*one[0], "y"));
         if (out_of_step.terminated || out_of_step.truncated) break;
@@ -159,6 +152,34 @@ OptionMaps option_maps(const OptionMapRequest& request) {
     }
     out.layouts.push_back(l);
   }
+}
+
+}  // namespace
+
+OptionMaps option_maps(const OptionMapRequest& request) {
+  const TrainedRun run = read_trained_run(request);
+  MsolCheckpoint ck = load_msol_checkpoint(run.checkpoint);
+  models::HierarchicalPolicyImpl& policy = *ck.policy;
+  policy.eval();
+  torch::NoGradGuard no_grad;
+
+  const auto family = envs::make_family(run.rc.env.family, run.rc.env.family_settings);
+  const envs::Phase phase = request.phase == "train" ? envs::Phase::Train : envs::Phase::Test;
+  const std::vector<std::string> tasks = family->tasks(phase);
+  const int num_tasks = policy.config().num_tasks;
+  if (request.task >= num_tasks || request.task >= int(tasks.size()))
+    throw std::runtime_error(fmt::format("--task {}: the {} phase has tasks 0..{}", request.task, request.phase,
+                                         std::min<int>(num_tasks, int(tasks.size())) - 1));
+  OptionMaps out;
+  out.family = run.rc.env.family;
+  out.checkpoint = run.checkpoint;
+  out.policy = request.task < 0 ? "priors" : fmt::format("task {} posteriors", tasks[size_t(request.task)]);
+  out.num_options = policy.config().num_options;
+  out.action_names = family->action_names();
+  if (const envs::GridMap* map = family->grid_map(phase))
+    add_grid_cells(out, *map, *family, phase, policy, request.task);
+  else
+    add_option_paths(out, *family, phase, policy, request.task, run.rc.seed);
   return out;
 }
 
