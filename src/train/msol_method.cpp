@@ -14,18 +14,44 @@
 #include "algos/msol_act.h"
 #include "algos/msol_update.h"
 #include "algos/stage_clock.h"
+#include "diag/option_goals.h"
+#include "diag/option_stats.h"
+#include "dist/distributed.h"
 #include "envs/vec_env.h"
 #include "models/state_table_cache.h"
 #include "train/checkpoint.h"
-#include "train/distributed.h"
 #include "train/obs.h"
-#include "train/option_goals.h"
-#include "train/option_stats.h"
 #include "train/run_loop.h"
 #include "train/schedule.h"
 
 namespace msol::train {
 namespace {
+
+// The evaluation of all tasks from each rank's part (task_returns of this rank's tasks, the rest summed).
+EvalResult reduce_evaluation(const ProcessGroup& group, const EvalResult& mine, const TaskRange& tasks) {
+  // [task returns..., optimum share, terminations, decisions, task optima...]; every rank's optimum is its envs'
+  // mean.
+  const int64_t total = tasks.total;
+  torch::Tensor buf = torch::zeros({2 * total + 3}, torch::kFloat64);
+  auto* v = buf.data_ptr<double>();
+  for (int k = 0; k < tasks.count; ++k) {
+    v[tasks.first + k] = mine.task_returns[size_t(k)];
+    v[total + 3 + tasks.first + k] = mine.task_optimal_returns[size_t(k)];
+  }
+  v[total] = mine.optimal_return * tasks.count / tasks.total;
+  v[total + 1] = mine.terminations;
+  v[total + 2] = mine.decisions;
+  group.all_reduce(buf, "the evaluation");
+  EvalResult r;
+  r.task_returns.assign(v, v + total);
+  for (double t : r.task_returns) r.mean_return += t / double(r.task_returns.size());
+  r.optimal_return = v[total];
+  r.terminations = v[total + 1];
+  r.decisions = v[total + 2];
+  r.task_optimal_returns.assign(v + total + 3, v + 2 * total + 3);
+  r.termination_rate = r.decisions > 0 ? r.terminations / r.decisions : 0.0;
+  return r;
+}
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 

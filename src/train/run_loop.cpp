@@ -1,5 +1,6 @@
-// The run loop: where a run starts (fresh, --from, or the resume point), the run directory, the phases and
-// their cadences, stop signals, the divergence guard and failed writes, metrics rows and summary.json.
+// The run loop: where a run starts (fresh, --from, or the resume point), the phases run update by update with
+// their cadences, stop signals, the divergence guard, checkpoints and summary.json. What it writes is
+// run_outputs.*, where a phase stands run_phases.*, speed measurement phase_speed.cpp.
 #include "train/run_loop.h"
 
 #include <fmt/format.h>
@@ -14,302 +15,25 @@
 #include <thread>
 #include <vector>
 
+#include "dist/distributed.h"
 #include "io/checkpoint_file.h"
 #include "io/metrics.h"
 #include "io/progress.h"
 #include "io/tensorboard.h"
 #include "models/gemm.h"
 #include "models/simd.h"
-#include "train/distributed.h"
 #include "train/registry.h"
+#include "train/run_outputs.h"
+#include "train/run_phases.h"
 #include "train/threads.h"
 
 namespace msol::train {
 namespace fs = std::filesystem;
 namespace {
+using namespace loop;
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 std::atomic<int> g_stop_signal{0};
 extern "C" void on_stop_signal(int sig) { g_stop_signal.store(sig); }
-
-nlohmann::json nullable(double v) { return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v); }
-double from_nullable(const nlohmann::json& j) { return j.is_null() ? kNaN : j.get<double>(); }
-
-nlohmann::json nullables(const std::vector<double>& v) {
-  nlohmann::json a = nlohmann::json::array();
-  for (double x : v) a.push_back(nullable(x));
-  return a;
-}
-
-nlohmann::json phase_summary_json(const PhaseSummary& p) {
-  return {{"eval_return", p.final_eval_return},
-          {"eval_task_returns", p.final_eval_task_returns},
-          {"eval_optimal_return", nullable(p.eval_optimal_return)},
-          {"eval_task_optimal_returns", nullables(p.eval_task_optimal_returns)},
-          {"eval_floor_return", p.eval_floor_return},
-          {"frames_per_task", p.frames_per_task},
-          {"updates", p.updates},
-          {"fps", p.fps},
-          {"seconds", p.seconds},
-          {"options", p.options}};
-}
-
-PhaseSummary phase_summary_from_json(const nlohmann::json& j) {
-  PhaseSummary p;
-  j.at("eval_return").get_to(p.final_eval_return);
-  j.at("eval_task_returns").get_to(p.final_eval_task_returns);
-  p.eval_optimal_return = from_nullable(j.value("eval_optimal_return", nlohmann::json(nullptr)));
-  for (const auto& v : j.value("eval_task_optimal_returns", nlohmann::json::array()))
-    p.eval_task_optimal_returns.push_back(from_nullable(v));
-  p.eval_floor_return = from_nullable(j.value("eval_floor_return", nlohmann::json(nullptr)));
-  j.at("frames_per_task").get_to(p.frames_per_task);
-  j.at("updates").get_to(p.updates);
-  j.at("fps").get_to(p.fps);
-  j.at("seconds").get_to(p.seconds);
-  p.options = j.value("options", nlohmann::json(nullptr));
-  return p;
-}
-
-// step, phase, update, frames_per_task, train_return, task_return_0.., eval_return, the method's, fps, elapsed_s.
-std::vector<std::string> metric_columns(int max_tasks, const std::vector<std::string>& extra) {
-  std::vector<std::string> c = {"step", "phase", "update", "frames_per_task", "train_return"};
-  for (int k = 0; k < max_tasks; ++k) c.push_back(fmt::format("task_return_{}", k));
-  c.push_back("eval_return");
-  c.insert(c.end(), extra.begin(), extra.end());
-  c.push_back("fps");
-  c.push_back("elapsed_s");
-  return c;
-}
-
-// Training returns are the means of the episodes finished since the last row (NaN for a task with none).
-struct MetricRow {
-  int64_t step = 0;  // updates over the run's phases
-  std::string phase;
-  int64_t update = 0, frames_per_task = 0;
-  double eval_return = 0.0;   // NaN when not evaluated
-  std::vector<double> extra;  // the method's columns
-  double fps = 0.0, elapsed = 0.0;
-};
-
-std::vector<io::CsvCell> csv_row(const MetricRow& m, const std::vector<envs::TaskEpisodeStats>& stats, int max_tasks) {
-  std::vector<io::CsvCell> row = {m.step, m.phase, m.update, m.frames_per_task};
-  double sum = 0.0;
-  int with_episodes = 0;
-  for (const auto& s : stats)
-    if (s.episodes > 0) {
-      sum += s.mean_return();
-      ++with_episodes;
-    }
-  row.emplace_back(with_episodes ? sum / with_episodes : kNaN);
-  for (int k = 0; k < max_tasks; ++k)
-    row.emplace_back(k < int(stats.size()) && stats[size_t(k)].episodes > 0 ? stats[size_t(k)].mean_return() : kNaN);
-  row.emplace_back(m.eval_return);
-  for (double v : m.extra) row.emplace_back(v);
-  row.emplace_back(m.fps);
-  row.emplace_back(m.elapsed);
-  return row;
-}
-
-// The mean return of each env's most recent episode (NaN before the first episode ends).
-double recent_return(const envs::VecEnv& env) {
-  double recent = 0.0;
-  int count = 0;
-  for (double ret : env.last_returns())
-    if (!std::isnan(ret)) {
-      recent += ret;
-      ++count;
-    }
-  return count ? recent / count : kNaN;
-}
-
-// The fields of a training progress line: the recent return, the last deterministic evaluation (NaN: none yet)
-// and frames/s; "-" where there is nothing yet. With options, the closest pair of used options and its distance,
-// flagged COLLAPSE when the alarm is on.
-std::vector<std::pair<std::string, std::string>> progress_fields(const envs::VecEnv& env, double last_eval, double fps,
-                                                                 const CollapseAlarm* alarm) {
-  const double recent = recent_return(env);
-  std::vector<std::pair<std::string, std::string>> fields = {
-      {"return", std::isnan(recent) ? "-" : fmt::format("{:.2f}", recent)},
-      {"eval", std::isnan(last_eval) ? "-" : fmt::format("{:.2f}", last_eval)},
-      {"fps", fmt::format("{:.0f}", fps)}};
-  if (alarm) fields.emplace_back("options", option_progress_text(alarm->last, alarm->on));
-  return fields;
-}
-
-// The option-learning phase: training tasks, engine stream 0, evaluation stream 100, run steps from 0.
-PhasePlan train_plan(const RunConfig& rc) {
-  return {"train", envs::Phase::Train, false, rc.train.frames_per_task, 0, 100, 0};
-}
-
-// The transfer phase: test tasks, engine stream 1, evaluation stream 101 (its step offset is the run's).
-PhasePlan transfer_plan(const RunConfig& rc) {
-  return {"transfer", envs::Phase::Test, true, rc.transfer.frames_per_task, 1, 101, 0};
-}
-
-// Fires once each time the frames counter passes another multiple of the interval.
-struct Cadence {
-  int64_t interval = 1, next = 1;
-  explicit Cadence(int64_t every) : interval(every), next(every) {}
-  bool due(int64_t frames) {
-    if (frames < next) return false;
-    while (next <= frames) next += interval;
-    return true;
-  }
-};
-
-// Where a phase stands between updates besides what the learner saves: the cadences, the updates in the
-// metrics window, the last evaluation and the seconds spent by earlier invocations.
-struct LoopState {
-  Cadence log, eval, checkpoint;
-  int64_t window_updates = 0;
-  double last_eval = kNaN;
-  double elapsed_before = 0.0;
-  CollapseAlarm alarm;  // the phase's collapse alarm over its metrics rows
-  explicit LoopState(const RunConfig& rc)
-      : log(rc.log_interval_frames), eval(rc.eval_interval_frames), checkpoint(rc.checkpoint_interval_frames) {}
-  nlohmann::json to_json() const {
-    return {{"next_log", log.next},           {"next_eval", eval.next},
-            {"next_checkpoint", checkpoint.next}, {"window_updates", window_updates},
-            {"last_eval", nullable(last_eval)}, {"elapsed_before", elapsed_before},
-            {"rows_collapsed", alarm.rows_fired}, {"rows_measured", alarm.rows_measured},
-            {"collapse_armed", alarm.armed}};
-  }
-  static LoopState from_json(const nlohmann::json& j, const RunConfig& rc) {
-    LoopState s(rc);
-    j.at("next_log").get_to(s.log.next);
-    j.at("next_eval").get_to(s.eval.next);
-    j.at("next_checkpoint").get_to(s.checkpoint.next);
-    j.at("window_updates").get_to(s.window_updates);
-    s.last_eval = from_nullable(j.at("last_eval"));
-    j.at("elapsed_before").get_to(s.elapsed_before);
-    s.alarm.rows_fired = j.value("rows_collapsed", int64_t(0));
-    s.alarm.rows_measured = j.value("rows_measured", int64_t(0));
-    s.alarm.armed = j.value("collapse_armed", false);
-    return s;
-  }
-};
-
-// Where a resumed run picks up: the newest periodic checkpoint of the phase to continue, or train-final to start
-// the transfer from (`trained`), or nothing (killed before its first checkpoint: the run starts afresh).
-struct ResumePoint {
-  std::optional<Checkpoint> checkpoint;
-  bool trained = false;
-  const Checkpoint* of(const std::string& phase) const {
-    return checkpoint && !trained && checkpoint->phase() == phase ? &*checkpoint : nullptr;
-  }
-};
-
-ResumePoint find_resume_point(const fs::path& dir, const RunConfig& rc) {
-  const fs::path ck = dir / "checkpoints";
-  if (!fs::exists(dir / "config.toml"))
-    throw std::runtime_error(fmt::format("--resume {}: not a run directory (no config.toml)", dir.string()));
-  if (fs::exists(ck / "transfer-final.ckpt") || (!rc.run_transfer && fs::exists(ck / "train-final.ckpt")))
-    throw std::runtime_error(fmt::format("run '{}' has already finished; nothing to resume", dir.string()));
-  ResumePoint r;
-  const auto transfer = io::list_checkpoints(ck.string(), "transfer");
-  const auto train = io::list_checkpoints(ck.string(), "train");
-  if (!transfer.empty()) {
-    r.checkpoint = Checkpoint::read(transfer.back());
-  } else if (rc.run_train && fs::exists(ck / "train-final.ckpt")) {
-    r.checkpoint = Checkpoint::read((ck / "train-final.ckpt").string());
-    r.trained = true;
-  } else if (rc.run_train && !train.empty()) {
-    r.checkpoint = Checkpoint::read(train.back());
-  }
-  if (r.checkpoint && (!r.checkpoint->has_rng() || !r.checkpoint->meta().value("has_engine", false)))
-    throw std::runtime_error(fmt::format("--resume {}: checkpoint '{}' holds no RNG or engine state; start a new run "
-                                         "directory", dir.string(), r.checkpoint->path()));
-  return r;
-}
-
-// A write that failed: one line naming the path and what is kept.
-[[noreturn]] void stop_on_write_failure(const std::string& phase, int64_t update, const std::exception& e,
-                                        const fs::path& dir) {
-  throw RunStopped(fmt::format("{} phase stopped at update {}: {}; the checkpoints and metrics written before are "
-                               "kept; fix the disk or directory, then continue with: msol train --resume {}",
-                               phase, update, e.what(), dir.string()));
-}
-
-// The TensorBoard group of a metrics column: losses/, options/ or charts/.
-std::string scalar_tag(const std::string& column) {
-  const auto has = [&column](const char* part) { return column.find(part) != std::string::npos; };
-  if (column.rfind("option_", 0) == 0) return "options/" + column;  // the diagnostics, option_master_entropy too
-  if (has("loss") || (has("entropy") && !has("entropy_coef")) || has("clip_fraction") || has("approx_kl"))
-    return "losses/" + column;
-  if (column.rfind("usage_", 0) == 0 || column.rfind("kl_", 0) == 0 || has("termination_rate") ||
-      has("masters_reset"))
-    return "options/" + column;
-  return "charts/" + column;
-}
-
-// The run directory and what the loop writes into it.
-class RunDirectory {
- public:
-  RunDirectory(const io::Config& config, const RunOptions& options, const std::string& from)
-      : config_(config), dir_(options.out_dir), resume_(options.resume), from_(from),
-        writes_(!options.group || options.group->writes()) {}
-
-  bool writes() const { return writes_; }  // false on the ranks of a run across processes but rank 0
-
-  const fs::path& path() const { return dir_; }
-  fs::path checkpoints() const { return dir_ / "checkpoints"; }
-
-  // Creates the directory (config.toml, run.json naming --from) or reopens it, dropping metrics rows written
-  // after the resume point (run step `resumed_step`) and the rows of `restarted_phase` ("" none), the phase that
-  // starts again from its first update (its evaluation before that update is written again).
-  void open(const std::vector<std::string>& columns, int64_t resumed_step, const std::string& restarted_phase,
-            bool tensorboard) {
-    if (!writes_) return;
-    const std::string metrics = (dir_ / "metrics.csv").string();
-    columns_ = columns;
-    if (resume_) {
-      fs::create_directories(checkpoints());
-      const io::CsvWriter::ResumeCut cut{"step", double(resumed_step), restarted_phase.empty() ? "" : "phase",
-                                         restarted_phase};
-      csv_.emplace(io::CsvWriter::open_for_resume(metrics, columns, cut));
-      if (tensorboard) events_.emplace(io::EventWriter::open(dir_.string(), resumed_step, true));
-      return;
-    }
-    if (fs::exists(dir_) && !fs::is_empty(dir_))
-      throw std::runtime_error(fmt::format("run directory '{}' already exists and is not empty; choose another --out "
-                                           "or continue it with --resume", dir_.string()));
-    fs::create_directories(checkpoints());
-    io::write_file_atomic((dir_ / "config.toml").string(), config_.to_toml());
-    if (!from_.empty()) io::write_json_atomic((dir_ / "run.json").string(), {{"from", fs::absolute(from_).string()}});
-    csv_.emplace(metrics, columns);
-    if (tensorboard) events_.emplace(io::EventWriter::open(dir_.string(), 0, false));
-  }
-
-  // A metrics row, and the same numbers (but NaN) as TensorBoard scalars at the row's step.
-  void write_row(int64_t step, const std::vector<io::CsvCell>& row) {
-    if (!writes_) return;
-    csv_->write_row(row);
-    if (!events_) return;
-    std::vector<std::pair<std::string, float>> scalars;
-    for (size_t i = 0; i < row.size(); ++i) {
-      const std::string& c = columns_[i];
-      if (c == "step" || c == "phase" || c == "update") continue;
-      double v = 0.0;
-      if (const auto* x = std::get_if<double>(&row[i])) v = *x;
-      else if (const auto* f = std::get_if<float>(&row[i])) v = *f;
-      else if (const auto* n = std::get_if<int64_t>(&row[i])) v = double(*n);
-      else continue;
-      if (!std::isnan(v)) scalars.emplace_back(scalar_tag(c), float(v));
-    }
-    const double now = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
-    events_->add_scalars(step, now, scalars);
-  }
-
- private:
-  const io::Config& config_;
-  fs::path dir_;
-  bool resume_;
-  std::string from_;
-  bool writes_;
-  std::vector<std::string> columns_;
-  std::optional<io::CsvWriter> csv_;
-  std::optional<io::EventWriter> events_;
-};
 
 // One run: the method, its start, the directory and the phases.
 class Run {
@@ -633,74 +357,6 @@ RunSummary run(const io::Config& config, const RunOptions& options) {
   const StopSignals stop;
   Run r(config, options);
   return r.execute();
-}
-
-MeasuredPhase::MeasuredPhase(const io::Config& config, const std::string& phase)
-    : rc(resolve_run_config(config)), family(envs::make_family(rc.env.family, rc.env.family_settings)) {
-  pin_threads(rc.threads);
-  torch::manual_seed(rc.seed);
-  method = method_info(config.get_string("algo")).make(MethodContext{config, rc, *family});
-  method->init(Start::Fresh, nullptr, "");
-  plan = train_plan(rc);
-  if (phase == "transfer") {
-    plan = transfer_plan(rc);
-    method->before_transfer();
-  }
-  learner = method->learner(plan);
-}
-
-int64_t MeasuredPhase::frames_per_update() const {
-  return method->frames_per_update(plan) * learner->engine().num_tasks();
-}
-
-double MeasuredPhase::fps(int64_t updates, double seconds) const {
-  return double(updates) * double(frames_per_update()) / std::max(seconds, 1e-9);
-}
-
-PhaseSpeed measure_phase_speed(const io::Config& config, const std::string& phase, double min_seconds, int copies) {
-  copies = std::max(1, copies);
-  std::vector<std::unique_ptr<MeasuredPhase>> runs;
-  for (int i = 0; i < copies; ++i) runs.push_back(std::make_unique<MeasuredPhase>(config, phase));
-  std::vector<PhaseSpeed> speeds(static_cast<size_t>(copies));
-  std::vector<std::exception_ptr> errors(static_cast<size_t>(copies));
-  std::atomic<int> warm{0};
-  using Clock = std::chrono::steady_clock;
-  const auto seconds_since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
-  auto measure = [&](size_t i) {
-    try {
-      MeasuredPhase& m = *runs[i];
-      m.learner->update(0);
-      // The timed updates of every copy start together.
-      for (++warm; warm.load() < copies;) std::this_thread::yield();
-      int64_t updates = 0;
-      const int64_t cycle = std::max<int64_t>(1, m.learner->speed_cycle());
-      const auto t0 = Clock::now();
-      do m.learner->update(1 + updates++);
-      while (seconds_since(t0) < min_seconds || updates % cycle != 0);
-      speeds[i].fps = m.fps(updates, seconds_since(t0));
-      const auto t1 = Clock::now();
-      m.learner->evaluate();
-      speeds[i].eval_seconds = seconds_since(t1);
-    } catch (...) {
-      errors[i] = std::current_exception();
-      ++warm;  // never leave the others waiting
-    }
-  };
-  if (copies == 1) {
-    measure(0);
-  } else {
-    std::vector<std::thread> threads;
-    for (size_t i = 0; i < size_t(copies); ++i) threads.emplace_back(measure, i);
-    for (std::thread& t : threads) t.join();
-  }
-  for (const std::exception_ptr& e : errors)
-    if (e) std::rethrow_exception(e);
-  PhaseSpeed out;
-  for (const PhaseSpeed& s : speeds) {
-    out.fps += s.fps / double(copies);
-    out.eval_seconds = std::max(out.eval_seconds, s.eval_seconds);
-  }
-  return out;
 }
 
 }  // namespace msol::train

@@ -239,8 +239,11 @@ TEST(MlshSchedule, StaggeredSubPoliciesLearnFromTheJointTasksRowsAndEachMasterRe
     for (int k = 0; k < 10; ++k) {
       const bool equal = torch::equal(before[i][k], after[i][k]);
       const bool bias = before[i].size(1) == 1;  // biases start at zero, and may still be
-      if (k != 5) EXPECT_TRUE(equal) << "task " << k << " tensor " << i;
-      if (k == 5 && !bias) EXPECT_FALSE(equal) << "tensor " << i;
+      if (k != 5) {
+        EXPECT_TRUE(equal) << "task " << k << " tensor " << i;
+      } else if (!bias) {
+        EXPECT_FALSE(equal) << "tensor " << i;
+      }
     }
 }
 

@@ -16,8 +16,8 @@
 #include "test_support.h"
 #include "update_rows.h"
 #include "train/msol_method.h"
-#include "train/option_goals.h"
-#include "train/option_stats.h"
+#include "diag/option_goals.h"
+#include "diag/option_stats.h"
 #include "train/run_loop.h"
 
 namespace msol {

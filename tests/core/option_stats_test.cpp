@@ -7,7 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <vector>
 
-#include "train/option_stats.h"
+#include "diag/option_stats.h"
 
 namespace msol::train {
 namespace {
@@ -264,6 +264,19 @@ TEST(OptionAlarmLines, ASummaryNamesTheCollapsedPairAndTheGoalVerdict) {
                       "the last rollout): every head sees only its bias");
   EXPECT_EQ(lines[1], "train: options 0 and 1 act alike (distance 0.031 < 0.1)");
   EXPECT_EQ(lines[2], "options: option 1 reaches no goal");
+}
+
+TEST(OptionAlarmLines, TransferMastersThatNeverChooseAGoodOptionAreNamed) {
+  // Each option reaches its own goal, but the transfer masters put 0.01% of the steps on option 0.
+  nlohmann::json summary = {
+      {"phases", {{"train", nullptr}, {"transfer", {{"options", {{"share", {0.0001, 0.9999}}}}}}}},
+      {"option_goal_verdict", {{"alarm", false}, {"text", "each option reaches its own goal"}}}};
+  const std::vector<std::string> lines = option_alarm_lines(summary);
+  ASSERT_EQ(lines.size(), 1u);
+  EXPECT_EQ(lines[0], "transfer: the masters choose option 0 in 0.01% of the steps although it reaches a goal of its "
+                      "own: the tasks that need it are left to another option");
+  summary["phases"]["transfer"]["options"]["share"] = {0.4, 0.6};
+  EXPECT_TRUE(option_alarm_lines(summary).empty());
 }
 
 }  // namespace

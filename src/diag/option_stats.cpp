@@ -1,6 +1,6 @@
 // Option diagnostics: window sums over rollouts, the per-env open activations, the collapse measure and the
 // metrics columns and summary entries they become.
-#include "train/option_stats.h"
+#include "diag/option_stats.h"
 
 #include <fmt/format.h>
 
@@ -175,8 +175,21 @@ std::vector<std::string> option_alarm_lines(const nlohmann::json& summary) {
                                   pair.at("options").at(0).get<int>(), pair.at("options").at(1).get<int>(),
                                   pair.at("distance").get<double>(), c.value("threshold", 0.0)));
     }
-  if (const auto v = summary.find("option_goal_verdict"); v != summary.end() && v->value("alarm", false))
-    lines.push_back("options: " + v->value("text", std::string()));
+  const auto verdict = summary.find("option_goal_verdict");
+  if (verdict != summary.end() && verdict->value("alarm", false))
+    lines.push_back("options: " + verdict->value("text", std::string()));
+  // Options that reach their own goals, but transfer masters that never choose one of them: the tasks that need
+  // it cannot be solved by choosing, only by fine-tuning another option far from its prior.
+  const nlohmann::json& transfer = summary.value("phases", nlohmann::json::object()).value("transfer", nlohmann::json());
+  if (verdict != summary.end() && !verdict->value("alarm", true) && transfer.is_object() &&
+      transfer.contains("options") && transfer.at("options").is_object()) {
+    const nlohmann::json& share = transfer.at("options").value("share", nlohmann::json::array());
+    for (size_t k = 0; k < share.size(); ++k)
+      if (share[k].is_number() && share[k].get<double>() < kUnusedOptionShare)
+        lines.push_back(fmt::format("transfer: the masters choose option {} in {:.2f}% of the steps although it reaches "
+                                    "a goal of its own: the tasks that need it are left to another option",
+                                    k, 100.0 * share[k].get<double>()));
+  }
   return lines;
 }
 

@@ -131,8 +131,11 @@ nlohmann::json option_report_json(const OptionReport& report, double threshold, 
 // alarm is on); "-" before a pair was measured.
 std::string option_progress_text(const OptionPair& closest, bool alarm_on);
 
-// The alarms a finished run's summary.json raises, one line each: a phase whose collapse alarm is on at its end,
-// and a Moving Bandits verdict on where the options end (option_goal_verdict). Empty when all is well.
+// The alarms a finished run's summary.json raises, one line each: a dead last hidden layer, a phase whose
+// collapse alarm is on at its end, a Moving Bandits verdict on where the options end (option_goal_verdict), and
+// (Moving Bandits, options that each reach a goal of their own) an option the transfer masters leave unused
+// (less than kUnusedOptionShare of the last window's steps). Empty when all is well.
+constexpr double kUnusedOptionShare = 0.01;
 std::vector<std::string> option_alarm_lines(const nlohmann::json& summary);
 
 // The default of log.collapse_warmup: the alarm is armed at the latest after this share of a phase's frames.
