@@ -8,6 +8,7 @@
 #include <fstream>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <sstream>
 
 #include "io/fs.h"
@@ -138,6 +139,7 @@ ExperimentResult aggregate_experiment(const Plan& plan, const ExperimentDef& e) 
   result.def = &e;
   result.dir = plan.options.out / "results" / e.name;
   const std::vector<int> seeds = plan.seeds_of_experiment(e);
+  std::set<std::string> counted;  // run directories already counted in `machines` (a run may draw two curves)
   for (const PanelDef& panel : e.panels) {
     std::vector<std::vector<RunResult>> panel_runs;
     const size_t first = result.methods.size();
@@ -160,7 +162,7 @@ ExperimentResult aggregate_experiment(const Plan& plan, const ExperimentDef& e) 
         m.frames_per_task = budget->frames_per_task;
         if (r.state != RunState::Finished) continue;
         runs.push_back(read_run_result(r, curve.phase));
-        ++result.machines[runs.back().machine];
+        if (counted.insert(r.dir.string()).second) ++result.machines[runs.back().machine];
       }
       m.seeds_finished = int(runs.size());
       std::vector<Curve> curves;

@@ -79,6 +79,10 @@ TEST(ExperimentAggregate, ScoresFramesToNinetyAndAreaFromHandMadeRuns) {
   EXPECT_TRUE(std::isfinite(flat.iqm.point));
   EXPECT_TRUE(std::isnan(flat.iqm.low));  // one run: no interval
   EXPECT_EQ(r.machines.at("vector width avx512, GEMM onednn"), 5);
+  // A run drawn by two panels counts once.
+  ExperimentDef twice = p.catalogue.experiment("tiny");
+  twice.panels.push_back(twice.panels.front());
+  EXPECT_EQ(aggregate_experiment(plan, twice).machines.at("vector width avx512, GEMM onednn"), 5);
 
   const std::string md = write_results(r);
   EXPECT_NE(md.find("| soft | 2/2 | 300 | -2.205 ± 2.795 | 0.450 ["), std::string::npos) << md;
