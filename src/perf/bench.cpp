@@ -20,6 +20,7 @@
 #include "models/gemm.h"
 #include "perf/blas_core.h"
 #include "perf/flop_counter.h"
+#include "train/registry.h"
 #include "train/run_loop.h"
 #include "train/threads.h"
 
@@ -116,25 +117,8 @@ std::vector<int64_t> random_actions(size_t count, int num_actions) {
   return out;
 }
 
-// What `msol bench` measures: each configuration on the domain the paper runs it on, and its family's engine
-// under --only.
-struct BenchConfigSpec {
-  const char* name;
-  const char* family;
-};
-
-constexpr BenchConfigSpec kBenchConfigs[] = {
-    {"taxi-msol", "taxi"},
-    {"taxi-msol-ppo", "taxi"},
-    {"taxi-directional-msol", "taxi-directional"},
-    {"moving-bandits-msol", "moving-bandits"},
-    {"taxi-distral", "taxi"},
-    {"moving-bandits-distral-action", "moving-bandits"},
-    {"taxi-flat", "taxi"},
-    {"taxi-mlsh", "taxi"},
-    {"moving-bandits-mlsh", "moving-bandits"},
-    {"taxi-option-critic", "taxi"},
-};
+// What `msol bench` measures: every configuration of every method (train/registry.h lists them), each on its own
+// family, and under --only that family's engine.
 constexpr int kRepeats = 5, kQuickRepeats = 2;
 constexpr double kRepeatSeconds = 0.6, kQuickRepeatSeconds = 0.02;
 constexpr int64_t kEnvSteps = 100000, kQuickEnvSteps = 2000;
@@ -324,16 +308,16 @@ double peak_rss_mb() {
 
 std::vector<std::string> bench_config_names() {
   std::vector<std::string> out;
-  for (const auto& c : kBenchConfigs) out.emplace_back(c.name);
+  for (const MethodInfo& m : methods()) out.insert(out.end(), m.configs.begin(), m.configs.end());
   return out;
 }
 
 std::vector<std::string> bench_family_names() { return envs::family_names(); }
 
 BenchReport run_bench(const BenchOptions& options) {
-  std::vector<const BenchConfigSpec*> configs;
-  for (const auto& c : kBenchConfigs)
-    if (options.only.empty() || options.only == c.name) configs.push_back(&c);
+  std::vector<std::string> configs;
+  for (const std::string& c : bench_config_names())
+    if (options.only.empty() || options.only == c) configs.push_back(c);
   if (configs.empty())
     throw std::invalid_argument(fmt::format("bench: unknown configuration '{}'; known: {}", options.only,
                                             fmt::join(bench_config_names(), ", ")));
@@ -347,7 +331,10 @@ BenchReport run_bench(const BenchOptions& options) {
   report.gemm = models::gemm::backend();
   report.quick = options.quick;
   const std::vector<std::string> families =
-      options.only.empty() ? bench_family_names() : std::vector<std::string>{configs.front()->family};
+      options.only.empty()
+          ? bench_family_names()
+          : std::vector<std::string>{load_bench_config(options.configs_dir, configs.front(), options.threads)
+                                         .get_string("env.family")};
   const int64_t env_steps = options.quick ? kQuickEnvSteps : kEnvSteps;
   for (const std::string& family : families) {
     if (options.on_progress) options.on_progress(fmt::format("{}: engine ({} steps)", family, env_steps));
@@ -362,14 +349,14 @@ BenchReport run_bench(const BenchOptions& options) {
   const double repeat_seconds =
       options.repeat_seconds > 0 ? options.repeat_seconds : options.quick ? kQuickRepeatSeconds : kRepeatSeconds;
   const double gemm_seconds = options.quick ? kQuickGemmSeconds : kGemmSeconds;
-  for (const BenchConfigSpec* spec : configs) {
-    const io::Config config = load_bench_config(options.configs_dir, spec->name, options.threads);
+  for (const std::string& name : configs) {
+    const io::Config config = load_bench_config(options.configs_dir, name, options.threads);
     const RunConfig rc = resolve_run_config(config);
     for (const std::string phase : {"train", "transfer"}) {
       if (!options.phase.empty() && options.phase != phase) continue;
       if (!(phase == "train" ? rc.run_train : rc.run_transfer)) continue;
-      if (options.on_progress) options.on_progress(fmt::format("{} {}", spec->name, phase));
-      report.phases.push_back(bench_phase(config, spec->name, phase, repeats, repeat_seconds, gemm_seconds));
+      if (options.on_progress) options.on_progress(fmt::format("{} {}", name, phase));
+      report.phases.push_back(bench_phase(config, name, phase, repeats, repeat_seconds, gemm_seconds));
     }
   }
   report.peak_rss_mb = peak_rss_mb();

@@ -11,16 +11,33 @@
 
 namespace msol::train {
 
+// Methods written on train/rollout_method.h: the factory in their one file.
+std::unique_ptr<Method> make_random_method(const MethodContext& ctx);
+
+namespace {
+// What the run loop reads for every method.
+const std::vector<std::string> kLoopKeys = {"seed", "threads", "algo", "phases", "env.", "eval.", "log.",
+                                            "train.frames_per_task", "transfer.frames_per_task"};
+const std::vector<std::string> kOptionCriticReads = {
+    "model.options",     "model.hidden",  "model.hidden2",    "optim.n_steps",     "optim.gamma",
+    "optim.rms_alpha",   "optim.rms_eps", "optim.max_grad_norm", "optim.value_coef", "optim.truncation_bootstrap",
+    "train.lr",          "transfer.lr"};
+}  // namespace
+
 const std::vector<MethodInfo>& methods() {
   static const std::vector<MethodInfo> table = {
       {"msol", "MSOL: hierarchical soft options", add_msol_keys, check_msol, make_msol_method(MsolVariant::Msol),
-       true},
+       true, {"taxi-msol", "taxi-msol-ppo", "taxi-directional-msol", "moving-bandits-msol"}, {"*"}},
       {"distral", "Distral: one option, no hierarchy", nullptr, check_msol, make_msol_method(MsolVariant::Distral),
-       true},
-      {"mlsh", "MLSH: shared hard sub-policies of a fixed duration", add_mlsh_keys, check_mlsh, make_mlsh_method},
+       true, {"taxi-distral", "moving-bandits-distral-action"}, {"*"}},
+      {"mlsh", "MLSH: shared hard sub-policies of a fixed duration", add_mlsh_keys, check_mlsh, make_mlsh_method,
+       false, {"taxi-mlsh", "moving-bandits-mlsh"}, {"model.options", "optim.truncation_bootstrap"}},
       {"option-critic", "Option-Critic with the task id as input", add_option_critic_keys, check_option_critic,
-       make_option_critic_method},
-      {"flat", "A2C on the transfer tasks alone", nullptr, check_msol, make_msol_method(MsolVariant::Flat), true},
+       make_option_critic_method, false, {"taxi-option-critic"}, kOptionCriticReads},
+      {"flat", "A2C on the transfer tasks alone", nullptr, check_msol, make_msol_method(MsolVariant::Flat), true,
+       {"taxi-flat"}, {"*"}},
+      {"random", "uniformly random actions, nothing learnt: the floor of every curve", nullptr, nullptr,
+       make_random_method, false, {"taxi-random", "moving-bandits-random"}, {"optim.n_steps"}},
   };
   return table;
 }
@@ -35,6 +52,46 @@ const MethodInfo& method_info(const std::string& name) {
   for (const MethodInfo& m : methods())
     if (m.name == name) return m;
   throw io::ConfigError(fmt::format("algo = \"{}\" is not a method; known: {}", name, fmt::join(method_names(), ", ")));
+}
+
+namespace {
+bool matches(const std::string& pattern, const std::string& key) {
+  if (pattern.empty() || pattern.back() != '.') return pattern == key;
+  return key.rfind(pattern, 0) == 0;
+}
+std::string section_of(const std::string& key) {
+  const size_t dot = key.find('.');
+  return dot == std::string::npos ? std::string() : key.substr(0, dot);
+}
+// The method whose own section (add_keys) holds `section`, or null.
+const MethodInfo* owner_of(const std::string& section) {
+  if (section.empty()) return nullptr;
+  for (const MethodInfo& m : methods()) {
+    if (!m.add_keys) continue;
+    io::ConfigSchema own;
+    m.add_keys(own);
+    if (own.has_section(section)) return &m;
+  }
+  return nullptr;
+}
+}  // namespace
+
+std::vector<std::string> ignored_key_reasons(const std::string& algo, const std::vector<std::string>& keys) {
+  const MethodInfo& m = method_info(algo);
+  std::vector<std::string> out;
+  for (const std::string& key : keys) {
+    const MethodInfo* owner = owner_of(section_of(key));
+    if (owner && owner->name != algo) {
+      out.push_back(fmt::format("{}: only algo = \"{}\" reads it", key, owner->name));
+      continue;
+    }
+    if (owner) continue;
+    bool read = false;
+    for (const auto* list : {&kLoopKeys, &m.reads})
+      for (const std::string& pattern : *list) read = read || pattern == "*" || matches(pattern, key);
+    if (!read) out.push_back(fmt::format("{}: algo = \"{}\" does not read it", key, algo));
+  }
+  return out;
 }
 
 void check_distributed_config(const io::Config& config, int world) {

@@ -35,6 +35,13 @@ struct MethodInfo {
   std::function<std::unique_ptr<Method>(const MethodContext&)> make;
   // Whether one run of it may span processes (dist/distributed.h: its learner makes the collectives).
   bool across_processes = false;
+  // The configs/ files that run it (stems, its example first): `msol bench` measures each; the tests check that
+  // each loads with this algo and that the README names the method.
+  std::vector<std::string> configs;
+  // The shared keys it reads besides the loop's own (seed, threads, algo, phases, env.*, eval.*, log.*, each
+  // phase's frames_per_task): keys, sections as "model.", or "*" for every shared key. Its own section (add_keys)
+  // is read. A --set key it does not read gets a warning (ignored_key_reasons).
+  std::vector<std::string> reads;
 };
 
 // Every method, in the order `msol train --help` and the schema list them.
@@ -42,6 +49,10 @@ const std::vector<MethodInfo>& methods();
 // Throws io::ConfigError listing the known names.
 const MethodInfo& method_info(const std::string& name);
 std::vector<std::string> method_names();
+
+// For each of `keys` (run-config keys, e.g. those of --set) that `algo` does not read, one line saying why, e.g.
+// "mlsh.duration: only algo = \"mlsh\" reads it"; read keys give nothing.
+std::vector<std::string> ignored_key_reasons(const std::string& algo, const std::vector<std::string>& keys);
 
 // Refuses (io::ConfigError, one line) what cannot run across `world` processes: a method whose registry line
 // does not say `across_processes`, PPO, or fewer tasks in a phase than ranks. Checked before any rendezvous.

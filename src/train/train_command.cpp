@@ -31,6 +31,19 @@ struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// One warning line per --set key that the config's algo does not read (a typo of intent, e.g. mlsh.* on MSOL).
+void warn_ignored_sets(const io::Config& config, const std::vector<std::string>& sets) {
+  std::vector<std::string> keys;
+  for (const std::string& s : sets) {
+    std::string key = s.substr(0, s.find('='));
+    key.erase(0, key.find_first_not_of(" \t"));
+    key.erase(key.find_last_not_of(" \t") + 1);
+    keys.push_back(key);
+  }
+  for (const std::string& reason : ignored_key_reasons(config.get_string("algo"), keys))
+    std::fprintf(stderr, "msol: warning: --set %s; the run goes on without it\n", reason.c_str());
+}
+
 // The config the run uses, checked (cross-key, and what cannot run across `world` processes) before anything is
 // written. Throws UsageError or io::ConfigError.
 io::Config read_config(const TrainRequest& r, const std::optional<DistributedSetup>& dist) {
@@ -46,6 +59,7 @@ io::Config read_config(const TrainRequest& r, const std::optional<DistributedSet
   for (const auto& s : r.sets) config.set(s);
   if (dist) check_distributed_config(config, dist->world);  // first: it names what cannot be distributed
   resolve_run_config(config);                               // cross-key checks before anything is written
+  warn_ignored_sets(config, r.sets);
   return config;
 }
 

@@ -1,7 +1,11 @@
 // Golden runs: for every method a short fixed-seed run of the `msol` binary (one thread) whose metrics.csv (all
 // columns but fps and elapsed_s) and final parameters must stay bitwise equal to the files recorded in
-// tests/data/golden/ by the build before the run-loop redesign. A change that alters numbers on purpose
-// re-records them with MSOL_GOLDEN_RECORD=1 and says why in its commit. The recorded runs have no evaluation
+// tests/data/golden/NAME/MACHINE/. The float order of the products depends on the machine (the float kernels'
+// vector width and the GEMM backend, as summary.json records them), so each machine kind has its own recording;
+// on a machine with none, the metrics are compared to another machine's within a relative 1e-3 (the order of
+// float sums moves them by about 1e-6; any change of the method moves them by far more) and the parameters'
+// bitwise digest is not compared. A change that alters numbers on purpose re-records them with
+// MSOL_GOLDEN_RECORD=1 on each machine kind it can reach and says why in its commit. The recorded runs have no evaluation
 // before their first update (eval.at_start = false); a second test runs each with it and finds every other row
 // and the parameters unchanged.
 #include <gtest/gtest.h>
@@ -9,14 +13,20 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <cmath>
+#include <iostream>
+#include <nlohmann/json.hpp>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "test_support.h"
+#include "train/checkpoint.h"
+#include "train/registry.h"
 
 namespace msol {
 namespace {
@@ -62,6 +72,7 @@ const std::vector<GoldenRun>& golden_runs() {
         "train.frames_per_task=600", "transfer.frames_per_task=120", "log.interval_frames=60"},
        "", "transfer-final.ckpt"},
       {"option-critic", "taxi-option-critic.toml", {}, "", "transfer-final.ckpt"},
+      {"random", "taxi-random.toml", {}, "", "transfer-final.ckpt"},
   };
   return runs;
 }
@@ -114,6 +125,78 @@ std::string read_text(const fs::path& p) {
   std::stringstream s;
   s << f.rdbuf();
   return s.str();
+}
+
+// The machine a run's numbers belong to, as a folder name: "avx2-onednn-avx2" (simd, then gemm, of summary.json).
+std::string machine_of(const fs::path& run_dir) {
+  std::ifstream f(run_dir / "summary.json");
+  const nlohmann::json j = nlohmann::json::parse(f);
+  std::string m = j.value("simd", std::string("unknown")) + "-" + j.value("gemm", std::string("unknown"));
+  for (char& c : m)
+    if (c == ' ') c = '-';
+  return m;
+}
+
+// Where the recording to compare with is: this machine's (exact), else the first other machine's (within 1e-3).
+struct GoldenFiles {
+  fs::path dir;
+  bool exact = false;
+};
+GoldenFiles golden_files(const GoldenRun& run, const std::string& machine) {
+  const fs::path own = golden_dir() / run.name / machine;
+  if (fs::exists(own / "metrics.csv")) return {own, true};
+  std::vector<fs::path> others;
+  if (fs::exists(golden_dir() / run.name))
+    for (const auto& e : fs::directory_iterator(golden_dir() / run.name))
+      if (fs::exists(e.path() / "metrics.csv")) others.push_back(e.path());
+  std::sort(others.begin(), others.end());
+  return {others.empty() ? own : others.front(), false};
+}
+
+std::vector<std::vector<std::string>> csv_cells(const std::string& text) {
+  std::vector<std::vector<std::string>> rows;
+  std::stringstream in(text);
+  for (std::string line; std::getline(in, line);) {
+    std::vector<std::string> cells;
+    std::stringstream ls(line);
+    for (std::string cell; std::getline(ls, cell, ',');) cells.push_back(cell);
+    rows.push_back(cells);
+  }
+  return rows;
+}
+
+// Bitwise on the recording's machine; elsewhere every number within a relative 1e-3 and every other cell equal.
+void expect_metrics_match(const std::string& metrics, const GoldenFiles& golden, const std::string& name) {
+  const std::string recorded = read_text(golden.dir / "metrics.csv");
+  if (golden.exact) {
+    EXPECT_EQ(metrics, recorded) << name << ": metrics differ from the recorded run (" << golden.dir << ")";
+    return;
+  }
+  std::cout << "[ NOTE     ] " << name << ": no recording for this machine; metrics compared within 1e-3 to "
+            << golden.dir.filename() << "\n";
+  const auto a = csv_cells(metrics), b = csv_cells(recorded);
+  ASSERT_EQ(a.size(), b.size()) << name << ": rows";
+  for (size_t r = 0; r < a.size(); ++r) {
+    ASSERT_EQ(a[r].size(), b[r].size()) << name << ": row " << r;
+    for (size_t c = 0; c < a[r].size(); ++c) {
+      char* end_a = nullptr;
+      char* end_b = nullptr;
+      const double x = std::strtod(a[r][c].c_str(), &end_a), y = std::strtod(b[r][c].c_str(), &end_b);
+      if (r == 0 || *end_a != '\0' || *end_b != '\0' || a[r][c].empty()) {
+        EXPECT_EQ(a[r][c], b[r][c]) << name << ": row " << r << " column " << b[0][c];
+      } else if (std::isnan(x) || std::isnan(y)) {
+        EXPECT_EQ(std::isnan(x), std::isnan(y)) << name << ": row " << r << " column " << b[0][c];
+      } else {
+        EXPECT_NEAR(x, y, 1e-3 * std::max(1e-3, std::abs(y))) << name << ": row " << r << " column " << b[0][c];
+      }
+    }
+  }
+}
+
+void expect_params_match(const std::string& params, const GoldenFiles& golden, const std::string& name) {
+  if (golden.exact) {
+    EXPECT_EQ(params, read_text(golden.dir / "params.txt")) << name << ": final parameters differ from the recorded run";
+  }
 }
 
 class GoldenRunTest : public ::testing::TestWithParam<GoldenRun> {};
@@ -169,18 +252,23 @@ TEST_P(GoldenRunTest, MetricsAndFinalParametersEqualTheRecordedRun) {
   if (HasFatalFailure()) return;
   const fs::path dir = root / run.name;
   const std::string metrics = metrics_without_timing(dir / "metrics.csv");
-  const std::string params = parameter_digest(dir / "checkpoints" / run.final_checkpoint);
+  std::string params = parameter_digest(dir / "checkpoints" / run.final_checkpoint);
+  // A method whose structure says it has no parameters (random) records that; any other must have a network.
+  const nlohmann::json structure = train::Checkpoint::read((dir / "checkpoints" / run.final_checkpoint).string()).structure();
+  if (params.empty() && structure.contains("parameters") && structure.at("parameters").empty()) params = "no parameters\n";
   ASSERT_FALSE(params.empty()) << "no network found in " << run.final_checkpoint;
-  const fs::path golden = golden_dir() / run.name;
+  const std::string machine = machine_of(dir);
   if (recording()) {
+    const fs::path golden = golden_dir() / run.name / machine;
     fs::create_directories(golden);
     std::ofstream(golden / "metrics.csv") << metrics;
     std::ofstream(golden / "params.txt") << params;
     GTEST_SKIP() << "recorded " << golden.string();
   }
-  ASSERT_TRUE(fs::exists(golden / "metrics.csv")) << "no golden files for " << run.name;
-  EXPECT_EQ(metrics, read_text(golden / "metrics.csv")) << run.name << ": metrics differ from the recorded run";
-  EXPECT_EQ(params, read_text(golden / "params.txt")) << run.name << ": final parameters differ from the recorded run";
+  const GoldenFiles golden = golden_files(run, machine);
+  ASSERT_TRUE(fs::exists(golden.dir / "metrics.csv")) << "no golden files for " << run.name;
+  expect_metrics_match(metrics, golden, run.name);
+  expect_params_match(params, golden, run.name);
   fs::remove_all(root);
 }
 
@@ -195,15 +283,28 @@ TEST_P(GoldenRunTest, AnEvaluationBeforeTheFirstUpdateChangesNoOtherRowNorThePar
   if (HasFatalFailure()) return;
   const fs::path dir = root / run.name;
   const SplitRows rows = split_rows(metrics_without_timing(dir / "metrics.csv"), "update", "0");
-  EXPECT_EQ(rows.rest, read_text(golden_dir() / run.name / "metrics.csv")) << run.name;
-  EXPECT_EQ(parameter_digest(dir / "checkpoints" / run.final_checkpoint),
-            read_text(golden_dir() / run.name / "params.txt")) << run.name;
-  const std::string phases = run.config.find("flat") != std::string::npos || !run.from.empty() ? "transfer" : "both";
+  const GoldenFiles golden = golden_files(run, machine_of(dir));
+  ASSERT_TRUE(fs::exists(golden.dir / "metrics.csv")) << "no golden files for " << run.name;
+  expect_metrics_match(rows.rest, golden, run.name);
+  const std::string digest = parameter_digest(dir / "checkpoints" / run.final_checkpoint);
+  expect_params_match(digest.empty() ? "no parameters\n" : digest, golden, run.name);
+  const std::string phases =
+      testing::config_from(run.config, run.sets).get_string("phases") == "transfer" || !run.from.empty() ? "transfer"
+                                                                                                        : "both";
   ASSERT_EQ(rows.matching.size(), phases == "both" ? 2u : 1u) << run.name;
   for (const std::string& row : rows.matching) {
     EXPECT_NE(row.find(",0,0,nan,"), std::string::npos) << row;  // update 0, frames 0, no training return
   }
   fs::remove_all(root);
+}
+
+// A method added to the registry (train/registry.cpp) without a golden run here fails this test: add its line
+// above and record it (docs/ARCHITECTURE.md, the method recipe).
+TEST(GoldenRunList, CoversEveryMethodOfTheRegistry) {
+  std::set<std::string> covered;
+  for (const GoldenRun& r : golden_runs()) covered.insert(testing::config_from(r.config, {}).get_string("algo"));
+  for (const std::string& name : train::method_names())
+    EXPECT_TRUE(covered.count(name)) << "algo = \"" << name << "\" has no golden run in golden_runs()";
 }
 
 INSTANTIATE_TEST_SUITE_P(EveryMethod, GoldenRunTest, ::testing::ValuesIn(golden_runs()),

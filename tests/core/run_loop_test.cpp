@@ -7,11 +7,14 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <string>
 #include <vector>
 
 #include "io/checkpoint_file.h"
 #include "io/fs.h"
+#include "envs/task_family.h"
+#include "train/registry.h"
 #include "train/run_config.h"
 #include "train/run_loop.h"
 #include "test_support.h"
@@ -43,6 +46,7 @@ const std::vector<MethodCase>& cases() {
         "mlsh.master_minibatch=8", "mlsh.subpolicy_minibatches=3", "mlsh.goal_episodes=4"},
        4},
       {"option_critic", "taxi-option-critic.toml", {}, 13},
+      {"random", "taxi-random.toml", {}, 13},
   };
   return all;
 }
@@ -51,6 +55,19 @@ io::Config config_of(const MethodCase& m) {
   std::vector<std::string> sets = kSmall;
   sets.insert(sets.end(), m.sets.begin(), m.sets.end());
   return testing::config_from(m.config, sets);
+}
+
+// The phase whose periodic checkpoints the guards' tests look at: the first the config runs.
+std::string first_phase(const MethodCase& m) {
+  return config_of(m).get_string("phases") == "transfer" ? "transfer" : "train";
+}
+
+// A method added to the registry without a case here fails this test: add its line to cases().
+TEST(RunLoopCases, CoverEveryMethodOfTheRegistry) {
+  std::set<std::string> covered;
+  for (const MethodCase& m : cases()) covered.insert(config_of(m).get_string("algo"));
+  for (const std::string& name : train::method_names())
+    EXPECT_TRUE(covered.count(name)) << "algo = \"" << name << "\" has no case in cases()";
 }
 
 train::RunOptions quiet(const fs::path& dir) {
@@ -83,7 +100,12 @@ void expect_same_end(const fs::path& a, const fs::path& b) {
   EXPECT_EQ(metrics_without_timing(a), metrics_without_timing(b));
   for (const char* file : {"train-final.ckpt", "transfer-final.ckpt"}) {
     if (!fs::exists(a / "checkpoints" / file)) continue;
-    EXPECT_TRUE(testing::same_networks(a / "checkpoints" / file, b / "checkpoints" / file)) << file;
+    const fs::path ca = a / "checkpoints" / file, cb = b / "checkpoints" / file;
+    if (testing::network_tensors(ca).empty()) {  // a method without parameters (random): nothing to compare
+      EXPECT_TRUE(testing::network_tensors(cb).empty()) << file;
+      continue;
+    }
+    EXPECT_TRUE(testing::same_networks(ca, cb)) << file;
   }
 }
 
@@ -106,6 +128,13 @@ class RunLoopGuards : public ::testing::TestWithParam<MethodCase> {};
 
 TEST_P(RunLoopGuards, ADivergedRunStopsKeepsItsGoodCheckpointsAndResumesFromThem) {
   const MethodCase& m = GetParam();
+  {
+    const io::Config c = config_of(m);
+    const train::RunConfig rc = train::resolve_run_config(c);
+    const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
+    if (train::method_info(rc.algo).make({c, rc, *family})->model().parameters().empty())
+      GTEST_SKIP() << m.name << " has no parameters to diverge";
+  }
   const fs::path clean = testing::fresh_dir("diverge_clean_" + m.name), dir = testing::fresh_dir("diverge_" + m.name);
   train::run(config_of(m), quiet(clean));
   train::RunOptions o = quiet(dir);
@@ -113,7 +142,7 @@ TEST_P(RunLoopGuards, ADivergedRunStopsKeepsItsGoodCheckpointsAndResumesFromThem
   const std::string msg = stop_message([&] { train::run(config_of(m), o); });
   EXPECT_NE(msg.find("diverged: non-finite"), std::string::npos) << msg;
   EXPECT_NE(msg.find("--resume " + dir.string()), std::string::npos) << msg;
-  const auto kept = io::list_checkpoints((dir / "checkpoints").string(), m.name == "flat" ? "transfer" : "train");
+  const auto kept = io::list_checkpoints((dir / "checkpoints").string(), first_phase(m));
   ASSERT_FALSE(kept.empty()) << "the good checkpoint before the divergence is gone";
   for (const auto& k : kept) EXPECT_TRUE(all_finite(k)) << k << " holds non-finite parameters";
   EXPECT_FALSE(fs::exists(dir / "summary.json"));
@@ -128,7 +157,7 @@ TEST_P(RunLoopGuards, AFailedCheckpointWriteStopsNamingThePathAndTheRunResumesTo
   const MethodCase& m = GetParam();
   const fs::path clean = testing::fresh_dir("ckfail_clean_" + m.name), dir = testing::fresh_dir("ckfail_" + m.name);
   train::run(config_of(m), quiet(clean));
-  const std::string phase = m.name == "flat" ? "transfer" : "train";
+  const std::string phase = first_phase(m);
   io::inject_write_failure("checkpoints/" + phase + "-", 1);  // the first periodic checkpoint is written, not the second
   const std::string msg = stop_message([&] { train::run(config_of(m), quiet(dir)); });
   io::inject_write_failure("");

@@ -1,0 +1,233 @@
+// The run loop's Method and Learner for a RolloutPolicy: n-step rollouts over every env of the phase, the
+// policy's update, the window of its columns, checkpoints of RNG, engine, window and the policy's own state,
+// and the greedy evaluation through an actor with its own generator.
+#include "train/rollout_method.h"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include "envs/env.h"
+#include "train/run_loop.h"
+
+namespace msol::train {
+namespace {
+
+// The generator the policy's networks start from and the run's sampling RNG: separate streams of the run seed.
+constexpr uint64_t kInitStream = 4211, kRunStream = 4213, kEvalStream = 4217;
+
+torch::Tensor dense_obs(const envs::VecEnv& env) {
+  torch::Tensor out = torch::empty({env.num_envs(), env.spec().obs_dim});
+  env.write_dense_obs(out.data_ptr<float>());
+  return out;
+}
+
+torch::Tensor task_of_envs(const envs::VecEnv& env) {
+  torch::Tensor t = torch::empty({env.num_envs()}, torch::kInt64);
+  for (int i = 0; i < env.num_envs(); ++i) t.data_ptr<int64_t>()[i] = env.task_of(i);
+  return t;
+}
+
+// Actions of the policy, checked: one int64 in [0, num_actions) per env.
+torch::Tensor checked_actions(torch::Tensor a, const envs::VecEnv& env) {
+  if (a.dim() != 1 || a.size(0) != env.num_envs() || a.scalar_type() != torch::kInt64)
+    throw std::logic_error(fmt::format("RolloutPolicy::act must return int64 [{}], got {} {}", env.num_envs(),
+                                       std::string(c10::toString(a.scalar_type())), fmt::join(a.sizes(), "x")));
+  a = a.contiguous();
+  const int64_t* p = a.data_ptr<int64_t>();
+  for (int i = 0; i < env.num_envs(); ++i)
+    if (p[i] < 0 || p[i] >= env.spec().num_actions)
+      throw std::logic_error(fmt::format("RolloutPolicy::act: action {} of env {} is outside [0, {})", p[i], i,
+                                         env.spec().num_actions));
+  return a;
+}
+
+class PolicyActor : public EvalActor {
+ public:
+  PolicyActor(RolloutPolicy& policy, at::Generator& gen) : policy_(policy), gen_(gen) {}
+  void act(const envs::VecEnv& env, int64_t* actions, float* decision, float* ended) override {
+    torch::NoGradGuard no_grad;
+    const torch::Tensor a = checked_actions(policy_.act(dense_obs(env), task_of_envs(env), true, gen_), env);
+    for (int i = 0; i < env.num_envs(); ++i) {
+      actions[i] = a.data_ptr<int64_t>()[i];
+      decision[i] = ended[i] = 0.0f;  // no options: no decisions to count
+    }
+  }
+
+ private:
+  RolloutPolicy& policy_;
+  at::Generator& gen_;
+};
+
+class RolloutLearner : public Learner {
+ public:
+  RolloutLearner(RolloutPolicy& policy, const envs::TaskFamily& family, const RunConfig& rc, const PhasePlan& plan,
+                 at::Generator& gen)
+      : policy_(policy), family_(family), rc_(rc), plan_(plan), gen_(gen),
+        env_(family, plan.env_phase, rc.env.envs_per_task, rc.seed, plan.engine_stream),
+        columns_(policy.update_columns()), window_(columns_.size(), 0.0) {
+    const int64_t s = rc.optim.n_steps, n = env_.num_envs(), d = env_.spec().obs_dim;
+    r_.obs = torch::zeros({s, n, d});
+    r_.final_obs = torch::zeros({s, n, d});
+    r_.actions = torch::zeros({s, n}, torch::kInt64);
+    for (torch::Tensor* t : {&r_.rewards, &r_.done, &r_.terminated}) *t = torch::zeros({s, n});
+    r_.tasks = task_of_envs(env_);
+    env_.reset();
+  }
+
+  envs::VecEnv& engine() override { return env_; }
+
+  void update(int64_t) override {
+    rollout();
+    const std::vector<double> values = policy_.update(r_);
+    if (values.size() != columns_.size())
+      throw std::logic_error(fmt::format("RolloutPolicy::update returned {} values for its {} update_columns()",
+                                         values.size(), columns_.size()));
+    for (size_t k = 0; k < values.size(); ++k) window_[k] += values[k];
+  }
+
+  std::vector<double> take_window(int64_t updates) override {
+    std::vector<double> row;
+    for (double& v : window_) {
+      row.push_back(v / double(std::max<int64_t>(updates, 1)));
+      v = 0.0;
+    }
+    return row;
+  }
+
+  std::string non_finite() const override {
+    for (size_t k = 0; k < window_.size(); ++k)
+      if (!std::isfinite(window_[k])) return columns_[k];
+    return "";
+  }
+
+  EvalResult evaluate() override {
+    // Its own generator, from the same seed at every evaluation: a stochastic policy's evaluation repeats, and
+    // draws nothing from the run's RNG.
+    at::Generator eval_gen = at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(rc_.seed, kEvalStream));
+    PolicyActor actor(policy_, eval_gen);
+    return train::evaluate(actor, family_, plan_.env_phase, rc_.eval_episodes_per_task, rc_.seed, plan_.eval_stream);
+  }
+
+  void save(CheckpointWriter& out) override {
+    out.rng(gen_);
+    out.engine(env_);
+    out.tensor("window", torch::tensor(window_, torch::kFloat64));
+    policy_.save(out);
+  }
+
+  void load(const Checkpoint& in) override {  // the RNG is the method's (loaded with the networks on resume)
+    in.load_engine(env_);
+    torch::Tensor w = torch::zeros({int64_t(window_.size())}, torch::kFloat64);
+    in.load_tensor("window", w);
+    for (size_t k = 0; k < window_.size(); ++k) window_[k] = w.data_ptr<double>()[k];
+    policy_.load(in);
+  }
+
+ private:
+  void rollout() {
+    const int64_t n = env_.num_envs(), d = env_.spec().obs_dim;
+    r_.final_obs.zero_();
+    for (int64_t t = 0; t < rc_.optim.n_steps; ++t) {
+      torch::Tensor obs = r_.obs[t];
+      env_.write_dense_obs(obs.data_ptr<float>());
+      torch::Tensor a;
+      {
+        torch::NoGradGuard no_grad;
+        a = checked_actions(policy_.act(obs, r_.tasks, false, gen_), env_);
+      }
+      r_.actions[t].copy_(a);
+      env_.step(a.data_ptr<int64_t>());
+      float* reward = r_.rewards[t].data_ptr<float>();
+      float* done = r_.done[t].data_ptr<float>();
+      float* terminated = r_.terminated[t].data_ptr<float>();
+      for (int64_t i = 0; i < n; ++i) {
+        reward[i] = env_.rewards()[i];
+        terminated[i] = env_.terminated()[i] ? 1.0f : 0.0f;
+        done[i] = env_.terminated()[i] || env_.truncated()[i] ? 1.0f : 0.0f;
+        if (done[i] != 0.0f) env_.write_dense_final_obs(int(i), r_.final_obs[t].data_ptr<float>() + i * d);
+      }
+    }
+    r_.next_obs = dense_obs(env_);
+  }
+
+  RolloutPolicy& policy_;
+  const envs::TaskFamily& family_;
+  const RunConfig& rc_;
+  PhasePlan plan_;
+  at::Generator& gen_;
+  envs::VecEnv env_;
+  std::vector<std::string> columns_;
+  std::vector<double> window_;  // sums of update()'s values since the last row
+  Rollout r_;
+};
+
+class RolloutMethod : public Method {
+ public:
+  RolloutMethod(const MethodContext& ctx, std::string name, const PolicyFactory& factory)
+      : rc_(ctx.rc), family_(ctx.family), name_(std::move(name)),
+        gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(ctx.rc.seed, kRunStream))) {
+    shape_.obs_dim = family_.spec().obs_dim;
+    shape_.num_actions = family_.spec().num_actions;
+    shape_.train_tasks = int(family_.tasks(envs::Phase::Train).size());
+    shape_.test_tasks = int(family_.tasks(envs::Phase::Test).size());
+    at::Generator init = at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(ctx.rc.seed, kInitStream));
+    policy_ = factory(ctx, shape_, init);
+    if (!policy_) throw std::logic_error("the PolicyFactory of algo = \"" + name_ + "\" made no policy");
+  }
+
+  std::vector<std::string> metric_columns() const override { return policy_->update_columns(); }
+  void check_from(bool) const override {}  // --from is optional: it starts the networks from a trained run
+
+  void init(Start how, const Checkpoint* c, const std::string& label) override {
+    if (how == Start::Fresh || c == nullptr) return;
+    if (how == Start::Resume && c->structure().value("transfer_prepared", false) && !prepared_) before_transfer();
+    if (c->structure() != structure())
+      throw std::runtime_error(fmt::format("{}: the checkpoint's networks {} do not fit this config's {}", label,
+                                           c->structure().dump(), structure().dump()));
+    c->load_model(policy_->model());
+    if (how == Start::Resume) c->load_rng(gen_);  // the run's RNG continues; --from keeps this run's own
+  }
+
+  torch::nn::Module& model() override { return policy_->model(); }
+
+  nlohmann::json structure() const override {
+    nlohmann::json parameters = nlohmann::json::array();
+    for (const auto& p : policy_->model().named_parameters()) parameters.push_back({p.key(), p.value().sizes().vec()});
+    return {{"method", name_},          {"obs_dim", shape_.obs_dim},         {"num_actions", shape_.num_actions},
+            {"train_tasks", shape_.train_tasks}, {"test_tasks", shape_.test_tasks}, {"parameters", parameters}, {"transfer_prepared", prepared_}};
+  }
+
+  void before_transfer() override {
+    policy_->before_transfer(shape_.test_tasks);
+    prepared_ = true;
+  }
+
+  std::unique_ptr<Learner> learner(const PhasePlan& plan) override {
+    return std::make_unique<RolloutLearner>(*policy_, family_, rc_, plan, gen_);
+  }
+  int64_t frames_per_update(const PhasePlan&) const override {
+    return int64_t(rc_.env.envs_per_task) * rc_.optim.n_steps;
+  }
+  nlohmann::json summary_extra(const RunSummary&) override { return nlohmann::json::object(); }
+
+ private:
+  const RunConfig& rc_;
+  const envs::TaskFamily& family_;
+  std::string name_;
+  PolicyShape shape_;
+  at::Generator gen_;
+  std::unique_ptr<RolloutPolicy> policy_;
+  bool prepared_ = false;  // before_transfer() was called: the networks are the transfer phase's
+};
+
+}  // namespace
+
+std::unique_ptr<Method> make_rollout_method(const MethodContext& ctx, const std::string& name, PolicyFactory factory) {
+  return std::make_unique<RolloutMethod>(ctx, name, factory);
+}
+
+}  // namespace msol::train

@@ -1,0 +1,68 @@
+// A method written as a policy: it says how to act and, if it learns, how to update from the last rollout; the
+// base here keeps the rest of the run loop's contract for it (the engine, the run's RNG, n-step rollouts, the
+// metrics window, checkpoints, the evaluation with its own generator, --from and --resume). The recipe is in
+// docs/ARCHITECTURE.md; train/random_method.cpp is the smallest method written on it.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "train/checkpoint.h"
+#include "train/registry.h"
+#include "train/run_loop.h"  // Method, complete: the factories return it
+
+namespace msol::train {
+
+// The last rollout of a phase, time-major: S = optim.n_steps steps of the N envs of the phase's tasks
+// (contiguous by task, env.envs_per_task each).
+struct Rollout {
+  torch::Tensor obs;         // float [S, N, D]: the dense observation acted on
+  torch::Tensor actions;     // int64 [S, N]
+  torch::Tensor rewards;     // float [S, N]
+  torch::Tensor done;        // float [S, N]: 1 where the episode ended with the step (terminated or truncated)
+  torch::Tensor terminated;  // float [S, N]: 1 where it ended by the task itself, not by the time limit
+  torch::Tensor final_obs;   // float [S, N, D]: the episode's last observation where done (else zeros)
+  torch::Tensor next_obs;    // float [N, D]: the observation after the last step (the first of a new episode)
+  torch::Tensor tasks;       // int64 [N]: each env's task, 0 .. tasks-1 of the phase
+};
+
+// The sizes a policy is made for.
+struct PolicyShape {
+  int obs_dim = 0, num_actions = 0;
+  int train_tasks = 0, test_tasks = 0;
+};
+
+// What a method on this base writes.
+class RolloutPolicy {
+ public:
+  virtual ~RolloutPolicy() = default;
+  // Its networks, saved in every checkpoint and loaded by --resume and --from; may hold no parameters.
+  virtual torch::nn::Module& model() = 0;
+  // One action per env, int64 [N], for dense observations [N, D] of envs of the given tasks [N] (of the current
+  // phase). `evaluation` is true in the greedy evaluation; `gen` is then the evaluation's own generator, else the
+  // run's (draw only from `gen`, so that a run repeats from its seed and resumes bitwise).
+  virtual torch::Tensor act(const torch::Tensor& obs, const torch::Tensor& tasks, bool evaluation,
+                            at::Generator& gen) = 0;
+  // Learning, optional: the metrics.csv columns update() returns, and one update from the last rollout.
+  virtual std::vector<std::string> update_columns() const { return {}; }
+  virtual std::vector<double> update(const Rollout&) { return {}; }
+  // Before a transfer phase that starts afresh, for `tasks` test tasks (new heads, a fresh optimiser).
+  virtual void before_transfer(int tasks) { (void)tasks; }
+  // Its state besides the networks (optimisers, counters): written into every checkpoint, read on --resume.
+  virtual void save(CheckpointWriter& out) { (void)out; }
+  virtual void load(const Checkpoint& in) { (void)in; }
+};
+
+// Makes the policy of a run; `init` is the generator its networks start from (seeded from the run's seed).
+using PolicyFactory =
+    std::function<std::unique_ptr<RolloutPolicy>(const MethodContext& ctx, const PolicyShape& shape, at::Generator& init)>;
+
+// The run loop's Method for a policy: the registry line's `make` is
+// `[](const MethodContext& c) { return make_rollout_method(c, "NAME", make_my_policy); }`.
+std::unique_ptr<Method> make_rollout_method(const MethodContext& ctx, const std::string& name, PolicyFactory factory);
+
+}  // namespace msol::train
