@@ -54,7 +54,14 @@ nlohmann::json read_json(const fs::path& file) {
 
 double json_number(const nlohmann::json& j) { return j.is_number() ? j.get<double>() : kNaN; }
 
-std::string cell(double v, int digits = 3) { return std::isfinite(v) ? fmt::format("{:.{}f}", v, digits) : "nan"; }
+// A number as the tables print it; one that rounds to zero prints as 0 (a score of -1e-8, a return one float
+// rounding below the floor, is not "-0.000").
+std::string cell(double v, int digits = 3) {
+  if (!std::isfinite(v)) return "nan";
+  std::string text = fmt::format("{:.{}f}", v, digits);
+  if (text.front() == '-' && text.find_first_not_of("-0.") == std::string::npos) text.erase(0, 1);
+  return text;
+}
 std::string frames_text(double v) {
   if (!std::isfinite(v)) return "-";
   if (v >= 1e6) return fmt::format("{:.2f}M", v / 1e6);

@@ -102,6 +102,22 @@ TEST(ExperimentAggregate, ScoresFramesToNinetyAndAreaFromHandMadeRuns) {
   EXPECT_EQ(methods.at(1).at("optimum"), 0.5);  // median of the hard seeds' optima 1 and 0
 }
 
+// Taxi's returns are float sums: a run that never delivers ends at -5.0000000745, a score of -1.3e-8.
+TEST(ExperimentAggregate, AScoreAFloatRoundingBelowTheFloorPrintsAsZeroNotMinusZero) {
+  testing::Planned p;
+  Plan plan = p.plan({"tiny"});
+  const double below = -5.000000074505806;
+  for (int seed : {1, 2})
+    fake_run(plan.runs[size_t(plan.index_of("soft", seed))], {0, 100, 200, 300}, {below, below, below, below},
+             {below, below}, 0.59, nullptr, 300);
+  const ExperimentResult r = aggregate_experiment(plan, p.catalogue.experiment("tiny"));
+  EXPECT_LT(method(r, "soft").iqm.point, 0.0);  // the number itself is kept
+  const std::string md = write_results(r);
+  EXPECT_EQ(md.find("-0.000"), std::string::npos) << md;
+  EXPECT_NE(md.find("| soft | 2/2 | 300 | -5.000 ± 0.000 | 0.000 [0.000, 0.000] |"), std::string::npos) << md;
+  EXPECT_EQ(slurp(r.dir / "table.csv").find("-0.0000"), std::string::npos) << slurp(r.dir / "table.csv");
+}
+
 TEST(ExperimentAggregate, ALimitIsLeftOutOfThePanelsSpan) {
   testing::Planned p;
   write(p.tmp.path() / "experiments/limit.toml", R"x(
