@@ -55,7 +55,8 @@ struct LoopState {
             {"next_checkpoint", checkpoint.next}, {"window_updates", window_updates},
             {"last_eval", nullable(last_eval)}, {"elapsed_before", elapsed_before},
             {"rows_collapsed", alarm.rows_fired}, {"rows_measured", alarm.rows_measured},
-            {"collapse_armed", alarm.armed}};
+            {"collapse_armed", alarm.armed},  {"collapse_on", alarm.on},
+            {"collapse_last", {alarm.last.a, alarm.last.b, nullable(alarm.last.distance)}}};
   }
   static LoopState from_json(const nlohmann::json& j, const RunConfig& rc) {
     LoopState s(rc);
@@ -68,6 +69,9 @@ struct LoopState {
     s.alarm.rows_fired = j.value("rows_collapsed", int64_t(0));
     s.alarm.rows_measured = j.value("rows_measured", int64_t(0));
     s.alarm.armed = j.value("collapse_armed", false);
+    s.alarm.on = j.value("collapse_on", false);
+    if (const auto last = j.find("collapse_last"); last != j.end() && last->is_array() && last->size() == 3)
+      s.alarm.last = {last->at(0).get<int>(), last->at(1).get<int>(), from_nullable(last->at(2))};
     return s;
   }
 };

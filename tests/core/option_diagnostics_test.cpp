@@ -19,6 +19,7 @@
 #include "diag/option_goals.h"
 #include "diag/option_stats.h"
 #include "train/run_loop.h"
+#include "train/run_phases.h"
 
 namespace msol {
 namespace {
@@ -90,6 +91,30 @@ TEST(OptionDiagnostics, MsolTaxiRowsHaveSharesSummingToOneRatesAndTheAlarmInTheS
     EXPECT_GT(c.at("rows_measured").get<int64_t>(), 0);
     EXPECT_EQ(r.summary.at("phases").at(phase).at("options").at("share").size(), 4u);
   }
+}
+
+// A checkpoint holds the whole alarm: a run resumed after its last metrics row reports the alarm as it was.
+TEST(OptionDiagnostics, TheLoopStateCarriesTheWholeCollapseAlarmThroughACheckpoint) {
+  const train::RunConfig rc = train::resolve_run_config(testing::config_from("taxi-msol.toml", {}));
+  train::loop::LoopState s(rc);
+  s.alarm.armed = true;
+  s.alarm.on = true;
+  s.alarm.rows_fired = 3;
+  s.alarm.rows_measured = 7;
+  s.alarm.last = {1, 3, 0.0125};
+  const train::loop::LoopState back = train::loop::LoopState::from_json(nlohmann::json::parse(s.to_json().dump()), rc);
+  EXPECT_TRUE(back.alarm.armed);
+  EXPECT_TRUE(back.alarm.on);
+  EXPECT_EQ(back.alarm.rows_fired, 3);
+  EXPECT_EQ(back.alarm.rows_measured, 7);
+  EXPECT_EQ(back.alarm.last.a, 1);
+  EXPECT_EQ(back.alarm.last.b, 3);
+  EXPECT_DOUBLE_EQ(back.alarm.last.distance, 0.0125);
+  // A checkpoint written before these entries existed reads as an alarm that is off.
+  nlohmann::json old = s.to_json();
+  old.erase("collapse_on");
+  old.erase("collapse_last");
+  EXPECT_FALSE(train::loop::LoopState::from_json(old, rc).alarm.on);
 }
 
 TEST(OptionDiagnostics, TheThresholdKeyDecidesWhenTheAlarmFires) {
