@@ -28,6 +28,9 @@ struct WatchOptions {
 int run_watch(const WatchOptions& o) {
   if (o.episodes < 1) throw std::invalid_argument(fmt::format("--episodes {}: must be at least 1", o.episodes));
   train::Replay replay(o.replay);
+  if (replay.checkpoint().size() < 11 || replay.checkpoint().compare(replay.checkpoint().size() - 11, 11, "-final.ckpt") != 0)
+    std::cerr << "msol watch: the phase did not finish (no -final.ckpt): watching its newest periodic checkpoint, "
+              << replay.checkpoint() << "\n";
   const bool terminal = !o.json && isatty(STDOUT_FILENO) == 1;
   const int delay = o.delay_ms >= 0 ? o.delay_ms : terminal ? 250 : 0;
   const auto pause = [delay] {

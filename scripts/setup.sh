@@ -29,3 +29,5 @@ fi
 BUILD_DIR="${BUILD_DIR:-build}"
 cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE="${BUILD_TYPE:-Release}" ${CMAKE_ARGS:-} >/dev/null
 cmake --build "$BUILD_DIR" -j "${JOBS:-2}"
+# `import msol` in Debian's /usr/bin/python3 without PYTHONPATH (a .pth file naming build/python).
+scripts/python_path.sh "$BUILD_DIR"

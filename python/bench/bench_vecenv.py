@@ -14,7 +14,7 @@ import msol
 
 
 def steps_per_second(family, envs_per_task, seconds, as_torch):
-    env = msol.VecEnv(family, "train", envs_per_task=envs_per_task, seed=1, as_torch=as_torch)
+    env = msol.VecEnv(family, "train", envs_per_task=envs_per_task, seed=1, as_torch=as_torch, views=True)
     env.reset()
     rng = np.random.default_rng(0)
     actions = [rng.integers(0, env.num_actions, env.num_envs) for _ in range(1024)]

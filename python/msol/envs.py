@@ -1,8 +1,13 @@
 """The batched environments from Python: msol's C++ engine with Gymnasium's vector-env step semantics.
 
-Observations, rewards and flags are read-only NumPy views of the engine's own buffers (no copies): each array
-stays valid memory for as long as you hold it (it keeps the engine alive), and its contents are overwritten
-in place by the next ``step()`` or ``reset()``. Copy (``obs.copy()``) what you want to keep across steps.
+Observations, rewards and flags are copies by default: an array (or tensor) you get from ``reset()``,
+``step()`` or a property is yours, it does not change with later steps and writing into it changes nothing in
+the engine (``buffer.append(obs)`` keeps every step's). ``views=True`` hands out the engine's own buffers
+instead (no copies, for speed): read-only NumPy arrays that stay valid memory for as long as you hold them
+(they keep their engine alive), whose contents the next ``step()`` or ``reset()`` overwrites in place;
+``reset(seed=...)`` builds a new engine, so views taken before it no longer follow the environments (take them
+again). With ``views=True, as_torch=True`` the tensors share the engine's memory and torch cannot make them
+read-only: writing into one corrupts the engine's state.
 """
 
 from __future__ import annotations
@@ -62,15 +67,16 @@ class VecEnv:
 
     ``obs`` is dense float32 ``[num_envs, obs_dim]``; one-hot families (Taxi) also give the hot indices as
     ``obs_index`` ``[num_envs, obs_active]`` (int64, what msol's policies read). With ``as_torch=True`` every
-    array is returned as a torch tensor sharing the same memory.
+    array is returned as a torch tensor. Every array is a copy unless ``views=True`` (see the module's
+    docstring: the engine's buffers, overwritten by each step).
 
     Arguments: family (see ``msol.families()``), phase "train" or "test", envs_per_task, seed, and keyword
-    only: tasks (a list of task names to play instead of all of the phase's), stream, as_torch, and the
+    only: tasks (a list of task names to play instead of all of the phase's), stream, as_torch, views, and the
     family's settings (shift, split, plus_action, scramble, time_limit, bandit_tasks).
     """
 
     def __init__(self, family: str, phase: str = "train", envs_per_task: int = 3, seed: int = 1, *,
-                 tasks=None, stream: int = 0, as_torch: bool = False, **settings):
+                 tasks=None, stream: int = 0, as_torch: bool = False, views: bool = False, **settings):
         _check_settings(settings)
         if not isinstance(family, str):
             raise TypeError(f"family must be a family name (str), got {type(family).__name__}")
@@ -79,6 +85,7 @@ class VecEnv:
         self._args = dict(family=family, phase=phase, envs_per_task=envs_per_task, stream=stream,
                           tasks=None if tasks is None else list(tasks), **settings)
         self.as_torch = bool(as_torch)
+        self.views = bool(views)
         self._build(seed)
 
     def _build(self, seed: int) -> None:
@@ -115,15 +122,22 @@ class VecEnv:
     task_of = property(lambda self: np.repeat(np.arange(self.num_tasks), self.envs_per_task),
                        doc="The task (index into task_names) of each env.")
 
-    # The engine's buffers (views; see the module's docstring for how long they hold what).
-    obs = property(lambda self: self._views["obs"])
-    obs_index = property(lambda self: self._views["obs_index"], doc="Hot indices (one-hot families), else None.")
-    final_obs = property(lambda self: self._views["final_obs"])
-    final_obs_index = property(lambda self: self._views["final_obs_index"])
-    rewards = property(lambda self: self._views["rewards"])
-    terminated = property(lambda self: self._views["terminated"])
-    truncated = property(lambda self: self._views["truncated"])
-    episode_start = property(lambda self: self._views["episode_start"],
+    def _get(self, name: str):
+        """The engine's buffer `name`: a copy, or (views=True) the buffer itself."""
+        v = self._views[name]
+        if v is None or self.views:
+            return v
+        return v.clone() if self.as_torch else v.copy()
+
+    # The engine's buffers (copies unless views=True; see the module's docstring).
+    obs = property(lambda self: self._get("obs"))
+    obs_index = property(lambda self: self._get("obs_index"), doc="Hot indices (one-hot families), else None.")
+    final_obs = property(lambda self: self._get("final_obs"))
+    final_obs_index = property(lambda self: self._get("final_obs_index"))
+    rewards = property(lambda self: self._get("rewards"))
+    terminated = property(lambda self: self._get("terminated"))
+    truncated = property(lambda self: self._get("truncated"))
+    episode_start = property(lambda self: self._get("episode_start"),
                              doc="True where obs begins an episode (after reset(), and where one just ended).")
 
     @property
@@ -141,15 +155,14 @@ class VecEnv:
         if seed is not None:
             self._build(seed)
         self._engine.reset()
-        return self._views["obs"], {}
+        return self._get("obs"), {}
 
     def step(self, actions):
         """One integer action per env (array, list or tensor of shape [num_envs]); returns
         (obs, rewards, terminated, truncated, info)."""
         self._engine.step(_as_array(actions))
-        v = self._views
-        info = {"final_observation": v["final_obs"], "_final_observation": v["episode_start"]}
-        return v["obs"], v["rewards"], v["terminated"], v["truncated"], info
+        info = {"final_observation": self._get("final_obs"), "_final_observation": self._get("episode_start")}
+        return self._get("obs"), self._get("rewards"), self._get("terminated"), self._get("truncated"), info
 
     def readable_state(self, env: int) -> dict:
         """Env ``env``'s state as named numbers (Taxi: x, y, passenger; ...), as ``msol play --json`` prints it."""

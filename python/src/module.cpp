@@ -1,5 +1,6 @@
-// The _msol extension module: exception types and the translation of the library's errors into them, then the
-// environment, training and policy bindings. The msol package (python/msol) wraps it for users.
+// The _msol extension module: exception types and the translation of the library's errors (and torch's c10
+// errors, message without backtrace) into them, then the environment, training and policy bindings. The msol package (python/msol) wraps it for users.
+#include <c10/util/Exception.h>
 #include <pybind11/pybind11.h>
 
 #include "bindings.h"
@@ -52,8 +53,18 @@ PYBIND11_MODULE(_msol, m) {
       PyErr_SetString(python::exceptions().checkpoint_error.ptr(), e.what());
     } catch (const train::RunStopped& e) {
       PyErr_SetString(python::exceptions().run_stopped.ptr(), e.what());
+    } catch (const c10::IndexError& e) {  // torch's own errors: their message, not the C++ backtrace after it
+      PyErr_SetString(PyExc_IndexError, e.what_without_backtrace());
+    } catch (const c10::ValueError& e) {
+      PyErr_SetString(PyExc_ValueError, e.what_without_backtrace());
+    } catch (const c10::TypeError& e) {
+      PyErr_SetString(PyExc_TypeError, e.what_without_backtrace());
+    } catch (const c10::Error& e) {
+      PyErr_SetString(PyExc_RuntimeError, e.what_without_backtrace());
     }
   });
+  // For the tests of the translation above: raises a c10::Error as torch does (TORCH_CHECK), backtrace and all.
+  m.def("_raise_torch_error", [](const std::string& message) { TORCH_CHECK(false, message); });
   python::bind_envs(m);
   python::bind_train(m);
   python::bind_policy(m);

@@ -1,13 +1,15 @@
 // A trained MSOL, Distral or flat policy for Python: for a task and a batch of observations, the master's option
 // distribution, every option's termination and action distributions (posterior and prior) and the values; and
-// one step of the hierarchical policy (algos::decide, as the evaluation runs it). Results are NumPy arrays that
-// own a tensor (no copy); the msol package turns them into torch tensors with torch.from_numpy.
+// one step of the hierarchical policy (algos::decide, as the evaluation runs it), one call at a time per policy
+// (threads take turns). Results are NumPy arrays that own a tensor (no copy); the msol package turns them into
+// torch tensors with torch.from_numpy.
 #include <fmt/format.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 #include <torch/torch.h>
 
+#include <mutex>
 #include <optional>
 #include <string>
 
@@ -80,6 +82,7 @@ class PyPolicy {
     torch::Tensor master, termination, termination_prior, action, action_prior, value;
     {
       py::gil_scoped_release release;
+      const std::lock_guard<std::mutex> one_pass_at_a_time(mutex_);  // after the GIL: no lock-order inversion
       torch::NoGradGuard no_grad;
       models::PolicyPass pass(*checkpoint_.policy, rows.obs);
       const int64_t n = rows.obs.size(0);
@@ -133,6 +136,7 @@ class PyPolicy {
     algos::Decision d;
     {
       py::gil_scoped_release release;
+      const std::lock_guard<std::mutex> one_pass_at_a_time(mutex_);  // the policy's caches and the generator
       torch::NoGradGuard no_grad;
       const torch::Tensor s = rows.expand(start);
       const torch::Tensor zp = torch::where(s > 0.5, torch::full_like(s, m, torch::kInt64), rows.expand(z_prev));
@@ -244,6 +248,9 @@ class PyPolicy {
   train::MsolCheckpoint checkpoint_;
   at::Generator gen_;
   algos::ActOptions options_;
+  // The passes run with the GIL released and share the policy's caches (state tables) and the generator: two
+  // Python threads take turns here.
+  std::mutex mutex_;
 };
 
 }  // namespace

@@ -1,5 +1,6 @@
 # msol.VecEnv against the C++ engine as `msol play --json` drives it, Taxi's transition facts (REFERENCE.md
-# section 1), Gymnasium's autoreset semantics, the documented lifetime of the zero-copy views, and bad arguments.
+# section 1), Gymnasium's autoreset semantics, copies by default and the documented lifetime of the zero-copy views
+# (views=True), and bad arguments.
 import gc
 import json
 
@@ -149,8 +150,23 @@ def test_same_seed_same_trajectories_other_seed_others():
     assert not all(np.array_equal(x[0], y[0]) for x, y in zip(a, c))
 
 
-def test_step_returns_views_of_the_engine_overwritten_by_the_next_step():
+def test_arrays_are_copies_by_default_each_step_its_own():
     env = msol.VecEnv("taxi", "train", envs_per_task=3, seed=2)
+    env.reset()
+    buffer, kept = [], []
+    for a in (0, 2, 2, 1):  # north, down, down, south
+        obs, r, term, trunc, info = env.step(np.full(36, a))
+        buffer.append(obs)
+        kept.append(obs.copy())
+    assert all(np.array_equal(b, k) for b, k in zip(buffer, kept))  # not one buffer stored four times
+    assert not np.array_equal(buffer[0], buffer[-1])
+    before = env.obs
+    obs[:] = 0  # a copy: the engine is untouched
+    assert np.array_equal(env.obs, before)
+
+
+def test_views_when_asked_are_the_engines_buffers_overwritten_by_the_next_step():
+    env = msol.VecEnv("taxi", "train", envs_per_task=3, seed=2, views=True)
     env.reset()
     obs, r, term, trunc, info = env.step(np.zeros(36, np.int64))
     kept = obs.copy()
@@ -164,7 +180,7 @@ def test_step_returns_views_of_the_engine_overwritten_by_the_next_step():
 
 
 def test_views_keep_the_engine_alive():
-    env = msol.VecEnv("taxi", "train", envs_per_task=3, seed=2)
+    env = msol.VecEnv("taxi", "train", envs_per_task=3, seed=2, views=True)
     obs, _ = env.reset()
     index, expected = env.obs_index, env.obs_index.copy()
     del env
@@ -174,15 +190,21 @@ def test_views_keep_the_engine_alive():
     assert np.array_equal(index, expected) and obs.sum() == 36.0
 
 
-def test_torch_views_share_the_engines_memory():
+def test_torch_tensors_are_copies_unless_views_are_asked_for():
     torch = pytest.importorskip("torch")
     env = msol.VecEnv("taxi", "train", envs_per_task=3, seed=2, as_torch=True)
     obs, _ = env.reset()
     assert isinstance(obs, torch.Tensor) and obs.dtype == torch.float32 and obs.shape == (36, 72)
     index = env.obs_index
     obs2, r, term, trunc, info = env.step(torch.full((36,), 3))
-    assert obs2.data_ptr() == obs.data_ptr() and term.dtype == torch.bool and r.dtype == torch.float32
-    assert torch.equal(index[:, 0], obs.argmax(1))
+    assert obs2.data_ptr() != obs.data_ptr() and term.dtype == torch.bool and r.dtype == torch.float32
+    assert torch.equal(index[:, 0], obs.argmax(1))  # index and obs of the same (first) step
+    obs2.fill_(5.0)  # writing into a copy leaves the engine alone
+    assert env.obs.max().item() == 1.0
+    shared = msol.VecEnv("taxi", "train", envs_per_task=3, seed=2, as_torch=True, views=True)
+    a, _ = shared.reset()
+    b, *_ = shared.step(torch.full((36,), 3))
+    assert a.data_ptr() == b.data_ptr()
 
 
 def test_bad_arguments_raise_clear_errors():

@@ -180,3 +180,43 @@ def test_bad_policy_arguments_raise_clear_errors(runs, tmp_path):
     bad.write_bytes(b"not a checkpoint")
     with pytest.raises(msol.CheckpointError, match="bad.ckpt"):
         msol.Policy(bad)
+
+
+def test_two_threads_on_one_policy_get_the_answers_one_thread_gets(runs):
+    """The passes run with the GIL released over the policy's shared caches: threads take turns on them."""
+    import threading
+
+    run = msol.load_run(runs["msol"], phase="train")
+    env = run.make_env("train", envs_per_task=4)
+    env.reset()
+    batches = []
+    rng = np.random.default_rng(1)
+    for _ in range(6):
+        batches.append(env.obs_index)
+        env.step(rng.integers(0, env.num_actions, env.num_envs))
+    want = [run.policy.distributions(b).master for b in batches]
+    errors, mismatches = [], []
+
+    def work():
+        try:
+            for _ in range(30):
+                for b, w in zip(batches, want):
+                    if not torch.equal(run.policy.distributions(b).master, w):
+                        mismatches.append(1)
+                    run.policy.act(b, deterministic=False)
+        except Exception as e:  # noqa: BLE001 - a race shows as any error
+            errors.append(e)
+
+    threads = [threading.Thread(target=work) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors and not mismatches, (errors[:1], len(mismatches))
+
+
+def test_torch_errors_reach_python_as_their_message_without_a_cpp_backtrace():
+    with pytest.raises(RuntimeError) as info:
+        msol._msol._raise_torch_error("the shapes do not fit")
+    text = str(info.value)
+    assert text == "the shapes do not fit", text  # not "... Exception raised from ... frame #0: ..."

@@ -8,6 +8,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
+#include <cstring>
+#include <thread>
 #include <nlohmann/json.hpp>
 
 namespace msol::train {
@@ -52,7 +54,8 @@ std::optional<DistributedSetup> distributed_setup_from_env(const std::function<c
   DistributedSetup s;
   if (const char* t = env("MSOL_DIST_TIMEOUT")) s.timeout_seconds = parse_int("MSOL_DIST_TIMEOUT", t, 1, 86400);
   const char* world = env("WORLD_SIZE");
-  const char* slurm_tasks = env("SLURM_STEP_NUM_TASKS") ? env("SLURM_STEP_NUM_TASKS") : env("SLURM_NTASKS");
+  // Only a step counts its tasks: a batch script of --ntasks=4 has SLURM_NTASKS=4 too, but runs one process.
+  const char* slurm_tasks = env("SLURM_STEP_NUM_TASKS");
   if (world) {
     s.world = parse_int("WORLD_SIZE", world, 1, 4096);
     const char* rank = env("RANK");
@@ -74,7 +77,7 @@ std::optional<DistributedSetup> distributed_setup_from_env(const std::function<c
     return s;
   }
   if (!slurm_tasks || !env("SLURM_PROCID")) return std::nullopt;
-  s.world = parse_int("SLURM_NTASKS", slurm_tasks, 1, 4096);
+  s.world = parse_int("SLURM_STEP_NUM_TASKS", slurm_tasks, 1, 4096);
   if (s.world == 1) return std::nullopt;
   s.rank = parse_int("SLURM_PROCID", env("SLURM_PROCID"), 0, s.world - 1);
   const char* nodes = env("SLURM_STEP_NODELIST") ? env("SLURM_STEP_NODELIST") : env("SLURM_NODELIST");
@@ -86,7 +89,10 @@ std::optional<DistributedSetup> distributed_setup_from_env(const std::function<c
   } else {
     const char* job = env("SLURM_JOB_ID");
     if (!job) throw std::invalid_argument("a Slurm step of several tasks without SLURM_JOB_ID: set MASTER_PORT to a free port");
-    s.master_port = 20000 + int(std::strtoul(job, nullptr, 10) % 40000);  // one port per job, above the usual ones
+    // One port per job and step, above the usual ones: two steps of one allocation at once do not collide.
+    const char* step = env("SLURM_STEP_ID");
+    const unsigned long step_id = step ? std::strtoul(step, nullptr, 10) : 0;
+    s.master_port = 20000 + int((std::strtoul(job, nullptr, 10) + 7919 * step_id) % 40000);
   }
   return s;
 }
@@ -134,7 +140,40 @@ ProcessGroup::ProcessGroup(const DistributedSetup& setup) : setup_(setup), impl_
 
 ProcessGroup::~ProcessGroup() = default;
 
+namespace {
+constexpr const char* kFailureKey = "msol/abandoned/why";
+constexpr const char* kReadKey = "msol/abandoned/read";      // ranks that have read why
+constexpr const char* kStoppedKey = "msol/abandoned/ranks";  // ranks that abandoned themselves
+}  // namespace
+
+std::string ProcessGroup::peer_failure() const {
+  try {
+    if (!impl_->store || !impl_->store->check({kFailureKey})) return {};
+    const std::vector<uint8_t> v = impl_->store->get(kFailureKey);
+    impl_->store->add(kReadKey, 1);
+    return std::string(v.begin(), v.end());
+  } catch (const std::exception&) {
+    return {};  // the store is gone with its rank: a lost peer
+  }
+}
+
+void ProcessGroup::abandon(const std::string& why) noexcept {
+  try {
+    const std::string line = fmt::format("rank {} stopped: {}", setup_.rank, why);
+    impl_->store->set(kFailureKey, std::vector<uint8_t>(line.begin(), line.end()));
+    const int64_t stopped = impl_->store->add(kStoppedKey, 1);
+    impl_->group.reset();  // closes the pairs: the others' collectives fail now instead of at their timeout
+    const auto end = std::chrono::steady_clock::now() + millis(setup_.timeout_seconds);
+    while (stopped > 0 && impl_->store->add(kReadKey, 0) + impl_->store->add(kStoppedKey, 0) < setup_.world &&
+           std::chrono::steady_clock::now() < end)
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  } catch (const std::exception&) {  // the store's rank is gone too: nothing to tell
+  }
+}
+
 void ProcessGroup::fail(const std::string& what, const std::exception& e) const {
+  if (const std::string why = peer_failure(); !why.empty())
+    throw DistributedError(fmt::format("rank {} of {}: {} failed because {}", setup_.rank, setup_.world, what, why));
   throw DistributedError(fmt::format(
       "rank {} of {}: {} failed: {}; another rank has stopped, died or hung (see its output, timeout {:.0f} s); stop "
       "every rank and continue the run with: msol train --resume RUN_DIR",
@@ -148,6 +187,21 @@ void ProcessGroup::all_reduce(torch::Tensor& t, const char* what) const {
   } catch (const std::exception& e) {
     fail(fmt::format("the sum of {} over the ranks", what), e);
   }
+}
+
+std::vector<std::string> ProcessGroup::all_gather(const std::string& key, const std::string& mine) const {
+  std::vector<std::string> all;
+  const int64_t seq = gathers_++;
+  try {
+    impl_->store->set(fmt::format("{}/{}/{}", key, seq, setup_.rank), std::vector<uint8_t>(mine.begin(), mine.end()));
+    for (int r = 0; r < setup_.world; ++r) {
+      const std::vector<uint8_t> v = impl_->store->get(fmt::format("{}/{}/{}", key, seq, r));
+      all.emplace_back(v.begin(), v.end());
+    }
+  } catch (const std::exception& e) {
+    fail(fmt::format("gathering {}", key), e);
+  }
+  return all;
 }
 
 std::vector<std::string> ProcessGroup::gather(const std::string& key, const std::string& mine) const {
@@ -171,6 +225,31 @@ std::vector<std::string> ProcessGroup::gather(const std::string& key, const std:
   return all;
 }
 
+namespace {
+
+// A 6-bit fold of every parameter's bits (order-free: an XOR of 64-bit words), equal on ranks with equal parameters.
+int parameter_fold(const std::vector<torch::Tensor>& params) {
+  uint64_t x = 0;
+  for (const auto& p : params) {
+    const torch::Tensor c = p.detach().contiguous();
+    const auto* bytes = static_cast<const uint8_t*>(c.data_ptr());
+    const size_t n = size_t(c.numel()) * c.element_size();
+    size_t i = 0;
+    for (; i + 8 <= n; i += 8) {
+      uint64_t w;
+      std::memcpy(&w, bytes + i, 8);
+      x ^= w;
+    }
+    for (; i < n; ++i) x ^= uint64_t(bytes[i]) << (8 * (i % 8));
+  }
+  x ^= x >> 33;
+  x *= 0xff51afd7ed558ccdULL;
+  x ^= x >> 33;
+  return int(x & 63);
+}
+
+}  // namespace
+
 void all_reduce_gradients(const ProcessGroup& group, const std::vector<torch::Tensor>& params, double share) {
   torch::NoGradGuard no_grad;
   // Gradients are released, not zeroed, before each backward pass: a parameter this rank's rows did not reach
@@ -181,8 +260,18 @@ void all_reduce_gradients(const ProcessGroup& group, const std::vector<torch::Te
   for (const auto& p : params)
     if (p.grad().defined()) grads.push_back(p.grad().reshape({-1}));
   if (grads.empty()) return;
-  torch::Tensor flat = torch::cat(grads).mul_(share);
+  const float check = float(parameter_fold(params));
+  grads.push_back(torch::tensor({check, check * check}));
+  torch::Tensor flat = torch::cat(grads);
+  flat.narrow(0, 0, flat.numel() - 2).mul_(share);
   group.all_reduce(flat, "the gradients");
+  const float* sums = flat.data_ptr<float>() + flat.numel() - 2;
+  // Equal values, and only equal ones, have world x (sum of squares) = (sum)^2; exact in float32 (< 2^24).
+  if (double(group.world()) * double(sums[1]) != double(sums[0]) * double(sums[0]))
+    throw DistributedError(fmt::format("rank {} of {}: the ranks' parameters differ (checked with each gradient sum): "
+                                       "they have diverged (different machines' arithmetic, or a rank resumed from "
+                                       "another checkpoint); continue the run in one process, or from a checkpoint "
+                                       "on identical machines", group.rank(), group.world()));
   int64_t at = 0;
   for (const auto& p : params) {
     if (!p.grad().defined()) continue;

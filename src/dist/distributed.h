@@ -25,8 +25,8 @@ struct DistributedError : std::runtime_error {
 };
 
 // This process's place in a run across processes, as torchrun (WORLD_SIZE, RANK, MASTER_ADDR, MASTER_PORT)
-// or Slurm's srun (SLURM_PROCID, SLURM_STEP_NUM_TASKS or SLURM_NTASKS, the first host of SLURM_STEP_NODELIST
-// or SLURM_NODELIST, a port from SLURM_JOB_ID unless MASTER_PORT is set) describe it.
+// or Slurm's srun (SLURM_PROCID, SLURM_STEP_NUM_TASKS, the first host of SLURM_STEP_NODELIST or SLURM_NODELIST,
+// a port from SLURM_JOB_ID and SLURM_STEP_ID unless MASTER_PORT is set) describe it; a batch script's process is one.
 struct DistributedSetup {
   int rank = 0, world = 1;
   std::string master_addr;
@@ -66,9 +66,16 @@ class ProcessGroup {
   // Rank 0 gets every rank's bytes in rank order (its own first), through the store; the others get an empty
   // vector. `key` names the gather in errors.
   std::vector<std::string> gather(const std::string& key, const std::string& mine) const;
+  // Every rank gets every rank's bytes in rank order, through the store.
+  std::vector<std::string> all_gather(const std::string& key, const std::string& mine) const;
+  // This rank stops on an error of its own (`why`, one line; a non-empty --out or a failed write on rank 0): the
+  // other ranks learn why through the store, and the collectives are closed so that they stop waiting now and
+  // print it (not a lost-peer message). Waits, up to the timeout, until every other rank has read it or stopped.
+  void abandon(const std::string& why) noexcept;
 
  private:
   [[noreturn]] void fail(const std::string& what, const std::exception& e) const;
+  std::string peer_failure() const;  // why another rank abandoned the run, "" if none did
   struct Impl;
   DistributedSetup setup_;
   std::unique_ptr<Impl> impl_;
@@ -77,7 +84,9 @@ class ProcessGroup {
 
 // The MSOL learner's collectives, in terms of what it holds.
 // Sums every parameter's gradient over the ranks as one flat buffer, after scaling this rank's by `share` (its
-// rows / all rows, so that the sum is the gradient of the mean over all rows).
+// rows / all rows, so that the sum is the gradient of the mean over all rows). The same sum checks that the ranks'
+// parameters agree bitwise (a 6-bit fold of them, with its square, rides along): ranks that have diverged stop
+// with a DistributedError.
 void all_reduce_gradients(const ProcessGroup& group, const std::vector<torch::Tensor>& params, double share);
 // Every task's episode statistics from each rank's own tasks'.
 std::vector<envs::TaskEpisodeStats> reduce_task_stats(const ProcessGroup& group,

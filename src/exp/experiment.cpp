@@ -7,6 +7,7 @@
 #include <cmath>
 #include <fstream>
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -192,7 +193,18 @@ std::string show(const io::Value& v) {
   return std::visit([](const auto& x) { return fmt::format("{}", x); }, v);
 }
 
-RunState state_of(const fs::path& dir, const io::Config& planned) {
+// The run a directory's transfer started from (run.json, written by `msol train --from`), "" none.
+std::string started_from(const fs::path& dir) {
+  if (!fs::exists(dir / "run.json")) return {};
+  try {
+    return nlohmann::json::parse(io::read_file((dir / "run.json").string(), "the run record")).value("from", "");
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(fmt::format("{}: unreadable ({}); move the run away or use another --out",
+                                         (dir / "run.json").string(), e.what()));
+  }
+}
+
+RunState state_of(const fs::path& dir, const io::Config& planned, const fs::path& from) {
   if (!fs::exists(dir)) return RunState::NotStarted;
   if (!fs::exists(dir / "config.toml")) {
     if (fs::is_empty(dir)) return RunState::NotStarted;
@@ -210,6 +222,10 @@ RunState state_of(const fs::path& dir, const io::Config& planned) {
     throw std::runtime_error(fmt::format("{} was run with {} = {}, the plan has {}; use another --out (or the same "
                                          "--budget-scale as before)", dir.string(), key, show(existing.get(key)),
                                          show(planned.get(key))));
+  const std::string was = started_from(dir), plan = from.empty() ? "" : fs::absolute(from).lexically_normal().string();
+  if (fs::path(was).lexically_normal().string() != plan)
+    throw std::runtime_error(fmt::format("{} was started from {}, the plan starts it from {}; use another --out",
+                                         dir.string(), was.empty() ? "no run" : was, plan.empty() ? "no run" : plan));
   return fs::exists(dir / "summary.json") ? RunState::Finished : RunState::Interrupted;
 }
 
@@ -334,7 +350,7 @@ Plan make_plan(const Catalogue& catalogue, const std::vector<std::string>& names
     if (rc.run_train) r.train = budget(rc.train, envs::Phase::Train);
     if (rc.run_transfer) r.transfer = budget(rc.transfer, envs::Phase::Test);
     r.speed_key = speed_key(config, "");
-    r.state = state_of(r.dir, config);
+    r.state = state_of(r.dir, config, dep >= 0 ? plan.runs[size_t(dep)].dir : fs::path());
     plan.runs.push_back(std::move(r));
     return int(plan.runs.size()) - 1;
   };
@@ -345,9 +361,11 @@ Plan make_plan(const Catalogue& catalogue, const std::vector<std::string>& names
 }
 
 void refresh_states(Plan& plan) {
-  for (auto& r : plan.runs)
-    if (fs::exists(r.dir / "summary.json")) r.state = RunState::Finished;
-    else if (fs::exists(r.dir / "config.toml")) r.state = RunState::Interrupted;
+  for (auto& r : plan.runs) {
+    io::Config planned(train::run_config_schema());
+    planned.merge_string(r.config_toml, r.config_file.string());
+    r.state = state_of(r.dir, planned, r.depends_on >= 0 ? plan.runs[size_t(r.depends_on)].dir : fs::path());
+  }
 }
 
 void write_planned_configs(const Plan& plan) {

@@ -98,10 +98,11 @@ struct Plan {
 
 // Plans `names` ("all" for every experiment). Resolves and validates every run's config (a config error names
 // the run and the key), reads each directory's state, and refuses a directory whose config differs from the
-// planned one (naming the first differing key). Writes nothing.
+// planned one (naming the first differing key) or that started from another run than the planned `from`. Writes
+// nothing.
 Plan make_plan(const Catalogue& catalogue, const std::vector<std::string>& names, const PlanOptions& options);
-// Re-reads each run's state from its directory (a launch that waited, or a re-submission, may find runs finished
-// or started since planning). The configs were checked by make_plan.
+// Re-reads each run's state from its directory with make_plan's checks, under OUT/.lock (a launch that waited, or
+// a re-submission, may find runs finished or started since planning, by another launch with other options).
 void refresh_states(Plan& plan);
 // Writes each run's resolved config to its config_file (the launcher runs from these).
 void write_planned_configs(const Plan& plan);

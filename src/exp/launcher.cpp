@@ -3,7 +3,6 @@
 
 #include <fcntl.h>
 #include <signal.h>
-#include <sys/file.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -12,7 +11,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <csignal>
 #include <cstring>
 #include <fstream>
 #include <functional>
@@ -20,33 +18,15 @@
 #include <sstream>
 #include <thread>
 
+#include "exp/locks.h"
 #include "exp/slurm.h"
 #include "exp/status.h"
 #include "io/progress.h"
+#include "io/signals.h"
 
 namespace msol::exp {
 namespace fs = std::filesystem;
 namespace {
-
-volatile std::sig_atomic_t g_stop_signal = 0;
-void on_stop(int sig) { g_stop_signal = sig; }
-
-// SIGINT and SIGTERM set g_stop_signal while alive; the previous handlers come back afterwards.
-struct StopHandlers {
-  struct sigaction old_int {}, old_term {};
-  StopHandlers() {
-    g_stop_signal = 0;
-    struct sigaction sa {};
-    sa.sa_handler = on_stop;
-    sigemptyset(&sa.sa_mask);
-    sigaction(SIGINT, &sa, &old_int);
-    sigaction(SIGTERM, &sa, &old_term);
-  }
-  ~StopHandlers() {
-    sigaction(SIGINT, &old_int, nullptr);
-    sigaction(SIGTERM, &old_term, nullptr);
-  }
-};
 
 int64_t done_frames(const PlannedRun& r) {
   if (r.state == RunState::Finished) return r.frames();
@@ -57,37 +37,6 @@ int64_t done_frames(const PlannedRun& r) {
     return (r.train ? r.train->frames() : 0) + p.frames_per_task * r.transfer->tasks;
   return 0;
 }
-
-// Holds OUT/.lock for the launch. The descriptor is inherited by the children, so the lock lasts until the last
-// of them has exited: a re-launch after a crash waits for runs that are still writing their checkpoints.
-class OutputLock {
- public:
-  explicit OutputLock(const fs::path& out, std::FILE* log) {
-    fs::create_directories(out);
-    const fs::path file = out / ".lock";
-    fd_ = open(file.c_str(), O_RDWR | O_CREAT, 0644);
-    if (fd_ < 0) throw std::runtime_error(fmt::format("{}: cannot be opened: {}", file.string(), std::strerror(errno)));
-    bool told = false;
-    for (int waited = 0; flock(fd_, LOCK_EX | LOCK_NB) != 0; ++waited) {
-      if (waited >= 1200) {
-        close(fd_);
-        throw std::runtime_error(fmt::format("{} is in use by another msol experiment (or its runs are still running); "
-                                             "wait for it or use another --out", out.string()));
-      }
-      if (!told) {
-        std::fprintf(log, "msol experiment: waiting for the runs of another launch in %s to stop...\n", out.c_str());
-        told = true;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    }
-  }
-  ~OutputLock() { close(fd_); }
-  OutputLock(const OutputLock&) = delete;
-  OutputLock& operator=(const OutputLock&) = delete;
-
- private:
-  int fd_ = -1;
-};
 
 }  // namespace
 
@@ -103,12 +52,17 @@ std::vector<std::string> train_args(const PlannedRun& r, const fs::path& from_di
   return a;
 }
 
-pid_t spawn_run(const std::vector<std::string>& args, const fs::path& log, bool die_with_parent) {
+pid_t spawn_run(const std::vector<std::string>& args, const fs::path& log, bool die_with_parent, bool own_group) {
   const pid_t parent = getpid();
   const pid_t pid = fork();
   if (pid < 0) throw std::runtime_error(fmt::format("fork failed: {}", std::strerror(errno)));
-  if (pid > 0) return pid;
-  // Child: die with the launcher (SIGTERM lets the run write its checkpoint), one thread, output to the log.
+  if (pid > 0) {
+    if (own_group) setpgid(pid, pid);  // both sides: whichever runs first, the group exists before a signal
+    return pid;
+  }
+  // Child: its own process group (a Ctrl-C on the terminal reaches the launcher alone, which stops the runs), die
+  // with the launcher (SIGTERM lets the run write its checkpoint), one thread, output to the log.
+  if (own_group) setpgid(0, 0);
   if (die_with_parent) {
     prctl(PR_SET_PDEATHSIG, SIGTERM);
     if (getppid() != parent) _exit(143);
@@ -224,6 +178,8 @@ namespace {
 
 // The launch's runs while it goes: which wait, run, are done, failed, or cannot run (their dependency failed),
 // the children running them, and the lines it prints between progress updates.
+using Note = std::function<void(const std::string&)>;
+
 class RunPool {
  public:
   enum class Slot { Waiting, Running, Done, Failed, Blocked };
@@ -244,7 +200,7 @@ class RunPool {
   bool idle() const { return running_.empty(); }
 
   // Every child is asked to stop at its next update (each writes a checkpoint).
-  void stop(int signal, const std::function<void(const std::string&)>& note) {
+  void stop(int signal, const Note& note) {
     stopping_ = true;
     result_.signal = signal;
     note(fmt::format("msol experiment: signal {}: stopping {} running run(s) at their next update", signal,
@@ -254,22 +210,56 @@ class RunPool {
   bool stopping() const { return stopping_; }
 
   // Starts runs whose dependency has finished, in plan order, while there are free jobs.
-  void start_ready() {
+  void start_ready(const Note& note) {
     while (!stopping_ && int(running_.size()) < options_.jobs) {
       const size_t next = next_ready();
       if (next == slot_.size()) return;
       PlannedRun& r = plan_.runs[next];
+      // The run's lock, inherited by its `msol train`: a Slurm element or a process started by hand that runs it
+      // already keeps this launch out of its directory.
+      std::optional<FileLock> lock = FileLock::try_take(run_lock_file(r.dir), holder_text("msol train of " + r.label()), true);
+      if (!lock) {
+        fail(next, fmt::format("{}: is being run by another process ({}); wait for it to end, then launch again",
+                               r.label(), lock_holder(run_lock_file(r.dir))), note);
+        continue;
+      }
       if (r.state == RunState::NotStarted && fs::exists(r.dir) && fs::is_empty(r.dir)) fs::remove(r.dir);
       const fs::path from = r.depends_on >= 0 ? plan_.runs[size_t(r.depends_on)].dir : fs::path();
-      const pid_t pid = spawn_run(train_args(r, from, options_.msol_binary), log_file(plan_, r), true);
+      const pid_t pid = spawn_run(train_args(r, from, options_.msol_binary), log_file(plan_, r), true, true);
+      lock->release();  // the child holds it now
       running_[pid] = next;
-      record_status(plan_, r, {"running", "", this_host(), int64_t(pid), ""});
       slot_[next] = Slot::Running;
+      record_status(plan_, r, {"running", "", this_host(), int64_t(pid), "", process_start_time(pid)});
+    }
+  }
+
+  // After an error of the launch itself: every child is stopped (SIGTERM: each writes a checkpoint) and waited
+  // for, so that none runs on unsupervised, and recorded interrupted.
+  void abandon() noexcept {
+    stopping_ = true;
+    for (const auto& [pid, i] : running_) kill(pid, SIGTERM);
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (!running_.empty()) {
+      int status = 0;
+      const pid_t pid = waitpid(-1, &status, WNOHANG);
+      if (pid > 0 && running_.count(pid)) {
+        const size_t i = running_.at(pid);
+        running_.erase(pid);
+        try {
+          record_status(plan_, plan_.runs[i], {"interrupted", "", this_host(), 0, exit_text(status), 0});
+        } catch (const std::exception&) {  // the error being handled may be this very write
+        }
+        continue;
+      }
+      if (pid < 0 && errno == ECHILD) break;
+      if (std::chrono::steady_clock::now() > deadline)
+        for (const auto& [p, i] : running_) kill(p, SIGKILL);
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
   }
 
   // A child that ended: finished (with its summary), interrupted by the launch's stop, or failed.
-  bool reap(pid_t pid, int status, const std::function<void(const std::string&)>& note) {
+  bool reap(pid_t pid, int status, const Note& note) {
     if (!running_.count(pid)) return false;
     const size_t i = running_.at(pid);
     running_.erase(pid);
@@ -279,20 +269,15 @@ class RunPool {
       slot_[i] = Slot::Done;
       ++result_.finished;
       ++finished_;
-      record_status(plan_, r, {"finished", "", this_host(), 0, ""});
+      record_status(plan_, r, {"finished", "", this_host(), 0, "", 0});
       note(fmt::format("msol experiment: {} finished ({}/{} runs)", r.label(), finished_, slot_.size()));
     } else if (stopping_) {
       r.state = fs::exists(r.dir / "config.toml") ? RunState::Interrupted : RunState::NotStarted;
       slot_[i] = Slot::Blocked;
-      record_status(plan_, r, {"interrupted", "", this_host(), 0, exit_text(status)});
+      record_status(plan_, r, {"interrupted", "", this_host(), 0, exit_text(status), 0});
     } else {
-      slot_[i] = Slot::Failed;
-      ++result_.failed;
-      const std::string why = fmt::format("{}: {}: {} (log: {})", r.label(), exit_text(status),
-                                          last_line(log_file(plan_, r)), log_file(plan_, r).string());
-      result_.failures.push_back(why);
-      record_status(plan_, r, {"failed", "", this_host(), 0, why});
-      note("msol experiment: failed: " + why);
+      fail(i, fmt::format("{}: {}: {} (log: {})", r.label(), exit_text(status), last_line(log_file(plan_, r)),
+                          log_file(plan_, r).string()), note);
     }
     return true;
   }
@@ -311,6 +296,14 @@ class RunPool {
   }
 
  private:
+  void fail(size_t i, const std::string& why, const Note& note) {
+    slot_[i] = Slot::Failed;
+    ++result_.failed;
+    result_.failures.push_back(why);
+    record_status(plan_, plan_.runs[i], {"failed", "", this_host(), 0, why, 0});
+    note("msol experiment: failed: " + why);
+  }
+
   // The first waiting run whose dependency is done; a run whose dependency failed is blocked on the way.
   size_t next_ready() {
     for (size_t i = 0; i < slot_.size(); ++i) {
@@ -337,25 +330,13 @@ class RunPool {
 
 }  // namespace
 
-LaunchResult launch(Plan& plan, const LaunchOptions& options) {
-  const OutputLock lock(plan.options.out, options.out);
-  // Runs of a Slurm submission into the same folder (the local launch's own runs are kept apart by the lock).
-  if (const auto queue = slurm_queue()) refuse_live_runs(live_runs(plan, queue), "launch again");
-  refresh_states(plan);  // runs of an earlier launch may have ended while this one waited for the lock
-  write_planned_configs(plan);
-  fs::create_directories(plan.options.out / "logs");
-  RunPool pool(plan, options);
-  StopHandlers handlers;
-  io::Progress progress("experiment", double(pool.frames_to_run()), options.out,
-                        io::ProgressOptions{options.quiet ? io::ProgressMode::Plain : io::ProgressMode::Auto, {}, 0});
-  const auto note = [&](const std::string& line) {
-    if (progress.live()) std::fprintf(options.out, "\r\033[K");
-    std::fprintf(options.out, "%s\n", line.c_str());
-    std::fflush(options.out);
-  };
+namespace {
+
+// Starts, reaps and stops the pool's children until every run has ended or the launch was stopped.
+void supervise(RunPool& pool, io::Progress& progress, const io::StopSignals& signals, const Note& note) {
   for (;;) {
-    if (g_stop_signal && !pool.stopping()) pool.stop(int(g_stop_signal), note);
-    pool.start_ready();
+    if (signals.pending() && !pool.stopping()) pool.stop(signals.pending(), note);
+    pool.start_ready(note);
     if (pool.idle()) break;
     int status = 0;
     const pid_t pid = waitpid(-1, &status, WNOHANG);
@@ -363,6 +344,34 @@ LaunchResult launch(Plan& plan, const LaunchOptions& options) {
     if (pid < 0 && errno == ECHILD) break;
     pool.update(progress);
     std::this_thread::sleep_for(std::chrono::milliseconds(250));
+  }
+}
+
+}  // namespace
+
+LaunchResult launch(Plan& plan, const LaunchOptions& options) {
+  // Inherited by the children: a re-launch after a crash waits for runs that are still writing their checkpoints.
+  const FileLock lock = FileLock::take(output_lock_file(plan.options.out), holder_text("msol experiment (local launch)"),
+                                       true, 120.0, options.out, "wait for it or use another --out");
+  // Runs of a Slurm submission into the same folder (the local launch's own runs are kept apart by the lock).
+  if (const auto queue = slurm_queue()) refuse_live_runs(live_runs(plan, queue), "launch again");
+  refresh_states(plan);  // runs of an earlier launch may have ended (or started) while this one waited for the lock
+  write_planned_configs(plan);
+  fs::create_directories(plan.options.out / "logs");
+  RunPool pool(plan, options);
+  const io::StopSignals signals;  // a second Ctrl-C ends the launch at once (and its runs, through PDEATHSIG)
+  io::Progress progress("experiment", double(pool.frames_to_run()), options.out,
+                        io::ProgressOptions{options.quiet ? io::ProgressMode::Plain : io::ProgressMode::Auto, {}, 0});
+  const Note note = [&](const std::string& line) {
+    if (progress.live()) std::fprintf(options.out, "\r\033[K");
+    std::fprintf(options.out, "%s\n", line.c_str());
+    std::fflush(options.out);
+  };
+  try {
+    supervise(pool, progress, signals, note);
+  } catch (...) {
+    pool.abandon();
+    throw;
   }
   const LaunchResult result = pool.result();
   if (!result.signal) progress.finish();

@@ -33,8 +33,10 @@ struct LaunchResult {
 std::vector<std::string> train_args(const PlannedRun& run, const std::filesystem::path& from_dir,
                                     const std::filesystem::path& msol_binary);
 // Forks and execs `args` with stdout and stderr appended to `log`, stdin from /dev/null and one thread
-// (OMP/OpenBLAS). With die_with_parent, the child gets SIGTERM when the caller dies.
-pid_t spawn_run(const std::vector<std::string>& args, const std::filesystem::path& log, bool die_with_parent);
+// (OMP/OpenBLAS). With die_with_parent, the child gets SIGTERM when the caller dies; with own_group it leads a
+// process group of its own, so that a terminal's Ctrl-C reaches the caller only (the caller stops it).
+pid_t spawn_run(const std::vector<std::string>& args, const std::filesystem::path& log, bool die_with_parent,
+                bool own_group);
 // In a forked child: stdin from /dev/null, then execvp(args); on failure one line on stderr and _exit(127).
 [[noreturn]] void exec_child(const std::vector<std::string>& args);
 // "exit N" or "killed by signal N" of a waitpid status.

@@ -1,24 +1,22 @@
 // Slurm submission, array elements and the queue; see slurm.h.
 #include "exp/slurm.h"
 
-#include <fcntl.h>
-#include <signal.h>
-#include <sys/file.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <fmt/format.h>
 
 #include <cerrno>
-#include <csignal>
 #include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "exp/launcher.h"
+#include "exp/locks.h"
 #include "exp/status.h"
 #include "io/fs.h"
+#include "io/signals.h"
 
 namespace msol::exp {
 namespace fs = std::filesystem;
@@ -93,30 +91,13 @@ std::string common_directives(const SlurmOptions& o) {
   return s;
 }
 
-// The next free submission folder OUT/slurm/<n>.
-fs::path next_submission_dir(const fs::path& out) {
+// A new submission folder OUT/slurm/<n>, created here (an exclusive mkdir: two submissions never share one).
+fs::path new_submission_dir(const fs::path& out) {
+  fs::create_directories(out / "slurm");
   for (int n = 1;; ++n) {
     const fs::path d = out / "slurm" / std::to_string(n);
-    if (!fs::exists(d)) return d;
+    if (fs::create_directory(d)) return d;
   }
-}
-
-// A local launch holds OUT/.lock while it (or its children) run.
-bool local_launch_running(const fs::path& out) {
-  const fs::path file = out / ".lock";
-  if (!fs::exists(file)) return false;
-  const int fd = open(file.c_str(), O_RDWR);
-  if (fd < 0) return false;
-  const bool held = flock(fd, LOCK_EX | LOCK_NB) != 0;
-  close(fd);
-  return held;
-}
-
-volatile std::sig_atomic_t g_child = 0;
-volatile std::sig_atomic_t g_signal = 0;
-void forward_signal(int sig) {
-  g_signal = sig;
-  if (g_child > 0) kill(pid_t(g_child), sig);
 }
 
 }  // namespace
@@ -185,7 +166,7 @@ std::string submit_level(Plan& plan, const SlurmOptions& o, SlurmSubmission& sub
   if (!previous.empty()) extra.push_back("--dependency=afterany:" + previous);
   const std::string job = sbatch(o, extra, script);
   for (size_t k = 0; k < members.size(); ++k)
-    record_status(plan, plan.runs[members[k]], {"queued", fmt::format("{}_{}", job, k), "", 0, ""});
+    record_status(plan, plan.runs[members[k]], {"queued", fmt::format("{}_{}", job, k), "", 0, "", 0});
   sub.array_jobs.push_back(job);
   sub.array_sizes.push_back(int(members.size()));
   sub.submitted += int(members.size());
@@ -215,17 +196,17 @@ void submit_aggregation(const Plan& plan, const SlurmOptions& o, SlurmSubmission
 
 SlurmSubmission submit_slurm(Plan& plan, const SlurmOptions& o) {
   const fs::path out = plan.options.out;
-  if (local_launch_running(out))
-    throw std::runtime_error(fmt::format("a local `msol experiment` (or its runs) is running in {}; wait for it to "
-                                         "stop, or submit with another --out", out.string()));
+  // Held until every element is recorded queued: a second submission waits, then finds them and refuses. A local
+  // launch holds it while its runs run.
+  const FileLock lock = FileLock::take(output_lock_file(out), holder_text("msol experiment --launcher slurm"), false,
+                                       30.0, o.out, "wait for it to stop, or submit with another --out");
   refresh_states(plan);
   refuse_live_runs(live_runs(plan, slurm_queue()), "submit again");
   write_planned_configs(plan);
   fs::create_directories(out / "logs" / "slurm");
 
   SlurmSubmission sub;
-  sub.dir = next_submission_dir(out);
-  fs::create_directories(sub.dir);
+  sub.dir = new_submission_dir(out);
   int levels = 0;
   const std::vector<int> level = submission_levels(plan, sub, levels);
   try {
@@ -242,6 +223,41 @@ SlurmSubmission submit_slurm(Plan& plan, const SlurmOptions& o) {
   }
   return sub;
 }
+
+namespace {
+
+struct ElementRecord {
+  fs::path file;
+  std::string job;
+};
+
+// Runs `msol train` as the element's child and records how it ended; returns its wait status. Slurm signals the
+// element on scancel, preemption and the time limit: every signal is passed on (the run writes its checkpoint;
+// a second signal stops it at once) and the element itself stays to record the end.
+int run_and_record(const std::vector<std::string>& args, const fs::path& dir, const fs::path& log,
+                   const ElementRecord& record) {
+  io::StopSignals signals(io::StopSignalOptions{false});
+  const pid_t pid = spawn_run(args, log, true, false);  // Slurm's process tracking may follow the process group
+  signals.forward_to(pid);
+  record_status(record.file, {"running", record.job, this_host(), int64_t(getpid()), "", process_start_time(getpid())});
+  int st = 0;
+  while (waitpid(pid, &st, 0) < 0 && errno == EINTR) {
+  }
+  signals.forward_to(0);
+  const bool ok = WIFEXITED(st) && WEXITSTATUS(st) == 0 && fs::exists(dir / "summary.json");
+  const bool stopped = signals.pending() != 0 || (WIFEXITED(st) && WEXITSTATUS(st) > 128) || WIFSIGNALED(st);
+  if (ok) {
+    record_status(record.file, {"finished", record.job, this_host(), 0, "", 0});
+  } else if (stopped && fs::exists(dir / "config.toml")) {
+    record_status(record.file, {"interrupted", record.job, this_host(), 0, exit_text(st), 0});
+  } else {
+    record_status(record.file, {"failed", record.job, this_host(), 0,
+                                fmt::format("{}: {} (log: {})", exit_text(st), last_line(log), log.string()), 0});
+  }
+  return st;
+}
+
+}  // namespace
 
 int run_element(const fs::path& manifest_file, int index) {
   if (index < 0) {
@@ -272,48 +288,33 @@ int run_element(const fs::path& manifest_file, int index) {
   if (const char* a = std::getenv("SLURM_ARRAY_JOB_ID"); a && *a) job = fmt::format("{}_{}", a, index);
   if (fs::exists(run.dir / "summary.json")) {
     std::printf("msol experiment element: %s already finished\n", label.c_str());
-    record_status(status, {"finished", job, this_host(), 0, ""});
+    record_status(status, {"finished", job, this_host(), 0, "", 0});
     return 0;
   }
   if (!from.empty() && !fs::exists(from / "summary.json")) {
     const std::string why = fmt::format("its dependency {} did not finish; submit the experiment again once it has",
                                         e.value("from_label", from.string()));
     std::fprintf(stderr, "msol experiment element: %s: %s\n", label.c_str(), why.c_str());
-    record_status(status, {"failed", job, this_host(), 0, why});
+    record_status(status, {"failed", job, this_host(), 0, why, 0});
+    return 1;
+  }
+  // The run's lock, inherited by its `msol train`: an element submitted again by hand while this run still runs (or
+  // a local launch's run) keeps out of its directory and leaves its status record to the process that runs it.
+  std::optional<FileLock> lock = FileLock::try_take(run_lock_file(run.dir), holder_text("Slurm element " + job), true);
+  if (!lock) {
+    std::fprintf(stderr, "msol experiment element: %s is being run by another process (%s); not starting it again\n",
+                 label.c_str(), lock_holder(run_lock_file(run.dir)).c_str());
     return 1;
   }
   if (fs::exists(run.dir) && fs::is_empty(run.dir)) fs::remove(run.dir);
-  const std::vector<std::string> args =
-      train_args(run, from, manifest.value("msol", std::string("/proc/self/exe")));
+  const std::vector<std::string> args = train_args(run, from, manifest.value("msol", std::string("/proc/self/exe")));
   std::printf("msol experiment element %d: %s (%s)\n", index, label.c_str(),
               args.size() > 2 && args[2] == "--resume" ? "resuming" : "starting");
   std::fflush(stdout);
   fs::create_directories(log.parent_path());
-  // Slurm signals the element on scancel, preemption and the time limit: pass it on, so that the run writes its
-  // checkpoint, and record how it ended.
-  struct sigaction sa {};
-  sa.sa_handler = forward_signal;
-  sigemptyset(&sa.sa_mask);
-  sigaction(SIGTERM, &sa, nullptr);
-  sigaction(SIGINT, &sa, nullptr);
-  const pid_t pid = spawn_run(args, log, true);
-  g_child = pid;
-  record_status(status, {"running", job, this_host(), int64_t(getpid()), ""});
-  int st = 0;
-  while (waitpid(pid, &st, 0) < 0 && errno == EINTR) {
-  }
-  g_child = 0;
-  const bool ok = WIFEXITED(st) && WEXITSTATUS(st) == 0 && fs::exists(run.dir / "summary.json");
-  const bool stopped = g_signal != 0 || (WIFEXITED(st) && WEXITSTATUS(st) > 128) || WIFSIGNALED(st);
-  if (ok) {
-    record_status(status, {"finished", job, this_host(), 0, ""});
-  } else if (stopped && fs::exists(run.dir / "config.toml")) {
-    record_status(status, {"interrupted", job, this_host(), 0, exit_text(st)});
-  } else {
-    record_status(status, {"failed", job, this_host(), 0,
-                           fmt::format("{}: {} (log: {})", exit_text(st), last_line(log), log.string())});
-  }
-  std::printf("msol experiment element %d: %s: %s\n", index, label.c_str(), ok ? "finished" : exit_text(st).c_str());
+  const int st = run_and_record(args, run.dir, log, {status, job});
+  std::printf("msol experiment element %d: %s: %s\n", index, label.c_str(),
+              WIFEXITED(st) && WEXITSTATUS(st) == 0 ? "finished" : exit_text(st).c_str());
   return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
 }
 

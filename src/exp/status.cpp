@@ -8,6 +8,7 @@
 
 #include <cerrno>
 #include <fstream>
+#include <sstream>
 #include <nlohmann/json.hpp>
 
 #include "exp/launcher.h"
@@ -21,7 +22,8 @@ fs::path status_file(const Plan& plan, const PlannedRun& run) {
 }
 
 void record_status(const fs::path& file, const StatusRecord& r) {
-  const nlohmann::json j = {{"state", r.state}, {"job", r.job}, {"host", r.host}, {"pid", r.pid}, {"detail", r.detail}};
+  nlohmann::json j = {{"state", r.state}, {"job", r.job}, {"host", r.host}, {"pid", r.pid}, {"detail", r.detail}};
+  if (r.started) j["started"] = r.started;
   fs::create_directories(file.parent_path());
   io::write_file_atomic(file.string(), j.dump() + "\n");
 }
@@ -41,6 +43,7 @@ std::optional<StatusRecord> read_status(const fs::path& file) {
     r.host = j.value("host", "");
     r.pid = j.value("pid", int64_t(0));
     r.detail = j.value("detail", "");
+    r.started = j.value("started", int64_t(0));
     return r;
   } catch (const nlohmann::json::exception&) {
     return std::nullopt;
@@ -51,6 +54,20 @@ std::string this_host() {
   char name[256] = {};
   if (gethostname(name, sizeof name - 1) != 0) return "localhost";
   return name;
+}
+
+int64_t process_start_time(pid_t pid) {
+  std::ifstream f(fmt::format("/proc/{}/stat", pid));
+  std::string stat;
+  if (!f || !std::getline(f, stat)) return 0;
+  // "pid (comm) state ppid ...": comm may hold spaces and parentheses; the fields after the last ')' are plain.
+  const auto close = stat.rfind(')');
+  if (close == std::string::npos) return 0;
+  std::istringstream fields(stat.substr(close + 1));
+  std::string field;
+  for (int i = 3; i <= 22 && fields >> field; ++i)
+    if (i == 22) return std::atoll(field.c_str());
+  return 0;
 }
 
 const char* run_status_name(RunStatus s) {
@@ -77,7 +94,10 @@ std::optional<bool> alive(const StatusRecord& r, const std::optional<std::map<st
     *queue_state = it->second;
     return true;
   }
-  if (r.pid > 0 && r.host == this_host()) return kill(pid_t(r.pid), 0) == 0 || errno == EPERM;
+  if (r.pid > 0 && r.host == this_host()) {
+    if (r.started) return process_start_time(pid_t(r.pid)) == r.started;  // not a pid reused since
+    return kill(pid_t(r.pid), 0) == 0 || errno == EPERM;
+  }
   return std::nullopt;
 }
 

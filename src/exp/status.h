@@ -4,6 +4,8 @@
 // scheduler's queue.
 #pragma once
 
+#include <sys/types.h>
+
 #include <cstdint>
 #include <filesystem>
 #include <map>
@@ -21,6 +23,8 @@ struct StatusRecord {
   std::string host;    // where it runs or ran
   int64_t pid = 0;     // the process that runs it (local), 0 if none
   std::string detail;  // how it ended: "exit 1: <last log line> (log: ...)"
+  int64_t started = 0; // the process's start time (clock ticks after boot, /proc/PID/stat), 0 unknown: a pid
+                       // reused by another process since is not the run's
 };
 
 std::filesystem::path status_file(const Plan& plan, const PlannedRun& run);
@@ -28,6 +32,8 @@ void record_status(const std::filesystem::path& file, const StatusRecord& record
 void record_status(const Plan& plan, const PlannedRun& run, const StatusRecord& record);
 std::optional<StatusRecord> read_status(const std::filesystem::path& file);  // nullopt: none, or unreadable
 std::string this_host();
+// A live process's start time in clock ticks after boot (field 22 of /proc/PID/stat), 0 if it is not alive here.
+int64_t process_start_time(pid_t pid);
 
 enum class RunStatus { NotStarted, Queued, Running, Interrupted, Failed, Finished };
 const char* run_status_name(RunStatus s);

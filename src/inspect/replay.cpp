@@ -32,6 +32,20 @@ std::string phase_checkpoint(const fs::path& run, const std::string& phase) {
   return periodic.empty() ? std::string() : periodic.back();
 }
 
+// What a run's checkpoints folder holds, for a message: its files, or that there are none.
+std::string what_exists(const fs::path& run) {
+  const fs::path dir = run / "checkpoints";
+  std::vector<std::string> names;
+  if (fs::is_directory(dir))
+    for (const auto& e : fs::directory_iterator(dir))
+      if (e.path().extension() == ".ckpt") names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  if (names.empty()) return "it has no checkpoint at all yet (stopped before its first one?)";
+  const bool other = std::any_of(names.begin(), names.end(), [](const std::string& n) { return n.rfind("train", 0) == 0; });
+  return fmt::format("checkpoints/ holds {}{}", fmt::join(names, ", "),
+                     other ? " (--phase train watches the training phase)" : " (--phase test watches the transfer)");
+}
+
 }  // namespace
 
 struct Replay::Impl {
@@ -82,9 +96,9 @@ Replay::Replay(const ReplayOptions& o) : impl_(std::make_unique<Impl>()) {
   r.phase = !o.phase.empty() ? o.phase : !phase_checkpoint(run, "train").empty() ? "train" : "test";
   r.checkpoint = phase_checkpoint(run, r.phase);
   if (r.checkpoint.empty())
-    throw std::invalid_argument(fmt::format("run '{}' has no {} checkpoint (checkpoints/{}-final.ckpt)", o.run_dir,
-                                            r.phase == "train" ? "training" : "transfer",
-                                            r.phase == "train" ? "train" : "transfer"));
+    throw std::invalid_argument(fmt::format("run '{}' has no {} checkpoint (checkpoints/{}-final.ckpt, or a periodic "
+                                            "one); {}", o.run_dir, r.phase == "train" ? "training" : "transfer",
+                                            r.phase == "train" ? "train" : "transfer", what_exists(run)));
 
   r.family_name = rc.env.family;
   r.family = envs::make_family(rc.env.family, rc.env.family_settings);

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "io/config.h"
+#include "io/signals.h"
 
 namespace msol::train {
 
@@ -54,20 +55,9 @@ struct RunStopped : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-// While alive (run() holds one), SIGINT and SIGTERM ask the running phase to stop after its current update;
-// the previous handlers are restored on destruction.
-class StopSignals {
- public:
-  StopSignals();
-  ~StopSignals();
-  StopSignals(const StopSignals&) = delete;
-  StopSignals& operator=(const StopSignals&) = delete;
-  int pending() const;  // the signal number, or 0
-
- private:
-  void (*previous_int_)(int) = nullptr;
-  void (*previous_term_)(int) = nullptr;
-};
+// While alive (run() holds one), SIGINT and SIGTERM ask the running phase to stop after its current update, and a
+// second signal stops the process at once; the previous actions are restored whole on destruction (io/signals.h).
+using StopSignals = io::StopSignals;
 
 struct PhaseSummary {
   double final_eval_return = 0.0;

@@ -5,7 +5,6 @@
 
 #include <fmt/format.h>
 
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <csignal>
@@ -19,6 +18,7 @@
 #include "io/checkpoint_file.h"
 #include "io/metrics.h"
 #include "io/progress.h"
+#include "io/signals.h"
 #include "io/tensorboard.h"
 #include "models/gemm.h"
 #include "models/simd.h"
@@ -31,9 +31,6 @@ namespace msol::train {
 namespace fs = std::filesystem;
 namespace {
 using namespace loop;
-
-std::atomic<int> g_stop_signal{0};
-extern "C" void on_stop_signal(int sig) { g_stop_signal.store(sig); }
 
 // One run: the method, its start, the directory and the phases.
 class Run {
@@ -71,6 +68,7 @@ class Run {
   void poison_model();
   PhasePlan plan_of(const std::string& phase) const;
   void write_summary(const nlohmann::json& extra) const;
+  RunSummary finish_from_checkpoint();
 
   const io::Config& config_;
   RunConfig rc_;
@@ -133,6 +131,7 @@ RunSummary Run::execute() {
   method_->check_from(!from_.empty());
   if (options_.resume) resume_ = find_resume_point(dir_.path(), rc_);
   start_networks();
+  if (resume_.finished) return finish_from_checkpoint();
 
   int64_t resumed_step = 0;
   std::string restarted_phase;  // the phase a resume starts from its first update
@@ -156,6 +155,15 @@ RunSummary Run::execute() {
     if (!resuming_transfer) method_->before_transfer();
     summary_.transfer = run_phase(plan_of("transfer"), resume_.of("transfer"));
   }
+  write_summary(method_->summary_extra(summary_));
+  return summary_;
+}
+
+// A run killed between its last phase's final checkpoint and summary.json: the phases' summaries are in the
+// checkpoint and the networks loaded from it are the final ones, so the summary is the one the run would have written.
+RunSummary Run::finish_from_checkpoint() {
+  if (phases_.contains("train")) summary_.train = phase_summary_from_json(phases_.at("train"));
+  if (phases_.contains("transfer")) summary_.transfer = phase_summary_from_json(phases_.at("transfer"));
   write_summary(method_->summary_extra(summary_));
   return summary_;
 }
@@ -314,8 +322,8 @@ void Run::after_update(const PhasePlan& plan, ActivePhase& p, int64_t done) {
   const bool caller_stops =
       options_.on_progress && !options_.on_progress({plan.name, done, p.updates, frames, p.updates * p.per_update,
                                                      recent_return(p.learner->engine()), p.loop.last_eval, fps});
-  int signal =
-      g_stop_signal.load() ? g_stop_signal.load() : (updates_here_ == stop_after_ || caller_stops ? SIGTERM : 0);
+  int signal = io::pending_stop_signal() ? io::pending_stop_signal()
+                                        : (updates_here_ == stop_after_ || caller_stops ? SIGTERM : 0);
   if (options_.group) {
     // Every rank stops after the same update, whichever of them the signal reached.
     torch::Tensor any = torch::full({1}, signal ? 1.0 : 0.0, torch::kFloat64);
@@ -339,19 +347,6 @@ void Run::after_update(const PhasePlan& plan, ActivePhase& p, int64_t done) {
 }
 
 }  // namespace
-
-StopSignals::StopSignals() {
-  g_stop_signal.store(0);
-  previous_int_ = std::signal(SIGINT, on_stop_signal);
-  previous_term_ = std::signal(SIGTERM, on_stop_signal);
-}
-
-StopSignals::~StopSignals() {
-  std::signal(SIGINT, previous_int_ == SIG_ERR ? SIG_DFL : previous_int_);
-  std::signal(SIGTERM, previous_term_ == SIG_ERR ? SIG_DFL : previous_term_);
-}
-
-int StopSignals::pending() const { return g_stop_signal.load(); }
 
 RunSummary run(const io::Config& config, const RunOptions& options) {
   const StopSignals stop;

@@ -22,9 +22,15 @@ ResumePoint find_resume_point(const fs::path& dir, const RunConfig& rc) {
   const fs::path ck = dir / "checkpoints";
   if (!fs::exists(dir / "config.toml"))
     throw std::runtime_error(fmt::format("--resume {}: not a run directory (no config.toml)", dir.string()));
-  if (fs::exists(ck / "transfer-final.ckpt") || (!rc.run_transfer && fs::exists(ck / "train-final.ckpt")))
+  if (fs::exists(dir / "summary.json"))
     throw std::runtime_error(fmt::format("run '{}' has already finished; nothing to resume", dir.string()));
   ResumePoint r;
+  const fs::path last_final = ck / (rc.run_transfer ? "transfer-final.ckpt" : "train-final.ckpt");
+  if (fs::exists(last_final)) {  // killed after its last checkpoint, before summary.json
+    r.checkpoint = Checkpoint::read(last_final.string());
+    r.finished = true;
+    return r;
+  }
   const auto transfer = io::list_checkpoints(ck.string(), "transfer");
   const auto train = io::list_checkpoints(ck.string(), "train");
   if (!transfer.empty()) {

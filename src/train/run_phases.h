@@ -77,12 +77,13 @@ struct LoopState {
 struct ResumePoint {
   std::optional<Checkpoint> checkpoint;
   bool trained = false;
+  bool finished = false;  // the checkpoint is the last phase's final one: only summary.json is missing
   const Checkpoint* of(const std::string& phase) const {
     return checkpoint && !trained && checkpoint->phase() == phase ? &*checkpoint : nullptr;
   }
 };
 
-// Refuses (std::runtime_error, one line) a directory that is not a run or has finished.
+// Refuses (std::runtime_error, one line) a directory that is not a run or has its summary.json.
 ResumePoint find_resume_point(const std::filesystem::path& dir, const RunConfig& rc);
 
 }  // namespace msol::train::loop

@@ -7,24 +7,30 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <variant>
 
 #include "diag/option_stats.h"
 #include "dist/distributed.h"
 #include "io/checkpoint_file.h"
 #include "io/config.h"
 #include "io/metrics.h"
+#include "train/checkpoint.h"
 #include "train/registry.h"
 #include "train/run.h"
 #include "train/run_config.h"
+#include "train/run_phases.h"
 
 namespace msol::train {
 namespace fs = std::filesystem;
 namespace {
+
+std::string first_line_of(const std::string& text) { return text.substr(0, text.find('\n')); }
 
 // A usage mistake of the command line: one line, exit status 2.
 struct UsageError : std::runtime_error {
@@ -77,6 +83,63 @@ void print_summary(const RunOptions& options, const RunSummary& s) {
     std::printf("option alarm: %s\n", alarm.c_str());
 }
 
+// FNV-1a of a file's bytes (hex), "" if it cannot be read: the parameters a rank starts from.
+std::string file_hash(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) return {};
+  uint64_t h = 1469598103934665603ULL;
+  char buf[1 << 16];
+  while (f.read(buf, sizeof buf) || f.gcount() > 0)
+    for (std::streamsize i = 0; i < f.gcount(); ++i) h = (h ^ uint8_t(buf[i])) * 1099511628211ULL;
+  return fmt::format("{:016x}", h);
+}
+
+// Where this rank starts: its resolved config, and the checkpoint it resumes or transfers from with its bytes.
+nlohmann::json start_point(const io::Config& config, const RunOptions& options) {
+  std::string checkpoint;
+  try {
+    if (options.resume) {
+      const loop::ResumePoint r = loop::find_resume_point(options.out_dir, resolve_run_config(config));
+      if (r.checkpoint) checkpoint = r.checkpoint->path();
+    } else if (!options.from_checkpoint.empty()) {
+      checkpoint = resolve_from(options.from_checkpoint);
+    }
+  } catch (const std::exception& e) {
+    checkpoint = std::string("(none: ") + e.what() + ")";  // the run reports it; the ranks must still agree
+  }
+  return {{"config", config.to_toml()}, {"checkpoint", checkpoint}, {"bytes", file_hash(checkpoint)}};
+}
+
+// Every rank starts alike (the same resolved config, resume point and starting parameters) or every rank stops
+// with one line naming the first difference.
+void agree_on_start(const ProcessGroup& group, const io::Config& config, const RunOptions& options) {
+  const nlohmann::json mine = start_point(config, options);
+  const std::vector<std::string> all = group.all_gather("msol/start", mine.dump());
+  for (int r = 1; r < int(all.size()); ++r) {
+    const nlohmann::json zero = nlohmann::json::parse(all[0]), other = nlohmann::json::parse(all[size_t(r)]);
+    std::string what;
+    if (zero["config"] != other["config"]) {
+      io::Config a(run_config_schema()), b(run_config_schema());
+      a.merge_string(zero["config"].get<std::string>(), "rank 0's config");
+      b.merge_string(other["config"].get<std::string>(), fmt::format("rank {}'s config", r));
+      for (const auto& spec : a.schema().keys())
+        if (a.get(spec.key) != b.get(spec.key)) {
+          const auto text = [](const io::Value& v) { return std::visit([](const auto& x) { return fmt::format("{}", x); }, v); };
+          what = fmt::format("rank {} has {} = {}, rank 0 {} = {}", r, spec.key, text(b.get(spec.key)), spec.key,
+                             text(a.get(spec.key)));
+          break;
+        }
+    } else if (zero["checkpoint"] != other["checkpoint"] || zero["bytes"] != other["bytes"]) {
+      what = fmt::format("rank {} starts from {} ({}), rank 0 from {} ({})", r, other["checkpoint"].dump(),
+                         other["bytes"].dump(), zero["checkpoint"].dump(), zero["bytes"].dump());
+    }
+    if (!what.empty())
+      throw DistributedError(fmt::format("rank {} of {}: the ranks do not start alike: {}; start every rank with the "
+                                         "same config, overrides and run directory (no per-rank --set)",
+                                         group.rank(), group.world(), what));
+  }
+}
+
 // The run itself, with the process group when this process is one rank of several.
 int run_with(const io::Config& config, RunOptions options, const std::optional<DistributedSetup>& dist) {
   std::unique_ptr<ProcessGroup> group;
@@ -85,8 +148,20 @@ int run_with(const io::Config& config, RunOptions options, const std::optional<D
       group = std::make_unique<ProcessGroup>(*dist);
       options.group = group.get();
       options.quiet = options.quiet || !group->writes();
+      agree_on_start(*group, config, options);
     }
-    const RunSummary s = run(config, options);
+    RunSummary s;
+    try {
+      s = run(config, options);
+    } catch (const DistributedError&) {
+      throw;
+    } catch (const Interrupted&) {
+      throw;  // every rank stops after the same update
+    } catch (const std::exception& e) {
+      // An error of this rank alone (rank 0's non-empty --out or failed write): the others print it too.
+      if (group) group->abandon(first_line_of(e.what()));
+      throw;
+    }
     if (!group || group->writes()) print_summary(options, s);
   } catch (const DistributedError& e) {
     // A peer is gone: tearing the process group down could wait on it, so exit now.

@@ -1,6 +1,8 @@
 // One run across processes: 2 ranks of the built `msol` on loopback equal one process (metrics, networks,
-// evaluations), a killed rank makes the other exit with a message within the timeout, a run interrupted on both
-// ranks resumes to the uninterrupted result, and bad input is refused before any rendezvous.
+// evaluations), a killed rank makes the other exit with a message within the timeout, ranks that do not start
+// alike stop naming the difference, rank 0's own failure is printed by every rank, a second Ctrl-C ends a rank
+// waiting in a collective at once, a run interrupted on both ranks resumes to the uninterrupted result, and bad
+// input is refused before any rendezvous.
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
@@ -275,6 +277,75 @@ TEST(Distributed, AKilledRankMakesTheOtherExitNonZeroWithAMessageWithinTheTimeou
   std::printf("rank 0 exited %d, %.2f s after rank 1 was killed: %s", *status, seconds, out.c_str());
 }
 
+// Ranks started with different configs (a per-rank --set) stop at once, every one naming the first key that
+// differs, before anything is written.
+TEST(Distributed, RanksStartedWithDifferentConfigsStopAtOnceNamingTheKey) {
+  TempDir t;
+  const fs::path config = write_tiny_config(t.path());
+  const int port = free_port();
+  std::vector<std::unique_ptr<Process>> ranks;
+  for (int r = 0; r < 2; ++r)
+    ranks.push_back(std::make_unique<Process>(
+        std::vector<std::string>{config.string(), "--quiet", "--out", t.file("run"), "--set", "seed=" + std::to_string(r)},
+        rank_env(r, 2, port), t.path() / ("rank" + std::to_string(r) + ".log")));
+  for (int r = 0; r < 2; ++r) {
+    const auto status = ranks[size_t(r)]->wait(60);
+    ASSERT_TRUE(status.has_value()) << "rank " << r << " still runs: the ranks' configs were not compared";
+    EXPECT_EQ(*status, 1) << ranks[size_t(r)]->output();
+    EXPECT_NE(ranks[size_t(r)]->output().find("the ranks do not start alike: rank 1 has seed = 1, rank 0 seed = 0"),
+              std::string::npos) << ranks[size_t(r)]->output();
+  }
+  EXPECT_FALSE(fs::exists(t.path() / "run/metrics.csv"));
+}
+
+// Rank 0 alone fails (its --out is not empty): the other rank prints that cause, not a lost peer with advice to
+// resume (which would resume an unrelated run), and both end at once.
+TEST(Distributed, AFailureOfRankZeroAloneIsPrintedByEveryRankWithItsCause) {
+  TempDir t;
+  const fs::path config = write_tiny_config(t.path());
+  std::ofstream(t.path() / "someone-elses-run.txt") << "not a run\n";
+  const int port = free_port();
+  const std::vector<std::string> args = {config.string(), "--quiet", "--out", t.path().string()};
+  Process r0(args, rank_env(0, 2, port), t.path() / "rank0.log"), r1(args, rank_env(1, 2, port), t.path() / "rank1.log");
+  const auto s0 = r0.wait(60), s1 = r1.wait(60);
+  ASSERT_TRUE(s0.has_value() && s1.has_value()) << r0.output() << r1.output();
+  EXPECT_NE(*s0, 0);
+  EXPECT_NE(*s1, 0);
+  for (const std::string& out : {r0.output(), r1.output()}) {
+    EXPECT_NE(out.find("already exists and is not empty"), std::string::npos) << out;
+    EXPECT_EQ(out.find("--resume " + t.path().string()), std::string::npos) << out;
+  }
+  EXPECT_NE(r1.output().find("rank 0 stopped"), std::string::npos) << r1.output();
+}
+
+// A rank waiting in a collective for a peer that does not come (stopped here with SIGSTOP) ends at a second
+// Ctrl-C at once, dying of the signal, instead of waiting out the collective's timeout.
+TEST(Distributed, ASecondCtrlCEndsARankWaitingInACollectiveAtOnce) {
+  TempDir t;
+  const fs::path config = write_tiny_config(t.path(), 3000000);
+  const int port = free_port();
+  const std::vector<std::string> args = {config.string(), "--quiet", "--out", t.file("run")};
+  Process r0(args, rank_env(0, 2, port, 60), t.path() / "rank0.log"), r1(args, rank_env(1, 2, port, 60), t.path() / "rank1.log");
+  const auto started = Clock::now() + std::chrono::seconds(60);
+  while (metrics_rows(t.path() / "run") < 2 && Clock::now() < started)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  ASSERT_GE(metrics_rows(t.path() / "run"), 2u) << r0.output() << r1.output();
+  r1.signal(SIGSTOP);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // rank 0 is now in a collective, waiting for rank 1
+  r0.signal(SIGINT);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const auto t0 = Clock::now();
+  r0.signal(SIGINT);
+  const auto status = r0.wait(20);
+  const double seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  r1.signal(SIGCONT);
+  ASSERT_TRUE(status.has_value()) << "rank 0 still waits 20 s after a second Ctrl-C (the timeout is 60 s)";
+  EXPECT_EQ(*status, 128 + SIGINT) << r0.output();
+  EXPECT_LT(seconds, 5.0);
+  EXPECT_NE(r0.output().find("a second stop signal"), std::string::npos) << r0.output();
+  std::printf("rank 0 ended %.2f s after the second Ctrl-C\n", seconds);
+}
+
 TEST(Distributed, ARunInterruptedOnBothRanksResumesOnTwoRanksToTheUninterruptedResult) {
   TempDir t;
   const fs::path config = write_tiny_config(t.path(), 6000);
@@ -369,14 +440,22 @@ TEST(Distributed, SlurmStepsAndTorchrunVariablesGiveTheRankWorldAndRendezvous) {
     });
   };
   EXPECT_FALSE(from({}).has_value());
-  EXPECT_FALSE(from({{"SLURM_NTASKS", "1"}, {"SLURM_PROCID", "0"}}).has_value());
-  const auto s = from({{"SLURM_NTASKS", "4"}, {"SLURM_PROCID", "3"}, {"SLURM_NODELIST", "node[07-09],gpu1"},
-                       {"SLURM_JOB_ID", "123"}});
+  EXPECT_FALSE(from({{"SLURM_STEP_NUM_TASKS", "1"}, {"SLURM_PROCID", "0"}}).has_value());
+  // A batch script of --ntasks=4 without srun: one process, not rank 0 of 4 waiting for ranks that never come.
+  EXPECT_FALSE(from({{"SLURM_NTASKS", "4"}, {"SLURM_PROCID", "0"}, {"SLURM_NODELIST", "node07"},
+                     {"SLURM_JOB_ID", "123"}}).has_value());
+  const auto s = from({{"SLURM_NTASKS", "4"}, {"SLURM_STEP_NUM_TASKS", "4"}, {"SLURM_PROCID", "3"},
+                       {"SLURM_NODELIST", "node[07-09],gpu1"}, {"SLURM_JOB_ID", "123"}});
   ASSERT_TRUE(s.has_value());
   EXPECT_EQ(s->rank, 3);
   EXPECT_EQ(s->world, 4);
   EXPECT_EQ(s->master_addr, "node07");
   EXPECT_EQ(s->master_port, 20123);
+  // Two steps of one allocation at once: a port each.
+  const auto step1 = from({{"SLURM_STEP_NUM_TASKS", "2"}, {"SLURM_PROCID", "0"}, {"SLURM_NODELIST", "node07"},
+                           {"SLURM_JOB_ID", "123"}, {"SLURM_STEP_ID", "1"}});
+  ASSERT_TRUE(step1.has_value());
+  EXPECT_NE(step1->master_port, s->master_port);
   const auto tr = from({{"WORLD_SIZE", "2"}, {"RANK", "1"}, {"MASTER_ADDR", "h"}, {"MASTER_PORT", "29501"},
                         {"SLURM_NTASKS", "4"}, {"SLURM_PROCID", "3"}});
   ASSERT_TRUE(tr.has_value());

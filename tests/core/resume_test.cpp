@@ -5,6 +5,7 @@
 #include <csignal>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 #include <sys/wait.h>
 #include <thread>
@@ -164,6 +165,27 @@ TEST(Resume, KilledWithSigkillAndResumedEndsLikeTheUninterruptedRun) {
   expect_same_parameters(a, b, "transfer-final.ckpt");
   fs::remove_all(a);
   fs::remove_all(b);
+}
+
+// Killed after writing its last phase's final checkpoint and before summary.json: --resume finishes the run from
+// that checkpoint (the summary it would have written) instead of refusing it as finished, and refuses it after.
+TEST(Resume, ARunKilledBetweenItsFinalCheckpointAndItsSummaryIsFinishedByResume) {
+  const fs::path a = fresh("final_no_summary");
+  std::string sets;
+  for (const auto& s : kSmall) sets += " --set " + s;
+  const std::string cfg = std::string(MSOL_SOURCE_DIR) + "/configs/taxi-msol.toml";
+  ASSERT_EQ(run_binary("train " + cfg + sets + " --quiet --out " + a.string()), 0);
+  std::ifstream in(a / "summary.json");
+  const std::string summary((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  in.close();
+  const std::string metrics = metrics_without_timing(a);
+  fs::remove(a / "summary.json");
+  EXPECT_EQ(run_binary("train --quiet --resume " + a.string()), 0);
+  std::ifstream again(a / "summary.json");
+  EXPECT_EQ(std::string((std::istreambuf_iterator<char>(again)), std::istreambuf_iterator<char>()), summary);
+  EXPECT_EQ(metrics_without_timing(a), metrics);
+  EXPECT_NE(run_binary("train --quiet --resume " + a.string()), 0);  // now it has finished
+  fs::remove_all(a);
 }
 
 }  // namespace

@@ -152,6 +152,29 @@ TEST_F(Watch, BadInputIsOneLineAndANonZeroExit) {
   }
 }
 
+// A run whose phase did not finish (periodic checkpoints only) is watched from its newest checkpoint, saying so;
+// one with no checkpoint of the phase gets a message naming what its checkpoints folder holds.
+TEST_F(Watch, APhaseWithoutItsFinalCheckpointIsWatchedFromItsNewestOneOrNamesWhatExists) {
+  const fs::path partial = root_ / "partial";
+  const std::string configs = std::string(MSOL_SOURCE_DIR) + "/configs/";
+  const Result stopped = msol("train " + configs + "taxi-msol.toml --quiet --out " + partial.string() + kSmall +
+                              " --set train.frames_per_task=3000 --stop-after-updates 5");
+  ASSERT_EQ(stopped.status, 128 + 15) << stopped.out;
+  const Result periodic = msol("watch " + partial.string() + " --json --task G-Y");
+  EXPECT_EQ(periodic.status, 0) << periodic.out;
+  EXPECT_NE(periodic.out.find("the phase did not finish (no -final.ckpt): watching its newest periodic checkpoint"),
+            std::string::npos) << periodic.out.substr(0, 400);
+  const Result other = msol("watch " + partial.string() + " --phase test");
+  EXPECT_NE(other.status, 0);
+  EXPECT_EQ(lines(other.out).size(), 1u) << other.out;
+  EXPECT_NE(other.out.find("checkpoints/ holds train-"), std::string::npos) << other.out;
+  EXPECT_NE(other.out.find("--phase train watches the training phase"), std::string::npos) << other.out;
+  for (const auto& e : fs::directory_iterator(partial / "checkpoints")) fs::remove(e.path());
+  const Result none = msol("watch " + partial.string());
+  EXPECT_NE(none.status, 0);
+  EXPECT_NE(none.out.find("no checkpoint at all yet"), std::string::npos) << none.out;
+}
+
 // Under tmux (a real terminal): the last frame of the replay stays on screen and shows the taxi where the JSON
 // replay of the same seed says it ends.
 TEST_F(Watch, InATerminalShowsTheFrameOfTheSameEpisodeAsTheJson) {

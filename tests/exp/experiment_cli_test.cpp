@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
@@ -182,6 +183,121 @@ TEST(ExperimentCli, AKilledLaunchRerunCompletesWithTheTablesOfAnUninterruptedOne
                        " already finished"), std::string::npos) << b.out;
   for (const char* f : {"table.csv", "curves.csv"})
     EXPECT_EQ(slurp(killed / "results" / "tiny" / f), slurp(whole / "results" / "tiny" / f)) << f;
+}
+
+// `msol experiment ARGS` started in a process group of its own, as a shell starts a foreground job.
+pid_t start_job(const std::string& args) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    setpgid(0, 0);
+    const std::string cmd = "exec " + std::string(MSOL_BINARY) + " " + args + " >/dev/null 2>&1";
+    execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  setpgid(pid, pid);
+  return pid;
+}
+
+// The status records of OUT/status that are files: run -> record.
+std::map<std::string, nlohmann::json> status_records(const fs::path& out) {
+  std::map<std::string, nlohmann::json> records;
+  if (!fs::exists(out / "status")) return records;
+  for (const auto& e : fs::directory_iterator(out / "status")) {
+    if (!e.is_regular_file()) continue;
+    try {
+      records[e.path().stem().string()] = nlohmann::json::parse(slurp(e.path()));
+    } catch (const nlohmann::json::exception&) {  // being replaced
+    }
+  }
+  return records;
+}
+
+int running_records(const fs::path& out) {
+  int n = 0;
+  for (const auto& [run, j] : status_records(out)) n += j.value("state", "") == "running";
+  return n;
+}
+
+template <class F>
+bool wait_until(F done, int seconds) {
+  for (int i = 0; i < seconds * 20; ++i) {
+    if (done()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
+}
+
+std::optional<int> wait_exit(pid_t pid, int seconds) {
+  int status = 0;
+  for (int i = 0; i < seconds * 20; ++i) {
+    if (waitpid(pid, &status, WNOHANG) == pid) return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  kill(pid, SIGKILL);
+  waitpid(pid, &status, 0);
+  return std::nullopt;
+}
+
+// A terminal's Ctrl-C goes to its foreground process group: the launcher's children are not in it, so that none
+// exits before the launcher has asked it to stop (and is recorded failed); each stops at its next update.
+TEST(ExperimentCli, ACtrlCOnTheTerminalReachesTheLauncherAloneWhichStopsItsRunsAsInterrupted) {
+  TempDir tmp;
+  const fs::path dir = write_tiny_experiments(tmp.path());
+  const fs::path out = tmp.path() / "out";
+  const std::string args = "experiment tiny-train --experiments " + dir.string() + " --out " + out.string() +
+                           " --jobs 2 --quiet --budget-scale 10";
+  const pid_t job = start_job(args);
+  ASSERT_TRUE(wait_until([&] { return running_records(out) == 2 && processes_with(out.string()).size() >= 3; }, 120));
+  for (const auto& [run, j] : status_records(out)) {
+    const pid_t child = pid_t(j.at("pid").get<int64_t>());
+    EXPECT_NE(getpgid(child), job) << run << ": the run is in the launcher's process group";
+  }
+  kill(-job, SIGINT);
+  EXPECT_EQ(wait_exit(job, 120), std::optional<int>(128 + SIGINT));
+  for (const auto& [run, j] : status_records(out)) EXPECT_EQ(j.value("state", ""), "interrupted") << run << j.dump();
+  const Result again = run(args);
+  ASSERT_EQ(again.status, 0) << again.out;
+  EXPECT_NE(again.out.find("2 runs finished now, 0 already finished"), std::string::npos) << again.out;
+}
+
+// An error of the launcher itself (here its status records cannot be written) stops its children and waits for
+// them before it exits: none runs on unsupervised, none is left recorded as running.
+TEST(ExperimentCli, ALaunchThatFailsStopsItsRunsAndRecordsThemBeforeItExits) {
+  TempDir tmp;
+  const fs::path dir = write_tiny_experiments(tmp.path());
+  const fs::path out = tmp.path() / "out";
+  const pid_t job = start_job("experiment tiny --experiments " + dir.string() + " --out " + out.string() +
+                              " --jobs 2 --quiet --budget-scale 10 --seeds 1");
+  ASSERT_TRUE(wait_until([&] { return running_records(out) == 2; }, 120));
+  const fs::path flat = out / "status" / "flat-seed1.json";
+  fs::remove(flat);
+  fs::create_directories(flat / "in-the-way");
+  const std::optional<int> status = wait_exit(job, 300);
+  const std::vector<pid_t> left = processes_with(out.string());
+  ASSERT_TRUE(status.has_value());
+  EXPECT_NE(*status, 0);
+  EXPECT_TRUE(left.empty()) << left.size() << " process(es) of the launch still run after it exited";
+  EXPECT_EQ(running_records(out), 0);
+}
+
+// A run killed after its final checkpoint and before its summary.json is finished from that checkpoint by the
+// next launch (not refused as finished by `msol train --resume`), and the runs that start from it run.
+TEST(ExperimentCli, ARunKilledBeforeItsSummaryIsFinishedByTheNextLaunchAndItsTransfersRun) {
+  TempDir tmp;
+  const fs::path dir = write_tiny_experiments(tmp.path());
+  const fs::path out = tmp.path() / "out";
+  const std::string args = "experiment tiny --experiments " + dir.string() + " --out " + out.string() +
+                           " --jobs 2 --quiet --seeds 1";
+  ASSERT_EQ(run(args).status, 0);
+  const std::string table = slurp(out / "results" / "tiny" / "table.csv");
+  const std::string summary = slurp(out / "runs" / "train" / "seed1" / "summary.json");
+  fs::remove(out / "runs" / "train" / "seed1" / "summary.json");
+  for (const char* id : {"soft", "hard"}) fs::remove_all(out / "runs" / id);
+  const Result again = run(args);
+  ASSERT_EQ(again.status, 0) << again.out;
+  EXPECT_NE(again.out.find("3 runs finished now, 1 already finished"), std::string::npos) << again.out;
+  EXPECT_EQ(slurp(out / "runs" / "train" / "seed1" / "summary.json"), summary);
+  EXPECT_EQ(slurp(out / "results" / "tiny" / "table.csv"), table);
 }
 
 }  // namespace

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <nlohmann/json.hpp>
+
 #include "exp/status.h"
 #include "exp_fixture.h"
 
@@ -73,6 +75,20 @@ TEST(ExperimentStatus, ALocalRunIsRunningWhileItsProcessLives) {
   EXPECT_EQ(status_of(plan, "train", 1, std::nullopt).status, RunStatus::Running);
   record_status(plan, run, {"running", "", this_host(), int64_t(1) << 30, ""});  // no such process
   EXPECT_EQ(status_of(plan, "train", 1, std::nullopt).status, RunStatus::Interrupted);
+}
+
+// A record of a run's process whose pid another process has taken since (the run was killed, the pid reused)
+// is told apart by the process's start time: the run is interrupted, not running, and blocks no launch.
+TEST(ExperimentStatus, ARunningRecordWhosePidAnotherProcessHasTakenIsInterrupted) {
+  Planned p;
+  const Plan plan = p.plan({"tiny"});
+  const PlannedRun& run = plan.runs[size_t(plan.index_of("train", 1))];
+  write(run.dir / "config.toml", "");
+  // This test's own pid, alive, but with another process's start time.
+  write(status_file(plan, run), nlohmann::json{{"state", "running"}, {"job", ""}, {"host", this_host()},
+                                               {"pid", int64_t(getpid())}, {"detail", ""}, {"started", 1}}.dump());
+  EXPECT_EQ(status_of(plan, "train", 1, std::nullopt).status, RunStatus::Interrupted);
+  EXPECT_TRUE(live_runs(plan, std::nullopt).empty());
 }
 
 TEST(ExperimentStatus, AFailedRunShowsWhyAndARunNeverLaunchedIsNotStarted) {
