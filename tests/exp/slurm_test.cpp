@@ -2,7 +2,8 @@
 // slurm-wlm and munge, installed if missing, daemons with all state in a temporary folder): a tiny experiment
 // submitted as job arrays ends with the same tables as the local launcher; an element cancelled mid-run
 // (scancel) is reported interrupted, its dependants failed, and a re-submission resumes it from its checkpoint
-// and still matches. The daemons need root; the test is skipped, saying so, without it.
+// and still matches; a script submitted again by hand leaves a running run to its first element; a batch script of
+// two tasks without srun trains as one process. The daemons need root; the test is skipped, saying so, without it.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -10,6 +11,7 @@
 #include <cmath>
 #include <memory>
 #include <regex>
+#include <sstream>
 #include <thread>
 
 #include "../common/shell.h"
@@ -170,6 +172,53 @@ TEST_F(SlurmCluster, SrunOfTwoTasksTrainsOneRunOnTwoRanksThatEvaluatesAsOneProce
       const double x = std::atof(m1[i][c].c_str()), y = std::atof(m2[i][c].c_str());
       EXPECT_NEAR(x, y, 1e-4 * (1 + std::abs(x))) << "row " << i << " " << m1[0][c];
     }
+}
+
+// The sbatch script of a submission, submitted again by hand while its element still runs the run (the script
+// says that is safe): the second element finds the run's lock held, says so and leaves the directory to the
+// first, which finishes it alone (one writer: metrics.csv's steps strictly increase).
+TEST_F(SlurmCluster, AScriptSubmittedAgainByHandWhileItsRunRunsLeavesTheRunToTheFirstElement) {
+  const fs::path experiments = write_tiny_experiments(root() / "byhand");
+  const fs::path out = root() / "byhand-out";
+  const auto s = shell(msol("experiment tiny-train --seeds 1 --experiments " + experiments.string() +
+                            " --budget-scale 60 --launcher slurm --out " + out.string()));
+  ASSERT_EQ(s.status, 0) << s.out;
+  const fs::path run = out / "runs" / "train" / "seed1";
+  ASSERT_TRUE(wait_for([&] { return read_progress(run).frames_per_task > 0; }, 120)) << shell("squeue").out;
+  const auto again = shell("sbatch --parsable " + (out / "slurm" / "1" / "level0.sbatch").string());
+  ASSERT_EQ(again.status, 0) << again.out;
+  ASSERT_TRUE(wait_for(queue_empty, 300)) << shell("squeue").out;
+  std::string element_logs;
+  for (const auto& f : fs::directory_iterator(out / "logs" / "slurm")) element_logs += slurp(f.path());
+  EXPECT_NE(element_logs.find("train/seed1 is being run by another process"), std::string::npos) << element_logs;
+  EXPECT_TRUE(fs::exists(run / "summary.json"));
+  EXPECT_EQ(read_status(out / "status" / "train-seed1.json")->state, "finished");
+  std::istringstream rows(slurp(run / "metrics.csv"));
+  std::string line;
+  std::getline(rows, line);
+  long previous = -1;
+  while (std::getline(rows, line)) {
+    const long step = std::atol(line.substr(0, line.find(',')).c_str());
+    EXPECT_GT(step, previous) << line;
+    previous = step;
+  }
+}
+
+// An sbatch script of --ntasks=2 that runs `msol train` itself (no srun): one process, not rank 0 of 2 waiting
+// for a rank that never comes (SLURM_NTASKS is the allocation's; only a step's SLURM_STEP_NUM_TASKS counts).
+TEST_F(SlurmCluster, ABatchScriptOfTwoTasksWithoutSrunTrainsAsOneProcess) {
+  write_tiny_experiments(root() / "batch");
+  const fs::path out = root() / "batch" / "run", script = root() / "batch" / "train.sbatch";
+  testing::write(script, "#!/bin/bash\n#SBATCH --ntasks=2\n#SBATCH --cpus-per-task=1\n#SBATCH --output=" +
+                             (root() / "batch" / "job-%j.out").string() + "\nexport MSOL_DIST_TIMEOUT=20\nexec " +
+                             msol("train " + (root() / "batch" / "configs" / "tiny.toml").string() +
+                                  " --set phases=train --quiet --out " + out.string()) + "\n");
+  const auto r = shell("sbatch --parsable --wait " + script.string());
+  std::string job_out;
+  for (const auto& f : fs::directory_iterator(root() / "batch"))
+    if (f.path().filename().string().rfind("job-", 0) == 0) job_out += slurp(f.path());
+  EXPECT_EQ(r.status, 0) << r.out << job_out;
+  EXPECT_TRUE(fs::exists(out / "summary.json")) << job_out;
 }
 
 }  // namespace
