@@ -7,4 +7,5 @@ set(MSOL_LONG_TESTS
   Learning.HardOptionsWithPrimitivesLearnWhereUntrainedHardOptionsCannot
   MlshLearning.MovingBanditsTrainingReturnRisesWellAboveRandomWithinASmallBudget
   OptionCriticLearning.TaxiTrainingReturnRisesClearlyWithinASmallBudget
+  Chaos.RandomKillsOfALaunchOrItsRunsEndInTheTablesOfAnUninterruptedLaunch
 )

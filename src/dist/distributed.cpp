@@ -198,6 +198,12 @@ std::vector<std::string> ProcessGroup::all_gather(const std::string& key, const 
       const std::vector<uint8_t> v = impl_->store->get(fmt::format("{}/{}/{}", key, seq, r));
       all.emplace_back(v.begin(), v.end());
     }
+    // Rank 0 serves the store: it returns once every rank has read, so that it may exit on what it read.
+    const std::string read = fmt::format("{}/{}/read", key, seq);
+    impl_->store->add(read, 1);
+    const auto end = std::chrono::steady_clock::now() + millis(setup_.timeout_seconds);
+    while (setup_.rank == 0 && impl_->store->add(read, 0) < setup_.world && std::chrono::steady_clock::now() < end)
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
   } catch (const std::exception& e) {
     fail(fmt::format("gathering {}", key), e);
   }

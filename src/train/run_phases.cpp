@@ -22,10 +22,10 @@ ResumePoint find_resume_point(const fs::path& dir, const RunConfig& rc) {
   const fs::path ck = dir / "checkpoints";
   if (!fs::exists(dir / "config.toml"))
     throw std::runtime_error(fmt::format("--resume {}: not a run directory (no config.toml)", dir.string()));
-  if (fs::exists(dir / "summary.json"))
-    throw std::runtime_error(fmt::format("run '{}' has already finished; nothing to resume", dir.string()));
   ResumePoint r;
   const fs::path last_final = ck / (rc.run_transfer ? "transfer-final.ckpt" : "train-final.ckpt");
+  if (fs::exists(last_final) && fs::exists(dir / "summary.json"))
+    throw std::runtime_error(fmt::format("run '{}' has already finished; nothing to resume", dir.string()));
   if (fs::exists(last_final)) {  // killed after its last checkpoint, before summary.json
     r.checkpoint = Checkpoint::read(last_final.string());
     r.finished = true;

@@ -83,7 +83,8 @@ struct ResumePoint {
   }
 };
 
-// Refuses (std::runtime_error, one line) a directory that is not a run or has its summary.json.
+// Refuses (std::runtime_error, one line) a directory that is not a run or has finished (its last phase's final
+// checkpoint and summary.json); with the final checkpoint alone, the point is that checkpoint (`finished`).
 ResumePoint find_resume_point(const std::filesystem::path& dir, const RunConfig& rc);
 
 }  // namespace msol::train::loop
