@@ -1,7 +1,9 @@
-// Runs a plan's runs as parallel `msol train` processes (one thread each): finished runs are skipped,
-// interrupted ones resumed, a run starts once the run it depends on has finished. Prints overall progress
-// (runs done, frames, rate, time left); SIGINT/SIGTERM stop every child at its next update (each writes a
-// checkpoint), and a re-launch continues where they stopped. Children die with the launcher (SIGTERM).
+// Runs a plan's runs as parallel `msol train` processes (one thread each, each in a process group of its own and
+// under its run's lock, locks.h): finished runs are skipped, interrupted ones resumed, a run starts once the run it
+// depends on has finished. Prints overall progress (runs done, frames, rate, time left); SIGINT/SIGTERM stop every
+// child at its next update (each writes a checkpoint), a second one ends the launch at once, and a re-launch
+// continues where they stopped. Children get SIGTERM when the launcher dies, and are stopped and waited for when
+// it fails.
 #pragma once
 
 #include <sys/types.h>
