@@ -318,6 +318,38 @@ TEST(Distributed, AFailureOfRankZeroAloneIsPrintedByEveryRankWithItsCause) {
   EXPECT_NE(r1.output().find("rank 0 stopped"), std::string::npos) << r1.output();
 }
 
+// Ranks whose parameters have parted (here: one number changed on rank 1) stop at the next gradient sum, both
+// with one line, through the fold of the parameters that rides along with the sum.
+TEST(Distributed, RanksWhoseParametersHavePartedStopAtTheNextGradientSum) {
+  const int port = free_port();
+  std::string errors[2];
+  const auto rank = [&](int r) {
+    train::DistributedSetup s;
+    s.rank = r;
+    s.world = 2;
+    s.master_addr = "127.0.0.1";
+    s.master_port = port;
+    s.timeout_seconds = 20;
+    const train::ProcessGroup group(s);
+    torch::Tensor p = torch::linspace(-1.0, 1.0, 1000).set_requires_grad(true);
+    p.mutable_grad() = torch::ones({1000});
+    train::all_reduce_gradients(group, {p}, 0.5);  // equal parameters: the sum goes through
+    if (r == 1) {
+      torch::NoGradGuard no_grad;
+      p.narrow(0, 7, 1).add_(0.25);
+    }
+    try {
+      train::all_reduce_gradients(group, {p}, 0.5);
+    } catch (const train::DistributedError& e) {
+      errors[r] = e.what();
+    }
+  };
+  std::thread other(rank, 1);
+  rank(0);
+  other.join();
+  for (const std::string& e : errors) EXPECT_NE(e.find("the ranks' parameters differ"), std::string::npos) << e;
+}
+
 // A rank waiting in a collective for a peer that does not come (stopped here with SIGSTOP) ends at a second
 // Ctrl-C at once, dying of the signal, instead of waiting out the collective's timeout.
 TEST(Distributed, ASecondCtrlCEndsARankWaitingInACollectiveAtOnce) {
