@@ -2,6 +2,7 @@
 #include "dist/distributed.h"
 
 #include <fmt/format.h>
+#include <torch/csrc/distributed/c10d/PrefixStore.hpp>
 #include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
 
@@ -103,7 +104,7 @@ TaskRange split_tasks(int tasks, int rank, int world) {
 }
 
 struct ProcessGroup::Impl {
-  c10::intrusive_ptr<c10d::TCPStore> store;
+  c10::intrusive_ptr<c10d::Store> store;
   c10::intrusive_ptr<c10d::ProcessGroupGloo> group;
 };
 
@@ -120,6 +121,13 @@ ProcessGroup::ProcessGroup(const DistributedSetup& setup) : setup_(setup), impl_
     o.waitWorkers = !agent_store;
     o.timeout = millis(setup.timeout_seconds);
     impl_->store = c10::make_intrusive<c10d::TCPStore>(setup.master_addr, o);
+    // torchrun's agent serves one store for every restart of its workers: this attempt's keys go apart from an
+    // earlier attempt's, which it must not read as its own.
+    if (agent_store) {
+      const char* attempt = std::getenv("TORCHELASTIC_RESTART_COUNT");
+      impl_->store = c10::make_intrusive<c10d::PrefixStore>(fmt::format("msol/attempt{}", attempt ? attempt : "0"),
+                                                            impl_->store);
+    }
     auto options = c10d::ProcessGroupGloo::Options::create(millis(setup.timeout_seconds));
     const char* iface = std::getenv("GLOO_SOCKET_IFNAME");
     const bool loopback = setup.master_addr.rfind("127.", 0) == 0 || setup.master_addr == "localhost";

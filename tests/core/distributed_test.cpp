@@ -22,6 +22,7 @@
 #include <optional>
 #include <string>
 #include <thread>
+#include <torch/csrc/distributed/c10d/TCPStore.hpp>
 #include <vector>
 
 #include "../common/shell.h"
@@ -316,6 +317,31 @@ TEST(Distributed, AFailureOfRankZeroAloneIsPrintedByEveryRankWithItsCause) {
     EXPECT_EQ(out.find("--resume " + t.path().string()), std::string::npos) << out;
   }
   EXPECT_NE(r1.output().find("rank 0 stopped"), std::string::npos) << r1.output();
+}
+
+// Under torchrun every rank is a client of its agent's store, which outlives a restart of the workers: a run's
+// keys carry the restart attempt (TORCHELASTIC_RESTART_COUNT), so that an attempt never reads an earlier one's.
+TEST(Distributed, UnderTorchrunsAgentStoreTheKeysOfARunCarryItsRestartAttempt) {
+  TempDir t;
+  const fs::path config = write_tiny_config(t.path());
+  const int port = free_port();
+  c10d::TCPStoreOptions o;
+  o.port = uint16_t(port);
+  o.isServer = true;
+  o.waitWorkers = false;
+  o.timeout = std::chrono::seconds(30);
+  c10d::TCPStore agent("127.0.0.1", o);  // what torchrun's agent serves on MASTER_PORT
+  std::vector<std::unique_ptr<Process>> ranks;
+  for (int r = 0; r < 2; ++r) {
+    auto env = rank_env(r, 2, port);
+    env["TORCHELASTIC_USE_AGENT_STORE"] = "True";
+    env["TORCHELASTIC_RESTART_COUNT"] = "3";
+    ranks.push_back(std::make_unique<Process>(std::vector<std::string>{config.string(), "--quiet", "--out", t.file("run")},
+                                              env, t.path() / ("rank" + std::to_string(r) + ".log")));
+  }
+  for (int r = 0; r < 2; ++r) EXPECT_EQ(ranks[size_t(r)]->wait(120), std::optional<int>(0)) << ranks[size_t(r)]->output();
+  EXPECT_TRUE(agent.check({"msol/attempt3/msol/start/0/0"}));
+  EXPECT_FALSE(agent.check({"msol/start/0/0"}));
 }
 
 // Ranks whose parameters have parted (here: one number changed on rank 1) stop at the next gradient sum, both
