@@ -267,17 +267,24 @@ int parameter_fold(const std::vector<torch::Tensor>& params) {
 void all_reduce_gradients(const ProcessGroup& group, const std::vector<torch::Tensor>& params, double share) {
   torch::NoGradGuard no_grad;
   // Gradients are released, not zeroed, before each backward pass: a parameter this rank's rows did not reach
-  // has none. Every rank must send the same layout, and one process would have had the other ranks' gradient.
-  for (const auto& p : params)
-    if (p.requires_grad() && !p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
+  // has none. Every rank must send the same layout, and one process would have had the other ranks' gradient;
+  // a parameter that no rank's rows reached gets none back (one process would have had none to step with).
   std::vector<torch::Tensor> grads;
-  for (const auto& p : params)
-    if (p.grad().defined()) grads.push_back(p.grad().reshape({-1}));
+  std::vector<float> produced;  // per parameter sent: 1 where this rank's rows reached it
+  for (const auto& p : params) {
+    const bool mine = p.grad().defined();
+    if (!mine && !p.requires_grad()) continue;
+    if (!mine) p.mutable_grad() = torch::zeros_like(p);
+    grads.push_back(p.grad().reshape({-1}));
+    produced.push_back(mine ? 1.0f : 0.0f);
+  }
   if (grads.empty()) return;
   const float check = float(parameter_fold(params));
+  const int64_t extra = int64_t(produced.size()) + 2;
+  grads.push_back(torch::tensor(produced));
   grads.push_back(torch::tensor({check, check * check}));
   torch::Tensor flat = torch::cat(grads);
-  flat.narrow(0, 0, flat.numel() - 2).mul_(share);
+  flat.narrow(0, 0, flat.numel() - extra).mul_(share);
   group.all_reduce(flat, "the gradients");
   const float* sums = flat.data_ptr<float>() + flat.numel() - 2;
   // Equal values, and only equal ones, have world x (sum of squares) = (sum)^2; exact in float32 (< 2^24).
@@ -286,11 +293,14 @@ void all_reduce_gradients(const ProcessGroup& group, const std::vector<torch::Te
                                        "they have diverged (different machines' arithmetic, or a rank resumed from "
                                        "another checkpoint); continue the run in one process, or from a checkpoint "
                                        "on identical machines", group.rank(), group.world()));
+  const float* reached = flat.data_ptr<float>() + flat.numel() - extra;
   int64_t at = 0;
+  size_t k = 0;
   for (const auto& p : params) {
     if (!p.grad().defined()) continue;
     const int64_t n = p.grad().numel();
-    p.mutable_grad().copy_(flat.narrow(0, at, n).view_as(p.grad()));
+    if (reached[k++] > 0.0f) p.mutable_grad().copy_(flat.narrow(0, at, n).view_as(p.grad()));
+    else p.mutable_grad().reset();
     at += n;
   }
 }

@@ -84,9 +84,9 @@ class ProcessGroup {
 
 // The MSOL learner's collectives, in terms of what it holds.
 // Sums every parameter's gradient over the ranks as one flat buffer, after scaling this rank's by `share` (its
-// rows / all rows, so that the sum is the gradient of the mean over all rows). The same sum checks that the ranks'
-// parameters agree bitwise (a 6-bit fold of them, with its square, rides along): ranks that have diverged stop
-// with a DistributedError.
+// rows / all rows, so that the sum is the gradient of the mean over all rows); a parameter no rank's rows reached
+// is left without a gradient, as in one process. The same sum checks that the ranks' parameters agree bitwise (a
+// 6-bit fold of them, with its square, rides along): ranks that have diverged stop with a DistributedError.
 void all_reduce_gradients(const ProcessGroup& group, const std::vector<torch::Tensor>& params, double share);
 // Every task's episode statistics from each rank's own tasks'.
 std::vector<envs::TaskEpisodeStats> reduce_task_stats(const ProcessGroup& group,

@@ -344,6 +344,34 @@ TEST(Distributed, UnderTorchrunsAgentStoreTheKeysOfARunCarryItsRestartAttempt) {
   EXPECT_FALSE(agent.check({"msol/start/0/0"}));
 }
 
+// A parameter that no rank's rows reached gets no gradient back (not zeros that an optimiser would step with, as
+// one process would not); one that some rank's rows reached gets the sum.
+TEST(Distributed, AParameterNoRankReachedIsLeftWithoutAGradient) {
+  const int port = free_port();
+  bool reached_sum[2] = {false, false}, unreached_released[2] = {false, false};
+  const auto rank = [&](int r) {
+    train::DistributedSetup s;
+    s.rank = r;
+    s.world = 2;
+    s.master_addr = "127.0.0.1";
+    s.master_port = port;
+    s.timeout_seconds = 20;
+    const train::ProcessGroup group(s);
+    torch::Tensor reached = torch::zeros({4}).set_requires_grad(true), unreached = torch::zeros({3}).set_requires_grad(true);
+    if (r == 0) reached.mutable_grad() = torch::full({4}, 2.0);
+    train::all_reduce_gradients(group, {reached, unreached}, 0.5);
+    reached_sum[r] = reached.grad().defined() && torch::equal(reached.grad(), torch::full({4}, 1.0));
+    unreached_released[r] = !unreached.grad().defined();
+  };
+  std::thread other(rank, 1);
+  rank(0);
+  other.join();
+  for (int r = 0; r < 2; ++r) {
+    EXPECT_TRUE(reached_sum[r]) << "rank " << r;
+    EXPECT_TRUE(unreached_released[r]) << "rank " << r;
+  }
+}
+
 // Ranks whose parameters have parted (here: one number changed on rank 1) stop at the next gradient sum, both
 // with one line, through the fold of the parameters that rides along with the sum.
 TEST(Distributed, RanksWhoseParametersHavePartedStopAtTheNextGradientSum) {
