@@ -227,6 +227,8 @@ bool wait_until(F done, int seconds) {
   return false;
 }
 
+int exit_code(int status) { return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status); }
+
 std::optional<int> wait_exit(pid_t pid, int seconds) {
   int status = 0;
   for (int i = 0; i < seconds * 20; ++i) {
@@ -258,6 +260,28 @@ TEST(ExperimentCli, ACtrlCOnTheTerminalReachesTheLauncherAloneWhichStopsItsRunsA
   const Result again = run(args);
   ASSERT_EQ(again.status, 0) << again.out;
   EXPECT_NE(again.out.find("2 runs finished now, 0 already finished"), std::string::npos) << again.out;
+}
+
+// A second Ctrl-C ends the launch at once: the launcher dies of the signal instead of waiting for its runs, which
+// get SIGTERM as their own second signal (the launcher's death) and end too; a launch again continues.
+TEST(ExperimentCli, ASecondCtrlCEndsTheLaunchAtOnceAndALaunchAgainContinues) {
+  TempDir tmp;
+  const fs::path dir = write_tiny_experiments(tmp.path());
+  const fs::path out = tmp.path() / "out";
+  const std::string args = "experiment tiny-train --experiments " + dir.string() + " --out " + out.string() +
+                           " --jobs 2 --quiet --budget-scale 10";
+  const pid_t job = start_job(args);
+  ASSERT_TRUE(wait_until([&] { return running_records(out) == 2 && processes_with(out.string()).size() >= 3; }, 120));
+  kill(-job, SIGINT);
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  kill(-job, SIGINT);
+  int status = 0;
+  waitpid(job, &status, 0);
+  EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGINT) << "the launcher exited " << exit_code(status);
+  EXPECT_TRUE(wait_until([&] { return processes_with(out.string()).empty(); }, 30));
+  const Result again = run(args);
+  ASSERT_EQ(again.status, 0) << again.out;
+  EXPECT_NE(again.out.find("2 runs finished now"), std::string::npos) << again.out;
 }
 
 // An error of the launcher itself (here its status records cannot be written) stops its children and waits for
