@@ -1,7 +1,9 @@
-// Runs a plan's runs as parallel `msol train` processes (one thread each): finished runs are skipped,
-// interrupted ones resumed, a run starts once the run it depends on has finished. Prints overall progress
-// (runs done, frames, rate, time left); SIGINT/SIGTERM stop every child at its next update (each writes a
-// checkpoint), and a re-launch continues where they stopped. Children die with the launcher (SIGTERM).
+// Runs a plan's runs as parallel `msol train` processes (one thread each, each in a process group of its own and
+// under its run's lock, locks.h): finished runs are skipped, interrupted ones resumed, a run starts once the run it
+// depends on has finished. Prints overall progress (runs done, frames, rate, time left); SIGINT/SIGTERM stop every
+// child at its next update (each writes a checkpoint), a second one ends the launch at once, and a re-launch
+// continues where they stopped. Children get SIGTERM when the launcher dies, and are stopped and waited for when
+// it fails.
 #pragma once
 
 #include <sys/types.h>
@@ -33,8 +35,10 @@ struct LaunchResult {
 std::vector<std::string> train_args(const PlannedRun& run, const std::filesystem::path& from_dir,
                                     const std::filesystem::path& msol_binary);
 // Forks and execs `args` with stdout and stderr appended to `log`, stdin from /dev/null and one thread
-// (OMP/OpenBLAS). With die_with_parent, the child gets SIGTERM when the caller dies.
-pid_t spawn_run(const std::vector<std::string>& args, const std::filesystem::path& log, bool die_with_parent);
+// (OMP/OpenBLAS). With die_with_parent, the child gets SIGTERM when the caller dies; with own_group it leads a
+// process group of its own, so that a terminal's Ctrl-C reaches the caller only (the caller stops it).
+pid_t spawn_run(const std::vector<std::string>& args, const std::filesystem::path& log, bool die_with_parent,
+                bool own_group);
 // In a forked child: stdin from /dev/null, then execvp(args); on failure one line on stderr and _exit(127).
 [[noreturn]] void exec_child(const std::vector<std::string>& args);
 // "exit N" or "killed by signal N" of a waitpid status.
