@@ -132,8 +132,9 @@ TEST_P(RunLoopGuards, ADivergedRunStopsKeepsItsGoodCheckpointsAndResumesFromThem
     const io::Config c = config_of(m);
     const train::RunConfig rc = train::resolve_run_config(c);
     const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
-    if (train::method_info(rc.algo).make({c, rc, *family})->model().parameters().empty())
-      GTEST_SKIP() << m.name << " has no parameters to diverge";
+    const auto method = train::method_info(rc.algo).make({c, rc, *family});
+    method->init(train::Start::Fresh, nullptr, "");
+    if (method->model().parameters().empty()) GTEST_SKIP() << m.name << " has no parameters to diverge";
   }
   const fs::path clean = testing::fresh_dir("diverge_clean_" + m.name), dir = testing::fresh_dir("diverge_" + m.name);
   train::run(config_of(m), quiet(clean));
