@@ -29,24 +29,76 @@ Operand operand(const torch::Tensor& x) {
   return {x.contiguous(), 'N', std::max<int64_t>(cols, 1)};
 }
 
-// c [M, N] (contiguous) = a b + beta c, reported to the tally if `counted`. False if oneDNN reported an error.
-//
-// A single row goes through oneDNN's matrix-vector path, whose sums differ from those of its matrix products
-// in the last bits: it is computed as a pair of equal rows instead, so that a row's product does not depend on
-// how many rows share the call (a state encoded alone or among the rollout's 72 gets the same floats).
-bool sgemm(const torch::Tensor& a, const torch::Tensor& b, float beta, torch::Tensor& c, bool counted = true) {
+// The backend's product on the rows as given: c [M, N] (contiguous) = a b + beta c. False if oneDNN reported an error.
+bool raw_product(bool onednn, const torch::Tensor& a, const torch::Tensor& b, float beta, torch::Tensor& c) {
   const int64_t m = a.size(0), k = a.size(1), n = b.size(1);
-  if (m == 1) {
-    torch::Tensor pair = c.expand({2, n}).contiguous();
-    if (!sgemm(a.expand({2, k}).contiguous(), b, beta, pair, counted)) return false;
-    c.copy_(pair[0]);
+  if (!onednn) {
+    if (beta == 0.0f)
+      at::mm_out(c, a, b);
+    else
+      at::addmm_out(c, c, a, b);
     return true;
   }
   const Operand oa = operand(a), ob = operand(b);
-  if (ProductTally t = product_tally(); t && counted) t(m, k, n, oa.trans == 'T', ob.trans == 'T');
   return dnnl_sgemm(oa.trans, ob.trans, m, n, k, 1.0f, oa.data.data_ptr<float>(), oa.ld, ob.data.data_ptr<float>(), ob.ld,
                     beta, c.data_ptr<float>(), std::max<int64_t>(n, 1)) == dnnl_success;
 }
+
+// The product with the rows padded (zero rows below) to a multiple of `block`: the kernels that multiply a tail
+// of rows sum in another order than the full tiles' (oneDNN's AVX2 sgemm: tiles of 6 rows, and other kernels
+// below 12 rows; its matrix-vector path for one row), so that only whole blocks keep a row's floats the same
+// whatever the number of rows in the call and its place among them.
+bool blocked_product(bool onednn, int64_t block, const torch::Tensor& a, const torch::Tensor& b, float beta, torch::Tensor& c) {
+  const int64_t m = a.size(0), padded = (m + block - 1) / block * block;
+  if (padded == m) return raw_product(onednn, a, b, beta, c);
+  torch::Tensor a_padded = torch::zeros({padded, a.size(1)}), c_padded = torch::zeros({padded, c.size(1)});
+  a_padded.narrow(0, 0, m).copy_(a);
+  if (beta != 0.0f) c_padded.narrow(0, 0, m).copy_(c);
+  if (!raw_product(onednn, a_padded, b, beta, c_padded)) return false;
+  c.copy_(c_padded.narrow(0, 0, m));
+  return true;
+}
+
+// The smallest block of rows (of kBlocks) for which a row's product is the same float in every call whose rows
+// are whole blocks, wherever the row sits: against one call of 96 rows or more, chunks of 1, 2 and 5 blocks at
+// two offsets, [in, out] operands at every size and [out, in] ones from 16 rows (gemm::linear's split), at
+// the encoders' widths. 0 when no block size gives that (the products then go as they are).
+int64_t probe_row_block(bool onednn) {
+  torch::NoGradGuard no_grad;
+  const at::DisableRecordFunctionGuard uncounted;
+  const auto gen = at::make_generator<at::CPUGeneratorImpl>(20201221);
+  constexpr std::array<int64_t, 10> kBlocks{1, 2, 4, 6, 8, 12, 16, 24, 32, 48};
+  constexpr std::array<std::array<int64_t, 2>, 3> kWidths{{{512, 256}, {256, 512}, {50, 32}}};
+  // True when every chunk of whole blocks gives the rows of one call of them all.
+  auto rows_independent = [&](int64_t block, int64_t k, int64_t n) {
+    const int64_t rows = (96 + block - 1) / block * block + 5 * block;
+    const torch::Tensor a = torch::randn({rows, k}, gen), b = torch::randn({k, n}, gen), b_t = b.t().contiguous().t();
+    torch::Tensor whole = torch::empty({rows, n});
+    if (!raw_product(onednn, a, b, 0.0f, whole)) return false;
+    for (const int64_t blocks : {1, 2, 5}) {
+      const int64_t m = blocks * block;
+      for (const int64_t first : {int64_t{1}, rows - m}) {
+        const torch::Tensor x = a.narrow(0, first, m).contiguous();
+        for (const bool transposed : {false, true}) {
+          if (transposed && m < 16) continue;
+          torch::Tensor c = torch::empty({m, n});
+          if (!raw_product(onednn, x, transposed ? b_t : b, 0.0f, c) || !torch::equal(c, whole.narrow(0, first, m))) return false;
+        }
+      }
+    }
+    return true;
+  };
+  for (const int64_t block : kBlocks) {
+    bool same = true;
+    for (const auto& [k, n] : kWidths) same = same && rows_independent(block, k, n);
+    if (same) return block;
+  }
+  return 0;
+}
+
+// c [M, N] (contiguous) = a b + beta c in whole blocks of rows (blocked_product), reported to the tally as the
+// caller's shape if `counted`. False if oneDNN reported an error.
+bool sgemm(const torch::Tensor& a, const torch::Tensor& b, float beta, torch::Tensor& c, bool counted = true);
 
 const char* isa_name(dnnl_cpu_isa_t isa) {
   switch (isa) {
@@ -80,7 +132,7 @@ bool probe() {
     const torch::Tensor a = (c.layout & 1) ? torch::randn({c.k, c.m}, gen).t() : torch::randn({c.m, c.k}, gen);
     const torch::Tensor b = (c.layout & 2) ? torch::randn({c.n, c.k}, gen).t() : torch::randn({c.k, c.n}, gen);
     torch::Tensor out = torch::empty({c.m, c.n});
-    if (!sgemm(a, b, 0.0f, out, /*counted=*/false)) return false;
+    if (!raw_product(/*onednn=*/true, a, b, 0.0f, out)) return false;
     const torch::Tensor exact = torch::mm(a.to(torch::kDouble), b.to(torch::kDouble));
     const torch::Tensor bound = torch::mm(a.abs().to(torch::kDouble), b.abs().to(torch::kDouble)) * (2.0 * double(c.k) * 0x1p-24) + 1e-30;
     if (!(out.to(torch::kDouble) - exact).abs().le(bound).all().item<bool>()) return false;
@@ -100,10 +152,11 @@ bool torch_chosen() {
 struct Backend {
   bool onednn = false;
   const char* name = "torch";
+  int64_t row_block = 1;
   Backend() {
-    if (torch_chosen()) return;
-    onednn = probe();
+    if (!torch_chosen()) onednn = probe();
     if (onednn) name = isa_name(dnnl_get_effective_cpu_isa());
+    row_block = probe_row_block(onednn);
   }
 };
 
@@ -112,12 +165,21 @@ const Backend& backend_state() {
   return b;
 }
 
-// torch's op: with gradients wanted, other dtypes or devices, or without oneDNN.
+bool sgemm(const torch::Tensor& a, const torch::Tensor& b, float beta, torch::Tensor& c, bool counted) {
+  const Backend& backend = backend_state();
+  if (ProductTally t = product_tally(); t && counted && backend.onednn)
+    t(a.size(0), a.size(1), b.size(1), operand(a).trans == 'T', operand(b).trans == 'T');
+  return blocked_product(backend.onednn, std::max<int64_t>(backend.row_block, 1), a, b, beta, c);
+}
+
+// torch's op: with gradients wanted, other dtypes or devices, or without oneDNN unless torch's own products need
+// blocks of rows.
 bool use_torch(std::initializer_list<const torch::Tensor*> xs) {
   const bool grad = torch::GradMode::is_enabled();
   for (const torch::Tensor* x : xs)
     if ((grad && x->requires_grad()) || x->scalar_type() != torch::kFloat || !x->device().is_cpu()) return true;
-  return !backend_state().onednn;
+  const Backend& backend = backend_state();
+  return !backend.onednn && backend.row_block <= 1;
 }
 
 }  // namespace
@@ -160,6 +222,8 @@ void check_choice() { torch_chosen(); }
 const char* backend() { return backend_state().name; }
 
 bool on_onednn() { return backend_state().onednn; }
+
+int64_t row_block() { return backend_state().row_block; }
 
 ProductTally& product_tally() {
   thread_local ProductTally tally = nullptr;

@@ -9,6 +9,11 @@
 // The products are the same functions with a different order of float sums, so results differ from torch::mm
 // in the last bits (within the float error bound, checked by a probe once per process; if the probe fails, or
 // MSOL_GEMM=torch, every call is torch's). Without autograd only: with gradients wanted, torch's op is used.
+//
+// A row's product is the same float however many rows share the call and wherever the row sits (the rollout
+// encodes a state alone or among 72, the update its distinct rows): the rows run in whole blocks (row_block()),
+// the size a second probe finds per process. OpenBLAS (MSOL_GEMM=torch) had no such block on an AVX2 EPYC, not
+// even for calls of one fixed size, so there its rows' floats can depend on the batch.
 #pragma once
 
 #include <ATen/core/Tensor.h>
@@ -50,6 +55,11 @@ const char* backend();
 void check_choice();
 // True when the products above run on oneDNN (backend() is not "torch").
 bool on_onednn();
+// The rows of a product run in whole blocks of this many (zero rows pad the last): the smallest block with which
+// a row's product is the same float however many rows share the call and wherever it sits, as a probe of the
+// backend found it once per process (e.g. 12 on oneDNN's AVX2 kernels, 2 on its AVX-512 ones, where one row
+// alone takes the matrix-vector path). 0: the probe found no such block and the rows run as they come.
+int64_t row_block();
 
 // The products computed on oneDNN are reported to the thread's tally (msol bench's executed-FLOP count,
 // perf/flop_counter.h) as [m, k] x [k, n] with the operands' layouts; torch's own products are seen by its

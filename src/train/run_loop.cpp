@@ -189,6 +189,7 @@ void Run::write_summary(const nlohmann::json& extra) const {
   j["algo"] = config_.get_string("algo");
   j["env"] = rc_.env.family;
   j["gemm"] = models::gemm::backend();  // where the state layers' products ran (models/gemm.h: MSOL_GEMM)
+  j["gemm_row_block"] = models::gemm::row_block();  // the rows' block there (results depend on it too)
   j["simd"] = simd::name(simd::level());  // the float kernels' vector width: results depend on it (models/simd.h)
   for (const auto& [key, value] : extra.items()) j[key] = value;
   const fs::path path = dir_.path() / "summary.json";

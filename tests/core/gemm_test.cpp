@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include <array>
+#include <cstdio>
 #include <utility>
 #include <string>
 
@@ -131,7 +132,12 @@ TEST(Gemm, TheFlopCounterSeesTheProductsOnTheBackendThatRanThem) {
 
 TEST(Gemm, NamesItsBackend) {
   const std::string name = msol::models::gemm::backend();
+  std::printf("gemm backend: %s, rows in blocks of %lld\n", name.c_str(), static_cast<long long>(msol::models::gemm::row_block()));
   EXPECT_EQ(msol::models::gemm::on_onednn(), name.rfind("onednn", 0) == 0) << name;
+  // oneDNN's products have a block of rows that keeps each row's floats (models/gemm.h: row_block).
+  if (msol::models::gemm::on_onednn()) {
+    EXPECT_GT(msol::models::gemm::row_block(), 0);
+  }
   if (!msol::models::gemm::on_onednn()) {
     EXPECT_EQ(name, "torch");
   }
