@@ -97,14 +97,14 @@ class StateLayersNode : public torch::autograd::Function<StateLayersNode> {
     const torch::Tensor g = torch::zeros({distinct, grad_out[0].size(1)}).index_add_(0, inverse, grad_out[0]);
     const torch::Tensor& h = second ? h2 : h1;
     const size_t last = params.size() - 2;
-    grads[last] = gemm::mm(g.t(), h);  // [out, in] contiguous, as autograd's addmm backward gives a transposed weight
+    grads[last] = gemm::mm(g.t(), h, gemm::Rows::any);  // [out, in] contiguous, as autograd's addmm backward gives a transposed weight
     grads[last + 1] = g.sum(0);
-    torch::Tensor dh1 = gemm::mm(g, params[last]);
+    torch::Tensor dh1 = gemm::mm(g, params[last], gemm::Rows::any);
     if (second) {
       const torch::Tensor d2 = torch::threshold_backward(dh1, h2, 0);
-      grads[2] = gemm::mm(d2.t(), h1);
+      grads[2] = gemm::mm(d2.t(), h1, gemm::Rows::any);
       grads[3] = d2.sum(0);
-      dh1 = gemm::mm(d2, params[2]);
+      dh1 = gemm::mm(d2, params[2], gemm::Rows::any);
     }
     const torch::Tensor d1 = torch::threshold_backward(dh1, h1, 0);
     grads[1] = d1.sum(0);

@@ -98,7 +98,8 @@ int64_t probe_row_block(bool onednn) {
 
 // c [M, N] (contiguous) = a b + beta c in whole blocks of rows (blocked_product), reported to the tally as the
 // caller's shape if `counted`. False if oneDNN reported an error.
-bool sgemm(const torch::Tensor& a, const torch::Tensor& b, float beta, torch::Tensor& c, bool counted = true);
+bool sgemm(const torch::Tensor& a, const torch::Tensor& b, float beta, torch::Tensor& c, Rows rows = Rows::independent,
+           bool counted = true);
 
 const char* isa_name(dnnl_cpu_isa_t isa) {
   switch (isa) {
@@ -165,11 +166,12 @@ const Backend& backend_state() {
   return b;
 }
 
-bool sgemm(const torch::Tensor& a, const torch::Tensor& b, float beta, torch::Tensor& c, bool counted) {
+bool sgemm(const torch::Tensor& a, const torch::Tensor& b, float beta, torch::Tensor& c, Rows rows, bool counted) {
   const Backend& backend = backend_state();
   if (ProductTally t = product_tally(); t && counted && backend.onednn)
     t(a.size(0), a.size(1), b.size(1), operand(a).trans == 'T', operand(b).trans == 'T');
-  return blocked_product(backend.onednn, std::max<int64_t>(backend.row_block, 1), a, b, beta, c);
+  const int64_t block = rows == Rows::independent ? std::max<int64_t>(backend.row_block, 1) : 1;
+  return blocked_product(backend.onednn, block, a, b, beta, c);
 }
 
 // torch's op: with gradients wanted, other dtypes or devices, or without oneDNN unless torch's own products need
@@ -184,11 +186,11 @@ bool use_torch(std::initializer_list<const torch::Tensor*> xs) {
 
 }  // namespace
 
-at::Tensor mm(const at::Tensor& a, const at::Tensor& b) {
+at::Tensor mm(const at::Tensor& a, const at::Tensor& b, Rows rows) {
   if (use_torch({&a, &b}) || a.dim() != 2 || b.dim() != 2 || a.size(1) != b.size(0)) return torch::mm(a, b);
   torch::Tensor c = torch::empty({a.size(0), b.size(1)});
   if (a.size(1) == 0) return c.zero_();
-  if (c.numel() == 0 || sgemm(a, b, 0.0f, c)) return c;
+  if (c.numel() == 0 || sgemm(a, b, 0.0f, c, rows)) return c;
   return torch::mm(a, b);
 }
 

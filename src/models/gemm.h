@@ -24,8 +24,13 @@
 
 namespace msol::models::gemm {
 
+// Whether each row of a product must come out the same float whatever batch it is in (a layer's forward over
+// states: the rows run in whole blocks, row_block()), or may depend on it (gradients: a weight's rows, or rows that
+// are summed next; no padding).
+enum class Rows { independent, any };
+
 // a [M, K] x b [K, N] (float, CPU). Either operand may be a transposed view of a contiguous matrix.
-at::Tensor mm(const at::Tensor& a, const at::Tensor& b);
+at::Tensor mm(const at::Tensor& a, const at::Tensor& b, Rows rows = Rows::independent);
 // c = a x b into a contiguous [M, N] c (the bench's timing loop).
 at::Tensor& mm_out(at::Tensor& c, const at::Tensor& a, const at::Tensor& b);
 // bias [N] (added to every row) + a x b, as torch::addmm(bias, a, b).

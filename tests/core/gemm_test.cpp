@@ -41,6 +41,7 @@ TEST(Gemm, ProductsOfEveryLayoutAreWithinTheFloatErrorBoundOfTheExactProduct) {
       const std::string what = std::to_string(m) + "x" + std::to_string(k) + "x" + std::to_string(n) + " layout " +
                                std::to_string(layout);
       expect_within_float_bound(gemm::mm(a, b), a, b, torch::Tensor(), what);
+      expect_within_float_bound(gemm::mm(a, b, gemm::Rows::any), a, b, torch::Tensor(), what + ", rows in any order");
       const torch::Tensor bias = torch::randn({n});
       expect_within_float_bound(gemm::addmm(bias, a, b), a, b, bias, what + " with bias");
     }
