@@ -205,6 +205,13 @@ size_t metrics_rows(const fs::path& run) {
   return lines > 0 ? lines - 1 : 0;
 }
 
+// Waits up to a minute for the run to have written `rows` metrics rows; the rows it has then.
+size_t wait_for_rows(const fs::path& run, size_t rows, std::chrono::milliseconds poll = std::chrono::milliseconds(50)) {
+  const auto deadline = Clock::now() + std::chrono::seconds(60);
+  while (metrics_rows(run) < rows && Clock::now() < deadline) std::this_thread::sleep_for(poll);
+  return metrics_rows(run);
+}
+
 TEST(Distributed, TwoRanksOnLoopbackEqualOneProcess) {
   TempDir t;
   const fs::path config = write_tiny_config(t.path());
@@ -261,10 +268,7 @@ TEST(Distributed, AKilledRankMakesTheOtherExitNonZeroWithAMessageWithinTheTimeou
   const int port = free_port();
   const std::vector<std::string> args = {config.string(), "--quiet", "--out", t.file("run")};
   Process r0(args, rank_env(0, 2, port, 20), t.path() / "rank0.log"), r1(args, rank_env(1, 2, port, 20), t.path() / "rank1.log");
-  const auto started = Clock::now() + std::chrono::seconds(60);
-  while (metrics_rows(t.path() / "run") < 2 && Clock::now() < started)
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  ASSERT_GE(metrics_rows(t.path() / "run"), 2u) << r0.output() << r1.output();
+  ASSERT_GE(wait_for_rows(t.path() / "run", 2), 2u) << r0.output() << r1.output();
   r1.signal(SIGKILL);
   const auto t0 = Clock::now();
   const auto status = r0.wait(40);
@@ -344,19 +348,24 @@ TEST(Distributed, UnderTorchrunsAgentStoreTheKeysOfARunCarryItsRestartAttempt) {
   EXPECT_FALSE(agent.check({"msol/start/0/0"}));
 }
 
+// Rank r of 2 on this machine's loopback, with a 20 s timeout: a process group of threads of one test.
+train::DistributedSetup loopback_rank(int r, int port) {
+  train::DistributedSetup s;
+  s.rank = r;
+  s.world = 2;
+  s.master_addr = "127.0.0.1";
+  s.master_port = port;
+  s.timeout_seconds = 20;
+  return s;
+}
+
 // A parameter that no rank's rows reached gets no gradient back (not zeros that an optimiser would step with, as
 // one process would not); one that some rank's rows reached gets the sum.
 TEST(Distributed, AParameterNoRankReachedIsLeftWithoutAGradient) {
   const int port = free_port();
   bool reached_sum[2] = {false, false}, unreached_released[2] = {false, false};
   const auto rank = [&](int r) {
-    train::DistributedSetup s;
-    s.rank = r;
-    s.world = 2;
-    s.master_addr = "127.0.0.1";
-    s.master_port = port;
-    s.timeout_seconds = 20;
-    const train::ProcessGroup group(s);
+    const train::ProcessGroup group(loopback_rank(r, port));
     torch::Tensor reached = torch::zeros({4}).set_requires_grad(true), unreached = torch::zeros({3}).set_requires_grad(true);
     if (r == 0) reached.mutable_grad() = torch::full({4}, 2.0);
     train::all_reduce_gradients(group, {reached, unreached}, 0.5);
@@ -378,13 +387,7 @@ TEST(Distributed, RanksWhoseParametersHavePartedStopAtTheNextGradientSum) {
   const int port = free_port();
   std::string errors[2];
   const auto rank = [&](int r) {
-    train::DistributedSetup s;
-    s.rank = r;
-    s.world = 2;
-    s.master_addr = "127.0.0.1";
-    s.master_port = port;
-    s.timeout_seconds = 20;
-    const train::ProcessGroup group(s);
+    const train::ProcessGroup group(loopback_rank(r, port));
     torch::Tensor p = torch::linspace(-1.0, 1.0, 1000).set_requires_grad(true);
     p.mutable_grad() = torch::ones({1000});
     train::all_reduce_gradients(group, {p}, 0.5);  // equal parameters: the sum goes through
@@ -412,10 +415,7 @@ TEST(Distributed, ASecondCtrlCEndsARankWaitingInACollectiveAtOnce) {
   const int port = free_port();
   const std::vector<std::string> args = {config.string(), "--quiet", "--out", t.file("run")};
   Process r0(args, rank_env(0, 2, port, 60), t.path() / "rank0.log"), r1(args, rank_env(1, 2, port, 60), t.path() / "rank1.log");
-  const auto started = Clock::now() + std::chrono::seconds(60);
-  while (metrics_rows(t.path() / "run") < 2 && Clock::now() < started)
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  ASSERT_GE(metrics_rows(t.path() / "run"), 2u) << r0.output() << r1.output();
+  ASSERT_GE(wait_for_rows(t.path() / "run", 2), 2u) << r0.output() << r1.output();
   r1.signal(SIGSTOP);
   std::this_thread::sleep_for(std::chrono::milliseconds(500));  // rank 0 is now in a collective, waiting for rank 1
   r0.signal(SIGINT);
@@ -440,9 +440,7 @@ TEST(Distributed, ARunInterruptedOnBothRanksResumesOnTwoRanksToTheUninterruptedR
   const std::vector<std::string> args = {config.string(), "--quiet", "--out", t.file("two")};
   {
     Process r0(args, rank_env(0, 2, port), t.path() / "rank0.log"), r1(args, rank_env(1, 2, port), t.path() / "rank1.log");
-    const auto started = Clock::now() + std::chrono::seconds(60);
-    while (metrics_rows(t.path() / "two") < 12 && Clock::now() < started)
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    wait_for_rows(t.path() / "two", 12, std::chrono::milliseconds(20));
     r0.signal(SIGTERM);
     r1.signal(SIGTERM);
     EXPECT_EQ(r0.wait(60), std::optional<int>(128 + SIGTERM)) << r0.output();

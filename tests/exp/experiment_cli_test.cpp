@@ -32,12 +32,28 @@ Result run(const std::string& args) { return msol::testing::run_msol(args); }
 
 int count_lines(const std::string& s) { return int(std::count(s.begin(), s.end(), '\n')); }
 
-TEST(ExperimentCli, ATinyExperimentRunsItsSeedsInParallelAndWritesTablesAndAFigure) {
+// The tiny experiments (exp_fixture.h) in a fresh folder, and the arguments of a launch of `name` with `flags` into
+// its out/.
+struct TinyLaunch {
   TempDir tmp;
-  const fs::path dir = write_tiny_experiments(tmp.path());
-  const fs::path out = tmp.path() / "out";
-  const std::string args = "experiment tiny --experiments " + dir.string() + " --out " + out.string() + " --jobs 2 --quiet";
-  const Result r = run(args);
+  fs::path dir = write_tiny_experiments(tmp.path());
+  fs::path out = tmp.path() / "out";
+  std::string args;
+  explicit TinyLaunch(const std::string& name, const std::string& flags)
+      : args("experiment " + name + " --experiments " + dir.string() + " --out " + out.string() + " " + flags) {}
+};
+
+// Launches again in the foreground: it exits 0 and says `said` (e.g. "2 runs finished now").
+void expect_launch_again(const TinyLaunch& l, const std::string& said) {
+  const Result again = run(l.args);
+  ASSERT_EQ(again.status, 0) << again.out;
+  EXPECT_NE(again.out.find(said), std::string::npos) << again.out;
+}
+
+TEST(ExperimentCli, ATinyExperimentRunsItsSeedsInParallelAndWritesTablesAndAFigure) {
+  const TinyLaunch launch("tiny", "--jobs 2 --quiet");
+  const fs::path& out = launch.out;
+  const Result r = run(launch.args);
   ASSERT_EQ(r.status, 0) << r.out;
   EXPECT_NE(r.out.find("8 runs finished now, 0 already finished, 0 failed"), std::string::npos) << r.out;
   const fs::path results = out / "results" / "tiny";
@@ -58,9 +74,7 @@ TEST(ExperimentCli, ATinyExperimentRunsItsSeedsInParallelAndWritesTablesAndAFigu
   EXPECT_NE(slurp(out / "runs" / "hard" / "seed2" / "run.json").find((out / "runs" / "train" / "seed2").string()),
             std::string::npos);
 
-  const Result again = run(args);
-  ASSERT_EQ(again.status, 0) << again.out;
-  EXPECT_NE(again.out.find("0 runs finished now, 8 already finished"), std::string::npos) << again.out;
+  expect_launch_again(launch, "0 runs finished now, 8 already finished");
   EXPECT_EQ(slurp(results / "table.csv"), table);
 
   // `status` plans the launch again from its record (OUT/launch.json): no flags but the folder.
@@ -227,6 +241,11 @@ bool wait_until(F done, int seconds) {
   return false;
 }
 
+// Both runs of a launch into `out` are recorded running and their processes (and the launcher's) exist.
+bool both_running(const fs::path& out) {
+  return wait_until([&] { return running_records(out) == 2 && processes_with(out.string()).size() >= 3; }, 120);
+}
+
 int exit_code(int status) { return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status); }
 
 std::optional<int> wait_exit(pid_t pid, int seconds) {
@@ -243,13 +262,10 @@ std::optional<int> wait_exit(pid_t pid, int seconds) {
 // A terminal's Ctrl-C goes to its foreground process group: the launcher's children are not in it, so that none
 // exits before the launcher has asked it to stop (and is recorded failed); each stops at its next update.
 TEST(ExperimentCli, ACtrlCOnTheTerminalReachesTheLauncherAloneWhichStopsItsRunsAsInterrupted) {
-  TempDir tmp;
-  const fs::path dir = write_tiny_experiments(tmp.path());
-  const fs::path out = tmp.path() / "out";
-  const std::string args = "experiment tiny-train --experiments " + dir.string() + " --out " + out.string() +
-                           " --jobs 2 --quiet --budget-scale 10";
-  const pid_t job = start_job(args);
-  ASSERT_TRUE(wait_until([&] { return running_records(out) == 2 && processes_with(out.string()).size() >= 3; }, 120));
+  const TinyLaunch launch("tiny-train", "--jobs 2 --quiet --budget-scale 10");
+  const fs::path& out = launch.out;
+  const pid_t job = start_job(launch.args);
+  ASSERT_TRUE(both_running(out));
   for (const auto& [run, j] : status_records(out)) {
     const pid_t child = pid_t(j.at("pid").get<int64_t>());
     EXPECT_NE(getpgid(child), job) << run << ": the run is in the launcher's process group";
@@ -257,21 +273,16 @@ TEST(ExperimentCli, ACtrlCOnTheTerminalReachesTheLauncherAloneWhichStopsItsRunsA
   kill(-job, SIGINT);
   EXPECT_EQ(wait_exit(job, 120), std::optional<int>(128 + SIGINT));
   for (const auto& [run, j] : status_records(out)) EXPECT_EQ(j.value("state", ""), "interrupted") << run << j.dump();
-  const Result again = run(args);
-  ASSERT_EQ(again.status, 0) << again.out;
-  EXPECT_NE(again.out.find("2 runs finished now, 0 already finished"), std::string::npos) << again.out;
+  expect_launch_again(launch, "2 runs finished now, 0 already finished");
 }
 
 // A second Ctrl-C ends the launch at once: the launcher dies of the signal instead of waiting for its runs, which
 // get SIGTERM as their own second signal (the launcher's death) and end too; a launch again continues.
 TEST(ExperimentCli, ASecondCtrlCEndsTheLaunchAtOnceAndALaunchAgainContinues) {
-  TempDir tmp;
-  const fs::path dir = write_tiny_experiments(tmp.path());
-  const fs::path out = tmp.path() / "out";
-  const std::string args = "experiment tiny-train --experiments " + dir.string() + " --out " + out.string() +
-                           " --jobs 2 --quiet --budget-scale 10";
-  const pid_t job = start_job(args);
-  ASSERT_TRUE(wait_until([&] { return running_records(out) == 2 && processes_with(out.string()).size() >= 3; }, 120));
+  const TinyLaunch launch("tiny-train", "--jobs 2 --quiet --budget-scale 10");
+  const fs::path& out = launch.out;
+  const pid_t job = start_job(launch.args);
+  ASSERT_TRUE(both_running(out));
   kill(-job, SIGINT);
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
   kill(-job, SIGINT);
@@ -279,19 +290,15 @@ TEST(ExperimentCli, ASecondCtrlCEndsTheLaunchAtOnceAndALaunchAgainContinues) {
   waitpid(job, &status, 0);
   EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGINT) << "the launcher exited " << exit_code(status);
   EXPECT_TRUE(wait_until([&] { return processes_with(out.string()).empty(); }, 30));
-  const Result again = run(args);
-  ASSERT_EQ(again.status, 0) << again.out;
-  EXPECT_NE(again.out.find("2 runs finished now"), std::string::npos) << again.out;
+  expect_launch_again(launch, "2 runs finished now");
 }
 
 // An error of the launcher itself (here its status records cannot be written) stops its children and waits for
 // them before it exits: none runs on unsupervised, none is left recorded as running.
 TEST(ExperimentCli, ALaunchThatFailsStopsItsRunsAndRecordsThemBeforeItExits) {
-  TempDir tmp;
-  const fs::path dir = write_tiny_experiments(tmp.path());
-  const fs::path out = tmp.path() / "out";
-  const pid_t job = start_job("experiment tiny --experiments " + dir.string() + " --out " + out.string() +
-                              " --jobs 2 --quiet --budget-scale 10 --seeds 1");
+  const TinyLaunch launch("tiny", "--jobs 2 --quiet --budget-scale 10 --seeds 1");
+  const fs::path& out = launch.out;
+  const pid_t job = start_job(launch.args);
   ASSERT_TRUE(wait_until([&] { return running_records(out) == 2; }, 120));
   const fs::path flat = out / "status" / "flat-seed1.json";
   fs::remove(flat);
@@ -307,19 +314,14 @@ TEST(ExperimentCli, ALaunchThatFailsStopsItsRunsAndRecordsThemBeforeItExits) {
 // A run killed after its final checkpoint and before its summary.json is finished from that checkpoint by the
 // next launch (not refused as finished by `msol train --resume`), and the runs that start from it run.
 TEST(ExperimentCli, ARunKilledBeforeItsSummaryIsFinishedByTheNextLaunchAndItsTransfersRun) {
-  TempDir tmp;
-  const fs::path dir = write_tiny_experiments(tmp.path());
-  const fs::path out = tmp.path() / "out";
-  const std::string args = "experiment tiny --experiments " + dir.string() + " --out " + out.string() +
-                           " --jobs 2 --quiet --seeds 1";
-  ASSERT_EQ(run(args).status, 0);
+  const TinyLaunch launch("tiny", "--jobs 2 --quiet --seeds 1");
+  const fs::path& out = launch.out;
+  ASSERT_EQ(run(launch.args).status, 0);
   const std::string table = slurp(out / "results" / "tiny" / "table.csv");
   const std::string summary = slurp(out / "runs" / "train" / "seed1" / "summary.json");
   fs::remove(out / "runs" / "train" / "seed1" / "summary.json");
   for (const char* id : {"soft", "hard"}) fs::remove_all(out / "runs" / id);
-  const Result again = run(args);
-  ASSERT_EQ(again.status, 0) << again.out;
-  EXPECT_NE(again.out.find("3 runs finished now, 1 already finished"), std::string::npos) << again.out;
+  expect_launch_again(launch, "3 runs finished now, 1 already finished");
   EXPECT_EQ(slurp(out / "runs" / "train" / "seed1" / "summary.json"), summary);
   EXPECT_EQ(slurp(out / "results" / "tiny" / "table.csv"), table);
 }
