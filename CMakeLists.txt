@@ -38,13 +38,29 @@ find_package(tomlplusplus REQUIRED)
 find_package(fmt REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(Threads REQUIRED)
+# MuJoCo (Debian's libmujoco-dev 2.2.2) for the continuous-control families. Its CMake config lists
+# /usr/include/libqhull_r/ among the target's include directories although the package installs no qhull header
+# and needs none; CMake refuses a target with a missing include directory, so keep only those that exist.
+find_package(mujoco 2.2 REQUIRED CONFIG)
+get_target_property(MSOL_MUJOCO_INCLUDES mujoco::mujoco INTERFACE_INCLUDE_DIRECTORIES)
+set(MSOL_MUJOCO_EXISTING_INCLUDES "")
+foreach(dir IN LISTS MSOL_MUJOCO_INCLUDES)
+  if(EXISTS "${dir}")
+    list(APPEND MSOL_MUJOCO_EXISTING_INCLUDES "${dir}")
+  endif()
+endforeach()
+set_target_properties(mujoco::mujoco PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${MSOL_MUJOCO_EXISTING_INCLUDES}")
 
 # Environments: plain C++, no torch (fast to compile, usable on their own).
 file(GLOB MSOL_ENV_SOURCES CONFIGURE_DEPENDS src/envs/*.cpp)
 add_library(msol_envs STATIC ${MSOL_ENV_SOURCES})
 target_include_directories(msol_envs PUBLIC src)
 target_compile_options(msol_envs PRIVATE ${MSOL_WARNINGS})
-target_link_libraries(msol_envs PUBLIC fmt::fmt nlohmann_json::nlohmann_json)
+target_link_libraries(msol_envs PUBLIC fmt::fmt nlohmann_json::nlohmann_json PRIVATE mujoco::mujoco)
+# The MJCF models of the MuJoCo families (assets/): found at run time near the executable, in the current
+# directory or under MSOL_ASSETS_DIR (envs/mujoco_model.h); this build's source tree is the last resort.
+set_source_files_properties(src/envs/mujoco_model.cpp PROPERTIES
+  COMPILE_DEFINITIONS MSOL_ASSETS_FALLBACK="${CMAKE_SOURCE_DIR}/assets")
 
 # Files and formats: the config, the checkpoint envelope, metrics, TensorBoard events, progress, atomic writes. No
 # torch either, so no precompiled torch header to load (about 8 s per file here).

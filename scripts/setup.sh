@@ -11,6 +11,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libgloo-dev                            # one run across processes (c10d ProcessGroupGloo, dist/distributed.cpp)
   libdnnl-dev                            # oneDNN's sgemm for the state layers (models/gemm.cpp)
+  libmujoco-dev                          # MuJoCo 2.2 for the continuous-control families (envs/mujoco_env.h)
   python3-matplotlib                     # the figures of `msol experiment` and `msol render-options`
   pybind11-dev python3-dev python3-numpy python3-torch python3-pytest   # the Python API (build/python/msol)
   tmux                                   # the `msol watch` terminal test (tests/core/watch_test.cpp)

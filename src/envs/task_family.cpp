@@ -1,4 +1,4 @@
-// The family registry: Taxi variants and Moving Bandits, with their task lists per phase, oracles, action
+// The family registry: Taxi variants and Moving Bandits (here), the MuJoCo families (point_bandits, ant), with their task lists per phase, oracles, action
 // names, play keys and invariants.
 #include "envs/task_family.h"
 
@@ -8,8 +8,10 @@
 #include <limits>
 #include <stdexcept>
 
+#include "envs/ant.h"
 #include "envs/grid_map.h"
 #include "envs/moving_bandits.h"
+#include "envs/point_bandits.h"
 #include "envs/taxi.h"
 #include "envs/taxi_oracle.h"
 #include "envs/vec_env.h"
@@ -253,6 +255,9 @@ const Registration kRegistry[] = {
      [](const std::string& /*n*/, const FamilySettings& s) -> std::unique_ptr<TaskFamily> {
        return std::make_unique<MovingBanditsFamily>(s);
      }},
+    {"point-bandits", [](const std::string& /*n*/, const FamilySettings& s) { return make_point_bandits_family(s); }},
+    {"ant-movement", [](const std::string& /*n*/, const FamilySettings& s) { return make_ant_movement_family(s); }},
+    {"ant-bandits", [](const std::string& /*n*/, const FamilySettings& s) { return make_ant_bandits_family(s); }},
 };
 
 }  // namespace

@@ -17,6 +17,12 @@
 //   taxi-directional  Directional Taxi on the small map
 //   taxi-large        Taxi on the large 10x10 map
 //   moving-bandits    Moving Bandits; a task is the index of the correct goal
+//   point-bandits     Moving Bandits on a MuJoCo point mass, 2-D force actions (point_bandits.h)
+//   ant-movement      MuJoCo quadruped, 4 tasks: move along +x, -x, +y, -y; 8 motor actions (ant.h)
+//   ant-bandits       MuJoCo quadruped, two goals, one pays; tasks as moving-bandits (ant.h)
+// The MuJoCo families have continuous actions (EnvSpec::continuous(): action_dim floats within bounds, stepped
+// with Env::step_continuous and VecEnv::step(const float*)); their action_names() name the components, they have
+// no play keys, and their models are loaded (envs/mujoco_model.h) when the first env is made.
 //
 // Settings (FamilySettings)
 //   shift            0|1|2: landmarks of the test phase moved by that many cells (taxi families)
@@ -24,7 +30,9 @@
 //   plus_action      one-hot of the last action appended to the observation
 //   scramble         directional taxi: probability an action is ignored and rot re-drawn
 //   time_limit       episode length limit (default 50)
-//   bandit_tasks     number of Moving Bandits tasks per phase (default 10, goals alternate 0,1,0,...)
+//   bandit_tasks     number of Moving Bandits tasks per phase (default 10, goals alternate 0,1,0,...); also
+//                    point-bandits and ant-bandits
+// The MuJoCo families refuse shift, split, scramble and plus_action other than their defaults.
 #pragma once
 
 #include <memory>
@@ -82,7 +90,8 @@ class TaskFamily {
   // Bandits: 0 (never near the correct goal).
   virtual double floor_return() const = 0;
 
-  // The name of each action, indexed by action number (size spec().num_actions).
+  // The name of each action, indexed by action number (size spec().num_actions); for continuous actions the
+  // name of each component (size spec().action_dim).
   virtual std::vector<std::string> action_names() const = 0;
   // The family's own keys of `msol play`. Digits (action number), '.' (noop) and q (quit) are generic and
   // handled by the command, so no binding uses them; arrows arrive as w (up), s (down), d (right), a (left).

@@ -21,6 +21,16 @@ uint64_t derive_seed(uint64_t run_seed, uint64_t stream) {
   return splitmix(splitmix(run_seed) ^ (stream * 0xd1342543de82ef95ULL + 1));
 }
 
+std::string action_violation(const EnvSpec& spec, const float* action) {
+  for (int j = 0; j < spec.action_dim; ++j) {
+    const float a = action[j];
+    if (!std::isfinite(a)) return fmt::format("component {} = {} is not finite", j, a);
+    const float lo = spec.action_low[size_t(j)], hi = spec.action_high[size_t(j)];
+    if (!(a >= lo && a <= hi)) return fmt::format("component {} = {} is outside [{}, {}]", j, a, lo, hi);
+  }
+  return "";
+}
+
 VecEnv::VecEnv(const TaskFamily& family, Phase phase, int envs_per_task, uint64_t seed, uint64_t stream,
                int first_task, int task_count) {
   if (envs_per_task < 1) throw std::invalid_argument("envs_per_task must be at least 1");
@@ -45,7 +55,8 @@ void VecEnv::init(uint64_t seed, uint64_t stream, size_t first_env) {
   spec_ = envs_[0]->spec();
   for (const auto& e : envs_) {
     const EnvSpec& s = e->spec();
-    if (s.obs_dim != spec_.obs_dim || s.obs_active != spec_.obs_active || s.num_actions != spec_.num_actions)
+    if (s.obs_dim != spec_.obs_dim || s.obs_active != spec_.obs_active || s.num_actions != spec_.num_actions ||
+        s.action_dim != spec_.action_dim || s.action_low != spec_.action_low || s.action_high != spec_.action_high)
       throw std::invalid_argument("VecEnv: all environments must share one spec");
   }
   const size_t n = envs_.size();
@@ -84,34 +95,51 @@ void VecEnv::reset() {
 }
 
 void VecEnv::step(const int64_t* actions) {
-  const size_t k = size_t(one_hot() ? spec_.obs_active : spec_.obs_dim);
+  if (continuous())
+    throw std::logic_error(fmt::format("VecEnv: these envs take {} floats per action; step with float actions",
+                                       spec_.action_dim));
+  for (size_t i = 0; i < envs_.size(); ++i) record_outcome(i, envs_[i]->step(int(actions[i]), rngs_[i]));
+}
+
+void VecEnv::step(const float* actions) {
+  if (!continuous())
+    throw std::logic_error(fmt::format("VecEnv: these envs take one of {} discrete actions; step with int64 actions",
+                                       spec_.num_actions));
+  const size_t d = size_t(spec_.action_dim);
   for (size_t i = 0; i < envs_.size(); ++i) {
-    Env& e = *envs_[i];
-    const StepOutcome out = e.step(int(actions[i]), rngs_[i]);
-    rewards_[i] = out.reward;
-    terminated_[i] = out.terminated;
-    truncated_[i] = out.truncated;
-    running_return_[i] += out.reward;
-    const bool done = out.terminated || out.truncated;
-    episode_start_[i] = done;
-    if (done) {
-      if (one_hot())
-        e.write_obs_index(&final_obs_index_[i * k]);
-      else
-        e.write_obs(&final_obs_[i * k]);
-      TaskEpisodeStats& s = stats_[i / size_t(envs_per_task_)];
-      ++s.episodes;
-      s.return_sum += running_return_[i];
-      s.length_sum += e.elapsed_steps();
-      last_return_[i] = running_return_[i];
-      running_return_[i] = 0.0;
-      e.reset(rngs_[i]);
-    }
-    if (one_hot())
-      e.write_obs_index(&obs_index_[i * k]);
-    else
-      e.write_obs(&obs_[i * k]);
+    const std::string why = action_violation(spec_, actions + i * d);
+    if (!why.empty()) throw std::invalid_argument(fmt::format("action of env {}: {}", i, why));
   }
+  for (size_t i = 0; i < envs_.size(); ++i) record_outcome(i, envs_[i]->step_continuous(actions + i * d, rngs_[i]));
+}
+
+// The bookkeeping of one env's step: results, episode statistics, autoreset, the next observation.
+inline void VecEnv::record_outcome(size_t i, const StepOutcome& out) {
+  const size_t k = size_t(one_hot() ? spec_.obs_active : spec_.obs_dim);
+  Env& e = *envs_[i];
+  rewards_[i] = out.reward;
+  terminated_[i] = out.terminated;
+  truncated_[i] = out.truncated;
+  running_return_[i] += out.reward;
+  const bool done = out.terminated || out.truncated;
+  episode_start_[i] = done;
+  if (done) {
+    if (one_hot())
+      e.write_obs_index(&final_obs_index_[i * k]);
+    else
+      e.write_obs(&final_obs_[i * k]);
+    TaskEpisodeStats& s = stats_[i / size_t(envs_per_task_)];
+    ++s.episodes;
+    s.return_sum += running_return_[i];
+    s.length_sum += e.elapsed_steps();
+    last_return_[i] = running_return_[i];
+    running_return_[i] = 0.0;
+    e.reset(rngs_[i]);
+  }
+  if (one_hot())
+    e.write_obs_index(&obs_index_[i * k]);
+  else
+    e.write_obs(&obs_[i * k]);
 }
 
 void VecEnv::write_dense_obs(float* out) const {

@@ -42,8 +42,14 @@ class VecEnv {
   const EnvSpec& spec() const { return spec_; }
   bool one_hot() const { return spec_.obs_active > 0; }
 
+  bool continuous() const { return spec_.continuous(); }
+
   void reset();                          // resets every env
-  void step(const int64_t* actions);     // one action per env; auto-resets ended envs
+  void step(const int64_t* actions);     // discrete: one action per env; auto-resets ended envs
+  // Continuous: [num_envs, action_dim] floats, row-major. Every action is checked (action_violation) before any
+  // env moves: a bad one throws std::invalid_argument naming the env, the component and the value, and leaves
+  // the engine as it was. Same bookkeeping and autoreset as the discrete step.
+  void step(const float* actions);
 
   // [num_envs, obs_active] for one-hot envs; [num_envs, obs_dim] for dense envs.
   const int64_t* obs_index() const { return obs_index_.data(); }
@@ -82,6 +88,7 @@ class VecEnv {
  private:
   void init(uint64_t seed, uint64_t stream, size_t first_env = 0);
   void write_obs(int i);
+  void record_outcome(size_t i, const StepOutcome& out);
 
   std::vector<std::unique_ptr<Env>> envs_;
   std::vector<Rng> rngs_;
