@@ -27,7 +27,8 @@ std::string task_name_of(const TaxiEnv& e) {
 TEST(Families, FamilyNamesAreTheRegistryInItsOrderAndEachNameBuildsItsFamily) {
   // The registry table's order (task_family.cpp); `msol envs` and `msol play --help` list families in it.
   const std::vector<std::string> names = family_names();
-  EXPECT_EQ(names, (std::vector<std::string>{"taxi", "taxi-directional", "taxi-large", "moving-bandits"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"taxi", "taxi-directional", "taxi-large", "moving-bandits", "point-bandits",
+                                             "ant-movement", "ant-bandits"}));
   EXPECT_EQ(std::set<std::string>(names.begin(), names.end()).size(), names.size()) << "a name is registered twice";
   for (const std::string& name : names) EXPECT_EQ(make_family(name)->name(), name);
 }
@@ -289,6 +290,10 @@ std::vector<PlayCase> play_cases() {
   add("bandits", "moving-bandits", plain);
   add("bandits_plus", "moving-bandits", plus);
   add("bandits_limit9", "moving-bandits", short_limit);
+  add("point_bandits", "point-bandits", plain);
+  add("point_bandits_limit9", "point-bandits", short_limit);
+  add("ant_movement", "ant-movement", plain);
+  add("ant_bandits", "ant-bandits", plain);
   return cases;
 }
 
@@ -314,6 +319,7 @@ TEST_P(RandomPlay, KeepsEveryInvariant) {
   std::vector<double> return_sum(size_t(v.num_tasks()), 0.0);
   std::vector<float> dense(size_t(n * d));
   std::vector<int64_t> actions(static_cast<size_t>(n));
+  std::vector<float> floats(size_t(n) * size_t(spec.action_dim));  // continuous families
   uint64_t x = 88172645463325252ULL;
   int terminations = 0, truncations = 0;
 
@@ -345,15 +351,26 @@ TEST_P(RandomPlay, KeepsEveryInvariant) {
 
   v.write_dense_obs(dense.data());
   for (int i = 0; i < n; ++i) check_observation(i);
-  const int kSteps = 1500;
+  auto next = [&x] {
+    x ^= x << 13;
+    x ^= x >> 7;
+    x ^= x << 17;
+    return x;
+  };
+  // MuJoCo steps cost microseconds: fewer of them, still several episodes per env.
+  const int kSteps = spec.continuous() ? 300 : 1500;
   for (int t = 0; t < kSteps; ++t) {
-    for (auto& a : actions) {
-      x ^= x << 13;
-      x ^= x >> 7;
-      x ^= x << 17;
-      a = int64_t(x % uint64_t(spec.num_actions));
+    if (spec.continuous()) {
+      for (size_t j = 0; j < floats.size(); ++j) {
+        const size_t comp = j % size_t(spec.action_dim);
+        const double u = double(next() >> 11) / double(uint64_t(1) << 53);
+        floats[j] = float(spec.action_low[comp] + u * (spec.action_high[comp] - spec.action_low[comp]));
+      }
+      v.step(floats.data());
+    } else {
+      for (auto& a : actions) a = int64_t(next() % uint64_t(spec.num_actions));
+      v.step(actions.data());
     }
-    v.step(actions.data());
     v.write_dense_obs(dense.data());
     for (int i = 0; i < n; ++i) {
       const float r = v.rewards()[i];
@@ -387,8 +404,9 @@ TEST_P(RandomPlay, KeepsEveryInvariant) {
     EXPECT_NEAR(stats[task].return_sum, return_sum[task], 1e-6);
   }
   EXPECT_GT(truncations, 0);
-  // Training starts (e.g. Taxi's passenger on board half the time) make random play end some episodes.
-  if (family->can_terminate() && c.phase == Phase::Train) {
+  // Training starts (e.g. Taxi's passenger on board half the time) make random play end some episodes. Random
+  // motor noise does not topple the ant (its fall is tested in mujoco_envs_test.cpp).
+  if (family->can_terminate() && c.phase == Phase::Train && !spec.continuous()) {
     EXPECT_GT(terminations, 0) << "random play should end some episodes by termination";
   }
 }

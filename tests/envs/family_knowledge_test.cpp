@@ -71,6 +71,18 @@ TEST(FamilyKnowledge, EveryFamilyNamesEachOfItsActions) {
     FamilySettings plus;
     plus.plus_action = true;
     for (const FamilySettings& s : {FamilySettings{}, plus}) {
+      // Continuous families have no last action to append; they name each component of the action instead.
+      if (make_family(name)->spec().continuous()) {
+        if (s.plus_action) {
+          EXPECT_THROW(make_family(name, s), std::invalid_argument);
+          continue;
+        }
+        const auto family = make_family(name, s);
+        const std::vector<std::string> names = family->action_names();
+        EXPECT_EQ(int(names.size()), family->spec().action_dim);
+        EXPECT_EQ(std::set<std::string>(names.begin(), names.end()).size(), names.size()) << "names repeat";
+        continue;
+      }
       const auto family = make_family(name, s);
       const std::vector<std::string> names = family->action_names();
       EXPECT_EQ(int(names.size()), family->spec().num_actions);
@@ -95,7 +107,8 @@ TEST(FamilyKnowledge, EveryPlayKeyPlaysAValidActionAndNoKeyIsBoundTwice) {
     SCOPED_TRACE(name);
     const auto family = make_family(name);
     const std::vector<KeyBinding> keys = family->play_keys();
-    EXPECT_FALSE(keys.empty());
+    // Continuous families are played from scripted actions only.
+    EXPECT_EQ(keys.empty(), family->spec().continuous());
     std::set<char> seen;
     for (const KeyBinding& k : keys) {
       EXPECT_GE(k.action, 0) << "key '" << k.key << "'";
