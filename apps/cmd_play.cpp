@@ -8,6 +8,7 @@
 #include <iostream>
 #include <iterator>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -65,8 +66,25 @@ int read_player_key() {
   }
 }
 
+// Continuous families: scripted float actions only (--actions or stdin), reported like discrete ones.
+int run_play_continuous(const PlayOptions& o, envs::PlaySession& session) {
+  const envs::EnvSpec& spec = session.env->spec();
+  if (!o.actions_given && isatty(STDIN_FILENO) == 1)
+    throw std::invalid_argument(fmt::format("{} has continuous actions ({} floats per step); pass them with --actions "
+                                            "'a,b,...; a,b,...' or on stdin", session.family->name(), spec.action_dim));
+  const std::string text = o.actions_given ? o.actions
+                                           : std::string{std::istreambuf_iterator<char>(std::cin),
+                                                         std::istreambuf_iterator<char>()};
+  const std::vector<std::vector<float>> script = envs::parse_continuous_actions(text, spec);
+  envs::PlayReporter report(std::cout, std::cerr, o.request.json, !o.request.json, session.action_names);
+  report.reset(*session.env);
+  envs::play_script(session, script, report);
+  return 0;
+}
+
 int run_play(const PlayOptions& o) {
   envs::PlaySession session(o.request);
+  if (session.env->spec().continuous()) return run_play_continuous(o, session);
   const bool interactive = !o.actions_given && isatty(STDIN_FILENO) == 1;
   std::vector<int> script;
   if (o.actions_given) {
@@ -103,9 +121,12 @@ void register_play(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--seed", o->request.seed, "Run seed; the episode uses the stream of env 0 of that run")
       ->capture_default_str();
-  auto* actions = sub->add_option("--actions", o->actions, "Comma- or space-separated action numbers, e.g. 3,3,5");
+  auto* actions = sub->add_option("--actions", o->actions,
+                                  "Comma- or space-separated action numbers, e.g. 3,3,5; continuous families: "
+                                  "';'-separated steps of comma-separated floats, e.g. '1,0; 0.5,-0.5'");
   sub->add_flag("--json", o->request.json,
-                "One JSON object per line: t, action, reward, terminated, truncated, obs_index, state");
+                "One JSON object per line: t, action (a number, or a list for continuous families), reward, "
+                "terminated, truncated, obs_index, state");
   envs::FamilySettings& settings = o->request.settings;
   sub->add_option("--shift", settings.shift, "Taxi: test-phase landmarks moved by 0, 1 or 2 cells")->capture_default_str();
   sub->add_option("--split", settings.split, "Taxi: all or gen (train 8 tasks, test the 4 held out)")

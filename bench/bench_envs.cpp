@@ -1,6 +1,6 @@
 // Raw VecEnv throughput with random actions, per family: items_per_second = environment steps per second
-// (12 tasks x 3 envs for Taxi, 10 x 3 for Moving Bandits). Actions come from a pre-generated buffer so the
-// timed loop measures the engine only.
+// (12 tasks x 3 envs for Taxi, 10 x 3 for Moving Bandits; the MuJoCo families with uniform float actions).
+// Actions come from a pre-generated buffer so the timed loop measures the engine only.
 #include <benchmark/benchmark.h>
 
 #include <cstdint>
@@ -47,6 +47,32 @@ void run_engine(benchmark::State& state, const std::string& family_name, const F
   state.counters["envs"] = double(n);
 }
 
+// The MuJoCo families: uniform actions within the bounds, 3 envs per task (point-bandits and ant-bandits 10
+// tasks, ant-movement 4); items_per_second = environment steps (each 5 physics steps) per second.
+void run_continuous_engine(benchmark::State& state, const std::string& family_name) {
+  const auto family = msol::envs::make_family(family_name);
+  msol::envs::VecEnv engine(*family, Phase::Train, 3, 1);
+  engine.reset();
+  const size_t n = size_t(engine.num_envs()), d = size_t(engine.spec().action_dim);
+  constexpr size_t kBatches = 257;
+  std::vector<float> actions(n * d * kBatches);
+  const std::vector<int64_t> bits = random_actions(actions.size(), 2001);
+  for (size_t i = 0; i < actions.size(); ++i) actions[i] = float(bits[i]) / 1000.0f - 1.0f;  // [-1, 1]
+  size_t batch = 0;
+  for (auto _ : state) {
+    engine.step(actions.data() + batch * n * d);
+    benchmark::DoNotOptimize(engine.rewards());
+    benchmark::ClobberMemory();
+    if (++batch == kBatches) batch = 0;
+  }
+  state.SetItemsProcessed(int64_t(state.iterations()) * int64_t(n));
+  state.counters["envs"] = double(n);
+}
+
+void BM_PointBandits(benchmark::State& s) { run_continuous_engine(s, "point-bandits"); }
+void BM_AntMovement(benchmark::State& s) { run_continuous_engine(s, "ant-movement"); }
+void BM_AntBandits(benchmark::State& s) { run_continuous_engine(s, "ant-bandits"); }
+
 void BM_Taxi(benchmark::State& s) { run_engine(s, "taxi", {}, Phase::Train); }
 void BM_TaxiTest(benchmark::State& s) { run_engine(s, "taxi", {}, Phase::Test); }
 void BM_TaxiDirectional(benchmark::State& s) { run_engine(s, "taxi-directional", {}, Phase::Train); }
@@ -81,5 +107,8 @@ BENCHMARK(BM_TaxiLarge);
 BENCHMARK(BM_MovingBandits);
 BENCHMARK(BM_TaxiPlusAction);
 BENCHMARK(BM_TaxiDenseObs);
+BENCHMARK(BM_PointBandits);
+BENCHMARK(BM_AntMovement);
+BENCHMARK(BM_AntBandits);
 
 BENCHMARK_MAIN();

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdlib>
 #include <nlohmann/json.hpp>
 #include <ostream>
 #include <stdexcept>
@@ -51,10 +52,10 @@ nlohmann::ordered_json number(double v) {
   return v;
 }
 
-nlohmann::ordered_json step_json(const Env& env, int t, std::optional<int> action, const StepOutcome& out) {
+nlohmann::ordered_json step_json(const Env& env, int t, nlohmann::ordered_json action, const StepOutcome& out) {
   nlohmann::ordered_json j;
   j["t"] = t;
-  j["action"] = action ? nlohmann::ordered_json(*action) : nlohmann::ordered_json(nullptr);
+  j["action"] = std::move(action);
   // Rewards are floats; round to 6 decimals so that -0.1 prints as -0.1.
   j["reward"] = number(std::round(double(out.reward) * 1e6) / 1e6);
   j["terminated"] = out.terminated;
@@ -82,6 +83,44 @@ PlaySession::PlaySession(const PlayRequest& r)
       rng(derive_seed(r.seed, 0)),  // the same stream the engine gives env 0 of a run with this seed
       action_names(family->action_names()) {
   env->reset(rng);
+}
+
+std::vector<std::vector<float>> parse_continuous_actions(const std::string& text, const EnvSpec& spec) {
+  std::vector<std::vector<float>> out;
+  size_t begin = 0;
+  auto is_space = [](char c) { return c == ',' || c == ' ' || c == '\t' || c == '\r'; };
+  while (begin <= text.size()) {
+    size_t end = text.find_first_of(";\n", begin);
+    if (end == std::string::npos) end = text.size();
+    std::vector<float> action;
+    size_t i = begin;
+    while (i < end) {
+      if (is_space(text[i])) {
+        ++i;
+        continue;
+      }
+      size_t j = i;
+      while (j < end && !is_space(text[j])) ++j;
+      const std::string token = text.substr(i, j - i);
+      char* stop = nullptr;
+      const float value = std::strtof(token.c_str(), &stop);
+      if (stop != token.c_str() + token.size())
+        throw std::invalid_argument(fmt::format("action {}: '{}' is not a number", out.size() + 1, token));
+      action.push_back(value);
+      i = j;
+    }
+    if (!action.empty()) {
+      if (int(action.size()) != spec.action_dim)
+        throw std::invalid_argument(fmt::format("action {} has {} numbers; this family takes {} per step, e.g. {}",
+                                                out.size() + 1, action.size(), spec.action_dim,
+                                                fmt::join(std::vector<std::string>(size_t(spec.action_dim), "0"), ",")));
+      const std::string why = action_violation(spec, action.data());
+      if (!why.empty()) throw std::invalid_argument(fmt::format("action {}: {}", out.size() + 1, why));
+      out.push_back(std::move(action));
+    }
+    begin = end + 1;
+  }
+  return out;
 }
 
 std::vector<int> parse_actions(const std::string& text, const std::vector<std::string>& action_names) {
@@ -121,16 +160,31 @@ PlayReporter::PlayReporter(std::ostream& out, std::ostream& board, bool json, bo
       footer_(std::move(footer)) {}
 
 void PlayReporter::reset(const Env& env) {
-  if (json_) out_ << step_json(env, 0, std::nullopt, StepOutcome{}).dump() << "\n";
+  if (json_) out_ << step_json(env, 0, nullptr, StepOutcome{}).dump() << "\n";
   if (show_board_) draw("t=0 (reset)\n", env);
   flush();
 }
 
 void PlayReporter::step(const Env& env, int t, int action, const StepOutcome& outcome) {
+  step_done(env, t, action, fmt::format("{} ({})", action, action_names_[size_t(action)]), outcome);
+}
+
+void PlayReporter::step(const Env& env, int t, const std::vector<float>& action, const StepOutcome& outcome) {
+  nlohmann::ordered_json values = nlohmann::ordered_json::array();
+  std::vector<std::string> parts;
+  for (size_t j = 0; j < action.size(); ++j) {
+    values.push_back(double(action[j]));
+    parts.push_back(fmt::format("{} {:g}", j < action_names_.size() ? action_names_[j] : std::to_string(j), action[j]));
+  }
+  step_done(env, t, std::move(values), fmt::format("({})", fmt::join(parts, ", ")), outcome);
+}
+
+void PlayReporter::step_done(const Env& env, int t, nlohmann::ordered_json action, const std::string& action_text,
+                             const StepOutcome& outcome) {
   episode_return_ += outcome.reward;
-  if (json_) out_ << step_json(env, t, action, outcome).dump() << "\n";
+  if (json_) out_ << step_json(env, t, std::move(action), outcome).dump() << "\n";
   if (show_board_) {
-    draw(fmt::format("t={} action {} ({}) reward {:g}{}{}\n", t, action, action_names_[size_t(action)], outcome.reward,
+    draw(fmt::format("t={} action {} reward {:g}{}{}\n", t, action_text, outcome.reward,
                      outcome.terminated ? "  TERMINATED" : "", outcome.truncated ? "  TRUNCATED" : ""),
          env);
   }
@@ -164,6 +218,19 @@ void play_script(PlaySession& s, const std::vector<int>& script, PlayReporter& r
   while (!ended && next < script.size()) {
     const int action = script[next++];
     const StepOutcome out = s.env->step(action, s.rng);
+    report.step(*s.env, ++t, action, out);
+    ended = out.terminated || out.truncated;
+  }
+  report.finish(t, ended, script.size() - next);
+}
+
+void play_script(PlaySession& s, const std::vector<std::vector<float>>& script, PlayReporter& report) {
+  int t = 0;
+  bool ended = false;
+  size_t next = 0;
+  while (!ended && next < script.size()) {
+    const std::vector<float>& action = script[next++];
+    const StepOutcome out = s.env->step_continuous(action.data(), s.rng);
     report.step(*s.env, ++t, action, out);
     ended = out.terminated || out.truncated;
   }

@@ -6,6 +6,7 @@
 #include <functional>
 #include <iosfwd>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -41,6 +42,11 @@ struct PlaySession {
 // naming the bad one and the valid actions).
 std::vector<int> parse_actions(const std::string& text, const std::vector<std::string>& action_names);
 
+// Continuous families: one action per step, steps separated by ';' or newlines, each spec.action_dim numbers
+// separated by commas or spaces, e.g. "1,0; 0.5,-0.5". Each must be finite and within the bounds
+// (std::invalid_argument naming the step, the component and the bounds).
+std::vector<std::vector<float>> parse_continuous_actions(const std::string& text, const EnvSpec& spec);
+
 // Prints episode progress as JSON lines (`out`) or as renderings (`out`, or `board` when JSON is on and the
 // player needs to see the board).
 class PlayReporter {
@@ -50,11 +56,14 @@ class PlayReporter {
                std::vector<std::string> action_names, std::string footer = "", bool clear = false);
   void reset(const Env& env);
   void step(const Env& env, int t, int action, const StepOutcome& outcome);
+  void step(const Env& env, int t, const std::vector<float>& action, const StepOutcome& outcome);
   void finish(int steps, bool ended, size_t unused_actions);
 
  private:
   std::ostream& board();
   void draw(const std::string& header, const Env& env);
+  void step_done(const Env& env, int t, nlohmann::ordered_json action, const std::string& action_text,
+                 const StepOutcome& outcome);
   void flush();
   std::ostream& out_;
   std::ostream& board_;
@@ -66,6 +75,7 @@ class PlayReporter {
 
 // Plays `script` until it runs out or the episode ends.
 void play_script(PlaySession& session, const std::vector<int>& script, PlayReporter& report);
+void play_script(PlaySession& session, const std::vector<std::vector<float>>& script, PlayReporter& report);
 
 // Keys as the player's terminal gives them, arrows decoded to w/s/d/a; negative: end of input.
 inline constexpr int kQuitKey = -1;

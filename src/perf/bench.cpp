@@ -122,6 +122,7 @@ std::vector<int64_t> random_actions(size_t count, int num_actions) {
 constexpr int kRepeats = 5, kQuickRepeats = 2;
 constexpr double kRepeatSeconds = 0.6, kQuickRepeatSeconds = 0.02;
 constexpr int64_t kEnvSteps = 100000, kQuickEnvSteps = 2000;
+constexpr int64_t kContinuousStepDivisor = 50;
 constexpr double kGemmSeconds = 0.5, kQuickGemmSeconds = 0.01;
 constexpr int64_t kMaxCountedUpdates = 20;
 
@@ -279,18 +280,39 @@ GemmRate measure_gemm_rate(const std::vector<Gemm>& gemms, double min_seconds) {
   return GemmRate{mix_flops * double(passes), seconds};
 }
 
+// Continuous families: uniform within each component's bounds, fewer batches (each is n x action_dim floats).
+constexpr int64_t kContinuousActionBatches = 257;
+
+std::vector<float> random_continuous_actions(size_t rows, const envs::EnvSpec& spec) {
+  envs::Rng rng(0x2545f4914f6cdd1dULL);
+  const size_t d = size_t(spec.action_dim);
+  std::vector<float> out(rows * d);
+  for (size_t i = 0; i < out.size(); ++i)
+    out[i] = std::uniform_real_distribution<float>(spec.action_low[i % d], spec.action_high[i % d])(rng);
+  return out;
+}
+
 double measure_env_steps_per_s(const std::string& family_name, int envs_per_task, int64_t warmup_steps, int64_t steps) {
   const auto family = envs::make_family(family_name);
   envs::VecEnv engine(*family, envs::Phase::Train, envs_per_task, 1);
   engine.reset();
   const size_t n = size_t(engine.num_envs());
-  const std::vector<int64_t> actions = random_actions(n * size_t(kActionBatches), engine.spec().num_actions);
+  const bool continuous = engine.continuous();
+  const int64_t batches = continuous ? kContinuousActionBatches : kActionBatches;
+  const std::vector<int64_t> actions =
+      continuous ? std::vector<int64_t>() : random_actions(n * size_t(batches), engine.spec().num_actions);
+  const std::vector<float> floats =
+      continuous ? random_continuous_actions(n * size_t(batches), engine.spec()) : std::vector<float>();
+  const size_t d = size_t(engine.spec().action_dim);
   int64_t batch = 0;
   double reward_sum = 0.0;  // read the results, so that nothing is skipped
   auto step = [&] {
-    engine.step(actions.data() + size_t(batch) * n);
+    if (continuous)
+      engine.step(floats.data() + size_t(batch) * n * d);
+    else
+      engine.step(actions.data() + size_t(batch) * n);
     reward_sum += double(engine.rewards()[0]);
-    if (++batch == kActionBatches) batch = 0;
+    if (++batch == batches) batch = 0;
   };
   for (int64_t i = 0; i < warmup_steps; ++i) step();
   const auto t0 = Clock::now();
@@ -337,12 +359,15 @@ BenchReport run_bench(const BenchOptions& options) {
                                          .get_string("env.family")};
   const int64_t env_steps = options.quick ? kQuickEnvSteps : kEnvSteps;
   for (const std::string& family : families) {
-    if (options.on_progress) options.on_progress(fmt::format("{}: engine ({} steps)", family, env_steps));
+    // A MuJoCo step is a few physics steps of microseconds each: a fiftieth of the steps keeps the time alike.
+    const bool continuous = envs::make_family(family)->spec().continuous();
+    const int64_t steps = continuous ? std::max<int64_t>(env_steps / kContinuousStepDivisor, 20) : env_steps;
+    if (options.on_progress) options.on_progress(fmt::format("{}: engine ({} steps)", family, steps));
     EnvBench e;
     e.family = family;
     e.envs = kEnvsPerTask * int(envs::make_family(family)->tasks(envs::Phase::Train).size());
-    e.steps = env_steps;
-    e.steps_per_s = measure_env_steps_per_s(family, kEnvsPerTask, env_steps / 10, env_steps);
+    e.steps = steps;
+    e.steps_per_s = measure_env_steps_per_s(family, kEnvsPerTask, steps / 10, steps);
     report.envs.push_back(e);
   }
   const int repeats = options.repeats > 0 ? options.repeats : options.quick ? kQuickRepeats : kRepeats;

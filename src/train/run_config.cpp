@@ -4,7 +4,9 @@
 #include <fmt/format.h>
 
 #include <limits>
+#include <memory>
 
+#include "envs/task_family.h"
 #include "io/bind.h"
 #include "train/registry.h"
 
@@ -195,11 +197,17 @@ RunConfig resolve_run_config(const io::Config& c) {
   if (r.train.tasks_per_reset < 1) throw io::ConfigError("train.tasks_per_reset must be at least 1");
   if (const MethodInfo& m = method_info(r.algo); m.check) m.check(c, r);  // add_keys and check may be empty
   // Family settings are validated by the family itself; report them as config errors.
+  std::unique_ptr<envs::TaskFamily> family;
   try {
-    envs::make_family(r.env.family, r.env.family_settings);
+    family = envs::make_family(r.env.family, r.env.family_settings);
   } catch (const std::invalid_argument& e) {
     throw io::ConfigError(e.what());
   }
+  // The MuJoCo families (issue 30): environments first; the methods, all of them categorical, come later.
+  if (family->spec().continuous())
+    throw io::ConfigError(fmt::format("continuous action spaces are not trained yet: env.family = \"{}\" takes {} "
+                                      "floats per step and every method here picks discrete actions",
+                                      r.env.family, family->spec().action_dim));
   return r;
 }
 
