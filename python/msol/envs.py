@@ -31,8 +31,9 @@ def _check_settings(settings: dict) -> None:
 
 def families() -> dict:
     """Every registered family by name, with its default settings: description, obs_dim, obs_active (hot
-    entries of a one-hot observation, 0 for dense ones), num_actions, time_limit, action_names, tasks and
-    test_tasks."""
+    entries of a one-hot observation, 0 for dense ones), num_actions, action_space ("discrete" or
+    "continuous"), action_dim, action_low and action_high (continuous: floats per action and their bounds),
+    time_limit, action_names, tasks and test_tasks."""
     return {name: _msol.family_info(name) for name in _msol.family_names()}
 
 
@@ -60,8 +61,10 @@ class VecEnv:
     trainer's engine: ``VecEnv(f, "train", 3, seed)`` is the engine of a training run with that seed, and
     ``stream=100`` (``"test"``: 101) with ``envs_per_task=eval.episodes_per_task`` its evaluation.
 
-    ``step(actions)`` takes one integer action per env and returns ``(obs, rewards, terminated, truncated,
-    info)``; an env whose episode ended is reset at once (Gymnasium's same-step autoreset): ``obs`` is then the
+    ``step(actions)`` takes one integer action per env (discrete families) or a float array
+    ``[num_envs, action_dim]`` (the MuJoCo families, ``continuous`` True: every value finite and within
+    ``action_low``/``action_high``, else ValueError and no env moves; nothing is clipped) and returns
+    ``(obs, rewards, terminated, truncated, info)``; an env whose episode ended is reset at once (Gymnasium's same-step autoreset): ``obs`` is then the
     first observation of its new episode, and the last one of the ended episode is in
     ``info["final_observation"]``, valid in the rows where ``info["_final_observation"]`` is True.
 
@@ -113,7 +116,13 @@ class VecEnv:
     obs_dim = property(lambda self: self._engine.obs_dim, doc="Length of a dense observation.")
     obs_active = property(lambda self: self._engine.obs_active,
                           doc="Hot entries of a one-hot observation (0: dense observations).")
-    num_actions = property(lambda self: self._engine.num_actions)
+    num_actions = property(lambda self: self._engine.num_actions, doc="Discrete actions (0 for continuous ones).")
+    continuous = property(lambda self: self._engine.continuous, doc="Whether actions are float vectors.")
+    action_dim = property(lambda self: self._engine.action_dim, doc="Floats per continuous action (0: discrete).")
+    action_low = property(lambda self: np.array(self._engine.action_low, np.float32),
+                          doc="Lower bound of each action component (continuous families).")
+    action_high = property(lambda self: np.array(self._engine.action_high, np.float32),
+                           doc="Upper bound of each action component (continuous families).")
     time_limit = property(lambda self: self._engine.time_limit)
     action_names = property(lambda self: self._engine.action_names)
     task_names = property(lambda self: self._engine.task_names, doc="The tasks played, in env-group order.")
@@ -158,7 +167,8 @@ class VecEnv:
         return self._get("obs"), {}
 
     def step(self, actions):
-        """One integer action per env (array, list or tensor of shape [num_envs]); returns
+        """One integer action per env (array, list or tensor of shape [num_envs]), or for a continuous family
+        one row of action_dim floats per env ([num_envs, action_dim]); returns
         (obs, rewards, terminated, truncated, info)."""
         self._engine.step(_as_array(actions))
         info = {"final_observation": self._get("final_obs"), "_final_observation": self._get("episode_start")}

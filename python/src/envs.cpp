@@ -1,5 +1,6 @@
 // Environments for Python: the family registry and the batched engine, whose buffers are handed out as
-// read-only NumPy views (no copies), with action checks that raise TypeError/ValueError naming the problem.
+// read-only NumPy views (no copies), with action checks that raise TypeError/ValueError naming the problem:
+// integer actions for the discrete families, float rows [num_envs, action_dim] for the MuJoCo ones.
 #include <fmt/format.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -91,9 +92,14 @@ class PyVecEnv {
     if (!started_) throw std::runtime_error("VecEnv.step() before reset(): call reset() first");
     const int n = engine_->num_envs();
     if (!py::isinstance<py::array>(actions_in))
-      throw py::type_error(fmt::format("actions must be a NumPy array of integers, got {}",
+      throw py::type_error(fmt::format("actions must be a NumPy array of {}, got {}",
+                                       engine_->continuous() ? "floats" : "integers",
                                        std::string(py::str(actions_in.get_type().attr("__name__")))));
     const auto actions = py::reinterpret_borrow<py::array>(actions_in);
+    if (engine_->continuous()) {
+      step_continuous(actions);
+      return;
+    }
     const char kind = actions.dtype().kind();
     if (kind != 'i' && kind != 'u')
       throw py::type_error(fmt::format("actions must be integers, got dtype {}",
@@ -120,6 +126,25 @@ class PyVecEnv {
     const size_t d = size_t(engine_->spec().obs_dim);
     for (int i = 0; i < n; ++i)
       if (ended[i]) engine_->write_dense_final_obs(i, &final_dense_[size_t(i) * d]);
+  }
+
+  // Float actions [num_envs, action_dim] (any real or integer dtype, converted to float32); the engine checks
+  // every value (finite, within the bounds) before any env moves and raises ValueError naming the first bad one.
+  void step_continuous(const py::array& actions) {
+    const int n = engine_->num_envs(), d = engine_->spec().action_dim;
+    const char kind = actions.dtype().kind();
+    if (kind != 'f' && kind != 'i' && kind != 'u')
+      throw py::type_error(fmt::format("actions must be real numbers, got dtype {}", std::string(py::str(actions.dtype()))));
+    if (actions.ndim() != 2 || actions.shape(0) != n || actions.shape(1) != d) {
+      std::vector<std::string> dims;
+      for (py::ssize_t k = 0; k < actions.ndim(); ++k) dims.push_back(std::to_string(actions.shape(k)));
+      throw py::value_error(fmt::format("actions must have shape ({}, {}) (one row of {} floats per env), got ({}{})", n,
+                                        d, d, fmt::join(dims, ", "), dims.size() == 1 ? "," : ""));
+    }
+    using FloatArray = py::array_t<float, py::array::c_style | py::array::forcecast>;
+    const FloatArray as_float = FloatArray::ensure(actions);
+    if (!as_float) throw py::error_already_set();
+    engine_->step(as_float.data());  // std::invalid_argument -> ValueError
   }
 
   const float* dense_obs() const { return engine_->one_hot() ? dense_.data() : engine_->obs(); }
@@ -174,6 +199,10 @@ py::dict family_info(const envs::TaskFamily& f) {
   d["obs_dim"] = s.obs_dim;
   d["obs_active"] = s.obs_active;
   d["num_actions"] = s.num_actions;
+  d["action_space"] = s.continuous() ? "continuous" : "discrete";
+  d["action_dim"] = s.action_dim;
+  d["action_low"] = s.action_low;
+  d["action_high"] = s.action_high;
   d["time_limit"] = s.time_limit;
   d["action_names"] = f.action_names();
   d["tasks"] = f.tasks(envs::Phase::Train);
@@ -225,6 +254,10 @@ void bind_envs(py::module_& m) {
       .def_property_readonly("obs_active", [](const PyVecEnv& e) { return e.engine().spec().obs_active; })
       .def_property_readonly("num_actions", [](const PyVecEnv& e) { return e.engine().spec().num_actions; })
       .def_property_readonly("time_limit", [](const PyVecEnv& e) { return e.engine().spec().time_limit; })
+      .def_property_readonly("continuous", [](const PyVecEnv& e) { return e.engine().continuous(); })
+      .def_property_readonly("action_dim", [](const PyVecEnv& e) { return e.engine().spec().action_dim; })
+      .def_property_readonly("action_low", [](const PyVecEnv& e) { return e.engine().spec().action_low; })
+      .def_property_readonly("action_high", [](const PyVecEnv& e) { return e.engine().spec().action_high; })
       .def_property_readonly("task_names", &PyVecEnv::task_names)
       .def_property_readonly("task_ids", &PyVecEnv::task_ids)
       .def_property_readonly("action_names", [](const PyVecEnv& e) { return e.family().action_names(); })

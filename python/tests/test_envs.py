@@ -25,7 +25,13 @@ def play(family, task, seed, actions, phase="train", extra=()):
 
 def test_families_lists_the_registry_with_specs():
     fams = msol.families()
-    assert list(fams) == ["taxi", "taxi-directional", "taxi-large", "moving-bandits"]
+    assert list(fams) == ["taxi", "taxi-directional", "taxi-large", "moving-bandits", "point-bandits",
+                          "ant-movement", "ant-bandits"]
+    point = fams["point-bandits"]
+    assert (point["action_space"], point["action_dim"], point["num_actions"], point["obs_dim"]) == ("continuous", 2, 0, 8)
+    assert point["action_low"] == [-1.0, -1.0] and point["action_high"] == [1.0, 1.0]
+    assert fams["ant-movement"]["tasks"] == ["+x", "-x", "+y", "-y"] and fams["ant-bandits"]["action_dim"] == 8
+    assert fams["taxi"]["action_space"] == "discrete" and fams["taxi"]["action_dim"] == 0
     taxi = fams["taxi"]
     assert (taxi["obs_dim"], taxi["obs_active"], taxi["num_actions"], taxi["time_limit"]) == (72, 1, 6, 50)
     assert taxi["tasks"][:3] == ["R-G", "R-Y", "R-B"] and len(taxi["tasks"]) == 12
@@ -243,3 +249,46 @@ def test_bad_arguments_raise_clear_errors():
         env.readable_state(36)
     env.step([1] * 36)  # lists and other integer dtypes are fine
     env.step(np.ones(36, np.int8))
+
+
+def test_continuous_family_takes_float_rows_and_plays_the_same_episode_as_msol_play(binary):
+    env = msol.VecEnv("point-bandits", envs_per_task=1, seed=9, tasks=["goal1-1"])
+    assert env.continuous and env.action_dim == 2 and env.num_actions == 0
+    assert env.action_low.tolist() == [-1.0, -1.0] and env.action_high.tolist() == [1.0, 1.0]
+    obs, _ = env.reset()
+    actions = [[1.0, -0.5], [0.25, 1.0], [-1.0, 0.0]]
+    r = cli("play", "point-bandits", "--task", "goal1-1", "--seed", 9, "--json",
+            "--actions", "; ".join(",".join(map(str, a)) for a in actions))
+    lines = [json.loads(line) for line in r.stdout.splitlines()]
+    assert [obs[0, 0], obs[0, 4]] == pytest.approx([lines[0]["x"], lines[0]["g0x"]], abs=1e-7)
+    for t, a in enumerate(actions, start=1):
+        obs, rewards, terminated, truncated, _ = env.step(np.array([a], np.float64))
+        assert lines[t]["action"] == a
+        assert obs[0, :4].tolist() == pytest.approx([lines[t][k] for k in ("x", "y", "vx", "vy")], abs=1e-6)
+        assert rewards[0] == lines[t]["reward"] and not terminated[0] and not truncated[0]
+
+
+def test_bad_continuous_actions_raise_and_leave_the_simulation_alone():
+    env = msol.VecEnv("ant-movement", envs_per_task=1, seed=3)
+    env.reset()
+    before = [env.get_state(i) for i in range(env.num_envs)]
+    with pytest.raises(ValueError, match=r"shape \(4, 8\).*got \(4,\)"):
+        env.step(np.zeros(4, np.float32))
+    with pytest.raises(ValueError, match=r"shape \(4, 8\).*got \(4, 7\)"):
+        env.step(np.zeros((4, 7), np.float32))
+    bad = np.zeros((4, 8), np.float32)
+    bad[2, 5] = np.nan
+    with pytest.raises(ValueError, match="action of env 2: component 5 = nan is not finite"):
+        env.step(bad)
+    bad[2, 5] = 1.5
+    with pytest.raises(ValueError, match=r"action of env 2: component 5 = 1.5 is outside \[-1, 1\]"):
+        env.step(bad)
+    with np.errstate(over="ignore"), pytest.raises(ValueError, match="not finite"):
+        env.step(np.full((4, 8), 1e300))  # float64 beyond float32: inf, refused
+    with pytest.raises(TypeError, match="real numbers"):
+        env.step(np.zeros((4, 8), np.complex64))
+    assert [env.get_state(i) for i in range(env.num_envs)] == before
+    torch = pytest.importorskip("torch")
+    obs, rewards, *_ = env.step(torch.zeros(4, 8))  # tensors and lists are fine
+    assert obs.shape == (4, 27) and np.isfinite(rewards).all()
+    env.step([[0.5] * 8] * 4)
