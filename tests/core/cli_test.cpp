@@ -16,6 +16,9 @@ namespace fs = std::filesystem;
 
 using Result = msol::testing::ShellResult;
 Result run(const std::string& args) { return msol::testing::run_msol(args); }
+Result run_env(const std::string& env, const std::string& args) {
+  return msol::testing::shell(env + " " + std::string(MSOL_BINARY) + " " + args);
+}
 
 std::vector<std::string> lines(const std::string& s) {
   std::vector<std::string> out;
@@ -28,11 +31,68 @@ TEST(Cli, EnvsJsonListsEveryFamilyWithItsSpec) {
   const Result r = run("envs --json");
   ASSERT_EQ(r.status, 0) << r.out;
   const auto j = nlohmann::json::parse(r.out);
-  ASSERT_EQ(j.size(), 4u);
+  ASSERT_EQ(j.size(), 7u);
   EXPECT_EQ(j[0].at("name"), "taxi");
   EXPECT_EQ(j[0].at("obs_dim"), 72);
   EXPECT_EQ(j[0].at("num_actions"), 6);
+  EXPECT_EQ(j[0].at("action_space"), "discrete");
   EXPECT_EQ(j[0].at("tasks").size(), 12u);
+  EXPECT_EQ(j[4].at("name"), "point-bandits");
+  EXPECT_EQ(j[4].at("action_space"), "continuous");
+  EXPECT_EQ(j[4].at("action_dim"), 2);
+  EXPECT_EQ(j[4].at("action_low"), nlohmann::json::array({-1.0, -1.0}));
+  EXPECT_EQ(j[5].at("name"), "ant-movement");
+  EXPECT_EQ(j[5].at("obs_dim"), 27);
+  EXPECT_EQ(j[6].at("action_names").size(), 8u);
+}
+
+TEST(Cli, EnvsTableShowsContinuousActionSpacesWithTheirBounds) {
+  const Result r = run("envs");
+  ASSERT_EQ(r.status, 0) << r.out;
+  EXPECT_NE(r.out.find("point-bandits            8   2 in [-1,1]"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("ant-movement            27   8 in [-1,1]"), std::string::npos) << r.out;
+}
+
+TEST(Cli, PlayJsonDrivesAContinuousFamilyWithScriptedFloatActions) {
+  const Result r = run("play point-bandits --task goal0-0 --seed 2 --actions '1,0; 1,0; 0,-1' --json");
+  ASSERT_EQ(r.status, 0) << r.out;
+  const auto l = lines(r.out);
+  ASSERT_EQ(l.size(), 4u) << r.out;
+  const auto second = nlohmann::json::parse(l[2]), third = nlohmann::json::parse(l[3]);
+  EXPECT_EQ(second.at("action"), nlohmann::json::array({1.0, 0.0}));
+  EXPECT_GT(second.at("x").get<double>(), nlohmann::json::parse(l[1]).at("x").get<double>()) << "pushed along +x";
+  EXPECT_LT(third.at("vy").get<double>(), 0.0);
+  for (const char* k : {"x", "y", "vx", "vy", "g0x", "g0y", "g1x", "g1y", "correct"}) EXPECT_TRUE(third.contains(k)) << k;
+}
+
+TEST(Cli, PlayRefusesANanOrOutOfBoundsOrWronglySizedFloatActionInOneLine) {
+  for (const auto& [actions, says] :
+       {std::pair{"'0,0; nan,0'", "action 2: component 0 = nan is not finite"},
+        std::pair{"'0,1.01'", "action 1: component 1 = 1.01 is outside [-1, 1]"},
+        std::pair{"'0,0,0,0,0,0,0'", "action 1 has 7 numbers; this family takes 8"}}) {
+    const Result r = run(std::string("play ant-bandits --task goal1-1 --actions ") + actions);
+    EXPECT_EQ(r.status, 2) << r.out;
+    EXPECT_NE(r.out.find(says), std::string::npos) << r.out;
+  }
+}
+
+TEST(Cli, AMissingModelFileStopsPlayWithOneLineNamingIt) {
+  const Result r = run_env("MSOL_ASSETS_DIR=/nonexistent", "play ant-movement --task +x --actions '0,0,0,0,0,0,0,0'");
+  EXPECT_NE(r.status, 0);
+  EXPECT_EQ(lines(r.out).size(), 1u) << r.out;
+  EXPECT_NE(r.out.find("model file /nonexistent/ant.xml: "), std::string::npos) << r.out;
+}
+
+TEST(Cli, TrainOnAContinuousFamilyExitsTwoSayingSoInOneLine) {
+  const fs::path out = fs::temp_directory_path() / ("msol_cli_continuous_" + std::to_string(::getpid()));
+  fs::remove_all(out);
+  const Result r = run(std::string("train ") + MSOL_SOURCE_DIR + "/configs/moving-bandits-msol.toml --set "
+                       "env.family=point-bandits --out " + out.string());
+  EXPECT_EQ(r.status, 2) << r.out;
+  EXPECT_NE(r.out.find("continuous action spaces are not trained yet: env.family = \"point-bandits\""),
+            std::string::npos) << r.out;
+  EXPECT_EQ(lines(r.out).size(), 1u) << r.out;
+  EXPECT_FALSE(fs::exists(out));
 }
 
 TEST(Cli, PlayJsonPrintsTheResetStateThenOneObjectPerStepUntilDropoff) {
