@@ -86,6 +86,40 @@ TEST(CheckpointPayload, NetworksRngOptimisersTensorsAndEngineReadBackExactly) {
   fs::remove_all(dir);
 }
 
+TEST(CheckpointPayload, AMujocoEngineMidEpisodeReadsBackAndContinuesBitwise) {
+  // The engine state of the continuous families (physics, solver warm start, goals) through the checkpoint file.
+  const fs::path dir = testing::fresh_dir("payload_mujoco");
+  fs::create_directories(dir);
+  const std::string path = (dir / "c.ckpt").string();
+  const auto family = envs::make_family("ant-bandits");
+  envs::VecEnv engine(*family, envs::Phase::Train, 1, 3);
+  engine.reset();
+  const size_t n = size_t(engine.num_envs()), d = size_t(engine.spec().action_dim);
+  std::vector<float> actions(n * d);
+  auto next_actions = [&, k = 0]() mutable {
+    for (size_t i = 0; i < actions.size(); ++i) actions[i] = float(((k * 7 + int(i) * 13) % 21) - 10) / 10.0f;
+    ++k;
+  };
+  for (int t = 0; t < 23; ++t) {
+    next_actions();
+    engine.step(actions.data());
+  }
+  train::CheckpointWriter w(meta());
+  w.engine(engine);
+  w.write(path);
+  envs::VecEnv engine2(*family, envs::Phase::Train, 1, 77);
+  engine2.reset();
+  train::Checkpoint::read(path).load_engine(engine2);
+  for (int t = 0; t < 40; ++t) {  // through the truncation at 50 and the autoreset's draws
+    next_actions();
+    engine.step(actions.data());
+    engine2.step(actions.data());
+    for (size_t j = 0; j < n * size_t(engine.spec().obs_dim); ++j) ASSERT_EQ(engine.obs()[j], engine2.obs()[j]) << t;
+    for (size_t i = 0; i < n; ++i) ASSERT_EQ(engine.rewards()[i], engine2.rewards()[i]) << t;
+  }
+  fs::remove_all(dir);
+}
+
 TEST(CheckpointPayload, WhatDoesNotFitOrIsMissingIsRefusedNamingTheFileAndTheEntry) {
   const fs::path dir = testing::fresh_dir("payload_bad");
   fs::create_directories(dir);
