@@ -67,8 +67,8 @@ TEST(Cli, PlayJsonDrivesAContinuousFamilyWithScriptedFloatActions) {
 
 TEST(Cli, PlayRefusesANanOrOutOfBoundsOrWronglySizedFloatActionInOneLine) {
   for (const auto& [actions, says] :
-       {std::pair{"'0,0; nan,0'", "action 2: component 0 = nan is not finite"},
-        std::pair{"'0,1.01'", "action 1: component 1 = 1.01 is outside [-1, 1]"},
+       {std::pair{"'0,0,0,0,0,0,0,0; nan,0,0,0,0,0,0,0'", "action 2: component 0 = nan is not finite"},
+        std::pair{"'0,1.01,0,0,0,0,0,0'", "action 1: component 1 = 1.01 is outside [-1, 1]"},
         std::pair{"'0,0,0,0,0,0,0'", "action 1 has 7 numbers; this family takes 8"}}) {
     const Result r = run(std::string("play ant-bandits --task goal1-1 --actions ") + actions);
     EXPECT_EQ(r.status, 2) << r.out;

@@ -425,7 +425,9 @@ TEST(AntMovement, AFlippedAntTerminatesTheEpisodeAndTheEngineResetsIt) {
   EXPECT_FALSE(v.terminated()[0]);
   EXPECT_FALSE(ant.fallen()) << "reset in the same step";
   EXPECT_EQ(ant.elapsed_steps(), 0);
-  EXPECT_LT(v.final_obs()[2 * 27 + 0], 0.0f + 1.0f) << "final obs is the fallen ant's (torso z)";
+  // Observation 2 is the quaternion's x: about 1 upside down (the final observation), 0 at the new start.
+  EXPECT_GT(v.final_obs()[2 * 27 + 2], 0.9f);
+  EXPECT_EQ(v.obs()[2 * 27 + 2], 0.0f);
 }
 
 TEST(AntBandits, GoalsAreDrawnInTheRingAndOnlyTheCorrectOnePays) {
