@@ -48,7 +48,8 @@ class VecEnv {
   void step(const int64_t* actions);     // discrete: one action per env; auto-resets ended envs
   // Continuous: [num_envs, action_dim] floats, row-major. Every action is checked (action_violation) before any
   // env moves: a bad one throws std::invalid_argument naming the env, the component and the value, and leaves
-  // the engine as it was. Same bookkeeping and autoreset as the discrete step.
+  // the engine as it was. Same bookkeeping and autoreset as the discrete step. An env that fails while stepping
+  // (a MuJoCo instability, std::runtime_error) stops the batch there: the run is meant to stop with it.
   void step(const float* actions);
 
   // [num_envs, obs_active] for one-hot envs; [num_envs, obs_dim] for dense envs.
