@@ -3,6 +3,7 @@
 C++ engine's (build/msol_bench --benchmark_filter=Taxi, or `msol bench`).
 
     PYTHONPATH=build/python /usr/bin/python3 python/bench/bench_vecenv.py [--family taxi] [--envs-per-task 3]
+    (--family point-bandits, ant-movement or ant-bandits: float actions)
 """
 
 import argparse
@@ -17,7 +18,11 @@ def steps_per_second(family, envs_per_task, seconds, as_torch):
     env = msol.VecEnv(family, "train", envs_per_task=envs_per_task, seed=1, as_torch=as_torch, views=True)
     env.reset()
     rng = np.random.default_rng(0)
-    actions = [rng.integers(0, env.num_actions, env.num_envs) for _ in range(1024)]
+    if env.continuous:  # the MuJoCo families: float rows within the bounds; each step costs microseconds
+        actions = [rng.uniform(env.action_low, env.action_high, (env.num_envs, env.action_dim)).astype(np.float32)
+                   for _ in range(64)]
+    else:
+        actions = [rng.integers(0, env.num_actions, env.num_envs) for _ in range(1024)]
     if as_torch:
         import torch
 
