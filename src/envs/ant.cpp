@@ -148,16 +148,14 @@ class AntFamily final : public TaskFamily {
   const std::string& name() const override { return name_; }
   const EnvSpec& spec() const override { return spec_; }
   std::vector<std::string> tasks(Phase /*phase*/) const override {
-    std::vector<std::string> out;
     if (kind_ == AntKind::Movement) return {kDirectionNames, kDirectionNames + 4};
-    for (int k = 0; k < settings_.bandit_tasks; ++k) out.push_back(fmt::format("goal{}-{}", k % 2, k));
-    return out;
+    return bandit_task_names(settings_.bandit_tasks);
   }
   std::unique_ptr<Env> make_env(int task, Phase phase) const override {
     const int count = int(tasks(phase).size());
-    if (task < 0 || task >= count) throw std::out_of_range(fmt::format("{}: task {} outside [0, {})", name_, task, count));
-    return std::make_unique<AntEnv>(model_.get(),
-                                    AntConfig{kind_, kind_ == AntKind::Movement ? task : task % 2, settings_.time_limit, 5});
+    if (kind_ == AntKind::Bandits) task = bandit_task_goal(name_, task, count);
+    else if (task < 0 || task >= count) throw std::out_of_range(fmt::format("{}: task {} outside [0, {})", name_, task, count));
+    return std::make_unique<AntEnv>(model_.get(), AntConfig{kind_, task, settings_.time_limit, 5});
   }
   std::string description() const override {
     return kind_ == AntKind::Movement ? "MuJoCo quadruped: move along +x, -x, +y or -y (speed minus control cost)"

@@ -123,15 +123,10 @@ class PointBanditsFamily final : public TaskFamily {
   }
   const std::string& name() const override { return name_; }
   const EnvSpec& spec() const override { return spec_; }
-  std::vector<std::string> tasks(Phase /*phase*/) const override {
-    std::vector<std::string> out;
-    for (int k = 0; k < settings_.bandit_tasks; ++k) out.push_back(fmt::format("goal{}-{}", k % 2, k));
-    return out;
-  }
+  std::vector<std::string> tasks(Phase /*phase*/) const override { return bandit_task_names(settings_.bandit_tasks); }
   std::unique_ptr<Env> make_env(int task, Phase /*phase*/) const override {
-    if (task < 0 || task >= settings_.bandit_tasks)
-      throw std::out_of_range(fmt::format("point-bandits: task {} outside [0, {})", task, settings_.bandit_tasks));
-    return std::make_unique<PointBanditsEnv>(model_.get(), PointBanditsConfig{task % 2, settings_.time_limit, 5});
+    const int goal = bandit_task_goal(name_, task, settings_.bandit_tasks);
+    return std::make_unique<PointBanditsEnv>(model_.get(), PointBanditsConfig{goal, settings_.time_limit, 5});
   }
   std::string description() const override {
     return "Moving Bandits on a MuJoCo point mass: push it (2-D force) to the unobserved correct one of two goals";

@@ -175,15 +175,10 @@ class MovingBanditsFamily final : public TaskFamily {
   }
   const std::string& name() const override { return name_; }
   const EnvSpec& spec() const override { return spec_; }
-  std::vector<std::string> tasks(Phase /*phase*/) const override {
-    std::vector<std::string> out;
-    for (int k = 0; k < settings_.bandit_tasks; ++k) out.push_back(fmt::format("goal{}-{}", k % 2, k));
-    return out;
-  }
+  std::vector<std::string> tasks(Phase /*phase*/) const override { return bandit_task_names(settings_.bandit_tasks); }
   std::unique_ptr<Env> make_env(int task, Phase /*phase*/) const override {
-    if (task < 0 || task >= settings_.bandit_tasks)
-      throw std::out_of_range(fmt::format("moving-bandits: task {} outside [0, {})", task, settings_.bandit_tasks));
-    return std::make_unique<MovingBanditsEnv>(MovingBanditsConfig{task % 2, settings_.plus_action, settings_.time_limit});
+    const int goal = bandit_task_goal(name_, task, settings_.bandit_tasks);
+    return std::make_unique<MovingBanditsEnv>(MovingBanditsConfig{goal, settings_.plus_action, settings_.time_limit});
   }
   std::string description() const override { return "Moving Bandits: reach the unobserved correct one of two goals"; }
 
@@ -273,6 +268,17 @@ std::unique_ptr<TaskFamily> make_family(const std::string& name, const FamilySet
     if (name == r.name) return r.make(name, settings);
   throw std::invalid_argument(
       fmt::format("unknown environment family '{}'; known families: {}", name, fmt::join(family_names(), ", ")));
+}
+
+std::vector<std::string> bandit_task_names(int tasks) {
+  std::vector<std::string> out;
+  for (int k = 0; k < tasks; ++k) out.push_back(fmt::format("goal{}-{}", k % 2, k));
+  return out;
+}
+
+int bandit_task_goal(const std::string& family, int task, int tasks) {
+  if (task < 0 || task >= tasks) throw std::out_of_range(fmt::format("{}: task {} outside [0, {})", family, task, tasks));
+  return task % 2;
 }
 
 }  // namespace msol::envs

@@ -65,6 +65,12 @@ struct FamilySettings {
   int bandit_tasks = 10;
 };
 
+// The bandit families' tasks (moving-bandits, point-bandits, ant-bandits): "goal0-0", "goal1-1", "goal0-2", ...,
+// task k's correct goal being k % 2.
+std::vector<std::string> bandit_task_names(int tasks);
+// Task `task`'s correct goal; std::out_of_range naming `family` when the task is not in [0, tasks).
+int bandit_task_goal(const std::string& family, int task, int tasks);
+
 class TaskFamily {
  public:
   virtual ~TaskFamily() = default;
