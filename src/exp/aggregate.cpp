@@ -251,8 +251,8 @@ std::string write_results(const ExperimentResult& result) {
   std::string curves = "panel,method,frames_per_task,median,std,runs\n";
   for (const auto& m : result.methods)
     for (size_t k = 0; k < m.curve.frames.size(); ++k)
-      curves += fmt::format("\"{}\",\"{}\",{},{},{},{}\n", m.panel, m.label, m.curve.frames[k], cell(m.curve.median[k], 6),
-                            cell(m.curve.std[k], 6), m.curve.runs[k]);
+      curves += fmt::format("\"{}\",\"{}{}\",{},{},{},{}\n", m.panel, m.label, m.limit ? " (limit)" : "",
+                            m.curve.frames[k], cell(m.curve.median[k], 6), cell(m.curve.std[k], 6), m.curve.runs[k]);
   io::write_file_atomic((result.dir / "curves.csv").string(), curves);
 
   std::string csv =

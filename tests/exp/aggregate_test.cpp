@@ -148,6 +148,37 @@ curve = [
   EXPECT_EQ(meta.at("panels").at(0).at("optimum"), 0.59);
 }
 
+// Fig. 2a draws Distral(+action) and its long run's limit under one label: the curves keep them apart (the
+// limit's rows as "LABEL (limit)", as the table names it), so that a plot keyed by method does not join them.
+TEST(ExperimentAggregate, ALimitUnderTheSameLabelAsACurveHasCurveRowsOfItsOwn) {
+  testing::Planned p;
+  write(p.tmp.path() / "experiments/same.toml", R"x(
+name = "same"
+title = "A curve and its limit"
+claim = "Long training catches up."
+seeds = [1]
+
+[[panel]]
+title = "Taxi"
+curve = [
+  { label = "flat", run = "soft" },
+  { label = "flat", run = "flat", limit = true },
+]
+)x");
+  const Catalogue catalogue = Catalogue::load(p.tmp.path() / "experiments");
+  PlanOptions o;
+  o.out = p.tmp.path() / "out";
+  Plan plan = make_plan(catalogue, {"same"}, o);
+  fake_run(plan.runs[size_t(plan.index_of("soft", 1))], {0, 100}, {-5.0, 0.59}, {0.59}, 0.59, nullptr, 100);
+  fake_run(plan.runs[size_t(plan.index_of("flat", 1))], {0, 50, 1000}, {-5.0, -5.0, 0.59}, {0.59}, 0.59, nullptr, 1000);
+  const ExperimentResult r = aggregate_experiment(plan, catalogue.experiment("same"));
+  write_results(r);
+  const std::string curves = slurp(r.dir / "curves.csv");
+  EXPECT_NE(curves.find("\"Taxi\",\"flat\",100,"), std::string::npos) << curves;
+  EXPECT_EQ(curves.find("\"Taxi\",\"flat\",1000,"), std::string::npos) << curves;
+  EXPECT_NE(curves.find("\"Taxi\",\"flat (limit)\",1000,"), std::string::npos) << curves;
+}
+
 TEST(ExperimentAggregate, ALimitThatIsNotABooleanIsRefusedNamingTheKey) {
   testing::Planned p;
   write(p.tmp.path() / "experiments/bad.toml", R"x(
