@@ -37,6 +37,9 @@ void register_experiment(CLI::App& app) {
   sub->add_option("--sbatch-arg", args->slurm.sbatch_args,
                   "Slurm: a further sbatch argument for every job, e.g. --sbatch-arg=--account=rl (repeatable)")
       ->allow_extra_args(false);
+  sub->add_option("--records", args->records,
+                  "Folder of run records to keep, e.g. in the repository: finished runs OUT lacks are taken from it "
+                  "first, and every finished run is written to it after the launch or aggregation");
   sub->add_flag("--aggregate-only", args->aggregate_only, "Write curves, tables and figures of the finished runs; run nothing");
   sub->add_option("--index", args->index, "`element`: the array element (default $SLURM_ARRAY_TASK_ID)");
   sub->callback([args, seeds, scale, dir] {

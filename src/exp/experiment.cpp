@@ -204,24 +204,25 @@ std::string started_from(const fs::path& dir) {
   }
 }
 
-RunState state_of(const fs::path& dir, const io::Config& planned, const fs::path& from) {
+// `check_from` false: a record kept elsewhere (exp/records.h), whose `from` the import writes.
+RunState state_of(const fs::path& dir, const io::Config& planned, const fs::path& from, bool check_from = true) {
+  const char* away = check_from ? "move it away or use another --out" : "remove the record or export it again";
   if (!fs::exists(dir)) return RunState::NotStarted;
   if (!fs::exists(dir / "config.toml")) {
     if (fs::is_empty(dir)) return RunState::NotStarted;
-    throw std::runtime_error(fmt::format("{} exists but is not a run directory (no config.toml); move it away or use "
-                                         "another --out", dir.string()));
+    throw std::runtime_error(fmt::format("{} exists but is not a run directory (no config.toml); {}", dir.string(), away));
   }
   io::Config existing(train::run_config_schema());
   try {
     existing.merge_file((dir / "config.toml").string());
   } catch (const io::ConfigError& e) {
-    throw std::runtime_error(fmt::format("{}: its config.toml cannot be read ({}); move it away or use another --out",
-                                         dir.string(), e.what()));
+    throw std::runtime_error(fmt::format("{}: its config.toml cannot be read ({}); {}", dir.string(), e.what(), away));
   }
   if (const std::string key = first_difference(planned, existing); !key.empty())
-    throw std::runtime_error(fmt::format("{} was run with {} = {}, the plan has {}; use another --out (or the same "
-                                         "--budget-scale as before)", dir.string(), key, show(existing.get(key)),
-                                         show(planned.get(key))));
+    throw std::runtime_error(fmt::format("{} was run with {} = {}, the plan has {}; {} (or the same --budget-scale as "
+                                         "before)", dir.string(), key, show(existing.get(key)), show(planned.get(key)),
+                                         check_from ? "use another --out" : "use records of the same configs"));
+  if (!check_from) return fs::exists(dir / "summary.json") ? RunState::Finished : RunState::Interrupted;
   const std::string was = started_from(dir), plan = from.empty() ? "" : fs::absolute(from).lexically_normal().string();
   if (fs::path(was).lexically_normal().string() != plan)
     throw std::runtime_error(fmt::format("{} was started from {}, the plan starts it from {}; use another --out",
@@ -360,12 +361,14 @@ Plan make_plan(const Catalogue& catalogue, const std::vector<std::string>& names
   return plan;
 }
 
+RunState run_dir_state(const fs::path& dir, const Plan& plan, const PlannedRun& r, bool check_from) {
+  io::Config planned(train::run_config_schema());
+  planned.merge_string(r.config_toml, r.config_file.string());
+  return state_of(dir, planned, r.depends_on >= 0 ? plan.runs[size_t(r.depends_on)].dir : fs::path(), check_from);
+}
+
 void refresh_states(Plan& plan) {
-  for (auto& r : plan.runs) {
-    io::Config planned(train::run_config_schema());
-    planned.merge_string(r.config_toml, r.config_file.string());
-    r.state = state_of(r.dir, planned, r.depends_on >= 0 ? plan.runs[size_t(r.depends_on)].dir : fs::path());
-  }
+  for (auto& r : plan.runs) r.state = run_dir_state(r.dir, plan, r);
 }
 
 void write_planned_configs(const Plan& plan) {

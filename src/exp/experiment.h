@@ -104,6 +104,9 @@ Plan make_plan(const Catalogue& catalogue, const std::vector<std::string>& names
 // Re-reads each run's state from its directory with make_plan's checks, under OUT/.lock (a launch that waited, or
 // a re-submission, may find runs finished or started since planning, by another launch with other options).
 void refresh_states(Plan& plan);
+// make_plan's checks of one directory `dir` holding run `r` of the plan: its state, or a std::runtime_error naming
+// the first differing config key (or, with `check_from`, another `from` than the planned one).
+RunState run_dir_state(const std::filesystem::path& dir, const Plan& plan, const PlannedRun& r, bool check_from = true);
 // Writes each run's resolved config to its config_file (the launcher runs from these).
 void write_planned_configs(const Plan& plan);
 

@@ -16,6 +16,7 @@
 #include "exp/forecast.h"
 #include "exp/launch_record.h"
 #include "exp/launcher.h"
+#include "exp/records.h"
 #include "exp/status.h"
 #include "inspect/option_maps.h"
 
@@ -122,14 +123,23 @@ int submit(const ExperimentRequest& req, Plan& plan, const fs::path& experiments
   return 0;
 }
 
-int launch_here(const ExperimentRequest& req, Plan& plan, const fs::path& experiments, const fs::path& scripts,
-                int jobs) {
+// --records: the finished runs' records, written after a launch or an aggregation.
+void export_to_records(const ExperimentRequest& req, Plan& plan, const Catalogue& catalogue) {
+  if (req.records.empty()) return;
+  refresh_states(plan);
+  const RecordCount n = export_records(plan, catalogue, req.records);
+  std::printf("records: %d written, %d unchanged in %s\n", n.copied, n.present, req.records.c_str());
+}
+
+int launch_here(const ExperimentRequest& req, Plan& plan, const Catalogue& catalogue, const fs::path& experiments,
+                const fs::path& scripts, int jobs) {
   save_launch(record_of(req, experiments), plan.options.out);
   LaunchOptions launch_options;
   launch_options.jobs = jobs;
   launch_options.msol_binary = req.msol_binary;
   launch_options.quiet = req.quiet;
   const LaunchResult result = launch(plan, launch_options);
+  export_to_records(req, plan, catalogue);
   if (result.signal) {
     std::fprintf(stderr, "msol experiment: stopped by signal %d; run the same command again to continue\n", result.signal);
     return 128 + result.signal;
@@ -167,6 +177,11 @@ int run_experiment(ExperimentRequest req) {
   options.budget_scale = req.budget_scale;
   options.out = fs::absolute(req.out);
   Plan plan = make_plan(catalogue, req.names, options);
+  if (!req.records.empty() && !status) {
+    const RecordCount n = import_records(plan, req.records, /*dry_run=*/req.plan_only);
+    if (n.copied) std::printf("records: %d finished run(s) %s from %s\n", n.copied,
+                              req.plan_only ? "would be taken" : "taken", req.records.c_str());
+  }
   const int jobs = req.jobs > 0 ? req.jobs : cores();
   if (status) return print_status(plan);
   if (req.plan_only) {
@@ -174,9 +189,13 @@ int run_experiment(ExperimentRequest req) {
     std::printf("%s", plan_table(plan, forecast_plan(plan, jobs, speeds, cores()), jobs).c_str());
     return 0;
   }
-  if (req.aggregate_only) return aggregate_only(plan, scripts);
+  if (req.aggregate_only) {
+    aggregate_only(plan, scripts);
+    export_to_records(req, plan, catalogue);
+    return 0;
+  }
   if (req.launcher == "slurm") return submit(req, plan, experiments, scripts);
-  return launch_here(req, plan, experiments, scripts, jobs);
+  return launch_here(req, plan, catalogue, experiments, scripts, jobs);
 }
 
 }  // namespace msol::exp

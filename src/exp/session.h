@@ -18,6 +18,7 @@ struct ExperimentRequest {
   double budget_scale = 1.0;
   std::string out = "runs/experiments";
   std::string experiments_dir;     // "" see find_experiments_dir
+  std::string records;             // "" none; else the run records' folder (exp/records.h): read, then written
   bool plan_only = false, quiet = false, aggregate_only = false;
   std::string launcher = "local";  // "local" | "slurm"
   SlurmOptions slurm;

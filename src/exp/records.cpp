@@ -1,0 +1,130 @@
+// Run records: export of finished runs' files into a folder that can be committed, and import back into an
+// experiment's output, each directory written beside its place and renamed into it whole.
+#include "exp/records.h"
+
+#include <fmt/format.h>
+
+#include <nlohmann/json.hpp>
+
+#include <optional>
+#include <set>
+#include <stdexcept>
+#include <system_error>
+#include <vector>
+
+#include "exp/locks.h"
+#include "io/fs.h"
+#include "io/metrics.h"
+
+namespace msol::exp {
+namespace fs = std::filesystem;
+namespace {
+
+// The files every record holds; the aggregation reads the last two, the plan's checks the first.
+constexpr const char* kRecordFiles[] = {"config.toml", "summary.json", "metrics.csv"};
+constexpr const char* kCheckpoint = "checkpoints/train-final.ckpt";
+
+fs::path record_dir(const fs::path& records, const PlannedRun& r) {
+  return records / r.id / fmt::format("seed{}", r.seed);
+}
+
+void copy_into(const fs::path& from, const fs::path& to) {
+  std::error_code ec;
+  fs::create_directories(to.parent_path(), ec);
+  if (!ec) fs::copy_file(from, to, fs::copy_options::overwrite_existing, ec);
+  if (ec) throw std::runtime_error(fmt::format("cannot copy {} to {}: {}", from.string(), to.string(), ec.message()));
+}
+
+// Puts the finished directory `staged` at `dest` (an absent or empty directory, or an older record).
+void move_into_place(const fs::path& staged, const fs::path& dest) {
+  std::error_code ec;
+  fs::remove_all(dest, ec);
+  if (!ec) fs::rename(staged, dest, ec);
+  if (ec) {
+    fs::remove_all(staged);
+    throw std::runtime_error(fmt::format("cannot move {} to {}: {}", staged.string(), dest.string(), ec.message()));
+  }
+}
+
+fs::path fresh_staging(const fs::path& dest, const char* what) {
+  const fs::path staged = dest.parent_path() / fmt::format(".{}-{}", what, dest.filename().string());
+  fs::remove_all(staged);
+  fs::create_directories(staged);
+  return staged;
+}
+
+std::string read_or_empty(const fs::path& f) {
+  return fs::exists(f) ? io::read_file(f.string(), "summary") : std::string();
+}
+
+}  // namespace
+
+RecordCount import_records(Plan& plan, const fs::path& records, bool dry_run) {
+  RecordCount n;
+  if (!fs::exists(records)) return n;  // nothing exported yet
+  if (!fs::is_directory(records))
+    throw std::runtime_error(fmt::format("--records {}: not a folder; give the folder of exported run records",
+                                         records.string()));
+  // Every record is checked before any is copied: a refused one leaves OUT as it was.
+  std::vector<PlannedRun*> take;
+  for (PlannedRun& r : plan.runs) {
+    const fs::path rec = record_dir(records, r);
+    if (!fs::exists(rec)) continue;
+    if (r.state != RunState::NotStarted) {
+      ++n.present;
+      continue;
+    }
+    for (const char* f : kRecordFiles)
+      if (!fs::exists(rec / f))
+        throw std::runtime_error(fmt::format("record {} has no {}; remove the record or export it again",
+                                             rec.string(), f));
+    run_dir_state(rec, plan, r, /*check_from=*/false);  // throws naming the record and the first differing key
+    take.push_back(&r);
+  }
+  for (PlannedRun* r : take) {
+    const fs::path rec = record_dir(records, *r);
+    if (!dry_run) {
+      std::optional<FileLock> lock = FileLock::try_take(run_lock_file(r->dir),
+                                                        holder_text("msol experiment: import of " + r->label()), false);
+      if (!lock) continue;  // another launch has just started it
+      const fs::path staged = fresh_staging(r->dir, "import");
+      for (const char* f : kRecordFiles) copy_into(rec / f, staged / f);
+      if (fs::exists(rec / kCheckpoint)) copy_into(rec / kCheckpoint, staged / kCheckpoint);
+      if (r->depends_on >= 0)  // where this machine keeps the run it started from, as msol train writes it
+        io::write_json_atomic((staged / "run.json").string(),
+                              nlohmann::json{{"from", fs::absolute(plan.runs[size_t(r->depends_on)].dir).string()}});
+      move_into_place(staged, r->dir);
+    }
+    r->state = RunState::Finished;
+    ++n.copied;
+  }
+  return n;
+}
+
+RecordCount export_records(const Plan& plan, const Catalogue& catalogue, const fs::path& records) {
+  // Runs whose trained networks another run starts from or a figure draws keep their final training checkpoint.
+  std::set<std::string> keep_checkpoint;
+  for (const auto& [id, def] : catalogue.runs)
+    if (!def.from.empty()) keep_checkpoint.insert(def.from);
+  for (const auto& e : catalogue.experiments)
+    if (!e.render.empty()) keep_checkpoint.insert(e.render);
+  RecordCount n;
+  for (const PlannedRun& r : plan.runs) {
+    if (r.state != RunState::Finished) continue;
+    const fs::path rec = record_dir(records, r);
+    const bool wants_checkpoint = keep_checkpoint.count(r.id) && fs::exists(r.dir / kCheckpoint);
+    if (read_or_empty(rec / "summary.json") == read_or_empty(r.dir / "summary.json") &&
+        (!wants_checkpoint || fs::exists(rec / kCheckpoint))) {
+      ++n.present;
+      continue;
+    }
+    const fs::path staged = fresh_staging(rec, "export");
+    for (const char* f : kRecordFiles) copy_into(r.dir / f, staged / f);
+    if (wants_checkpoint) copy_into(r.dir / kCheckpoint, staged / kCheckpoint);
+    move_into_place(staged, rec);
+    ++n.copied;
+  }
+  return n;
+}
+
+}  // namespace msol::exp
