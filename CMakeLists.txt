@@ -146,6 +146,13 @@ set(MSOL_GTEST_WORKDIR [==[${CMAKE_BINARY_DIR}]==])\ninclude([==[${CMAKE_SOURCE_
   target_compile_definitions(msol_exp_tests PRIVATE MSOL_SOURCE_DIR="${CMAKE_SOURCE_DIR}" MSOL_BINARY="$<TARGET_FILE:msol>")
   add_dependencies(msol_exp_tests msol)
   msol_add_gtest_suites(msol_exp_tests 900)
+  # Unity builds of the tests: each torch test unit pays about 6 s for the precompiled header alone, so six files
+  # per unit build in about a third of the time. A test file's helpers must then have names of their own (the
+  # build fails on a clash, as a redefinition).
+  option(MSOL_UNITY_TESTS "Build the tests six files per compiler call" ON)
+  if(MSOL_UNITY_TESTS)
+    set_target_properties(msol_core_tests msol_exp_tests msol_env_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 6)
+  endif()
 endif()
 
 if(MSOL_BUILD_BENCH)

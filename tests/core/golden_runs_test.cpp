@@ -87,25 +87,6 @@ std::string binary() {
   return other ? other : MSOL_BINARY;
 }
 
-// metrics.csv without the columns that measure time.
-std::string metrics_without_timing(const fs::path& csv) {
-  std::ifstream f(csv);
-  std::string line, out;
-  std::vector<bool> keep;
-  while (std::getline(f, line)) {
-    std::vector<std::string> cells;
-    std::stringstream ls(line);
-    for (std::string cell; std::getline(ls, cell, ',');) cells.push_back(cell);
-    if (keep.empty())
-      for (const auto& c : cells) keep.push_back(c != "fps" && c != "elapsed_s");
-    std::string row;
-    for (size_t i = 0; i < cells.size(); ++i)
-      if (i >= keep.size() || keep[i]) row += (row.empty() ? "" : ",") + cells[i];
-    out += row + "\n";
-  }
-  return out;
-}
-
 // Every tensor of the checkpoint's networks as "path dtype shape crc32-of-bytes", sorted by path.
 std::string parameter_digest(const fs::path& checkpoint) {
   std::vector<std::string> lines;
@@ -251,7 +232,7 @@ TEST_P(GoldenRunTest, MetricsAndFinalParametersEqualTheRecordedRun) {
   run_chain(run, root, {});
   if (HasFatalFailure()) return;
   const fs::path dir = root / run.name;
-  const std::string metrics = metrics_without_timing(dir / "metrics.csv");
+  const std::string metrics = testing::metrics_without_timing(dir / "metrics.csv");
   std::string params = parameter_digest(dir / "checkpoints" / run.final_checkpoint);
   // A method whose structure says it has no parameters (random) records that; any other must have a network.
   const nlohmann::json structure = train::Checkpoint::read((dir / "checkpoints" / run.final_checkpoint).string()).structure();
@@ -282,7 +263,7 @@ TEST_P(GoldenRunTest, AnEvaluationBeforeTheFirstUpdateChangesNoOtherRowNorThePar
   run_chain(run, root, {"eval.at_start=true"});
   if (HasFatalFailure()) return;
   const fs::path dir = root / run.name;
-  const SplitRows rows = split_rows(metrics_without_timing(dir / "metrics.csv"), "update", "0");
+  const SplitRows rows = split_rows(testing::metrics_without_timing(dir / "metrics.csv"), "update", "0");
   const GoldenFiles golden = golden_files(run, machine_of(dir));
   ASSERT_TRUE(fs::exists(golden.dir / "metrics.csv")) << "no golden files for " << run.name;
   expect_metrics_match(rows.rest, golden, run.name);

@@ -25,7 +25,7 @@ namespace msol {
 namespace {
 namespace fs = std::filesystem;
 
-const std::vector<std::string> kSmall = {
+const std::vector<std::string> kSmallDiagnostics = {
     "model.hidden=32", "model.hidden2=16", "model.option_embed=8", "model.features=32", "train.frames_per_task=600",
     "transfer.frames_per_task=300", "log.interval_frames=60", "eval.interval_frames=300", "eval.episodes_per_task=2",
     "log.checkpoint_interval_frames=300", "threads=1"};
@@ -36,7 +36,7 @@ struct RunOutput {
 };
 
 RunOutput run(const std::string& name, const std::string& config, std::vector<std::string> sets) {
-  std::vector<std::string> all = kSmall;
+  std::vector<std::string> all = kSmallDiagnostics;
   all.insert(all.end(), sets.begin(), sets.end());
   train::RunOptions o;
   o.out_dir = testing::fresh_dir(name).string();

@@ -22,23 +22,12 @@ namespace fs = std::filesystem;
 
 fs::path fresh(const std::string& name) { return testing::fresh_dir("resume_" + name); }
 
-const std::vector<std::string> kSmall = {
+const std::vector<std::string> kSmallResume = {
     "train.frames_per_task=1500", "transfer.frames_per_task=900", "log.interval_frames=150", "eval.interval_frames=300",
     "log.checkpoint_interval_frames=300", "model.hidden=64", "model.hidden2=32", "model.features=64",
     "model.option_embed=16", "eval.episodes_per_task=2", "train.task_reset_interval=30"};
 
-io::Config small_config() { return testing::config_from("taxi-msol.toml", kSmall); }
-
-// The metrics without the timing columns (fps, elapsed_s), which no two runs share.
-std::string metrics_without_timing(const fs::path& dir) {
-  std::ifstream f(dir / "metrics.csv");
-  std::string out, line;
-  while (std::getline(f, line)) {
-    const size_t cut = line.rfind(',', line.rfind(',') - 1);
-    out += line.substr(0, cut) + "\n";
-  }
-  return out;
-}
+io::Config small_config() { return testing::config_from("taxi-msol.toml", kSmallResume); }
 
 void expect_same_parameters(const fs::path& a, const fs::path& b, const std::string& file) {
   EXPECT_TRUE(testing::same_networks(a / "checkpoints" / file, b / "checkpoints" / file)) << file;
@@ -52,7 +41,7 @@ TEST(Determinism, SameSeedAndThreadCountGiveBitwiseIdenticalMetricsAndParameters
   train::run(small_config(), o);
   o.out_dir = b.string();
   train::run(small_config(), o);
-  EXPECT_EQ(metrics_without_timing(a), metrics_without_timing(b));
+  EXPECT_EQ(testing::metrics_without_timing(a / "metrics.csv"), testing::metrics_without_timing(b / "metrics.csv"));
   expect_same_parameters(a, b, "transfer-final.ckpt");
   fs::remove_all(a);
   fs::remove_all(b);
@@ -72,7 +61,7 @@ class ResumeStopped : public ::testing::TestWithParam<StopCase> {};
 
 TEST_P(ResumeStopped, StoppedTwiceAndResumedEndsBitwiseLikeTheUninterruptedRun) {
   const StopCase& c = GetParam();
-  std::vector<std::string> sets = kSmall;
+  std::vector<std::string> sets = kSmallResume;
   sets.insert(sets.end(), c.sets.begin(), c.sets.end());
   const io::Config config = testing::config_from(c.file, sets);
   const fs::path a = fresh("stop_a_" + c.name), b = fresh("stop_b_" + c.name);
@@ -92,7 +81,7 @@ TEST_P(ResumeStopped, StoppedTwiceAndResumedEndsBitwiseLikeTheUninterruptedRun) 
   o.stop_after_updates = -1;
   train::run(resumed, o);
 
-  EXPECT_EQ(metrics_without_timing(a), metrics_without_timing(b));
+  EXPECT_EQ(testing::metrics_without_timing(a / "metrics.csv"), testing::metrics_without_timing(b / "metrics.csv"));
   if (c.trains) expect_same_parameters(a, b, "train-final.ckpt");
   expect_same_parameters(a, b, "transfer-final.ckpt");
   std::ifstream sa(a / "summary.json"), sb(b / "summary.json");
@@ -131,7 +120,7 @@ int run_binary(const std::string& args) {
 TEST(Resume, KilledWithSigkillAndResumedEndsLikeTheUninterruptedRun) {
   const fs::path a = fresh("kill_a"), b = fresh("kill_b");
   std::string sets;
-  for (const auto& s : kSmall) sets += " --set " + s;
+  for (const auto& s : kSmallResume) sets += " --set " + s;
   sets += " --set train.frames_per_task=15000 --set transfer.frames_per_task=1500";
   const std::string cfg = std::string(MSOL_SOURCE_DIR) + "/configs/taxi-msol.toml";
   ASSERT_EQ(run_binary("train " + cfg + sets + " --quiet --out " + a.string()), 0);
@@ -161,7 +150,7 @@ TEST(Resume, KilledWithSigkillAndResumedEndsLikeTheUninterruptedRun) {
   ASSERT_TRUE(WIFSIGNALED(status)) << "the run ended before it could be killed";
   ASSERT_FALSE(fs::exists(b / "checkpoints" / "train-final.ckpt"));
   EXPECT_EQ(run_binary("train --quiet --resume " + b.string()), 0);
-  EXPECT_EQ(metrics_without_timing(a), metrics_without_timing(b));
+  EXPECT_EQ(testing::metrics_without_timing(a / "metrics.csv"), testing::metrics_without_timing(b / "metrics.csv"));
   expect_same_parameters(a, b, "transfer-final.ckpt");
   fs::remove_all(a);
   fs::remove_all(b);
@@ -172,18 +161,18 @@ TEST(Resume, KilledWithSigkillAndResumedEndsLikeTheUninterruptedRun) {
 TEST(Resume, ARunKilledBetweenItsFinalCheckpointAndItsSummaryIsFinishedByResume) {
   const fs::path a = fresh("final_no_summary");
   std::string sets;
-  for (const auto& s : kSmall) sets += " --set " + s;
+  for (const auto& s : kSmallResume) sets += " --set " + s;
   const std::string cfg = std::string(MSOL_SOURCE_DIR) + "/configs/taxi-msol.toml";
   ASSERT_EQ(run_binary("train " + cfg + sets + " --quiet --out " + a.string()), 0);
   std::ifstream in(a / "summary.json");
   const std::string summary((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   in.close();
-  const std::string metrics = metrics_without_timing(a);
+  const std::string metrics = testing::metrics_without_timing(a / "metrics.csv");
   fs::remove(a / "summary.json");
   EXPECT_EQ(run_binary("train --quiet --resume " + a.string()), 0);
   std::ifstream again(a / "summary.json");
   EXPECT_EQ(std::string((std::istreambuf_iterator<char>(again)), std::istreambuf_iterator<char>()), summary);
-  EXPECT_EQ(metrics_without_timing(a), metrics);
+  EXPECT_EQ(testing::metrics_without_timing(a / "metrics.csv"), metrics);
   EXPECT_NE(run_binary("train --quiet --resume " + a.string()), 0);  // now it has finished
   fs::remove_all(a);
 }

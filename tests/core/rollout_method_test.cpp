@@ -71,10 +71,10 @@ struct Fixture {
   std::unique_ptr<train::Learner> learner;
 };
 
-const std::vector<std::string> kSmall = {"env.bandit_tasks=3", "env.envs_per_task=2", "optim.n_steps=4"};
+const std::vector<std::string> kSmallBandits = {"env.bandit_tasks=3", "env.envs_per_task=2", "optim.n_steps=4"};
 
 TEST(RolloutMethod, TheRolloutIsWhatTheEngineDidForTheActionsThePolicyGave) {
-  Fixture f(kSmall);
+  Fixture f(kSmallBandits);
   for (int u = 0; u < 30; ++u) f.learner->update(u);  // 120 steps: Moving Bandits' 50-step episodes end
   const int64_t s = 4, n = 6;
   ASSERT_EQ(f.policy->rollouts.size(), 30u);
@@ -111,7 +111,7 @@ TEST(RolloutMethod, TheRolloutIsWhatTheEngineDidForTheActionsThePolicyGave) {
 }
 
 TEST(RolloutMethod, TheEvaluationDrawsFromItsOwnGeneratorAndRepeats) {
-  Fixture a(kSmall), b(kSmall);
+  Fixture a(kSmallBandits), b(kSmallBandits);
   a.learner->update(0);
   b.learner->update(0);
   const train::EvalResult first = a.learner->evaluate();
@@ -125,7 +125,7 @@ TEST(RolloutMethod, TheEvaluationDrawsFromItsOwnGeneratorAndRepeats) {
 TEST(RolloutMethod, ACheckpointContinuesThePhaseExactly) {
   const fs::path dir = testing::fresh_dir("rollout_method_ckpt");
   fs::create_directories(dir);
-  Fixture whole(kSmall), first(kSmall);
+  Fixture whole(kSmallBandits), first(kSmallBandits);
   for (int u = 0; u < 20; ++u) whole.learner->update(u);
   for (int u = 0; u < 7; ++u) first.learner->update(u);
   train::CheckpointWriter out(nlohmann::json{{"method", "recording"}, {"phase", "train"}, {"update", 7},
@@ -134,7 +134,7 @@ TEST(RolloutMethod, ACheckpointContinuesThePhaseExactly) {
   first.learner->save(out);
   out.write((dir / "c.ckpt").string());
 
-  Fixture resumed(kSmall);
+  Fixture resumed(kSmallBandits);
   const train::Checkpoint c = train::Checkpoint::read((dir / "c.ckpt").string());
   resumed.method->init(train::Start::Resume, &c, "test");
   resumed.learner = resumed.method->learner(train::loop::train_plan(resumed.rc));

@@ -29,7 +29,7 @@ struct MethodCase {
   int64_t poison_after;  // updates: after the first periodic checkpoint, before the next metrics row
 };
 
-const std::vector<std::string> kSmall = {
+const std::vector<std::string> kSmallLoop = {
     "model.hidden=32", "model.hidden2=16", "model.option_embed=8", "model.features=32", "train.frames_per_task=600",
     "transfer.frames_per_task=300", "log.interval_frames=60", "eval.interval_frames=300", "eval.episodes_per_task=2",
     "log.checkpoint_interval_frames=150", "threads=1"};
@@ -52,7 +52,7 @@ const std::vector<MethodCase>& cases() {
 }
 
 io::Config config_of(const MethodCase& m) {
-  std::vector<std::string> sets = kSmall;
+  std::vector<std::string> sets = kSmallLoop;
   sets.insert(sets.end(), m.sets.begin(), m.sets.end());
   return testing::config_from(m.config, sets);
 }
@@ -85,19 +85,8 @@ void resume(const fs::path& dir) {
   train::run(c, o);
 }
 
-std::string metrics_without_timing(const fs::path& dir) {
-  std::string out;
-  for (auto row : testing::read_csv(dir / "metrics.csv")) {
-    row.erase("fps");
-    row.erase("elapsed_s");
-    for (const auto& [k, v] : row) out += k + "=" + v + ";";
-    out += "\n";
-  }
-  return out;
-}
-
 void expect_same_end(const fs::path& a, const fs::path& b) {
-  EXPECT_EQ(metrics_without_timing(a), metrics_without_timing(b));
+  EXPECT_EQ(testing::metrics_without_timing(a / "metrics.csv"), testing::metrics_without_timing(b / "metrics.csv"));
   for (const char* file : {"train-final.ckpt", "transfer-final.ckpt"}) {
     if (!fs::exists(a / "checkpoints" / file)) continue;
     const fs::path ca = a / "checkpoints" / file, cb = b / "checkpoints" / file;
@@ -198,7 +187,7 @@ TEST(RunLoopCli, AFullDiskStopsTheCommandWithOneLineNamingTheFileAndExitCode1) {
   const fs::path dir = testing::fresh_dir("cli_full_disk");
   std::string cmd = std::string("MSOL_INJECT_WRITE_FAILURE=metrics.csv:3 ") + MSOL_BINARY + " train " + MSOL_SOURCE_DIR +
                     "/configs/taxi-msol.toml --quiet --out " + dir.string();
-  for (const auto& s : kSmall) cmd += " --set " + s;
+  for (const auto& s : kSmallLoop) cmd += " --set " + s;
   cmd += " 2>" + (dir.string() + ".err");
   const int status = std::system(cmd.c_str());
   ASSERT_TRUE(WIFEXITED(status));

@@ -115,4 +115,23 @@ inline bool same_networks(const std::filesystem::path& a, const std::filesystem:
   return true;
 }
 
+// metrics.csv without the columns that measure time (fps, elapsed_s), which no two runs share.
+inline std::string metrics_without_timing(const std::filesystem::path& csv) {
+  std::ifstream f(csv);
+  std::string line, out;
+  std::vector<bool> keep;
+  while (std::getline(f, line)) {
+    std::vector<std::string> cells;
+    std::stringstream ls(line);
+    for (std::string cell; std::getline(ls, cell, ',');) cells.push_back(cell);
+    if (keep.empty())
+      for (const auto& c : cells) keep.push_back(c != "fps" && c != "elapsed_s");
+    std::string row;
+    for (size_t i = 0; i < cells.size(); ++i)
+      if (i >= keep.size() || keep[i]) row += (row.empty() ? "" : ",") + cells[i];
+    out += row + "\n";
+  }
+  return out;
+}
+
 }  // namespace msol::testing

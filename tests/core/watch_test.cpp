@@ -34,7 +34,7 @@ std::vector<std::string> lines(const std::string& s) {
   return out;
 }
 
-const char* kSmall =
+const char* kSmallWatch =
     " --set model.hidden=32 --set model.hidden2=16 --set model.option_embed=8 --set model.features=32"
     " --set log.interval_frames=300 --set eval.interval_frames=600 --set eval.episodes_per_task=1 --set threads=1";
 
@@ -45,11 +45,11 @@ class Watch : public ::testing::Test {
     root_ = testing::fresh_dir("watch");
     fs::create_directories(root_);
     const std::string configs = std::string(MSOL_SOURCE_DIR) + "/configs/";
-    const Result taxi = msol("train " + configs + "taxi-msol.toml --quiet --out " + taxi_run() + kSmall +
+    const Result taxi = msol("train " + configs + "taxi-msol.toml --quiet --out " + taxi_run() + kSmallWatch +
                              " --set train.frames_per_task=3000 --set transfer.frames_per_task=300");
     ASSERT_EQ(taxi.status, 0) << taxi.out;
     const Result bandits = msol("train " + configs + "moving-bandits-msol.toml --quiet --out " + bandit_run() +
-                                kSmall + " --set env.bandit_tasks=2 --set phases=train --set train.frames_per_task=600");
+                                kSmallWatch + " --set env.bandit_tasks=2 --set phases=train --set train.frames_per_task=600");
     ASSERT_EQ(bandits.status, 0) << bandits.out;
   }
   static void TearDownTestSuite() { fs::remove_all(root_); }
@@ -157,7 +157,7 @@ TEST_F(Watch, BadInputIsOneLineAndANonZeroExit) {
 TEST_F(Watch, APhaseWithoutItsFinalCheckpointIsWatchedFromItsNewestOneOrNamesWhatExists) {
   const fs::path partial = root_ / "partial";
   const std::string configs = std::string(MSOL_SOURCE_DIR) + "/configs/";
-  const Result stopped = msol("train " + configs + "taxi-msol.toml --quiet --out " + partial.string() + kSmall +
+  const Result stopped = msol("train " + configs + "taxi-msol.toml --quiet --out " + partial.string() + kSmallWatch +
                               " --set train.frames_per_task=3000 --stop-after-updates 5");
   ASSERT_EQ(stopped.status, 128 + 15) << stopped.out;
   const Result periodic = msol("watch " + partial.string() + " --json --task G-Y");

@@ -17,8 +17,6 @@ namespace fs = std::filesystem;
 using io::testing::TempDir;
 using testing::slurp;
 
-msol::testing::ShellResult run(const std::string& args) { return msol::testing::run_msol(args); }
-
 bool says(const msol::testing::ShellResult& r, const std::string& text) { return r.out.find(text) != std::string::npos; }
 
 struct Records {
@@ -33,7 +31,7 @@ struct Records {
 
 TEST(ExperimentRecords, AnotherOutputTakesTheRecordsAndRunsOnlyTheTransferWhoseRecordIsMissing) {
   const Records r;
-  const auto first = run(r.launch("a"));
+  const auto first = msol::testing::run_msol(r.launch("a"));
   ASSERT_EQ(first.status, 0) << first.out;
   EXPECT_TRUE(says(first, "records: 8 written, 0 unchanged")) << first.out;
   // The training run others start from keeps its final checkpoint; a transfer keeps none.
@@ -43,23 +41,23 @@ TEST(ExperimentRecords, AnotherOutputTakesTheRecordsAndRunsOnlyTheTransferWhoseR
   EXPECT_FALSE(fs::exists(r.records / "soft/seed1/run.json"));  // where `from` was on that machine: not kept
 
   // Another machine: the aggregation alone draws the same table from the records.
-  const auto taken = run(r.launch("b", "--aggregate-only"));
+  const auto taken = msol::testing::run_msol(r.launch("b", "--aggregate-only"));
   ASSERT_EQ(taken.status, 0) << taken.out;
   EXPECT_TRUE(says(taken, "records: 8 finished run(s) taken")) << taken.out;
   EXPECT_TRUE(says(taken, "8 of 8 runs finished")) << taken.out;
   EXPECT_EQ(slurp(r.tmp.path() / "b/results/tiny/table.csv"), slurp(r.tmp.path() / "a/results/tiny/table.csv"));
-  const auto again = run(r.launch("b"));
+  const auto again = msol::testing::run_msol(r.launch("b"));
   ASSERT_EQ(again.status, 0) << again.out;
   EXPECT_TRUE(says(again, "0 runs finished now, 8 already finished")) << again.out;
   EXPECT_TRUE(says(again, "records: 0 written, 8 unchanged")) << again.out;
 
   // A transfer whose record is missing runs here, from its training run's record.
   fs::remove_all(r.records / "soft/seed1");
-  const auto plan = run(r.launch("c", "--plan"));
+  const auto plan = msol::testing::run_msol(r.launch("c", "--plan"));
   ASSERT_EQ(plan.status, 0) << plan.out;
   EXPECT_TRUE(says(plan, "records: 7 finished run(s) would be taken")) << plan.out;
   EXPECT_FALSE(fs::exists(r.tmp.path() / "c/runs")) << "--plan wrote run directories";
-  const auto rest = run(r.launch("c"));
+  const auto rest = msol::testing::run_msol(r.launch("c"));
   ASSERT_EQ(rest.status, 0) << rest.out;
   EXPECT_TRUE(says(rest, "1 runs finished now, 7 already finished")) << rest.out;
   EXPECT_TRUE(says(rest, "records: 1 written, 7 unchanged")) << rest.out;
@@ -70,10 +68,10 @@ TEST(ExperimentRecords, AnotherOutputTakesTheRecordsAndRunsOnlyTheTransferWhoseR
 
 TEST(ExperimentRecords, ARecordOfAnotherBudgetOrWithAFileMissingIsRefusedInOneLine) {
   const Records r;
-  const auto first = run(r.launch("a"));
+  const auto first = msol::testing::run_msol(r.launch("a"));
   ASSERT_EQ(first.status, 0) << first.out;
 
-  const auto other_budget = run(r.launch("b", "--budget-scale 2"));
+  const auto other_budget = msol::testing::run_msol(r.launch("b", "--budget-scale 2"));
   EXPECT_NE(other_budget.status, 0) << other_budget.out;
   EXPECT_TRUE(says(other_budget, (r.records / "train/seed1").string() + " was run with train.frames_per_task = 600, "
                                  "the plan has 1200; use records of the same configs")) << other_budget.out;
@@ -81,7 +79,7 @@ TEST(ExperimentRecords, ARecordOfAnotherBudgetOrWithAFileMissingIsRefusedInOneLi
   EXPECT_FALSE(fs::exists(r.tmp.path() / "b/runs")) << "a refused import wrote run directories";
 
   fs::remove(r.records / "flat/seed2/metrics.csv");
-  const auto missing = run(r.launch("c"));
+  const auto missing = msol::testing::run_msol(r.launch("c"));
   EXPECT_NE(missing.status, 0) << missing.out;
   EXPECT_TRUE(says(missing, "record " + (r.records / "flat/seed2").string() + " has no metrics.csv; remove the "
                             "record or export it again")) << missing.out;
