@@ -323,6 +323,31 @@ TEST(Distributed, AFailureOfRankZeroAloneIsPrintedByEveryRankWithItsCause) {
   EXPECT_NE(r1.output().find("rank 0 stopped"), std::string::npos) << r1.output();
 }
 
+// Rank 0 alone fails to write a checkpoint mid-run (a full disk): every rank prints that write and its path, the
+// other rank says rank 0 stopped, both end at once, and the run resumes on one process from what was written.
+TEST(Distributed, AFailedWriteOnRankZeroAloneIsPrintedByEveryRankWithItsPath) {
+  TempDir t;
+  const fs::path config = write_tiny_config(t.path());
+  const fs::path run = t.path() / "run";
+  const int port = free_port();
+  const std::vector<std::string> args = {config.string(), "--quiet", "--out", run.string()};
+  auto env0 = rank_env(0, 2, port);
+  env0["MSOL_INJECT_WRITE_FAILURE"] = "train-0000000020.ckpt";  // the second periodic checkpoint
+  Process r0(args, env0, t.path() / "rank0.log"), r1(args, rank_env(1, 2, port), t.path() / "rank1.log");
+  const auto s0 = r0.wait(60), s1 = r1.wait(60);
+  ASSERT_TRUE(s0.has_value() && s1.has_value()) << r0.output() << r1.output();
+  EXPECT_NE(*s0, 0);
+  EXPECT_NE(*s1, 0);
+  for (const std::string& out : {r0.output(), r1.output()})
+    EXPECT_NE(out.find("train-0000000020.ckpt"), std::string::npos) << out;
+  EXPECT_NE(r1.output().find("rank 0 stopped"), std::string::npos) << r1.output();
+  EXPECT_TRUE(fs::exists(run / "checkpoints" / "train-0000000010.ckpt"));
+  EXPECT_FALSE(fs::exists(run / "checkpoints" / "train-0000000020.ckpt"));
+  const auto resumed = msol::testing::run_msol("train --resume " + run.string() + " --quiet");
+  EXPECT_EQ(resumed.status, 0) << resumed.out;
+  EXPECT_TRUE(fs::exists(run / "summary.json"));
+}
+
 // Under torchrun every rank is a client of its agent's store, which outlives a restart of the workers: a run's
 // keys carry the restart attempt (TORCHELASTIC_RESTART_COUNT), so that an attempt never reads an earlier one's.
 TEST(Distributed, UnderTorchrunsAgentStoreTheKeysOfARunCarryItsRestartAttempt) {
