@@ -8,4 +8,5 @@ set(MSOL_LONG_TESTS
   MlshLearning.MovingBanditsTrainingReturnRisesWellAboveRandomWithinASmallBudget
   OptionCriticLearning.TaxiTrainingReturnRisesClearlyWithinASmallBudget
   Chaos.RandomKillsOfALaunchOrItsRunsEndInTheTablesOfAnUninterruptedLaunch
+  Distributed.OverFiveSeedsTwoRanksAndOneProcessEndAtStatisticallyEqualReturns
 )

@@ -17,6 +17,7 @@
 #include <fstream>
 #include <iterator>
 #include <map>
+#include <numeric>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -321,6 +322,74 @@ TEST(Distributed, AFailureOfRankZeroAloneIsPrintedByEveryRankWithItsCause) {
     EXPECT_EQ(out.find("--resume " + t.path().string()), std::string::npos) << out;
   }
   EXPECT_NE(r1.output().find("rank 0 stopped"), std::string::npos) << r1.output();
+}
+
+// The two-sided p-value of an exact permutation test of equal means: the share of the ways to split a and b's
+// values into groups of their sizes whose difference of means is at least the observed one.
+double permutation_p_value(const std::vector<double>& a, const std::vector<double>& b) {
+  std::vector<double> all = a;
+  all.insert(all.end(), b.begin(), b.end());
+  const size_t n = all.size(), k = a.size();
+  const double total = std::accumulate(all.begin(), all.end(), 0.0);
+  auto gap = [&](double sum_a) { return std::abs(sum_a / double(k) - (total - sum_a) / double(n - k)); };
+  const double observed = gap(std::accumulate(a.begin(), a.end(), 0.0));
+  int extreme = 0, splits = 0;
+  for (uint32_t mask = 0; mask < (1u << n); ++mask) {
+    if (size_t(__builtin_popcount(mask)) != k) continue;
+    double sum = 0.0;
+    for (size_t i = 0; i < n; ++i)
+      if (mask & (1u << i)) sum += all[i];
+    ++splits;
+    extreme += gap(sum) >= observed - 1e-12;
+  }
+  return double(extreme) / double(splits);
+}
+
+TEST(DistributedStatistics, APermutationTestSeparatesShiftedSamplesAndNotEqualOnes) {
+  EXPECT_NEAR(permutation_p_value({1, 2, 3, 4, 5}, {1, 2, 3, 4, 5}), 1.0, 1e-12);
+  EXPECT_NEAR(permutation_p_value({1, 2, 3, 4, 5}, {6, 7, 8, 9, 10}), 2.0 / 252.0, 1e-12);  // the two extreme splits
+  EXPECT_GT(permutation_p_value({0.1, 0.5, 0.3, 0.9, 0.2}, {0.4, 0.2, 0.8, 0.1, 0.6}), 0.5);
+}
+
+// Over a whole run the ranks part from one process (a rounding difference changes a sampled action), so what
+// holds is statistical: on configs/quick.toml at half its budget, 5 seeds each, the final evaluation returns of
+// one process and of 2 ranks are not distinguishable in either phase: an exact permutation test of their means
+// fails only where the two groups separate completely (p = 2/252 < 0.01; by chance in 0.8% of launches). Long
+// suite: about 6 minutes on 2 cores.
+TEST(Distributed, OverFiveSeedsTwoRanksAndOneProcessEndAtStatisticallyEqualReturns) {
+  TempDir t;
+  const std::string config = std::string(MSOL_SOURCE_DIR) + "/configs/quick.toml";
+  const std::string sets = " --set train.frames_per_task=30000 --set transfer.frames_per_task=10000 --set threads=1";
+  std::map<std::string, std::vector<double>> one, two;
+  int parted = 0;
+  for (int seed = 1; seed <= 5; ++seed) {
+    const std::string a = t.file("one" + std::to_string(seed)), b = t.file("two" + std::to_string(seed));
+    const std::string seed_set = " --set seed=" + std::to_string(seed);
+    const auto single = testing::run_msol("train " + config + sets + seed_set + " --quiet --out " + a);
+    ASSERT_EQ(single.status, 0) << single.out;
+    std::vector<std::string> args = {config, "--quiet", "--out", b, "--set", "seed=" + std::to_string(seed)};
+    for (const char* s : {"train.frames_per_task=30000", "transfer.frames_per_task=10000", "threads=1"}) {
+      args.push_back("--set");
+      args.push_back(s);
+    }
+    run_ranks(args, t.path() / ("logs" + std::to_string(seed)), 2, 600);
+    const auto ja = nlohmann::json::parse(std::ifstream(fs::path(a) / "summary.json"));
+    const auto jb = nlohmann::json::parse(std::ifstream(fs::path(b) / "summary.json"));
+    for (const char* phase : {"train", "transfer"}) {
+      one[phase].push_back(ja["phases"][phase]["eval_return"].get<double>());
+      two[phase].push_back(jb["phases"][phase]["eval_return"].get<double>());
+    }
+    parted += testing::metrics_without_timing(fs::path(a) / "metrics.csv") !=
+              testing::metrics_without_timing(fs::path(b) / "metrics.csv");
+  }
+  for (const char* phase : {"train", "transfer"}) {
+    const double p = permutation_p_value(one[phase], two[phase]);
+    const double mean_one = std::accumulate(one[phase].begin(), one[phase].end(), 0.0) / 5.0;
+    const double mean_two = std::accumulate(two[phase].begin(), two[phase].end(), 0.0) / 5.0;
+    std::printf("%s: one process mean %.4f, 2 ranks mean %.4f, permutation p = %.3f; runs parted in %d of 5 seeds\n",
+                phase, mean_one, mean_two, p, parted);
+    EXPECT_GE(p, 0.01) << phase << ": one process and 2 ranks end apart";
+  }
 }
 
 // Rank 0 alone fails to write a checkpoint mid-run (a full disk): every rank prints that write and its path, the
