@@ -86,11 +86,6 @@ TEST_F(SlurmCluster, AnExperimentSubmittedCancelledAndResubmittedEndsWithTheLoca
   std::printf("$ msol experiment %s --launcher slurm\n%s", common.c_str(), s.out.c_str());  // for the CI log
   EXPECT_NE(s.out.find("4 run(s)"), std::string::npos) << s.out;  // train and flat, 2 seeds: level 0
   EXPECT_NE(s.out.find("submitted job"), std::string::npos) << s.out;
-  // A second submission while the first is queued or running is refused, and changes nothing.
-  const auto twice = shell(submit);
-  EXPECT_NE(twice.status, 0) << twice.out;
-  EXPECT_NE(twice.out.find("still queued or running"), std::string::npos) << twice.out;
-
   // Cancel the first seed's option learning once it has made progress.
   const fs::path train1 = cluster / "runs" / "train" / "seed1";
   const fs::path status1 = cluster / "status" / "train-seed1.json";
@@ -103,6 +98,11 @@ TEST_F(SlurmCluster, AnExperimentSubmittedCancelledAndResubmittedEndsWithTheLoca
   ASSERT_EQ(shell("scancel " + element).status, 0);
   std::printf("$ scancel %s   (train/seed1 at %lld frames per task)\n", element.c_str(),
               static_cast<long long>(read_progress(train1).frames_per_task));
+  // A second submission while the first is queued or running (the transfers wait for their training runs) is
+  // refused, and changes nothing. (After the cancel: a loaded machine can take longer to plan than the run takes.)
+  const auto twice = shell(submit);
+  EXPECT_NE(twice.status, 0) << twice.out;
+  EXPECT_NE(twice.out.find("still queued or running"), std::string::npos) << twice.out;
   ASSERT_TRUE(wait_for(queue_empty, 300)) << shell("squeue").out;
 
   auto status = shell(msol("experiment status tiny --out " + cluster.string()));
