@@ -118,28 +118,41 @@ TEST(ExperimentAggregate, AScoreAFloatRoundingBelowTheFloorPrintsAsZeroNotMinusZ
   EXPECT_EQ(slurp(r.dir / "table.csv").find("-0.0000"), std::string::npos) << slurp(r.dir / "table.csv");
 }
 
-TEST(ExperimentAggregate, ALimitIsLeftOutOfThePanelsSpan) {
+// A one-seed experiment `name` of a "soft" curve (score 1 at 100 frames) and the flat run's limit (score 1 after
+// 1000 frames), labelled `soft_label` and "flat", aggregated from hand-made runs (the result refers to the
+// catalogue and plan, kept beside it).
+struct SoftAndLimit {
   testing::Planned p;
-  write(p.tmp.path() / "experiments/limit.toml", R"x(
-name = "limit"
-title = "A limit line"
+  Catalogue catalogue;
+  Plan plan;
+  ExperimentResult r;
+  SoftAndLimit(const std::string& name, const std::string& soft_label) {
+    write(p.tmp.path() / ("experiments/" + name + ".toml"), "name = \"" + name + "\"\n" + R"x(
+title = "A curve and a limit"
 claim = "Long training catches up."
 seeds = [1]
 
 [[panel]]
 title = "Taxi"
 curve = [
-  { label = "soft", run = "soft" },
+  { label = ")x" + soft_label + R"x(", run = "soft" },
   { label = "flat", run = "flat", limit = true },
 ]
 )x");
-  const Catalogue catalogue = Catalogue::load(p.tmp.path() / "experiments");
-  PlanOptions o;
-  o.out = p.tmp.path() / "out";
-  Plan plan = make_plan(catalogue, {"limit"}, o);
-  fake_run(plan.runs[size_t(plan.index_of("soft", 1))], {0, 100}, {-5.0, 0.59}, {0.59}, 0.59, nullptr, 100);
-  fake_run(plan.runs[size_t(plan.index_of("flat", 1))], {0, 50, 1000}, {-5.0, -5.0, 0.59}, {0.59}, 0.59, nullptr, 1000);
-  const ExperimentResult r = aggregate_experiment(plan, catalogue.experiment("limit"));
+    catalogue = Catalogue::load(p.tmp.path() / "experiments");
+    PlanOptions o;
+    o.out = p.tmp.path() / "out";
+    plan = make_plan(catalogue, {name}, o);
+    fake_run(plan.runs[size_t(plan.index_of("soft", 1))], {0, 100}, {-5.0, 0.59}, {0.59}, 0.59, nullptr, 100);
+    fake_run(plan.runs[size_t(plan.index_of("flat", 1))], {0, 50, 1000}, {-5.0, -5.0, 0.59}, {0.59}, 0.59, nullptr,
+             1000);
+    r = aggregate_experiment(plan, catalogue.experiment(name));
+  }
+};
+
+TEST(ExperimentAggregate, ALimitIsLeftOutOfThePanelsSpan) {
+  const SoftAndLimit f("limit", "soft");
+  const ExperimentResult& r = f.r;
   EXPECT_DOUBLE_EQ(method(r, "soft").auc_span, 100.0);  // not 50: the limit's curve does not bound the span
   EXPECT_TRUE(method(r, "flat").limit);
   EXPECT_NE(write_results(r).find("| flat (limit) |"), std::string::npos);
@@ -151,27 +164,8 @@ curve = [
 // Fig. 2a draws Distral(+action) and its long run's limit under one label: the curves keep them apart (the
 // limit's rows as "LABEL (limit)", as the table names it), so that a plot keyed by method does not join them.
 TEST(ExperimentAggregate, ALimitUnderTheSameLabelAsACurveHasCurveRowsOfItsOwn) {
-  testing::Planned p;
-  write(p.tmp.path() / "experiments/same.toml", R"x(
-name = "same"
-title = "A curve and its limit"
-claim = "Long training catches up."
-seeds = [1]
-
-[[panel]]
-title = "Taxi"
-curve = [
-  { label = "flat", run = "soft" },
-  { label = "flat", run = "flat", limit = true },
-]
-)x");
-  const Catalogue catalogue = Catalogue::load(p.tmp.path() / "experiments");
-  PlanOptions o;
-  o.out = p.tmp.path() / "out";
-  Plan plan = make_plan(catalogue, {"same"}, o);
-  fake_run(plan.runs[size_t(plan.index_of("soft", 1))], {0, 100}, {-5.0, 0.59}, {0.59}, 0.59, nullptr, 100);
-  fake_run(plan.runs[size_t(plan.index_of("flat", 1))], {0, 50, 1000}, {-5.0, -5.0, 0.59}, {0.59}, 0.59, nullptr, 1000);
-  const ExperimentResult r = aggregate_experiment(plan, catalogue.experiment("same"));
+  const SoftAndLimit f("same", "flat");
+  const ExperimentResult& r = f.r;
   write_results(r);
   const std::string curves = slurp(r.dir / "curves.csv");
   EXPECT_NE(curves.find("\"Taxi\",\"flat\",100,"), std::string::npos) << curves;
