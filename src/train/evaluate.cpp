@@ -1,9 +1,14 @@
 // The evaluation driver: fresh engine, greedy actor, returns until every env has finished one episode.
 #include "train/evaluate.h"
 
+#include <stdexcept>
 #include <vector>
 
 namespace msol::train {
+
+void EvalActor::act_continuous(const envs::VecEnv&, float*, float*, float*) {
+  throw std::logic_error("this method's evaluation picks discrete actions only");
+}
 
 EvalResult evaluate(EvalActor& actor, const envs::TaskFamily& family, envs::Phase phase, int episodes_per_task,
                     uint64_t seed, uint64_t stream, int first_task, int task_count) {
@@ -18,17 +23,24 @@ EvalResult evaluate(EvalActor& actor, const envs::TaskFamily& family, envs::Phas
   std::vector<double> returns(size_t(n), 0.0);
   std::vector<char> finished(size_t(n), 0);
   std::vector<int64_t> actions(size_t(n), 0);
+  std::vector<float> continuous(env.continuous() ? size_t(n) * size_t(env.spec().action_dim) : 0, 0.0f);
   std::vector<float> decision(size_t(n), 0.0f), ended(size_t(n), 0.0f);
   double terminations = 0.0, decisions = 0.0;
   int remaining = n;
   while (remaining > 0) {
-    actor.act(env, actions.data(), decision.data(), ended.data());
+    if (env.continuous())
+      actor.act_continuous(env, continuous.data(), decision.data(), ended.data());
+    else
+      actor.act(env, actions.data(), decision.data(), ended.data());
     for (size_t i = 0; i < size_t(n); ++i) {
       if (finished[i] || decision[i] == 0.0f) continue;
       terminations += ended[i];
       decisions += 1.0;
     }
-    env.step(actions.data());
+    if (env.continuous())
+      env.step(continuous.data());
+    else
+      env.step(actions.data());
     for (int i = 0; i < n; ++i) {
       if (finished[size_t(i)]) continue;
       returns[size_t(i)] += env.rewards()[i];

@@ -28,6 +28,9 @@ class EvalActor {
   // Writes one action per env. decision[i] = 1 where env i could have kept its option at this step, and
   // ended[i] = 1 where it did not (its option terminated, or its master chose again).
   virtual void act(const envs::VecEnv& env, int64_t* actions, float* decision, float* ended) = 0;
+  // The same for a continuous family: spec().action_dim floats per env, row-major. The default refuses (a
+  // method that picks discrete actions only).
+  virtual void act_continuous(const envs::VecEnv& env, float* actions, float* decision, float* ended);
 };
 
 // Runs episodes_per_task episodes per task on fresh environments seeded from (seed, stream). With

@@ -12,22 +12,29 @@ namespace {
 
 class RandomPolicy : public RolloutPolicy {
  public:
-  explicit RandomPolicy(int num_actions) : num_actions_(num_actions) {}
+  explicit RandomPolicy(const PolicyShape& shape) : num_actions_(shape.num_actions) {
+    if (shape.action_dim > 0) {  // continuous: uniform within each component's bounds
+      low_ = torch::tensor(shape.action_low);
+      width_ = torch::tensor(shape.action_high) - low_;
+    }
+  }
   torch::nn::Module& model() override { return none_; }
   torch::Tensor act(const torch::Tensor& obs, const torch::Tensor&, bool, at::Generator& gen) override {
+    if (low_.defined()) return torch::rand({obs.size(0), low_.size(0)}, gen) * width_ + low_;
     return torch::randint(num_actions_, {obs.size(0)}, gen, torch::kInt64);
   }
 
  private:
   int num_actions_;
-  torch::nn::Module none_;  // no parameters
+  torch::Tensor low_, width_;  // continuous bounds, undefined for discrete actions
+  torch::nn::Module none_;     // no parameters
 };
 
 }  // namespace
 
 std::unique_ptr<Method> make_random_method(const MethodContext& ctx) {
   return make_rollout_method(ctx, "random", [](const MethodContext&, const PolicyShape& shape, at::Generator&) {
-    return std::make_unique<RandomPolicy>(shape.num_actions);
+    return std::make_unique<RandomPolicy>(shape);
   });
 }
 

@@ -37,7 +37,8 @@ const std::vector<MethodInfo>& methods() {
       {"flat", "A2C on the transfer tasks alone", nullptr, check_msol, make_msol_method(MsolVariant::Flat), true,
        {"taxi-flat"}, {"*"}},
       {"random", "uniformly random actions, nothing learnt: the floor of every curve", nullptr, nullptr,
-       make_random_method, false, {"taxi-random", "moving-bandits-random"}, {"optim.n_steps"}},
+       make_random_method, false, {"taxi-random", "moving-bandits-random", "point-bandits-random"}, {"optim.n_steps"},
+       true},
   };
   return table;
 }

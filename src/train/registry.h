@@ -42,6 +42,8 @@ struct MethodInfo {
   // phase's frames_per_task): keys, sections as "model.", or "*" for every shared key. Its own section (add_keys)
   // is read. A --set key it does not read gets a warning (ignored_key_reasons).
   std::vector<std::string> reads;
+  // Whether it trains the continuous-action families (MuJoCo): its policy returns float actions.
+  bool continuous = false;
 };
 
 // Every method, in the order `msol train --help` and the schema list them.

@@ -31,8 +31,16 @@ torch::Tensor task_of_envs(const envs::VecEnv& env) {
   return t;
 }
 
-// Actions of the policy, checked: one int64 in [0, num_actions) per env.
+// Actions of the policy, checked: one int64 in [0, num_actions) per env, or for a continuous family one row of
+// action_dim floats per env (their values are the environment's to check: it names the env and the component).
 torch::Tensor checked_actions(torch::Tensor a, const envs::VecEnv& env) {
+  if (env.continuous()) {
+    const int64_t dim = env.spec().action_dim;
+    if (a.dim() != 2 || a.size(0) != env.num_envs() || a.size(1) != dim || a.scalar_type() != torch::kFloat)
+      throw std::logic_error(fmt::format("RolloutPolicy::act must return float [{}, {}], got {} {}", env.num_envs(),
+                                         dim, std::string(c10::toString(a.scalar_type())), fmt::join(a.sizes(), "x")));
+    return a.contiguous();
+  }
   if (a.dim() != 1 || a.size(0) != env.num_envs() || a.scalar_type() != torch::kInt64)
     throw std::logic_error(fmt::format("RolloutPolicy::act must return int64 [{}], got {} {}", env.num_envs(),
                                        std::string(c10::toString(a.scalar_type())), fmt::join(a.sizes(), "x")));
@@ -56,6 +64,13 @@ class PolicyActor : public EvalActor {
       decision[i] = ended[i] = 0.0f;  // no options: no decisions to count
     }
   }
+  void act_continuous(const envs::VecEnv& env, float* actions, float* decision, float* ended) override {
+    torch::NoGradGuard no_grad;
+    const torch::Tensor a = checked_actions(policy_.act(dense_obs(env), task_of_envs(env), true, gen_), env);
+    std::copy_n(a.data_ptr<float>(), a.numel(), actions);
+    std::fill_n(decision, env.num_envs(), 0.0f);
+    std::fill_n(ended, env.num_envs(), 0.0f);
+  }
 
  private:
   RolloutPolicy& policy_;
@@ -72,7 +87,8 @@ class RolloutLearner : public Learner {
     const int64_t s = rc.optim.n_steps, n = env_.num_envs(), d = env_.spec().obs_dim;
     r_.obs = torch::zeros({s, n, d});
     r_.final_obs = torch::zeros({s, n, d});
-    r_.actions = torch::zeros({s, n}, torch::kInt64);
+    r_.actions = env_.continuous() ? torch::zeros({s, n, int64_t(env_.spec().action_dim)})
+                                   : torch::zeros({s, n}, torch::kInt64);
     for (torch::Tensor* t : {&r_.rewards, &r_.done, &r_.terminated}) *t = torch::zeros({s, n});
     r_.tasks = task_of_envs(env_);
     env_.reset();
@@ -140,7 +156,10 @@ class RolloutLearner : public Learner {
         a = checked_actions(policy_.act(obs, r_.tasks, false, gen_), env_);
       }
       r_.actions[t].copy_(a);
-      env_.step(a.data_ptr<int64_t>());
+      if (env_.continuous())
+        env_.step(a.data_ptr<float>());
+      else
+        env_.step(a.data_ptr<int64_t>());
       float* reward = r_.rewards[t].data_ptr<float>();
       float* done = r_.done[t].data_ptr<float>();
       float* terminated = r_.terminated[t].data_ptr<float>();
@@ -172,6 +191,9 @@ class RolloutMethod : public Method {
         gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(ctx.rc.seed, kRunStream))) {
     shape_.obs_dim = family_.spec().obs_dim;
     shape_.num_actions = family_.spec().num_actions;
+    shape_.action_dim = family_.spec().action_dim;
+    shape_.action_low = family_.spec().action_low;
+    shape_.action_high = family_.spec().action_high;
     shape_.train_tasks = int(family_.tasks(envs::Phase::Train).size());
     shape_.test_tasks = int(family_.tasks(envs::Phase::Test).size());
     at::Generator init = at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(ctx.rc.seed, kInitStream));
@@ -197,8 +219,15 @@ class RolloutMethod : public Method {
   nlohmann::json structure() const override {
     nlohmann::json parameters = nlohmann::json::array();
     for (const auto& p : policy_->model().named_parameters()) parameters.push_back({p.key(), p.value().sizes().vec()});
-    return {{"method", name_},          {"obs_dim", shape_.obs_dim},         {"num_actions", shape_.num_actions},
-            {"train_tasks", shape_.train_tasks}, {"test_tasks", shape_.test_tasks}, {"parameters", parameters}, {"transfer_prepared", prepared_}};
+    nlohmann::json s = {{"method", name_},
+                        {"obs_dim", shape_.obs_dim},
+                        {"num_actions", shape_.num_actions},
+                        {"train_tasks", shape_.train_tasks},
+                        {"test_tasks", shape_.test_tasks},
+                        {"parameters", parameters},
+                        {"transfer_prepared", prepared_}};
+    if (shape_.action_dim > 0) s["action_dim"] = shape_.action_dim;  // only then: older checkpoints keep fitting
+    return s;
   }
 
   void before_transfer() override {

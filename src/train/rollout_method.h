@@ -21,7 +21,7 @@ namespace msol::train {
 // (contiguous by task, env.envs_per_task each).
 struct Rollout {
   torch::Tensor obs;         // float [S, N, D]: the dense observation acted on
-  torch::Tensor actions;     // int64 [S, N]
+  torch::Tensor actions;     // int64 [S, N]; a continuous family's: float [S, N, A], A = action_dim
   torch::Tensor rewards;     // float [S, N]
   torch::Tensor done;        // float [S, N]: 1 where the episode ended with the step (terminated or truncated)
   torch::Tensor terminated;  // float [S, N]: 1 where it ended by the task itself, not by the time limit
@@ -32,8 +32,10 @@ struct Rollout {
 
 // The sizes a policy is made for.
 struct PolicyShape {
-  int obs_dim = 0, num_actions = 0;
+  int obs_dim = 0, num_actions = 0;  // num_actions 0: continuous actions
   int train_tasks = 0, test_tasks = 0;
+  int action_dim = 0;                           // floats per action of a continuous family, else 0
+  std::vector<float> action_low, action_high;  // their bounds (action_dim each)
 };
 
 // What a method on this base writes.
@@ -42,8 +44,8 @@ class RolloutPolicy {
   virtual ~RolloutPolicy() = default;
   // Its networks, saved in every checkpoint and loaded by --resume and --from; may hold no parameters.
   virtual torch::nn::Module& model() = 0;
-  // One action per env, int64 [N], for dense observations [N, D] of envs of the given tasks [N] (of the current
-  // phase). `evaluation` is true in the greedy evaluation; `gen` is then the evaluation's own generator, else the
+  // One action per env, int64 [N] (a continuous family: float [N, A] within the bounds, which the environment
+  // checks), for dense observations [N, D] of envs of the given tasks [N] (of the current phase). `evaluation` is true in the greedy evaluation; `gen` is then the evaluation's own generator, else the
   // run's (draw only from `gen`, so that a run repeats from its seed and resumes bitwise).
   virtual torch::Tensor act(const torch::Tensor& obs, const torch::Tensor& tasks, bool evaluation,
                             at::Generator& gen) = 0;

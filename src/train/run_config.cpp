@@ -203,11 +203,15 @@ RunConfig resolve_run_config(const io::Config& c) {
   } catch (const std::invalid_argument& e) {
     throw io::ConfigError(e.what());
   }
-  // The MuJoCo families (issue 30): environments first; the methods, all of them categorical, come later.
-  if (family->spec().continuous())
-    throw io::ConfigError(fmt::format("continuous action spaces are not trained yet: env.family = \"{}\" takes {} "
-                                      "floats per step and every method here picks discrete actions",
-                                      r.env.family, family->spec().action_dim));
+  // The MuJoCo families: only methods whose policies return float actions train them.
+  if (family->spec().continuous() && !method_info(r.algo).continuous) {
+    std::string which;
+    for (const MethodInfo& m : methods())
+      if (m.continuous) which += (which.empty() ? "" : ", ") + m.name;
+    throw io::ConfigError(fmt::format("algo = \"{}\" picks discrete actions and env.family = \"{}\" takes {} floats "
+                                      "per step; the methods that train continuous actions so far: {}",
+                                      r.algo, r.env.family, family->spec().action_dim, which));
+  }
   return r;
 }
 

@@ -83,13 +83,14 @@ TEST(Cli, AMissingModelFileStopsPlayWithOneLineNamingIt) {
   EXPECT_NE(r.out.find("model file /nonexistent/ant.xml: "), std::string::npos) << r.out;
 }
 
-TEST(Cli, TrainOnAContinuousFamilyExitsTwoSayingSoInOneLine) {
+TEST(Cli, TrainingADiscreteMethodOnAContinuousFamilyExitsTwoNamingTheMethodsThatCan) {
   const fs::path out = fs::temp_directory_path() / ("msol_cli_continuous_" + std::to_string(::getpid()));
   fs::remove_all(out);
   const Result r = run(std::string("train ") + MSOL_SOURCE_DIR + "/configs/moving-bandits-msol.toml --set "
                        "env.family=point-bandits --out " + out.string());
   EXPECT_EQ(r.status, 2) << r.out;
-  EXPECT_NE(r.out.find("continuous action spaces are not trained yet: env.family = \"point-bandits\""),
+  EXPECT_NE(r.out.find("algo = \"msol\" picks discrete actions and env.family = \"point-bandits\" takes 2 floats "
+                       "per step; the methods that train continuous actions so far: random"),
             std::string::npos) << r.out;
   EXPECT_EQ(lines(r.out).size(), 1u) << r.out;
   EXPECT_FALSE(fs::exists(out));

@@ -53,6 +53,7 @@ struct StopCase {
   std::vector<std::string> sets;
   int64_t first, second;
   bool trains;
+  bool networks = true;  // false: a method without parameters (nothing to compare but its metrics and returns)
 };
 
 void PrintTo(const StopCase& c, std::ostream* os) { *os << c.name; }
@@ -82,8 +83,8 @@ TEST_P(ResumeStopped, StoppedTwiceAndResumedEndsBitwiseLikeTheUninterruptedRun) 
   train::run(resumed, o);
 
   EXPECT_EQ(testing::metrics_without_timing(a / "metrics.csv"), testing::metrics_without_timing(b / "metrics.csv"));
-  if (c.trains) expect_same_parameters(a, b, "train-final.ckpt");
-  expect_same_parameters(a, b, "transfer-final.ckpt");
+  if (c.trains && c.networks) expect_same_parameters(a, b, "train-final.ckpt");
+  if (c.networks) expect_same_parameters(a, b, "transfer-final.ckpt");
   std::ifstream sa(a / "summary.json"), sb(b / "summary.json");
   const auto ja = nlohmann::json::parse(sa), jb = nlohmann::json::parse(sb);
   EXPECT_EQ(ja.at("train_return"), jb.at("train_return"));
@@ -94,13 +95,15 @@ TEST_P(ResumeStopped, StoppedTwiceAndResumedEndsBitwiseLikeTheUninterruptedRun) 
 
 // MSOL with A2C: stopped mid-training, between checkpoints, then past the end of training into the transfer
 // (100 train updates). With PPO (25 train updates of 20 steps; Adam and the minibatch shuffles must resume too,
-// and a task reset zeroes Adam's rows). Flat A2C: the transfer phase alone (60 updates).
+// and a task reset zeroes Adam's rows). Flat A2C: the transfer phase alone (60 updates). Random forces on the
+// MuJoCo point mass: float actions, and the simulations' states in the checkpoint.
 INSTANTIATE_TEST_SUITE_P(
     Methods, ResumeStopped,
     ::testing::Values(StopCase{"msol_a2c", "taxi-msol.toml", {}, 37, 80, true},
                       StopCase{"msol_ppo", "taxi-msol-ppo.toml", {"train.task_reset_interval=8", "ppo.epochs=2"}, 11,
                                20, true},
-                      StopCase{"flat", "taxi-flat.toml", {}, 23, 25, false}),
+                      StopCase{"flat", "taxi-flat.toml", {}, 23, 25, false},
+                      StopCase{"random_point_bandits", "point-bandits-random.toml", {}, 37, 80, true, false}),
     [](const ::testing::TestParamInfo<StopCase>& p) { return p.param.name; });
 
 bool io_no_ckpt(const fs::path& run) {
