@@ -13,6 +13,13 @@ namespace msol::train {
 
 // Methods written on train/rollout_method.h: the factory in their one file.
 std::unique_ptr<Method> make_random_method(const MethodContext& ctx);
+std::unique_ptr<Method> make_gaussian_flat_method(const MethodContext& ctx);  // `flat` on continuous actions
+
+// `flat`: the MSOL network with one option, or on a continuous family the Gaussian actor-critic.
+std::unique_ptr<Method> make_flat_method(const MethodContext& ctx) {
+  static const auto discrete = make_msol_method(MsolVariant::Flat);
+  return ctx.family.spec().continuous() ? make_gaussian_flat_method(ctx) : discrete(ctx);
+}
 
 namespace {
 // What the run loop reads for every method.
@@ -34,8 +41,8 @@ const std::vector<MethodInfo>& methods() {
        false, {"taxi-mlsh", "moving-bandits-mlsh"}, {"model.options", "optim.truncation_bootstrap"}},
       {"option-critic", "Option-Critic with the task id as input", add_option_critic_keys, check_option_critic,
        make_option_critic_method, false, {"taxi-option-critic"}, kOptionCriticReads},
-      {"flat", "A2C on the transfer tasks alone", nullptr, check_msol, make_msol_method(MsolVariant::Flat), true,
-       {"taxi-flat"}, {"*"}},
+      {"flat", "A2C on the transfer tasks alone", nullptr, check_msol, make_flat_method, true,
+       {"taxi-flat", "point-bandits-flat"}, {"*"}, true},
       {"random", "uniformly random actions, nothing learnt: the floor of every curve", nullptr, nullptr,
        make_random_method, false, {"taxi-random", "moving-bandits-random", "point-bandits-random"}, {"optim.n_steps"},
        true},
@@ -111,6 +118,10 @@ void check_distributed_config(const io::Config& config, int world) {
                                       "optim.method = \"a2c\", or run it in one process, without WORLD_SIZE",
                                       world));
   const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
+  if (family->spec().continuous())
+    throw io::ConfigError(fmt::format("env.family = \"{}\" (continuous actions) cannot run across processes "
+                                      "(WORLD_SIZE={}) yet: run it in one process, without WORLD_SIZE",
+                                      rc.env.family, world));
   for (const auto& [on, phase] : {std::pair{rc.run_train, envs::Phase::Train}, std::pair{rc.run_transfer, envs::Phase::Test}}) {
     const int tasks = int(family->tasks(phase).size());
     if (on && tasks < world)

@@ -90,7 +90,7 @@ TEST(Cli, TrainingADiscreteMethodOnAContinuousFamilyExitsTwoNamingTheMethodsThat
                        "env.family=point-bandits --out " + out.string());
   EXPECT_EQ(r.status, 2) << r.out;
   EXPECT_NE(r.out.find("algo = \"msol\" picks discrete actions and env.family = \"point-bandits\" takes 2 floats "
-                       "per step; the methods that train continuous actions so far: random"),
+                       "per step; the methods that train continuous actions so far: flat, random"),
             std::string::npos) << r.out;
   EXPECT_EQ(lines(r.out).size(), 1u) << r.out;
   EXPECT_FALSE(fs::exists(out));

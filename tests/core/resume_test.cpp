@@ -103,7 +103,9 @@ INSTANTIATE_TEST_SUITE_P(
                       StopCase{"msol_ppo", "taxi-msol-ppo.toml", {"train.task_reset_interval=8", "ppo.epochs=2"}, 11,
                                20, true},
                       StopCase{"flat", "taxi-flat.toml", {}, 23, 25, false},
-                      StopCase{"random_point_bandits", "point-bandits-random.toml", {}, 37, 80, true, false}),
+                      StopCase{"random_point_bandits", "point-bandits-random.toml", {}, 37, 80, true, false},
+                      StopCase{"flat_point_bandits", "point-bandits-flat.toml", {"model.hidden=16", "model.hidden2=16"},
+                               7, 11, false}),
     [](const ::testing::TestParamInfo<StopCase>& p) { return p.param.name; });
 
 bool io_no_ckpt(const fs::path& run) {
