@@ -372,7 +372,10 @@ TEST(Distributed, OverFiveSeedsTwoRanksAndOneProcessEndAtStatisticallyEqualRetur
       args.push_back("--set");
       args.push_back(s);
     }
-    run_ranks(args, t.path() / ("logs" + std::to_string(seed)), 2, 600);
+    const fs::path logs = t.path() / ("logs" + std::to_string(seed));
+    fs::create_directories(logs);
+    run_ranks(args, logs, 2, 600);
+    ASSERT_TRUE(fs::exists(fs::path(b) / "summary.json")) << "seed " << seed << ": the 2 ranks wrote no summary";
     const auto ja = nlohmann::json::parse(std::ifstream(fs::path(a) / "summary.json"));
     const auto jb = nlohmann::json::parse(std::ifstream(fs::path(b) / "summary.json"));
     for (const char* phase : {"train", "transfer"}) {
