@@ -57,7 +57,7 @@ class GaussianFlatPolicy : public RolloutPolicy {
     pre_tanh_.clear();
     const torch::Tensor tasks = r.tasks.repeat({s});
     const models::GaussianActorCritic::Out out = net_->forward(r.obs.reshape({s * n, -1}), tasks);
-    torch::Tensor rewards = r.rewards;
+    torch::Tensor rewards = r.rewards, returns;
     {
       torch::NoGradGuard no_grad;
       const torch::Tensor bootstrap = net_->forward(r.next_obs, r.tasks).value;
@@ -65,11 +65,11 @@ class GaussianFlatPolicy : public RolloutPolicy {
         const torch::Tensor final_value = net_->forward(r.final_obs.reshape({s * n, -1}), tasks).value.reshape({s, n});
         rewards = algos::bootstrap_truncated(rewards, final_value, r.done - r.terminated, rc_.optim.gamma);
       }
-      returns_ = algos::n_step_returns(rewards, r.done, bootstrap, rc_.optim.gamma).reshape({s * n});
+      returns = algos::n_step_returns(rewards, r.done, bootstrap, rc_.optim.gamma).reshape({s * n});
     }
-    const torch::Tensor advantage = returns_ - out.value.detach();
+    const torch::Tensor advantage = returns - out.value.detach();
     const torch::Tensor policy_loss = -(models::squashed_log_prob(out.dist, u) * advantage).mean();
-    const torch::Tensor value_loss = (returns_ - out.value).square().mean();
+    const torch::Tensor value_loss = (returns - out.value).square().mean();
     const torch::Tensor entropy = models::gaussian_entropy(out.dist).mean();
     const torch::Tensor loss = policy_loss + rc_.optim.value_coef * value_loss - entropy_coef_ * entropy;
     optimizer_->zero_grad();
@@ -102,7 +102,6 @@ class GaussianFlatPolicy : public RolloutPolicy {
   std::unique_ptr<torch::optim::RMSprop> optimizer_;
   double entropy_coef_ = 0.0;
   std::vector<torch::Tensor> pre_tanh_;  // this rollout's draws before squashing, one [N, A] per step
-  torch::Tensor returns_;
 };
 
 }  // namespace
