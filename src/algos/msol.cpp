@@ -44,9 +44,12 @@ MsolTerms msol_terms(models::PolicyPass& pass, const MsolBatch& batch, const Mso
 }
 
 MsolLoss msol_loss(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c) {
-  const MsolTerms t = msol_terms(pass, batch, c);
+  return msol_loss_from_terms(msol_terms(pass, batch, c), batch.returns, c);
+}
+
+MsolLoss msol_loss_from_terms(const MsolTerms& t, const torch::Tensor& returns, const MsolCoefficients& c) {
   MsolLoss out;
-  const torch::Tensor advantage = batch.returns - t.value;
+  const torch::Tensor advantage = returns - t.value;
   out.value = 0.5 * advantage.pow(2).mean();
   out.policy = -(advantage.detach() * t.log_q).mean();
   out.entropy = t.entropy.mean();

@@ -60,6 +60,10 @@ struct MsolTerms {
 };
 MsolTerms msol_terms(models::PolicyPass& pass, const MsolBatch& batch, const MsolCoefficients& c);
 
+// The loss of the per-row terms with returns [B] (what msol_loss computes after msol_terms; the Gaussian options
+// of algos/gaussian_msol.h build their terms otherwise and share this).
+MsolLoss msol_loss_from_terms(const MsolTerms& terms, const torch::Tensor& returns, const MsolCoefficients& c);
+
 // Appendix B: L = lambda_V A^2 - A^- (ln q^L + b ln q^H + mask ln q^T)
 //               + lambda_P (-ln p^L(a) - mask ln p^T(b~)) - lambda_H (H_a + mask H_b + b H_z),
 // averaged over tasks, steps and envs. Entropies are per sample and masked per sample.

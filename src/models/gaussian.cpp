@@ -23,11 +23,18 @@ GaussianSample sample_squashed(const SquashedGaussian& d, at::Generator& gen) {
 
 at::Tensor mode_squashed(const SquashedGaussian& d) { return d.mean.tanh(); }
 
-at::Tensor squashed_log_prob(const SquashedGaussian& d, const at::Tensor& u) {
+namespace {
+at::Tensor gaussian_log_density(const SquashedGaussian& d, const at::Tensor& u) {  // per component
   const at::Tensor z = (u - d.mean) * (-d.log_std).exp();
-  const at::Tensor gaussian = -0.5 * z.square() - d.log_std - kHalfLog2Pi;
+  return -0.5 * z.square() - d.log_std - kHalfLog2Pi;
+}
+}  // namespace
+
+at::Tensor gaussian_log_prob(const SquashedGaussian& d, const at::Tensor& u) { return gaussian_log_density(d, u).sum(-1); }
+
+at::Tensor squashed_log_prob(const SquashedGaussian& d, const at::Tensor& u) {
   const at::Tensor log_det = 2.0 * (kLog2 - u - torch::softplus(-2.0 * u));  // log(1 - tanh(u)^2)
-  return (gaussian - log_det).sum(-1);
+  return (gaussian_log_density(d, u) - log_det).sum(-1);
 }
 
 at::Tensor pre_tanh_of(const at::Tensor& action) { return action.clamp(-kEdge, kEdge).atanh(); }

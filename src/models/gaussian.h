@@ -26,6 +26,9 @@ at::Tensor mode_squashed(const SquashedGaussian& d);
 // log pi(tanh(u)) summed over D: log N(u; mean, std) - log(1 - tanh(u)^2), the log-determinant in the stable form
 // 2 (log 2 - u - softplus(-2u)), finite for any u. Shape [...] (D summed).
 at::Tensor squashed_log_prob(const SquashedGaussian& d, const at::Tensor& pre_tanh);
+// log N(u; mean, std) summed over D, without the log-determinant: the log-ratio of two squashed Gaussians at one
+// action is the difference of these (the log-determinant cancels). Shape [...].
+at::Tensor gaussian_log_prob(const SquashedGaussian& d, const at::Tensor& pre_tanh);
 // The pre-tanh value of an action in [-1, 1]: atanh, clamped 1e-6 inside the bounds.
 at::Tensor pre_tanh_of(const at::Tensor& action);
 

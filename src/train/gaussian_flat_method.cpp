@@ -32,10 +32,10 @@ class GaussianFlatPolicy : public RolloutPolicy {
 
   torch::nn::Module& model() override { return *net_; }
 
-  torch::Tensor act(const torch::Tensor& obs, const torch::Tensor& tasks, bool evaluation, at::Generator& gen) override {
-    const models::GaussianActorCritic::Out out = net_->forward(obs, tasks);
+  torch::Tensor act(const ActInput& in, at::Generator& gen) override {
+    const models::GaussianActorCritic::Out out = net_->forward(in.obs, in.tasks);
     torch::Tensor squashed;
-    if (evaluation) {
+    if (in.evaluation) {
       squashed = models::mode_squashed(out.dist);
     } else {
       const models::GaussianSample s = models::sample_squashed(out.dist, gen);

@@ -19,7 +19,8 @@ class RandomPolicy : public RolloutPolicy {
     }
   }
   torch::nn::Module& model() override { return none_; }
-  torch::Tensor act(const torch::Tensor& obs, const torch::Tensor&, bool, at::Generator& gen) override {
+  torch::Tensor act(const ActInput& in, at::Generator& gen) override {
+    const torch::Tensor& obs = in.obs;
     if (low_.defined()) return torch::rand({obs.size(0), low_.size(0)}, gen) * width_ + low_;
     return torch::randint(num_actions_, {obs.size(0)}, gen, torch::kInt64);
   }

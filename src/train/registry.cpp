@@ -14,6 +14,8 @@ namespace msol::train {
 // Methods written on train/rollout_method.h: the factory in their one file.
 std::unique_ptr<Method> make_random_method(const MethodContext& ctx);
 std::unique_ptr<Method> make_gaussian_flat_method(const MethodContext& ctx);  // `flat` on continuous actions
+// `msol` (hierarchical) and `distral` on continuous actions.
+std::unique_ptr<Method> make_gaussian_msol_method(const MethodContext& ctx, bool hierarchical);
 
 // `flat`: the MSOL network with one option, or on a continuous family the Gaussian actor-critic.
 std::unique_ptr<Method> make_flat_method(const MethodContext& ctx) {
@@ -22,6 +24,14 @@ std::unique_ptr<Method> make_flat_method(const MethodContext& ctx) {
 }
 
 namespace {
+// MSOL and Distral: the hierarchical policy of models/, or on a continuous family the Gaussian options.
+std::function<std::unique_ptr<Method>(const MethodContext&)> options_method(MsolVariant variant) {
+  const auto discrete = make_msol_method(variant);
+  return [discrete, variant](const MethodContext& ctx) {
+    return ctx.family.spec().continuous() ? make_gaussian_msol_method(ctx, variant == MsolVariant::Msol) : discrete(ctx);
+  };
+}
+
 // What the run loop reads for every method.
 const std::vector<std::string> kLoopKeys = {"seed", "threads", "algo", "phases", "env.", "eval.", "log.",
                                             "train.frames_per_task", "transfer.frames_per_task"};
@@ -33,10 +43,11 @@ const std::vector<std::string> kOptionCriticReads = {
 
 const std::vector<MethodInfo>& methods() {
   static const std::vector<MethodInfo> table = {
-      {"msol", "MSOL: hierarchical soft options", add_msol_keys, check_msol, make_msol_method(MsolVariant::Msol),
-       true, {"taxi-msol", "taxi-msol-ppo", "taxi-directional-msol", "moving-bandits-msol"}, {"*"}},
-      {"distral", "Distral: one option, no hierarchy", nullptr, check_msol, make_msol_method(MsolVariant::Distral),
-       true, {"taxi-distral", "moving-bandits-distral-action"}, {"*"}},
+      {"msol", "MSOL: hierarchical soft options", add_msol_keys, check_msol, options_method(MsolVariant::Msol),
+       true, {"taxi-msol", "taxi-msol-ppo", "taxi-directional-msol", "moving-bandits-msol", "point-bandits-msol"},
+       {"*"}, true},
+      {"distral", "Distral: one option, no hierarchy", nullptr, check_msol, options_method(MsolVariant::Distral),
+       true, {"taxi-distral", "moving-bandits-distral-action", "point-bandits-distral"}, {"*"}, true},
       {"mlsh", "MLSH: shared hard sub-policies of a fixed duration", add_mlsh_keys, check_mlsh, make_mlsh_method,
        false, {"taxi-mlsh", "moving-bandits-mlsh"}, {"model.options", "optim.truncation_bootstrap"}},
       {"option-critic", "Option-Critic with the task id as input", add_option_critic_keys, check_option_critic,

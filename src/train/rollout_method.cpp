@@ -25,6 +25,12 @@ torch::Tensor dense_obs(const envs::VecEnv& env) {
   return out;
 }
 
+torch::Tensor episode_starts(const envs::VecEnv& env) {
+  torch::Tensor out = torch::empty({env.num_envs()});
+  for (int i = 0; i < env.num_envs(); ++i) out.data_ptr<float>()[i] = env.episode_start()[i] ? 1.0f : 0.0f;
+  return out;
+}
+
 torch::Tensor task_of_envs(const envs::VecEnv& env) {
   torch::Tensor t = torch::empty({env.num_envs()}, torch::kInt64);
   for (int i = 0; i < env.num_envs(); ++i) t.data_ptr<int64_t>()[i] = env.task_of(i);
@@ -57,24 +63,27 @@ class PolicyActor : public EvalActor {
  public:
   PolicyActor(RolloutPolicy& policy, at::Generator& gen) : policy_(policy), gen_(gen) {}
   void act(const envs::VecEnv& env, int64_t* actions, float* decision, float* ended) override {
-    torch::NoGradGuard no_grad;
-    const torch::Tensor a = checked_actions(policy_.act(dense_obs(env), task_of_envs(env), true, gen_), env);
-    for (int i = 0; i < env.num_envs(); ++i) {
-      actions[i] = a.data_ptr<int64_t>()[i];
-      decision[i] = ended[i] = 0.0f;  // no options: no decisions to count
-    }
+    const torch::Tensor a = act(env, decision, ended);
+    std::copy_n(a.data_ptr<int64_t>(), a.numel(), actions);
   }
   void act_continuous(const envs::VecEnv& env, float* actions, float* decision, float* ended) override {
-    torch::NoGradGuard no_grad;
-    const torch::Tensor a = checked_actions(policy_.act(dense_obs(env), task_of_envs(env), true, gen_), env);
+    const torch::Tensor a = act(env, decision, ended);
     std::copy_n(a.data_ptr<float>(), a.numel(), actions);
-    std::fill_n(decision, env.num_envs(), 0.0f);
-    std::fill_n(ended, env.num_envs(), 0.0f);
   }
 
  private:
+  torch::Tensor act(const envs::VecEnv& env, float* decision, float* ended) {
+    torch::NoGradGuard no_grad;
+    if (!tasks_.defined() || tasks_.size(0) != env.num_envs()) tasks_ = task_of_envs(env);
+    const torch::Tensor obs = dense_obs(env), start = episode_starts(env);
+    torch::Tensor a = checked_actions(policy_.act({obs, tasks_, start, true}, gen_), env);
+    policy_.evaluation_flags(decision, ended, env.num_envs());
+    return a;
+  }
+
   RolloutPolicy& policy_;
   at::Generator& gen_;
+  torch::Tensor tasks_;  // the evaluation engine's tasks per env
 };
 
 class RolloutLearner : public Learner {
@@ -91,12 +100,14 @@ class RolloutLearner : public Learner {
                                    : torch::zeros({s, n}, torch::kInt64);
     for (torch::Tensor* t : {&r_.rewards, &r_.done, &r_.terminated}) *t = torch::zeros({s, n});
     r_.tasks = task_of_envs(env_);
+    start_ = torch::zeros({n});
     env_.reset();
   }
 
   envs::VecEnv& engine() override { return env_; }
 
-  void update(int64_t) override {
+  void update(int64_t u) override {
+    policy_.before_rollout(u);
     rollout();
     const std::vector<double> values = policy_.update(r_);
     if (values.size() != columns_.size())
@@ -150,10 +161,11 @@ class RolloutLearner : public Learner {
     for (int64_t t = 0; t < rc_.optim.n_steps; ++t) {
       torch::Tensor obs = r_.obs[t];
       env_.write_dense_obs(obs.data_ptr<float>());
+      for (int64_t i = 0; i < n; ++i) start_.data_ptr<float>()[i] = env_.episode_start()[i] ? 1.0f : 0.0f;
       torch::Tensor a;
       {
         torch::NoGradGuard no_grad;
-        a = checked_actions(policy_.act(obs, r_.tasks, false, gen_), env_);
+        a = checked_actions(policy_.act({obs, r_.tasks, start_, false}, gen_), env_);
       }
       r_.actions[t].copy_(a);
       if (env_.continuous())
@@ -182,6 +194,7 @@ class RolloutLearner : public Learner {
   std::vector<std::string> columns_;
   std::vector<double> window_;  // sums of update()'s values since the last row
   Rollout r_;
+  torch::Tensor start_;  // float [N]: this step's episode starts
 };
 
 class RolloutMethod : public Method {
@@ -202,7 +215,10 @@ class RolloutMethod : public Method {
   }
 
   std::vector<std::string> metric_columns() const override { return policy_->update_columns(); }
-  void check_from(bool) const override {}  // --from is optional: it starts the networks from a trained run
+  // --from starts the networks from a trained run: optional unless the policy transfers what training learnt.
+  void check_from(bool has_from) const override {
+    if (policy_->transfer_needs_training()) require_trained_for_transfer(rc_, has_from);
+  }
 
   void init(Start how, const Checkpoint* c, const std::string& label) override {
     if (how == Start::Fresh || c == nullptr) return;

@@ -6,6 +6,7 @@
 
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <functional>
 #include <memory>
 #include <string>
@@ -38,6 +39,14 @@ struct PolicyShape {
   std::vector<float> action_low, action_high;  // their bounds (action_dim each)
 };
 
+// What a policy acts on: the observations of N envs, their tasks and their episode starts.
+struct ActInput {
+  const torch::Tensor& obs;    // float [N, D], dense
+  const torch::Tensor& tasks;  // int64 [N], 0 .. tasks-1 of the phase
+  const torch::Tensor& start;  // float [N]: 1 where obs is the first observation of an episode
+  bool evaluation = false;
+};
+
 // What a method on this base writes.
 class RolloutPolicy {
  public:
@@ -45,13 +54,23 @@ class RolloutPolicy {
   // Its networks, saved in every checkpoint and loaded by --resume and --from; may hold no parameters.
   virtual torch::nn::Module& model() = 0;
   // One action per env, int64 [N] (a continuous family: float [N, A] within the bounds, which the environment
-  // checks), for dense observations [N, D] of envs of the given tasks [N] (of the current phase). `evaluation` is true in the greedy evaluation; `gen` is then the evaluation's own generator, else the
-  // run's (draw only from `gen`, so that a run repeats from its seed and resumes bitwise).
-  virtual torch::Tensor act(const torch::Tensor& obs, const torch::Tensor& tasks, bool evaluation,
-                            at::Generator& gen) = 0;
+  // checks), for the phase's envs as `in` describes them. `in.evaluation` is true in the greedy evaluation (its
+  // own engine and envs); `gen` is then the evaluation's own generator, else the run's (draw only from `gen`, so
+  // that a run repeats from its seed and resumes bitwise).
+  virtual torch::Tensor act(const ActInput& in, at::Generator& gen) = 0;
+  // After an evaluation's act, policies with options may say per env whether it took a decision (1 where the
+  // previous option could end) and whether the option ended: the evaluation's termination rate. Default: none.
+  virtual void evaluation_flags(float* decision, float* ended, int n) const {
+    std::fill_n(decision, n, 0.0f);
+    std::fill_n(ended, n, 0.0f);
+  }
   // Learning, optional: the metrics.csv columns update() returns, and one update from the last rollout.
   virtual std::vector<std::string> update_columns() const { return {}; }
   virtual std::vector<double> update(const Rollout&) { return {}; }
+  // Before each rollout of a phase, with the phase's update index 0, 1, ... (schedules, task resets).
+  virtual void before_rollout(int64_t update) { (void)update; }
+  // Whether a transfer-only run needs --from (a trained run to transfer), as MSOL's options do.
+  virtual bool transfer_needs_training() const { return false; }
   // Before a transfer phase that starts afresh, for `tasks` test tasks (new heads, a fresh optimiser).
   virtual void before_transfer(int tasks) { (void)tasks; }
   // Its state besides the networks (optimisers, counters): written into every checkpoint, read on --resume.

@@ -86,14 +86,36 @@ TEST(Cli, AMissingModelFileStopsPlayWithOneLineNamingIt) {
 TEST(Cli, TrainingADiscreteMethodOnAContinuousFamilyExitsTwoNamingTheMethodsThatCan) {
   const fs::path out = fs::temp_directory_path() / ("msol_cli_continuous_" + std::to_string(::getpid()));
   fs::remove_all(out);
-  const Result r = run(std::string("train ") + MSOL_SOURCE_DIR + "/configs/moving-bandits-msol.toml --set "
+  const Result r = run(std::string("train ") + MSOL_SOURCE_DIR + "/configs/moving-bandits-mlsh.toml --set "
                        "env.family=point-bandits --out " + out.string());
   EXPECT_EQ(r.status, 2) << r.out;
-  EXPECT_NE(r.out.find("algo = \"msol\" picks discrete actions and env.family = \"point-bandits\" takes 2 floats "
-                       "per step; the methods that train continuous actions so far: flat, random"),
+  EXPECT_NE(r.out.find("algo = \"mlsh\" picks discrete actions and env.family = \"point-bandits\" takes 2 floats "
+                       "per step; the methods that train continuous actions so far: msol, distral, flat, random"),
             std::string::npos) << r.out;
   EXPECT_EQ(lines(r.out).size(), 1u) << r.out;
   EXPECT_FALSE(fs::exists(out));
+}
+
+// What MSOL with continuous actions does not do yet, and a transfer without trained options: one line each, exit 2,
+// no run directory.
+TEST(Cli, ContinuousMsolRefusesPpoPrimitiveActionsAndATransferWithoutTrainedOptions) {
+  const fs::path out = fs::temp_directory_path() / ("msol_cli_continuous_msol_" + std::to_string(::getpid()));
+  const std::string config = std::string(MSOL_SOURCE_DIR) + "/configs/point-bandits-msol.toml";
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"--set optim.method=ppo", "optim.method = \"ppo\": MSOL and Distral with continuous actions (env.family = "
+                                 "\"point-bandits\") train with A2C so far; set optim.method = \"a2c\""},
+      {"--set transfer.mode=frozen-primitives", "transfer.mode = \"frozen-primitives\" adds the primitive actions to "
+                                                "the master's choices; env.family = \"point-bandits\" has continuous "
+                                                "actions: use \"soft\" or \"frozen\""},
+      {"--set phases=transfer", "phases = \"transfer\" needs a trained checkpoint: pass --from RUN_DIR_OR_CHECKPOINT"}};
+  for (const auto& [sets, says] : cases) {
+    fs::remove_all(out);
+    const Result r = run("train " + config + " " + sets + " --out " + out.string());
+    EXPECT_EQ(r.status, 2) << sets << ": " << r.out;
+    EXPECT_NE(r.out.find(says), std::string::npos) << r.out;
+    EXPECT_EQ(lines(r.out).size(), 1u) << r.out;
+    EXPECT_FALSE(fs::exists(out)) << sets;
+  }
 }
 
 TEST(Cli, PlayJsonPrintsTheResetStateThenOneObjectPerStepUntilDropoff) {

@@ -75,7 +75,7 @@ TEST(Schedules, LinearScheduleHitsStartMiddleAndEndAtChosenUpdates) {
   EXPECT_NEAR(entropy.at(1), 0.0875, 1e-12);
 }
 
-models::PolicyConfig tiny() {
+models::PolicyConfig loss_tiny() {
   models::PolicyConfig c;
   c.obs_dim = 5;
   c.obs_active = 1;
@@ -90,7 +90,7 @@ models::PolicyConfig tiny() {
 }
 
 struct Fixture {
-  models::HierarchicalPolicy p{tiny()};
+  models::HierarchicalPolicy p{loss_tiny()};
   algos::MsolBatch batch;
   Fixture() {
     torch::manual_seed(11);

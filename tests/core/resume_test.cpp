@@ -96,7 +96,8 @@ TEST_P(ResumeStopped, StoppedTwiceAndResumedEndsBitwiseLikeTheUninterruptedRun) 
 // MSOL with A2C: stopped mid-training, between checkpoints, then past the end of training into the transfer
 // (100 train updates). With PPO (25 train updates of 20 steps; Adam and the minibatch shuffles must resume too,
 // and a task reset zeroes Adam's rows). Flat A2C: the transfer phase alone (60 updates). Random forces on the
-// MuJoCo point mass: float actions, and the simulations' states in the checkpoint.
+// MuJoCo point mass: float actions, and the simulations' states in the checkpoint. MSOL's Gaussian options on it:
+// 37 train updates with task resets every 10, stopped in training, then past its end into the transfer.
 INSTANTIATE_TEST_SUITE_P(
     Methods, ResumeStopped,
     ::testing::Values(StopCase{"msol_a2c", "taxi-msol.toml", {}, 37, 80, true},
@@ -105,7 +106,10 @@ INSTANTIATE_TEST_SUITE_P(
                       StopCase{"flat", "taxi-flat.toml", {}, 23, 25, false},
                       StopCase{"random_point_bandits", "point-bandits-random.toml", {}, 37, 80, true, false},
                       StopCase{"flat_point_bandits", "point-bandits-flat.toml", {"model.hidden=16", "model.hidden2=16"},
-                               7, 11, false}),
+                               7, 11, false},
+                      StopCase{"msol_point_bandits", "point-bandits-msol.toml",
+                               {"model.hidden=16", "model.hidden2=16", "model.features=16", "train.task_reset_interval=10"},
+                               20, 30, true}),
     [](const ::testing::TestParamInfo<StopCase>& p) { return p.param.name; });
 
 bool io_no_ckpt(const fs::path& run) {

@@ -27,11 +27,12 @@ class RecordingPolicy : public train::RolloutPolicy {
  public:
   explicit RecordingPolicy(int actions) : actions_(actions) {}
   torch::nn::Module& model() override { return module_; }
-  torch::Tensor act(const torch::Tensor& obs, const torch::Tensor& tasks, bool evaluation, at::Generator& gen) override {
-    torch::Tensor a = torch::randint(actions_, {obs.size(0)}, gen, torch::kInt64);
-    if (!evaluation) {
-      seen_obs.push_back(obs.clone());
-      seen_tasks.push_back(tasks.clone());
+  torch::Tensor act(const train::ActInput& in, at::Generator& gen) override {
+    torch::Tensor a = torch::randint(actions_, {in.obs.size(0)}, gen, torch::kInt64);
+    if (!in.evaluation) {
+      seen_obs.push_back(in.obs.clone());
+      seen_tasks.push_back(in.tasks.clone());
+      seen_starts.push_back(in.start.clone());
       given.push_back(a.clone());
     }
     return a;
@@ -42,7 +43,7 @@ class RecordingPolicy : public train::RolloutPolicy {
                         r.final_obs.clone(), r.next_obs.clone(), r.tasks.clone()});
     return {r.rewards.mean().item<double>(), 1.0};
   }
-  std::vector<torch::Tensor> seen_obs, seen_tasks, given;
+  std::vector<torch::Tensor> seen_obs, seen_tasks, seen_starts, given;
   std::vector<train::Rollout> rollouts;
 
  private:
@@ -88,6 +89,11 @@ TEST(RolloutMethod, TheRolloutIsWhatTheEngineDidForTheActionsThePolicyGave) {
       EXPECT_TRUE(torch::equal(r.obs[t], f.policy->seen_obs[u * s + t])) << u << " " << t;
       EXPECT_TRUE(torch::equal(r.actions[t], f.policy->given[u * s + t]));
       EXPECT_TRUE(torch::equal(f.policy->seen_tasks[u * s + t], r.tasks));
+      // An observation starts an episode at the phase's first step and after every step that ended one.
+      const torch::Tensor expected_start = u == 0 && t == 0 ? torch::ones({n})
+                                           : t > 0        ? r.done[t - 1]
+                                                          : f.policy->rollouts[u - 1].done[s - 1];
+      EXPECT_TRUE(torch::equal(f.policy->seen_starts[u * s + t], expected_start)) << u << " " << t;
       // Where a step ended the episode, its last observation is kept apart (the next one starts a new episode).
       for (int64_t i = 0; i < n; ++i) {
         if (r.done[t][i].item<float>() == 0.0f) {

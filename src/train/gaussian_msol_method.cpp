@@ -1,0 +1,239 @@
+// MSOL and Distral for continuous actions (`algo = "msol"` or `"distral"` on a MuJoCo family): the Gaussian
+// options of models/gaussian_options.h on train/rollout_method.h, with the sampling and loss terms of
+// algos/gaussian_msol.h and the A2C update of the discrete method: the regularised reward (eq. 9) with the fixed
+// Bernoulli(alpha) termination prior during option learning and the learned one at transfer, n-step returns with
+// the truncation bootstrap, the loss of appendix B with the prior distillation, annealed beta and entropy, task
+// resets, RMSprop with the gradient-norm clip. A transfer splits the torso and starts fresh heads for the test
+// tasks (soft fine-tuning), or ties the posteriors to the frozen priors (transfer.mode = "frozen").
+#include <fmt/format.h>
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <limits>
+#include <memory>
+#include <stdexcept>
+#include <vector>
+
+#include "algos/gaussian_msol.h"
+#include "algos/returns.h"
+#include "envs/env.h"
+#include "io/config.h"
+#include "models/gaussian_options.h"
+#include "train/rollout_method.h"
+#include "train/schedule.h"
+
+namespace msol::train {
+namespace {
+
+// Zeroes RMSprop's statistics of row `task` of per-task parameters (a reset task starts afresh).
+void reset_optimizer_rows(torch::optim::Optimizer& opt, const std::vector<torch::Tensor>& params, int task) {
+  torch::NoGradGuard no_grad;
+  for (const auto& p : params) {
+    auto it = opt.state().find(c10::guts::to_string(p.unsafeGetTensorImpl()));
+    if (it == opt.state().end()) continue;
+    if (auto* rms = dynamic_cast<torch::optim::RMSpropParamState*>(it->second.get()))
+      for (const auto& t : {rms->square_avg(), rms->momentum_buffer(), rms->grad_avg()})
+        if (t.defined()) t[task].zero_();
+  }
+}
+
+class GaussianMsolPolicy : public RolloutPolicy {
+ public:
+  GaussianMsolPolicy(const RunConfig& rc, const PolicyShape& shape, at::Generator& init, bool hierarchical)
+      : rc_(rc), init_(init.clone()), low_(torch::tensor(shape.action_low)),
+        half_width_(0.5 * (torch::tensor(shape.action_high) - torch::tensor(shape.action_low))),
+        net_(std::make_shared<models::GaussianOptionPolicy>(
+            models::GaussianOptionShape{shape.obs_dim, shape.action_dim, hierarchical ? rc.model.options : 1,
+                                        shape.train_tasks, rc.model.hidden, rc.model.hidden2, rc.model.features},
+            init_)) {
+    act_.hierarchical = hierarchical;
+    act_.termination_alpha = rc.optim.termination_alpha;
+    coef_.value = rc.optim.value_coef;
+    coef_.prior = rc.optim.prior_coef;
+    coef_.hierarchical = hierarchical;
+    start_phase(false);
+    z_cur_ = no_options(shape.train_tasks);
+  }
+
+  torch::nn::Module& model() override { return *net_; }
+  bool transfer_needs_training() const override { return true; }
+
+  torch::Tensor act(const ActInput& in, at::Generator& gen) override {
+    const int m = net_->shape().options;
+    torch::Tensor& current = in.evaluation ? eval_z_ : z_cur_;
+    if (!current.defined() || current.size(0) != in.obs.size(0)) current = torch::full({in.obs.size(0)}, m, torch::kInt64);
+    const torch::Tensor z_prev = torch::where(in.start > 0.5, torch::full_like(current, m), current);
+    models::GaussianOptionPass pass(*net_, in.obs, in.tasks);
+    algos::ActOptions o = act_;
+    o.greedy = in.evaluation;
+    const algos::GaussianDecision d = algos::decide_gaussian(pass, z_prev, in.start, o, gen);
+    current = d.z;
+    if (in.evaluation) {
+      eval_decision_ = d.mask;
+      eval_ended_ = d.b;
+    } else {
+      steps_.push_back({z_prev, d.z, d.b, d.b_tilde, d.mask, d.pre_tanh, d.action_log_ratio, d.termination_log_ratio});
+    }
+    // From (-1, 1) to the bounds; clamped so that rounding cannot step outside them.
+    return torch::min(torch::max(low_ + (d.action + 1.0) * half_width_, low_), low_ + 2.0 * half_width_);
+  }
+
+  void evaluation_flags(float* decision, float* ended, int n) const override {
+    std::copy_n(eval_decision_.contiguous().data_ptr<float>(), n, decision);
+    std::copy_n(eval_ended_.contiguous().data_ptr<float>(), n, ended);
+  }
+
+  std::vector<std::string> update_columns() const override {
+    return {"value_loss", "policy_loss", "prior_loss", "entropy", "kl_option", "kl_termination", "termination_rate",
+            "beta", "entropy_coef"};
+  }
+
+  void before_rollout(int64_t u) override {
+    beta_ = beta_schedule_.at(u);
+    coef_.entropy = entropy_schedule_.at(u);
+    if (!transfer_ && settings().task_reset_interval > 0 && u > 0 && u % settings().task_reset_interval == 0)
+      reset_tasks();
+  }
+
+  std::vector<double> update(const Rollout& r) override {
+    const int64_t s = r.obs.size(0), n = r.obs.size(1);
+    if (int64_t(steps_.size()) != s)
+      throw std::logic_error(fmt::format("{} (continuous): {} decisions for a rollout of {} steps", name(),
+                                         steps_.size(), s));
+    auto stacked = [this](torch::Tensor Step::*field) {
+      std::vector<torch::Tensor> v;
+      for (const Step& st : steps_) v.push_back(st.*field);
+      return torch::stack(v);
+    };
+    const torch::Tensor z = stacked(&Step::z), b = stacked(&Step::b), mask = stacked(&Step::mask);
+    const torch::Tensor kl_option = -stacked(&Step::action_log_ratio), kl_termination = -stacked(&Step::termination_log_ratio);
+    algos::GaussianMsolBatch batch{stacked(&Step::z_prev).reshape({s * n}), b.reshape({s * n}), z.reshape({s * n}),
+                                   stacked(&Step::pre_tanh).reshape({s * n, -1}), stacked(&Step::b_tilde).reshape({s * n}),
+                                   mask.reshape({s * n}), torch::Tensor()};
+    steps_.clear();
+    const torch::Tensor obs = r.obs.reshape({s * n, -1}), tasks = r.tasks.repeat({s});
+    {
+      torch::NoGradGuard no_grad;
+      torch::Tensor rewards = r.rewards;
+      if (rc_.optim.truncation_bootstrap) {  // a truncated state is not terminal: fold in gamma V(s_T, z_T)
+        models::GaussianOptionPass final_pass(*net_, r.final_obs.reshape({s * n, -1}), tasks);
+        rewards = algos::bootstrap_truncated(rewards, final_pass.value(batch.z).reshape({s, n}), r.done - r.terminated,
+                                             rc_.optim.gamma);
+      }
+      rewards = algos::regularised_reward(rewards, -kl_option, -kl_termination, mask, beta_);
+      const int m = net_->shape().options;
+      const torch::Tensor next_z_prev = torch::where(r.done[s - 1] > 0.5, torch::full_like(z_cur_, m), z_cur_);
+      models::GaussianOptionPass next(*net_, r.next_obs, r.tasks);
+      batch.returns = algos::n_step_returns(rewards, r.done, next.value(next_z_prev), rc_.optim.gamma).reshape({s * n});
+    }
+    models::GaussianOptionPass pass(*net_, obs, tasks);
+    const algos::MsolLoss loss =
+        algos::msol_loss_from_terms(algos::gaussian_msol_terms(pass, batch, coef_), batch.returns, coef_);
+    optimizer_->zero_grad();
+    loss.total.backward();
+    torch::nn::utils::clip_grad_norm_(net_->trainable_parameters(), rc_.optim.max_grad_norm);
+    optimizer_->step();
+    const torch::Tensor sums = torch::stack({loss.value, loss.policy, loss.prior, loss.entropy, kl_option.mean(),
+                                             kl_termination.sum() / mask.sum().clamp_min(1.0),
+                                             (b * mask).sum() / mask.sum().clamp_min(1.0)})
+                                   .to(torch::kFloat64);
+    const double* v = sums.data_ptr<double>();
+    // Distral has no decisions: its termination rate is undefined, as the discrete method writes it.
+    const double rate = act_.hierarchical ? v[6] : std::numeric_limits<double>::quiet_NaN();
+    return {v[0], v[1], v[2], v[3], v[4], v[5], rate, beta_, coef_.entropy};
+  }
+
+  void before_transfer(int tasks) override {
+    const TransferMode mode = rc_.transfer_setup.mode;
+    net_->prepare_transfer({tasks, rc_.transfer_setup.split_encoders, rc_.transfer_setup.reinit_master_encoder,
+                            mode == TransferMode::Frozen},
+                           init_);
+    z_cur_ = no_options(tasks);
+    start_phase(true);
+  }
+
+  void save(CheckpointWriter& out) override {
+    out.optimizer("optimizer", *optimizer_);
+    out.tensor("option", z_cur_);
+    out.tensor("reset_round", torch::tensor({reset_round_}, torch::kInt64));
+    out.tensor("init_rng", init_.get_state());
+  }
+  void load(const Checkpoint& in) override {
+    in.load_optimizer("optimizer", *optimizer_);
+    in.load_tensor("option", z_cur_);
+    torch::Tensor round = torch::zeros({1}, torch::kInt64);
+    in.load_tensor("reset_round", round);
+    reset_round_ = round.item<int64_t>();
+    torch::Tensor state = init_.get_state();
+    in.load_tensor("init_rng", state);
+    init_.set_state(state);
+  }
+
+ private:
+  struct Step {
+    torch::Tensor z_prev, z, b, b_tilde, mask, pre_tanh, action_log_ratio, termination_log_ratio;
+  };
+  const char* name() const { return act_.hierarchical ? "msol" : "distral"; }
+  const PhaseSettings& settings() const { return transfer_ ? rc_.transfer : rc_.train; }
+  // "No option" for every env of `tasks` tasks: what a phase starts from (every env starts an episode).
+  torch::Tensor no_options(int tasks) const {
+    return torch::full({int64_t(tasks) * rc_.env.envs_per_task}, net_->shape().options, torch::kInt64);
+  }
+
+  void start_phase(bool transfer) {
+    transfer_ = transfer;
+    act_.fixed_termination_prior = !transfer;
+    coef_.learn_priors = !transfer;
+    const PhaseSettings& phase = settings();
+    const int64_t total_updates = phase.frames_per_task / (int64_t(rc_.env.envs_per_task) * rc_.optim.n_steps);
+    beta_schedule_ = LinearSchedule{phase.beta_start, phase.beta_end, total_updates};
+    entropy_schedule_ = LinearSchedule{phase.entropy_start, phase.entropy_end, total_updates};
+    optimizer_ = std::make_unique<torch::optim::RMSprop>(
+        net_->trainable_parameters(),
+        torch::optim::RMSpropOptions(phase.lr).alpha(rc_.optim.rms_alpha).eps(rc_.optim.rms_eps));
+  }
+
+  void reset_tasks() {
+    const int tasks = net_->shape().tasks;
+    const int count = std::min(settings().tasks_per_reset, tasks);
+    for (int i = 0; i < count; ++i) {
+      const int task = int((reset_round_ + int64_t(i) * tasks / count) % tasks);
+      net_->reset_task(task, init_);
+      reset_optimizer_rows(*optimizer_, net_->task_head_parameters(), task);
+    }
+    ++reset_round_;
+  }
+
+  const RunConfig& rc_;
+  at::Generator init_;  // fresh heads (transfer, task resets) are drawn from it; saved in checkpoints
+  torch::Tensor low_, half_width_;
+  std::shared_ptr<models::GaussianOptionPolicy> net_;
+  std::unique_ptr<torch::optim::RMSprop> optimizer_;
+  algos::ActOptions act_;
+  algos::MsolCoefficients coef_;
+  LinearSchedule beta_schedule_, entropy_schedule_;
+  double beta_ = 0.0;
+  bool transfer_ = false;
+  int64_t reset_round_ = 0;
+  torch::Tensor z_cur_, eval_z_;                // the option of each training (evaluation) env after its last step
+  torch::Tensor eval_decision_, eval_ended_;    // the evaluation's last decision flags
+  std::vector<Step> steps_;                     // this rollout's decisions
+};
+
+}  // namespace
+
+std::unique_ptr<Method> make_gaussian_msol_method(const MethodContext& ctx, bool hierarchical) {
+  if (ctx.rc.transfer_setup.mode == TransferMode::FrozenPrimitives)
+    throw io::ConfigError(fmt::format("transfer.mode = \"frozen-primitives\" adds the primitive actions to the master's "
+                                      "choices; env.family = \"{}\" has continuous actions: use \"soft\" or \"frozen\"",
+                                      ctx.rc.env.family));
+  if (ctx.rc.ppo.enabled)
+    throw io::ConfigError(fmt::format("optim.method = \"ppo\": MSOL and Distral with continuous actions (env.family = \"{}\") "
+                                      "train with A2C so far; set optim.method = \"a2c\"", ctx.rc.env.family));
+  return make_rollout_method(ctx, hierarchical ? "msol" : "distral",
+                             [hierarchical](const MethodContext& c, const PolicyShape& shape, at::Generator& init) {
+                               return std::make_unique<GaussianMsolPolicy>(c.rc, shape, init, hierarchical);
+                             });
+}
+
+}  // namespace msol::train
