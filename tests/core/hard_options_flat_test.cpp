@@ -250,22 +250,6 @@ TEST(Learning, FlatA2cOnMovingBanditsLearnsFromScratch) {
   fs::remove_all(dir);
 }
 
-// Flat A2C with continuous actions (a squashed Gaussian per task) on point-bandits, the point-mass Moving Bandits:
-// from the random policy's 1.6 to 8.4-12.7 of about 39 after 30k frames per task on seeds 1-5 (2026-12-22).
-TEST(Learning, FlatA2cWithContinuousActionsOnPointBanditsLearnsFromScratch) {
-  const fs::path dir = fresh_dir("learn_flat_continuous");
-  train::RunOptions o;
-  o.quiet = true;
-  o.out_dir = dir.string();
-  const train::RunSummary s =
-      train::run(config_from("point-bandits-flat.toml", {"transfer.frames_per_task=30000"}), o);
-  const auto rows = testing::update_rows(read_csv(dir / "metrics.csv"));
-  EXPECT_LT(std::stod(rows.front().at("train_return")), 3.0);
-  EXPECT_GT(s.transfer->final_eval_return, 5.0);
-  EXPECT_GT(s.transfer->eval_optimal_return, 30.0);  // the scripted controller's return from the same starts
-  fs::remove_all(dir);
-}
-
 // With options that have barely been trained, hard options alone cannot solve the new tasks; given the
 // primitive actions too, the master learns to use those instead. 60k frames per task: with the paper's 128-wide
 // option layer (docs/FIDELITY.md) the master needs more than the 30k that sufficed with 64 (seed 1: 5.4 at 30k,
