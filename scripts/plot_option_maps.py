@@ -2,7 +2,8 @@
 """Draws the options of a trained run (written by `msol render-options`), as the paper's Fig. 3: per option,
 before (top) and after pickup (bottom), the most likely action per cell (an arrow whose length is its
 probability; a square for pickup/dropoff) and the termination probability per cell (shading). Walls are grey,
-landmarks lettered. Moving Bandits: per start layout, the two goals and where each option leads.
+landmarks lettered. Moving Bandits and the MuJoCo bodies: per start layout, the goals and where each option
+leads; with continuous actions also an episode of the whole greedy policy of one task, coloured by option.
 Writes option-maps.png and option-maps.svg into the folder.
 
 Usage: plot_option_maps.py DIR
@@ -71,24 +72,60 @@ def grid_figure(meta, cells, out):
         fig.savefig(out / f"option-maps.{ext}", dpi=120)
 
 
-def paths_figure(meta, rows, out):
+def paths_figure(meta, rows, master, out):
+    """Per start layout: the goals (bandit families), where each option leads, and (continuous families) the whole
+    greedy policy's episode of one task, coloured by the option it ran. Moving Bandits keeps its image axes
+    (y down, arena 0..400); the MuJoCo bodies are drawn in world coordinates (y up) on limits that fit."""
     layouts = meta["layouts"]
-    fig, axes = plt.subplots(1, len(layouts), figsize=(3.2 * len(layouts), 3.4), squeeze=False)
-    for l, (ax, layout) in enumerate(zip(axes[0], layouts)):
+    rows_of = 2 if master else 1
+    fig, axes = plt.subplots(rows_of, len(layouts), figsize=(3.2 * len(layouts), 3.4 * rows_of), squeeze=False)
+    radius = meta.get("goal_radius") or 50.0
+    discrete = meta["family"] == "moving-bandits"
+
+    def frame(ax, layout, points):
         for g, (gx, gy) in enumerate(layout["goals"]):
-            ax.add_patch(plt.Circle((gx, gy), 50, color="0.85"))
+            ax.add_patch(plt.Circle((gx, gy), radius, color="0.85"))
             ax.text(gx, gy, f"goal {g}", ha="center", va="center", fontsize=7)
+        if discrete:
+            ax.plot([200], [200], marker="s", color="black")
+            ax.set_xlim(-50, 450)
+            ax.set_ylim(450, -50)
+        else:
+            xs = [p[0] for p in points] + [g[0] for g in layout["goals"]]
+            ys = [p[1] for p in points] + [g[1] for g in layout["goals"]]
+            pad = radius + 0.1 * max(max(xs) - min(xs), max(ys) - min(ys), 1e-3)
+            half = 0.5 * max(max(xs) - min(xs), max(ys) - min(ys)) + pad
+            cx, cy = 0.5 * (max(xs) + min(xs)), 0.5 * (max(ys) + min(ys))
+            ax.set_xlim(cx - half, cx + half)
+            ax.set_ylim(cy - half, cy + half)
+            ax.plot([points[0][0]], [points[0][1]], marker="s", color="black")
+        ax.set_aspect("equal")
+
+    for l, layout in enumerate(layouts):
+        ax = axes[0][l]
+        every = []
         for z in range(meta["num_options"]):
             pts = [(float(r["x"]), float(r["y"])) for r in rows if int(r["layout"]) == l and int(r["option"]) == z]
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker=".", color=COLOURS[z % len(COLOURS)],
+            every += pts
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker=".", markersize=3, color=COLOURS[z % len(COLOURS)],
                     label=f"option {z}")
-        ax.plot([200], [200], marker="s", color="black")
-        ax.set_xlim(-50, 450)
-        ax.set_ylim(450, -50)
-        ax.set_aspect("equal")
-        ax.set_title(f"start {l}", fontsize=9)
+        frame(ax, layout, every)
+        ax.set_title(f"start {l}: each option alone", fontsize=9)
         ax.legend(fontsize=7)
-    fig.suptitle(f'{meta["family"]}: {meta["policy"]}, most likely actions from the start', fontsize=10)
+        if master:
+            ax = axes[1][l]
+            steps = [r for r in master if int(r["layout"]) == l]
+            pts = [(float(r["x"]), float(r["y"])) for r in steps]
+            for t in range(1, len(steps)):
+                z = int(steps[t]["option"])
+                ax.plot([pts[t - 1][0], pts[t][0]], [pts[t - 1][1], pts[t][1]], color=COLOURS[z % len(COLOURS)], lw=2)
+            for z in sorted({int(r["option"]) for r in steps[1:]}):
+                ax.plot([], [], color=COLOURS[z % len(COLOURS)], lw=2, label=f"option {z}")
+            frame(ax, layout, pts)
+            ax.set_title(f'start {l}: master of {meta["master_task"]}', fontsize=9)
+            ax.legend(fontsize=7)
+    how = "most likely actions" if discrete else "mean actions"
+    fig.suptitle(f'{meta["family"]}: {meta["policy"]}, {how} from each start', fontsize=10)
     fig.tight_layout()
     for ext in ("png", "svg"):
         fig.savefig(out / f"option-maps.{ext}", dpi=120)
@@ -103,7 +140,12 @@ def main(out: Path) -> None:
         grid_figure(meta, cells, out)
     else:
         with open(out / "option-paths.csv", newline="") as f:
-            paths_figure(meta, list(csv.DictReader(f)), out)
+            rows = list(csv.DictReader(f))
+        master = []
+        if (out / "option-master.csv").exists():
+            with open(out / "option-master.csv", newline="") as f:
+                master = list(csv.DictReader(f))
+        paths_figure(meta, rows, master, out)
 
 
 if __name__ == "__main__":

@@ -147,6 +147,7 @@ class AntFamily final : public TaskFamily {
   }
   const std::string& name() const override { return name_; }
   const EnvSpec& spec() const override { return spec_; }
+  double goal_radius() const override { return kind_ == AntKind::Bandits ? AntEnv::kGoalRadius : 0.0; }
   std::vector<std::string> tasks(Phase /*phase*/) const override {
     if (kind_ == AntKind::Movement) return {kDirectionNames, kDirectionNames + 4};
     return bandit_task_names(settings_.bandit_tasks);

@@ -133,6 +133,7 @@ class PointBanditsFamily final : public TaskFamily {
   }
   double optimal_return(const Env& env) const override { return of(env).reference_return(); }
   double floor_return() const override { return 0.0; }
+  double goal_radius() const override { return PointBanditsEnv::kRadius; }
   std::vector<std::string> action_names() const override { return {"force x", "force y"}; }
   std::vector<KeyBinding> play_keys() const override { return {}; }
   std::string key_hints() const override { return "continuous actions: --actions 'fx,fy; fx,fy; ...' (each in [-1, 1])"; }

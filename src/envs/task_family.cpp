@@ -212,6 +212,7 @@ class MovingBanditsFamily final : public TaskFamily {
   }
   bool can_terminate() const override { return false; }
   double floor_return() const override { return 0.0; }
+  double goal_radius() const override { return std::sqrt(MovingBanditsEnv::kRadiusSquared); }
 
  private:
   std::string name_ = "moving-bandits";

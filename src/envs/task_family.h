@@ -9,6 +9,7 @@
 //   action_names, play_keys, key_hints                              action meaning and `msol play` keys
 //   state_violation(env, phase), outcome_violation(outcome)         invariants, for conformance tests
 //   grid_map(phase), place(env, cell, passenger, rot)               grid families: policy pictures per cell
+//   goal_radius()                                                  bandit families: the reward disc (pictures)
 // Families are listed once, in the registry table of task_family.cpp (family_names() and make_family come
 // from it); docs/ENVIRONMENTS.md says how to add one.
 //
@@ -119,6 +120,9 @@ class TaskFamily {
   // std::invalid_argument for a family without a grid or a cell that is not walkable.
   virtual const GridMap* grid_map(Phase /*phase*/) const { return nullptr; }
   virtual void place(Env& env, const Cell& cell, bool passenger, int rot) const;
+  // Families whose tasks pay within a disc around a goal (the bandit ones, goals in readable_state as g0x, g0y,
+  // g1x, g1y): its radius in the positions' units; 0 for the others.
+  virtual double goal_radius() const { return 0.0; }
 };
 
 // Builds a family by name (one of family_names()); throws std::invalid_argument naming the problem (unknown

@@ -12,6 +12,8 @@
 #include "io/checkpoint_file.h"
 #include "io/config.h"
 #include "io/fs.h"
+#include "algos/gaussian_msol.h"
+#include "train/gaussian_msol_method.h"
 #include "train/msol_method.h"
 #include "train/run_config.h"
 
@@ -154,18 +156,104 @@ void add_option_paths(OptionMaps& out, const envs::TaskFamily& family, envs::Pha
   }
 }
 
+double state_value(const envs::Env& e, const char* name) {
+  for (const auto& [k, v] : e.readable_state())
+    if (k == name) return v;
+  return 0.0;
+}
+
+// Continuous actions (Gaussian options): from 4 start states, each option's mean action followed for an episode
+// (the priors, or task `task`'s posteriors), and one episode of the greedy hierarchical policy of `task` (task 0
+// when drawing the priors).
+void add_gaussian_paths(OptionMaps& out, const envs::TaskFamily& family, envs::Phase phase,
+                        models::GaussianOptionPolicy& policy, int task, uint64_t seed) {
+  const envs::EnvSpec& spec = family.spec();
+  const int a_dim = spec.action_dim;
+  const torch::Tensor low = torch::tensor(spec.action_low), high = torch::tensor(spec.action_high);
+  const int master_task = std::max(task, 0);
+  out.master_task = family.tasks(phase)[size_t(master_task)];
+  auto observe = [&](const envs::Env& e) {
+    torch::Tensor obs = torch::empty({1, spec.obs_dim});
+    e.write_obs(obs.data_ptr<float>());
+    return obs;
+  };
+  auto step = [&](envs::Env& e, const torch::Tensor& squashed, envs::Rng& rng) {
+    const torch::Tensor a = torch::min(torch::max(low + (squashed.view({a_dim}) + 1.0) * 0.5 * (high - low), low), high)
+                                .contiguous();
+    return e.step_continuous(a.data_ptr<float>(), rng);
+  };
+  const torch::Tensor task_row = torch::full({1}, int64_t(master_task), torch::kInt64);
+  for (uint64_t layout = 0; layout < 4; ++layout) {
+    envs::Rng rng(envs::derive_seed(seed, 900 + layout));
+    auto start = family.make_env(master_task, phase);
+    start->reset(rng);
+    OptionPathLayout l;
+    l.has_goals = family.goal_radius() > 0.0;
+    l.goals[0] = {state_value(*start, "g0x"), state_value(*start, "g0y")};
+    l.goals[1] = {state_value(*start, "g1x"), state_value(*start, "g1y")};
+    for (int z = 0; z < out.num_options; ++z) {
+      auto env = family.make_env(master_task, phase);
+      env->load_state(start->save_state());
+      std::vector<std::pair<double, double>> path = {{state_value(*env, "x"), state_value(*env, "y")}};
+      const torch::Tensor option = torch::full({1}, int64_t(z), torch::kInt64);
+      for (int t = 0; t < spec.time_limit; ++t) {
+        models::GaussianOptionPass pass(policy, observe(*env), task_row);
+        const models::SquashedGaussian d = task < 0 ? pass.prior_option(option) : pass.option(option);
+        const envs::StepOutcome o = step(*env, models::mode_squashed(d), rng);
+        path.emplace_back(state_value(*env, "x"), state_value(*env, "y"));
+        if (o.terminated || o.truncated) break;
+      }
+      l.paths.push_back(path);
+    }
+    // The whole policy: b, z and a by argmax, z_prev carried between steps ("no option" at the start).
+    auto env = family.make_env(master_task, phase);
+    env->load_state(start->save_state());
+    l.master_path = {{state_value(*env, "x"), state_value(*env, "y")}};
+    algos::ActOptions greedy;
+    greedy.greedy = true;
+    greedy.hierarchical = policy.shape().options > 1;
+    torch::Tensor z_prev = torch::full({1}, int64_t(policy.shape().options), torch::kInt64);
+    at::Generator unused = at::make_generator<at::CPUGeneratorImpl>(0);  // greedy: only b~'s draw reads it
+    for (int t = 0; t < spec.time_limit; ++t) {
+      models::GaussianOptionPass pass(policy, observe(*env), task_row);
+      const torch::Tensor start_flag = torch::full({1}, t == 0 ? 1.0f : 0.0f);
+      const algos::GaussianDecision d = algos::decide_gaussian(pass, z_prev, start_flag, greedy, unused);
+      z_prev = d.z;
+      const envs::StepOutcome o = step(*env, d.action, rng);
+      l.master_path.emplace_back(state_value(*env, "x"), state_value(*env, "y"));
+      l.master_options.push_back(int(d.z[0].item<int64_t>()));
+      if (o.terminated || o.truncated) break;
+    }
+    out.layouts.push_back(l);
+  }
+}
+
 }  // namespace
 
 OptionMaps option_maps(const OptionMapRequest& request) {
   const TrainedRun run = read_trained_run(request);
-  MsolCheckpoint ck = load_msol_checkpoint(run.checkpoint);
-  models::HierarchicalPolicyImpl& policy = *ck.policy;
-  policy.eval();
   torch::NoGradGuard no_grad;
-
   const auto family = envs::make_family(run.rc.env.family, run.rc.env.family_settings);
   const envs::Phase phase = request.phase == "train" ? envs::Phase::Train : envs::Phase::Test;
   const std::vector<std::string> tasks = family->tasks(phase);
+  if (family->spec().continuous()) {
+    const auto policy = load_gaussian_options(run.rc, *family, run.checkpoint);
+    if (request.task >= policy->shape().tasks || request.task >= int(tasks.size()))
+      throw std::runtime_error(fmt::format("--task {}: the {} phase has tasks 0..{}", request.task, request.phase,
+                                           std::min<int>(policy->shape().tasks, int(tasks.size())) - 1));
+    OptionMaps out;
+    out.family = run.rc.env.family;
+    out.checkpoint = run.checkpoint;
+    out.policy = request.task < 0 ? "priors" : fmt::format("task {} posteriors", tasks[size_t(request.task)]);
+    out.num_options = policy->shape().options;
+    out.action_names = family->action_names();
+    out.goal_radius = family->goal_radius();
+    add_gaussian_paths(out, *family, phase, *policy, request.task, run.rc.seed);
+    return out;
+  }
+  MsolCheckpoint ck = load_msol_checkpoint(run.checkpoint);
+  models::HierarchicalPolicyImpl& policy = *ck.policy;
+  policy.eval();
   const int num_tasks = policy.config().num_tasks;
   if (request.task >= num_tasks || request.task >= int(tasks.size()))
     throw std::runtime_error(fmt::format("--task {}: the {} phase has tasks 0..{}", request.task, request.phase,
@@ -176,6 +264,7 @@ OptionMaps option_maps(const OptionMapRequest& request) {
   out.policy = request.task < 0 ? "priors" : fmt::format("task {} posteriors", tasks[size_t(request.task)]);
   out.num_options = policy.config().num_options;
   out.action_names = family->action_names();
+  out.goal_radius = family->goal_radius();
   if (const envs::GridMap* map = family->grid_map(phase))
     add_grid_cells(out, *map, *family, phase, policy, request.task);
   else
@@ -195,17 +284,28 @@ void write_option_maps(const OptionMaps& maps, const std::string& dir) {
                          maps.action_names[size_t(c.action)], c.action_prob, c.termination);
     io::write_file_atomic((fs::path(dir) / "option-maps.csv").string(), csv);
   } else {
-    std::string csv = "layout,option,step,x,y\n";
+    std::string csv = "layout,option,step,x,y\n", master = "layout,step,x,y,option\n";
     nlohmann::json layouts = nlohmann::json::array();
     for (size_t l = 0; l < maps.layouts.size(); ++l) {
       const auto& L = maps.layouts[l];
-      layouts.push_back({{"goals", {{L.goals[0].first, L.goals[0].second}, {L.goals[1].first, L.goals[1].second}}}});
+      nlohmann::json layout = nlohmann::json::object();
+      if (L.has_goals) layout["goals"] = {{L.goals[0].first, L.goals[0].second}, {L.goals[1].first, L.goals[1].second}};
+      else layout["goals"] = nlohmann::json::array();
+      layouts.push_back(layout);
       for (size_t z = 0; z < L.paths.size(); ++z)
         for (size_t t = 0; t < L.paths[z].size(); ++t)
           csv += fmt::format("{},{},{},{},{}\n", l, z, t, L.paths[z][t].first, L.paths[z][t].second);
+      for (size_t t = 0; t < L.master_path.size(); ++t)  // the option that moved the body to step t (-1 at the start)
+        master += fmt::format("{},{},{},{},{}\n", l, t, L.master_path[t].first, L.master_path[t].second,
+                              t == 0 ? -1 : L.master_options[t - 1]);
     }
     meta["layouts"] = layouts;
+    meta["goal_radius"] = maps.goal_radius;
     io::write_file_atomic((fs::path(dir) / "option-paths.csv").string(), csv);
+    if (!maps.master_task.empty()) {
+      meta["master_task"] = maps.master_task;
+      io::write_file_atomic((fs::path(dir) / "option-master.csv").string(), master);
+    }
   }
   io::write_file_atomic((fs::path(dir) / "option-maps.json").string(), meta.dump(2) + "\n");
 }

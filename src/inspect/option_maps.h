@@ -25,10 +25,15 @@ struct OptionCell {
   double termination = 0.0;  // probability of b = 1 when this option was the previous one
 };
 
-// One Moving Bandits start: the goals and, per option, the positions visited following its most likely action.
+// One start of a family without a grid (Moving Bandits, the MuJoCo bodies): the goals (bandit families) and, per
+// option, the positions visited following its most likely action; with continuous actions also one episode of the
+// whole greedy policy of a task (master, terminations, options) and the option it ran at each step.
 struct OptionPathLayout {
+  bool has_goals = true;
   std::pair<double, double> goals[2];
   std::vector<std::vector<std::pair<double, double>>> paths;  // [option][step]
+  std::vector<std::pair<double, double>> master_path;         // [step]; empty for discrete families
+  std::vector<int> master_options;                            // the option of each step of master_path after the first
 };
 
 struct OptionMaps {
@@ -40,8 +45,10 @@ struct OptionMaps {
   // passenger and walkable cell.
   std::vector<std::string> map_rows;
   std::vector<OptionCell> cells;
-  // Moving Bandits.
+  // Moving Bandits and the MuJoCo families.
   std::vector<OptionPathLayout> layouts;
+  std::string master_task;  // the task whose master ran master_path
+  double goal_radius = 0.0;  // the reward disc around a goal, in the positions' units
 };
 
 // Throws std::runtime_error naming the problem (no such run, not an MSOL/Distral run, a task out of range).

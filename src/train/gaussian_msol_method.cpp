@@ -5,6 +5,8 @@
 // the truncation bootstrap, the loss of appendix B with the prior distillation, annealed beta and entropy, task
 // resets, RMSprop with the gradient-norm clip. A transfer splits the torso and starts fresh heads for the test
 // tasks (soft fine-tuning), or ties the posteriors to the frozen priors (transfer.mode = "frozen").
+#include "train/gaussian_msol_method.h"
+
 #include <fmt/format.h>
 #include <torch/torch.h>
 
@@ -18,7 +20,7 @@
 #include "algos/returns.h"
 #include "envs/env.h"
 #include "io/config.h"
-#include "models/gaussian_options.h"
+#include "train/checkpoint.h"
 #include "train/rollout_method.h"
 #include "train/schedule.h"
 
@@ -37,15 +39,22 @@ void reset_optimizer_rows(torch::optim::Optimizer& opt, const std::vector<torch:
   }
 }
 
+models::GaussianOptionShape option_shape(const RunConfig& rc, const PolicyShape& shape, bool hierarchical) {
+  return {shape.obs_dim, shape.action_dim, hierarchical ? rc.model.options : 1, shape.train_tasks, rc.model.hidden,
+          rc.model.hidden2, rc.model.features};
+}
+
+models::GaussianOptionPolicy::TransferSetup transfer_setup(const RunConfig& rc, int tasks) {
+  return {tasks, rc.transfer_setup.split_encoders, rc.transfer_setup.reinit_master_encoder,
+          rc.transfer_setup.mode == TransferMode::Frozen};
+}
+
 class GaussianMsolPolicy : public RolloutPolicy {
  public:
   GaussianMsolPolicy(const RunConfig& rc, const PolicyShape& shape, at::Generator& init, bool hierarchical)
       : rc_(rc), init_(init.clone()), low_(torch::tensor(shape.action_low)),
         half_width_(0.5 * (torch::tensor(shape.action_high) - torch::tensor(shape.action_low))),
-        net_(std::make_shared<models::GaussianOptionPolicy>(
-            models::GaussianOptionShape{shape.obs_dim, shape.action_dim, hierarchical ? rc.model.options : 1,
-                                        shape.train_tasks, rc.model.hidden, rc.model.hidden2, rc.model.features},
-            init_)) {
+        net_(std::make_shared<models::GaussianOptionPolicy>(option_shape(rc, shape, hierarchical), init_)) {
     act_.hierarchical = hierarchical;
     act_.termination_alpha = rc.optim.termination_alpha;
     coef_.value = rc.optim.value_coef;
@@ -144,10 +153,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
   }
 
   void before_transfer(int tasks) override {
-    const TransferMode mode = rc_.transfer_setup.mode;
-    net_->prepare_transfer({tasks, rc_.transfer_setup.split_encoders, rc_.transfer_setup.reinit_master_encoder,
-                            mode == TransferMode::Frozen},
-                           init_);
+    net_->prepare_transfer(transfer_setup(rc_, tasks), init_);
     z_cur_ = no_options(tasks);
     start_phase(true);
   }
@@ -234,6 +240,29 @@ std::unique_ptr<Method> make_gaussian_msol_method(const MethodContext& ctx, bool
                              [hierarchical](const MethodContext& c, const PolicyShape& shape, at::Generator& init) {
                                return std::make_unique<GaussianMsolPolicy>(c.rc, shape, init, hierarchical);
                              });
+}
+
+std::shared_ptr<models::GaussianOptionPolicy> load_gaussian_options(const RunConfig& rc, const envs::TaskFamily& family,
+                                                                    const std::string& checkpoint) {
+  const Checkpoint c = Checkpoint::read(checkpoint);
+  const nlohmann::json& st = c.structure();
+  const std::string method = st.value("method", "");
+  if ((method != "msol" && method != "distral") || !st.contains("action_dim"))
+    throw std::runtime_error(fmt::format("checkpoint '{}' is not of MSOL or Distral with continuous actions", checkpoint));
+  PolicyShape shape;
+  shape.obs_dim = family.spec().obs_dim;
+  shape.action_dim = family.spec().action_dim;
+  shape.train_tasks = int(family.tasks(envs::Phase::Train).size());
+  at::Generator init = at::make_generator<at::CPUGeneratorImpl>(0);  // every value is the checkpoint's
+  auto net = std::make_shared<models::GaussianOptionPolicy>(option_shape(rc, shape, method == "msol"), init);
+  if (st.value("transfer_prepared", false))
+    net->prepare_transfer(transfer_setup(rc, int(family.tasks(envs::Phase::Test).size())), init);
+  try {
+    c.load_model(*net);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(fmt::format("checkpoint '{}' does not fit the run's config: {}", checkpoint, e.what()));
+  }
+  return net;
 }
 
 }  // namespace msol::train

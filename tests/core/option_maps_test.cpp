@@ -1,7 +1,8 @@
 // render-options' data (paper Fig. 3): per cell, the arrow is the argmax of the option's prior there and the
 // shading its termination probability, computed here independently from the observation layout of
 // REFERENCE.md (one-hot index pas*36 + (y-1)*6 + (x-1)); a task's posteriors likewise; Moving Bandits paths
-// start at the agent's start.
+// start at the agent's start; with continuous actions (point-bandits) each option's first step is its prior's mean
+// force, recomputed here on a fresh environment, and the master's episode is drawn too.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -9,7 +10,11 @@
 
 #include "inspect/option_maps.h"
 #include "test_support.h"
+#include "envs/task_family.h"
+#include "models/gaussian_options.h"
+#include "train/gaussian_msol_method.h"
 #include "train/msol_method.h"
+#include "train/run_config.h"
 #include "train/run_loop.h"
 
 namespace msol {
@@ -98,6 +103,58 @@ TEST(OptionMaps, MovingBanditsPathsStartAtTheStartAndFollowEachOption) {
   train::write_option_maps(maps, dir);
   EXPECT_TRUE(fs::exists(fs::path(dir) / "option-paths.csv"));
   EXPECT_TRUE(fs::exists(fs::path(dir) / "option-maps.json"));
+}
+
+TEST(OptionMaps, PointBanditsPathsFollowEachGaussianOptionsMeanForceAndTheMastersEpisode) {
+  const fs::path run = trained_run("option-maps-pb", "point-bandits-msol.toml");
+  const train::OptionMaps maps = train::option_maps({run.string(), "train", -1});
+  ASSERT_EQ(maps.layouts.size(), 4u);
+  EXPECT_DOUBLE_EQ(maps.goal_radius, 0.25);
+  EXPECT_EQ(maps.master_task, "goal0-0");
+  // The first step of option z from layout 0, computed independently: the prior's mean force from the start.
+  io::Config config(train::run_config_schema());
+  config.merge_file((run / "config.toml").string());
+  const train::RunConfig rc = train::resolve_run_config(config);
+  const auto family = envs::make_family(rc.env.family, rc.env.family_settings);
+  const auto policy = train::load_gaussian_options(rc, *family, (run / "checkpoints" / "train-final.ckpt").string());
+  envs::Rng rng(envs::derive_seed(rc.seed, 900));
+  auto start = family->make_env(0, envs::Phase::Train);
+  start->reset(rng);
+  torch::Tensor obs = torch::empty({1, family->spec().obs_dim});
+  start->write_obs(obs.data_ptr<float>());
+  for (const auto& l : maps.layouts) {
+    EXPECT_TRUE(l.has_goals);
+    ASSERT_EQ(l.paths.size(), 2u);
+    for (const auto& p : l.paths) {
+      ASSERT_EQ(p.size(), 51u);  // the start and 50 steps
+      EXPECT_EQ(p.front(), (std::pair<double, double>{0.0, 0.0}));
+    }
+    ASSERT_EQ(l.master_path.size(), 51u);
+    ASSERT_EQ(l.master_options.size(), 50u);
+    for (int z : l.master_options) EXPECT_TRUE(z == 0 || z == 1) << z;
+  }
+  EXPECT_EQ(maps.layouts[0].goals[0].first, [&] {
+    for (const auto& [k, v] : start->readable_state())
+      if (k == "g0x") return v;
+    return -99.0;
+  }());
+  for (int z = 0; z < 2; ++z) {
+    torch::NoGradGuard no_grad;
+    models::GaussianOptionPass pass(*policy, obs, torch::zeros({1}, torch::kInt64));
+    const torch::Tensor force = pass.prior_option(torch::full({1}, int64_t(z), torch::kInt64)).mean.tanh().contiguous();
+    auto env = family->make_env(0, envs::Phase::Train);
+    env->load_state(start->save_state());
+    env->step_continuous(force.data_ptr<float>(), rng);
+    const auto state = env->readable_state();
+    // render-options maps the force from (-1, 1) to the bounds in float: the last bits of the force may differ.
+    EXPECT_NEAR(maps.layouts[0].paths[size_t(z)][1].first, state[0].second, 1e-8) << z;
+    EXPECT_NEAR(maps.layouts[0].paths[size_t(z)][1].second, state[1].second, 1e-8) << z;
+  }
+  const std::string dir = (run / "maps").string();
+  train::write_option_maps(maps, dir);
+  EXPECT_TRUE(fs::exists(fs::path(dir) / "option-paths.csv"));
+  EXPECT_TRUE(fs::exists(fs::path(dir) / "option-master.csv"));
+  fs::remove_all(run);
 }
 
 }  // namespace
