@@ -137,9 +137,10 @@ io::Config load_bench_config(const std::string& dir, const std::string& name, in
   return config;
 }
 
-// The paper-architecture count where training_gemms models the loop (A2C MSOL and Distral, training), else NaN.
-double paper_flops(const RunConfig& rc, const std::string& phase) {
-  if (phase != "train" || rc.ppo.enabled || (rc.algo != "msol" && rc.algo != "distral"))
+// The paper-architecture count where training_gemms models the loop (A2C MSOL and Distral on discrete actions,
+// training), else NaN.
+double paper_flops(const RunConfig& rc, const envs::TaskFamily& family, const std::string& phase) {
+  if (phase != "train" || rc.ppo.enabled || (rc.algo != "msol" && rc.algo != "distral") || family.spec().continuous())
     return std::numeric_limits<double>::quiet_NaN();
   return flops_per_frame(training_shape(rc));
 }
@@ -202,7 +203,7 @@ PhaseBench bench_phase(const io::Config& config, const std::string& name, const 
       executed.push_back({"", shape.batch, shape.m, shape.k, shape.n, shape.trans_a, shape.trans_b, count, shape.onednn});
   }
   b.executed_flops_per_frame = counted_flops / double(b.counted_updates * b.frames_per_update);
-  b.paper_flops_per_frame = paper_flops(m.rc, phase);
+  b.paper_flops_per_frame = paper_flops(m.rc, *m.family, phase);
   if (!executed.empty()) b.gemm = measure_gemm_rate(executed, gemm_seconds);
   b.flop_efficiency = b.executed_flops_per_frame * b.fps.median / std::max(b.gemm.gflops() * 1e9, 1e-9);
   return b;

@@ -43,7 +43,8 @@ const std::vector<std::string> kOptionCriticReads = {
 const std::vector<MethodInfo>& methods() {
   static const std::vector<MethodInfo> table = {
       {"msol", "MSOL: hierarchical soft options", add_msol_keys, check_msol, options_method(MsolVariant::Msol),
-       true, {"taxi-msol", "taxi-msol-ppo", "taxi-directional-msol", "moving-bandits-msol", "point-bandits-msol"},
+       true, {"taxi-msol", "taxi-msol-ppo", "taxi-directional-msol", "moving-bandits-msol", "point-bandits-msol",
+        "ant-movement-msol"},
        {"*"}, true},
       {"distral", "Distral: one option, no hierarchy", nullptr, check_msol, options_method(MsolVariant::Distral),
        true, {"taxi-distral", "moving-bandits-distral-action", "point-bandits-distral"}, {"*"}, true},
@@ -52,7 +53,7 @@ const std::vector<MethodInfo>& methods() {
       {"option-critic", "Option-Critic with the task id as input", add_option_critic_keys, check_option_critic,
        make_option_critic_method, false, {"taxi-option-critic"}, kOptionCriticReads},
       {"flat", "A2C on the transfer tasks alone", nullptr, check_msol, make_flat_method, true,
-       {"taxi-flat", "point-bandits-flat"}, {"*"}, true},
+       {"taxi-flat", "point-bandits-flat", "ant-movement-flat"}, {"*"}, true},
       {"random", "uniformly random actions, nothing learnt: the floor of every curve", nullptr, nullptr,
        make_random_method, false, {"taxi-random", "moving-bandits-random", "point-bandits-random"}, {"optim.n_steps"},
        true},
