@@ -11,7 +11,6 @@
 #include <torch/torch.h>
 
 #include <algorithm>
-#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <vector>
@@ -147,9 +146,8 @@ class GaussianMsolPolicy : public RolloutPolicy {
                                              (b * mask).sum() / mask.sum().clamp_min(1.0)})
                                    .to(torch::kFloat64);
     const double* v = sums.data_ptr<double>();
-    // Distral has no decisions: its termination rate is undefined, as the discrete method writes it.
-    const double rate = act_.hierarchical ? v[6] : std::numeric_limits<double>::quiet_NaN();
-    return {v[0], v[1], v[2], v[3], v[4], v[5], rate, beta_, coef_.entropy};
+    // Distral's one option ends every step: its rate is 1, as the discrete method writes it.
+    return {v[0], v[1], v[2], v[3], v[4], v[5], v[6], beta_, coef_.entropy};
   }
 
   void before_transfer(int tasks) override {

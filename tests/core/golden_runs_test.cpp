@@ -73,6 +73,13 @@ const std::vector<GoldenRun>& golden_runs() {
        "", "transfer-final.ckpt"},
       {"option-critic", "taxi-option-critic.toml", {}, "", "transfer-final.ckpt"},
       {"random", "taxi-random.toml", {}, "", "transfer-final.ckpt"},
+      // Continuous actions on the MuJoCo point mass: Gaussian options (MSOL, Distral) and the flat Gaussian policy.
+      {"msol-point-bandits", "point-bandits-msol.toml",
+       {"env.bandit_tasks=3", "env.envs_per_task=2", "train.task_reset_interval=20"}, "", "transfer-final.ckpt"},
+      {"distral-point-bandits", "point-bandits-distral.toml", {"env.bandit_tasks=3", "env.envs_per_task=2"}, "",
+       "transfer-final.ckpt"},
+      {"flat-point-bandits", "point-bandits-flat.toml", {"env.bandit_tasks=3", "env.envs_per_task=2"}, "",
+       "transfer-final.ckpt"},
   };
   return runs;
 }
