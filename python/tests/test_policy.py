@@ -182,6 +182,16 @@ def test_bad_policy_arguments_raise_clear_errors(runs, tmp_path):
         msol.Policy(bad)
 
 
+def test_a_policy_with_continuous_actions_is_refused_naming_what_draws_it(tmp_path):
+    out = tmp_path / "point"
+    msol.train(str(QUICK.parent / "point-bandits-msol.toml"),
+               {"phases": "train", "train.frames_per_task": 200, "env.bandit_tasks": 2, "model.hidden": 8,
+                "model.hidden2": 8, "model.features": 8, "log.interval_frames": 100, "eval.interval_frames": 200,
+                "eval.episodes_per_task": 1}, out=out)
+    with pytest.raises(Exception, match="continuous actions.*render-options"):
+        msol.Policy(out / "checkpoints" / "train-final.ckpt")
+
+
 def test_two_threads_on_one_policy_get_the_answers_one_thread_gets(runs):
     """The passes run with the GIL released over the policy's shared caches: threads take turns on them."""
     import threading

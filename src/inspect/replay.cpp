@@ -102,6 +102,10 @@ Replay::Replay(const ReplayOptions& o) : impl_(std::make_unique<Impl>()) {
 
   r.family_name = rc.env.family;
   r.family = envs::make_family(rc.env.family, rc.env.family_settings);
+  if (r.family->spec().continuous())
+    throw std::invalid_argument(fmt::format("watch replays runs with discrete actions; '{}' is on {} (continuous "
+                                            "actions): draw its options and master with msol render-options {}",
+                                            o.run_dir, r.family_name, o.run_dir));
   const envs::Phase phase = r.phase == "train" ? envs::Phase::Train : envs::Phase::Test;
   const std::vector<std::string> tasks = r.family->tasks(phase);
   r.task = o.task.empty() ? tasks.front() : o.task;

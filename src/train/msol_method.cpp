@@ -502,6 +502,10 @@ void check_fits(const std::string& what, const PolicyStructure& st, const envs::
 
 // A structure and its policy read from a checkpoint.
 std::pair<PolicyStructure, models::HierarchicalPolicy> read_policy(const Checkpoint& c) {
+  if (c.structure().contains("action_dim"))
+    throw std::runtime_error(fmt::format("checkpoint '{}' holds a {} policy with continuous actions; this reads the "
+                                         "discrete-action policies (msol render-options draws continuous ones)",
+                                         c.path(), c.structure().value("method", "")));
   PolicyStructure s;
   try {
     s = structure_from_json(c.structure());

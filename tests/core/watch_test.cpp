@@ -137,12 +137,17 @@ TEST_F(Watch, BadInputIsOneLineAndANonZeroExit) {
   const fs::path mlsh = root_ / "mlsh";
   fs::create_directories(mlsh);
   std::ofstream(mlsh / "config.toml") << testing::config_from("moving-bandits-mlsh.toml", {}).to_toml();
+  const fs::path point = root_ / "point";  // a continuous run: its config and a (never read) final checkpoint
+  fs::create_directories(point / "checkpoints");
+  std::ofstream(point / "config.toml") << testing::config_from("point-bandits-msol.toml", {}).to_toml();
+  std::ofstream(point / "checkpoints" / "train-final.ckpt") << "x";
   const std::vector<std::pair<std::string, std::string>> cases = {
       {"watch " + (root_ / "nowhere").string(), "does not exist"},
       {"watch " + taxi_run() + " --task X-Y", "unknown task 'X-Y'"},
       {"watch " + taxi_run() + " --phase middle", "--phase 'middle' is unknown"},
       {"watch " + bandit_run() + " --phase test", "has no transfer checkpoint"},
       {"watch " + mlsh.string(), "watch supports msol, distral and flat runs"},
+      {"watch " + point.string(), "(continuous actions): draw its options and master with msol render-options"},
   };
   for (const auto& [args, message] : cases) {
     const Result r = msol(args);
