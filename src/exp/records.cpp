@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include <optional>
+#include <map>
 #include <set>
 #include <stdexcept>
 #include <system_error>
@@ -67,7 +68,17 @@ RecordCount import_records(Plan& plan, const fs::path& records, bool dry_run) {
                                          records.string()));
   // Every record is checked before any is copied: a refused one leaves OUT as it was.
   std::vector<PlannedRun*> take;
-  for (PlannedRun& r : plan.runs) {
+  // A run to do here that starts from a record's pruned checkpoint: that record is not taken, its run trains again.
+  auto still_needed = [&](const PlannedRun& r, size_t index) {
+    if (fs::exists(record_dir(records, r) / kCheckpoint)) return false;
+    for (const PlannedRun& d : plan.runs)
+      if (d.depends_on == int(index) && d.state == RunState::NotStarted &&
+          !fs::exists(record_dir(records, d) / "summary.json"))
+        return true;
+    return false;
+  };
+  for (size_t i = 0; i < plan.runs.size(); ++i) {
+    PlannedRun& r = plan.runs[i];
     const fs::path rec = record_dir(records, r);
     if (!fs::exists(rec)) continue;
     if (r.state != RunState::NotStarted) {
@@ -79,6 +90,10 @@ RecordCount import_records(Plan& plan, const fs::path& records, bool dry_run) {
         throw std::runtime_error(fmt::format("record {} has no {}; remove the record or export it again",
                                              rec.string(), f));
     run_dir_state(rec, plan, r, /*check_from=*/false);  // throws naming the record and the first differing key
+    if (still_needed(r, i)) {
+      ++n.rerun;
+      continue;
+    }
     take.push_back(&r);
   }
   for (PlannedRun* r : take) {
@@ -102,17 +117,27 @@ RecordCount import_records(Plan& plan, const fs::path& records, bool dry_run) {
 }
 
 RecordCount export_records(const Plan& plan, const Catalogue& catalogue, const fs::path& records) {
-  // Runs whose trained networks another run starts from or a figure draws keep their final training checkpoint.
-  std::set<std::string> keep_checkpoint;
+  // Runs whose trained networks a figure draws keep their final training checkpoint; those another run starts
+  // from keep it while one of those has no record.
+  std::map<std::string, std::vector<std::string>> dependents;
   for (const auto& [id, def] : catalogue.runs)
-    if (!def.from.empty()) keep_checkpoint.insert(def.from);
+    if (!def.from.empty()) dependents[def.from].push_back(id);
+  std::set<std::string> drawn;
   for (const auto& e : catalogue.experiments)
-    if (!e.render.empty()) keep_checkpoint.insert(e.render);
+    if (!e.render.empty()) drawn.insert(e.render);
+  auto needs_checkpoint = [&](const std::string& id, const std::string& seed_dir) {
+    if (drawn.count(id)) return true;
+    const auto it = dependents.find(id);
+    if (it == dependents.end()) return false;
+    for (const std::string& d : it->second)
+      if (!fs::exists(records / d / seed_dir / "summary.json")) return true;
+    return false;
+  };
   RecordCount n;
   for (const PlannedRun& r : plan.runs) {
     if (r.state != RunState::Finished) continue;
     const fs::path rec = record_dir(records, r);
-    const bool wants_checkpoint = keep_checkpoint.count(r.id) && fs::exists(r.dir / kCheckpoint);
+    const bool wants_checkpoint = dependents.count(r.id) + drawn.count(r.id) > 0 && fs::exists(r.dir / kCheckpoint);
     if (read_or_empty(rec / "summary.json") == read_or_empty(r.dir / "summary.json") &&
         (!wants_checkpoint || fs::exists(rec / kCheckpoint))) {
       ++n.present;
@@ -123,6 +148,21 @@ RecordCount export_records(const Plan& plan, const Catalogue& catalogue, const f
     if (wants_checkpoint) copy_into(r.dir / kCheckpoint, staged / kCheckpoint);
     move_into_place(staged, rec);
     ++n.copied;
+  }
+  // Every record's checkpoint that nothing will start from again (this launch's records and earlier ones).
+  if (!fs::exists(records)) return n;
+  for (const auto& run : fs::directory_iterator(records)) {
+    if (!run.is_directory()) continue;
+    for (const auto& seed : fs::directory_iterator(run.path())) {
+      if (seed.path().filename().string().rfind('.', 0) == 0) continue;  // a record being written (staging)
+      const fs::path ckpt = seed.path() / kCheckpoint;
+      if (!fs::exists(ckpt) || needs_checkpoint(run.path().filename().string(), seed.path().filename().string()))
+        continue;
+      std::error_code ec;
+      fs::remove(ckpt, ec);
+      if (!ec) fs::remove(ckpt.parent_path(), ec);  // the checkpoints folder, now empty
+      if (!ec) ++n.pruned;
+    }
   }
   return n;
 }

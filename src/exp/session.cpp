@@ -128,7 +128,9 @@ void export_to_records(const ExperimentRequest& req, Plan& plan, const Catalogue
   if (req.records.empty()) return;
   refresh_states(plan);
   const RecordCount n = export_records(plan, catalogue, req.records);
-  std::printf("records: %d written, %d unchanged in %s\n", n.copied, n.present, req.records.c_str());
+  std::printf("records: %d written, %d unchanged in %s", n.copied, n.present, req.records.c_str());
+  if (n.pruned) std::printf("; %d training checkpoint(s) pruned (every run that starts from them has a record)", n.pruned);
+  std::printf("\n");
 }
 
 int launch_here(const ExperimentRequest& req, Plan& plan, const Catalogue& catalogue, const fs::path& experiments,
@@ -181,6 +183,9 @@ int run_experiment(ExperimentRequest req) {
     const RecordCount n = import_records(plan, req.records, /*dry_run=*/req.plan_only);
     if (n.copied) std::printf("records: %d finished run(s) %s from %s\n", n.copied,
                               req.plan_only ? "would be taken" : "taken", req.records.c_str());
+    if (n.rerun)
+      std::printf("records: %d training run(s) %s again here: their checkpoints were pruned and a run that starts "
+                  "from them has no record\n", n.rerun, req.plan_only ? "would run" : "run");
   }
   const int jobs = req.jobs > 0 ? req.jobs : cores();
   if (status) return print_status(plan);

@@ -1,11 +1,13 @@
 // `msol experiment --records DIR` as a user splits an experiment over machines: a launch writes its finished runs'
-// records, another output folder takes them (the same tables, nothing run again), a transfer whose record is
-// missing runs from its training run's record (the checkpoint kept), and a record of another budget, or one with
-// a file missing, is refused in one line with nothing written.
+// records, another output folder takes them (the same tables, nothing run again), a training checkpoint is kept
+// while a run that starts from it has no record and pruned once all have one (a transfer whose record is then
+// missing runs after its training runs again), and a record of another budget, or one with a file missing, is
+// refused in one line with nothing written.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "../common/shell.h"
@@ -29,13 +31,15 @@ struct Records {
   }
 };
 
-TEST(ExperimentRecords, AnotherOutputTakesTheRecordsAndRunsOnlyTheTransferWhoseRecordIsMissing) {
+TEST(ExperimentRecords, AnotherOutputTakesTheRecordsAndAMissingTransferRecordRunsAfterItsPrunedTrainingRunsAgain) {
   const Records r;
   const auto first = msol::testing::run_msol(r.launch("a"));
   ASSERT_EQ(first.status, 0) << first.out;
+  // Every run that starts from a training run has its record: the training checkpoints (2 seeds) are pruned.
   EXPECT_TRUE(says(first, "records: 8 written, 0 unchanged")) << first.out;
-  // The training run others start from keeps its final checkpoint; a transfer keeps none.
-  EXPECT_TRUE(fs::exists(r.records / "train/seed1/checkpoints/train-final.ckpt"));
+  EXPECT_TRUE(says(first, "2 training checkpoint(s) pruned")) << first.out;
+  EXPECT_FALSE(fs::exists(r.records / "train/seed1/checkpoints"));
+  EXPECT_TRUE(fs::exists(r.records / "train/seed1/summary.json"));
   EXPECT_TRUE(fs::exists(r.records / "soft/seed1/metrics.csv"));
   EXPECT_FALSE(fs::exists(r.records / "soft/seed1/checkpoints"));
   EXPECT_FALSE(fs::exists(r.records / "soft/seed1/run.json"));  // where `from` was on that machine: not kept
@@ -51,19 +55,32 @@ TEST(ExperimentRecords, AnotherOutputTakesTheRecordsAndRunsOnlyTheTransferWhoseR
   EXPECT_TRUE(says(again, "0 runs finished now, 8 already finished")) << again.out;
   EXPECT_TRUE(says(again, "records: 0 written, 8 unchanged")) << again.out;
 
-  // A transfer whose record is missing runs here, from its training run's record.
+  // A transfer whose record is missing: its training run's checkpoint was pruned, so the training runs again here
+  // (and ends as its record says: same seed, same numbers), then the transfer from it.
+  const std::string train_summary = slurp(r.records / "train/seed1/summary.json");
   fs::remove_all(r.records / "soft/seed1");
   const auto plan = msol::testing::run_msol(r.launch("c", "--plan"));
   ASSERT_EQ(plan.status, 0) << plan.out;
-  EXPECT_TRUE(says(plan, "records: 7 finished run(s) would be taken")) << plan.out;
+  EXPECT_TRUE(says(plan, "records: 6 finished run(s) would be taken")) << plan.out;
+  EXPECT_TRUE(says(plan, "records: 1 training run(s) would run again here")) << plan.out;
   EXPECT_FALSE(fs::exists(r.tmp.path() / "c/runs")) << "--plan wrote run directories";
   const auto rest = msol::testing::run_msol(r.launch("c"));
   ASSERT_EQ(rest.status, 0) << rest.out;
-  EXPECT_TRUE(says(rest, "1 runs finished now, 7 already finished")) << rest.out;
-  EXPECT_TRUE(says(rest, "records: 1 written, 7 unchanged")) << rest.out;
+  EXPECT_TRUE(says(rest, "2 runs finished now, 6 already finished")) << rest.out;
+  EXPECT_TRUE(says(rest, "1 training checkpoint(s) pruned")) << rest.out;
   EXPECT_NE(slurp(r.tmp.path() / "c/runs/soft/seed1/run.json").find((r.tmp.path() / "c/runs/train/seed1").string()),
             std::string::npos);
   EXPECT_TRUE(fs::exists(r.records / "soft/seed1/summary.json"));
+  EXPECT_FALSE(fs::exists(r.records / "train/seed1/checkpoints"));
+  // The training run here ended where its record had: the summary differs only by its timing.
+  const auto without_timing = [](std::string s) {
+    auto j = nlohmann::json::parse(s);
+    j.erase("fps");
+    for (auto& [k, v] : j["phases"].items())
+      if (v.is_object()) v.erase("fps"), v.erase("seconds");
+    return j;
+  };
+  EXPECT_EQ(without_timing(slurp(r.tmp.path() / "c/runs/train/seed1/summary.json")), without_timing(train_summary));
 }
 
 TEST(ExperimentRecords, ARecordOfAnotherBudgetOrWithAFileMissingIsRefusedInOneLine) {
