@@ -79,8 +79,8 @@ def paths_figure(meta, rows, master, out):
     layouts = meta["layouts"]
     rows_of = 2 if master else 1
     fig, axes = plt.subplots(rows_of, len(layouts), figsize=(3.2 * len(layouts), 3.4 * rows_of), squeeze=False)
-    radius = meta.get("goal_radius") or 50.0
     discrete = meta["family"] == "moving-bandits"
+    radius = meta.get("goal_radius") or (50.0 if discrete else 0.0)
 
     def frame(ax, layout, points):
         for g, (gx, gy) in enumerate(layout["goals"]):
@@ -93,7 +93,7 @@ def paths_figure(meta, rows, master, out):
         else:
             xs = [p[0] for p in points] + [g[0] for g in layout["goals"]]
             ys = [p[1] for p in points] + [g[1] for g in layout["goals"]]
-            pad = radius + 0.1 * max(max(xs) - min(xs), max(ys) - min(ys), 1e-3)
+            pad = radius + 0.1 * max(max(xs) - min(xs), max(ys) - min(ys), 0.05)
             half = 0.5 * max(max(xs) - min(xs), max(ys) - min(ys)) + pad
             cx, cy = 0.5 * (max(xs) + min(xs)), 0.5 * (max(ys) + min(ys))
             ax.set_xlim(cx - half, cx + half)
