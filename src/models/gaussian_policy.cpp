@@ -30,10 +30,13 @@ void GaussianActorCritic::reset_heads(int tasks, at::Generator& init) {
   shape_.tasks = tasks;
   const int64_t t = tasks, h2 = shape_.hidden2, a = shape_.action_dim;
   // Small action means at the start (forces near 0, exploration from the log-std), a value head at full scale.
+  // The registered tensor keeps its identity (set_data); the dictionary named_parameters() returns is a
+  // temporary, so the tensor is copied out of it (a reference into it would dangle).
   auto put = [this](const char* name, at::Tensor value) {
-    if (named_parameters(false).contains(name)) {
+    auto params = named_parameters(false);
+    if (const at::Tensor* existing = params.find(name)) {
       torch::NoGradGuard no_grad;
-      at::Tensor& p = named_parameters(false)[name];
+      at::Tensor p = *existing;
       p.set_data(value);
       return p;
     }
