@@ -3,8 +3,11 @@
 // algos/gaussian_msol.h and the A2C update of the discrete method: the regularised reward (eq. 9) with the fixed
 // Bernoulli(alpha) termination prior during option learning and the learned one at transfer, n-step returns with
 // the truncation bootstrap, the loss of appendix B with the prior distillation, annealed beta and entropy, task
-// resets, RMSprop with the gradient-norm clip. A transfer splits the torso and starts fresh heads for the test
-// tasks (soft fine-tuning), or ties the posteriors to the frozen priors (transfer.mode = "frozen").
+// resets, RMSprop with the gradient-norm clip; or (optim.method = "ppo") PPO with Adam: before every epoch the
+// regularised reward, values and GAE advantages are re-computed under the current posteriors (as the discrete
+// MSOL's PPO does), the clipped surrogate takes the sample's ln q^H + ln q^T + ln q^L of the rollout as the old
+// log-probability, and the prior NLL is its penalty term. A transfer splits the torso and starts fresh heads for
+// the test tasks (soft fine-tuning), or ties the posteriors to the frozen priors (transfer.mode = "frozen").
 #include "train/gaussian_msol_method.h"
 
 #include <fmt/format.h>
@@ -16,6 +19,7 @@
 #include <vector>
 
 #include "algos/gaussian_msol.h"
+#include "algos/ppo.h"
 #include "algos/returns.h"
 #include "envs/env.h"
 #include "io/config.h"
@@ -26,15 +30,19 @@
 namespace msol::train {
 namespace {
 
-// Zeroes RMSprop's statistics of row `task` of per-task parameters (a reset task starts afresh).
+// Zeroes the optimiser's statistics (RMSprop's or Adam's) of row `task` of per-task parameters (a reset task starts afresh).
 void reset_optimizer_rows(torch::optim::Optimizer& opt, const std::vector<torch::Tensor>& params, int task) {
   torch::NoGradGuard no_grad;
   for (const auto& p : params) {
     auto it = opt.state().find(c10::guts::to_string(p.unsafeGetTensorImpl()));
     if (it == opt.state().end()) continue;
-    if (auto* rms = dynamic_cast<torch::optim::RMSpropParamState*>(it->second.get()))
+    if (auto* rms = dynamic_cast<torch::optim::RMSpropParamState*>(it->second.get())) {
       for (const auto& t : {rms->square_avg(), rms->momentum_buffer(), rms->grad_avg()})
         if (t.defined()) t[task].zero_();
+    } else if (auto* adam = dynamic_cast<torch::optim::AdamParamState*>(it->second.get())) {
+      for (const auto& t : {adam->exp_avg(), adam->exp_avg_sq(), adam->max_exp_avg_sq()})
+        if (t.defined()) t[task].zero_();
+    }
   }
 }
 
@@ -51,7 +59,9 @@ models::GaussianOptionPolicy::TransferSetup transfer_setup(const RunConfig& rc, 
 class GaussianMsolPolicy : public RolloutPolicy {
  public:
   GaussianMsolPolicy(const RunConfig& rc, const PolicyShape& shape, at::Generator& init, bool hierarchical)
-      : rc_(rc), init_(init.clone()), low_(torch::tensor(shape.action_low)),
+      : rc_(rc), init_(init.clone()),
+        ppo_gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(rc.seed, 4229))),
+        low_(torch::tensor(shape.action_low)),
         half_width_(0.5 * (torch::tensor(shape.action_high) - torch::tensor(shape.action_low))),
         net_(std::make_shared<models::GaussianOptionPolicy>(option_shape(rc, shape, hierarchical), init_)) {
     act_.hierarchical = hierarchical;
@@ -120,34 +130,130 @@ class GaussianMsolPolicy : public RolloutPolicy {
                                    mask.reshape({s * n}), torch::Tensor()};
     steps_.clear();
     const torch::Tensor obs = r.obs.reshape({s * n, -1}), tasks = r.tasks.repeat({s});
-    {
-      torch::NoGradGuard no_grad;
-      torch::Tensor rewards = r.rewards;
-      if (rc_.optim.truncation_bootstrap) {  // a truncated state is not terminal: fold in gamma V(s_T, z_T)
-        models::GaussianOptionPass final_pass(*net_, r.final_obs.reshape({s * n, -1}), tasks);
-        rewards = algos::bootstrap_truncated(rewards, final_pass.value(batch.z).reshape({s, n}), r.done - r.terminated,
-                                             rc_.optim.gamma);
+    const int m = net_->shape().options;
+    const torch::Tensor next_z_prev = torch::where(r.done[s - 1] > 0.5, torch::full_like(z_cur_, m), z_cur_);
+    // The task reward with the truncation bootstrap (a truncated state is not terminal: gamma V(s_T, z_T) folded
+    // in), under the current parameters.
+    auto task_rewards = [&] {
+      if (!rc_.optim.truncation_bootstrap) return r.rewards;
+      models::GaussianOptionPass final_pass(*net_, r.final_obs.reshape({s * n, -1}), tasks);
+      return algos::bootstrap_truncated(r.rewards, final_pass.value(batch.z).reshape({s, n}), r.done - r.terminated,
+                                        rc_.optim.gamma);
+    };
+    double losses[4];
+    if (rc_.ppo.enabled) {
+      ppo_update(r, obs, tasks, batch, next_z_prev, task_rewards, losses);
+    } else {
+      {
+        torch::NoGradGuard no_grad;
+        const torch::Tensor rewards = algos::regularised_reward(task_rewards(), -kl_option, -kl_termination, mask, beta_);
+        models::GaussianOptionPass next(*net_, r.next_obs, r.tasks);
+        batch.returns = algos::n_step_returns(rewards, r.done, next.value(next_z_prev), rc_.optim.gamma).reshape({s * n});
       }
-      rewards = algos::regularised_reward(rewards, -kl_option, -kl_termination, mask, beta_);
-      const int m = net_->shape().options;
-      const torch::Tensor next_z_prev = torch::where(r.done[s - 1] > 0.5, torch::full_like(z_cur_, m), z_cur_);
-      models::GaussianOptionPass next(*net_, r.next_obs, r.tasks);
-      batch.returns = algos::n_step_returns(rewards, r.done, next.value(next_z_prev), rc_.optim.gamma).reshape({s * n});
+      models::GaussianOptionPass pass(*net_, obs, tasks);
+      const algos::MsolLoss loss =
+          algos::msol_loss_from_terms(algos::gaussian_msol_terms(pass, batch, coef_), batch.returns, coef_);
+      optimizer_->zero_grad();
+      loss.total.backward();
+      torch::nn::utils::clip_grad_norm_(net_->trainable_parameters(), rc_.optim.max_grad_norm);
+      optimizer_->step();
+      const torch::Tensor l = torch::stack({loss.value, loss.policy, loss.prior, loss.entropy}).to(torch::kFloat64);
+      std::copy_n(l.data_ptr<double>(), 4, losses);
     }
-    models::GaussianOptionPass pass(*net_, obs, tasks);
-    const algos::MsolLoss loss =
-        algos::msol_loss_from_terms(algos::gaussian_msol_terms(pass, batch, coef_), batch.returns, coef_);
-    optimizer_->zero_grad();
-    loss.total.backward();
-    torch::nn::utils::clip_grad_norm_(net_->trainable_parameters(), rc_.optim.max_grad_norm);
-    optimizer_->step();
-    const torch::Tensor sums = torch::stack({loss.value, loss.policy, loss.prior, loss.entropy, kl_option.mean(),
-                                             kl_termination.sum() / mask.sum().clamp_min(1.0),
+    const torch::Tensor sums = torch::stack({kl_option.mean(), kl_termination.sum() / mask.sum().clamp_min(1.0),
                                              (b * mask).sum() / mask.sum().clamp_min(1.0)})
                                    .to(torch::kFloat64);
     const double* v = sums.data_ptr<double>();
     // Distral's one option ends every step: its rate is 1, as the discrete method writes it.
-    return {v[0], v[1], v[2], v[3], v[4], v[5], v[6], beta_, coef_.entropy};
+    return {losses[0], losses[1], losses[2], losses[3], v[0], v[1], v[2], beta_, coef_.entropy};
+  }
+
+  // PPO's epochs on the rollout (rows s-major, as `batch`): losses[] gets the means of the value, policy, prior
+  // and entropy terms over the minibatch steps.
+  template <class TaskRewards>
+  void ppo_update(const Rollout& r, const torch::Tensor& obs, const torch::Tensor& tasks, algos::GaussianMsolBatch& batch,
+                  const torch::Tensor& next_z_prev, TaskRewards&& task_rewards, double* losses) {
+    const int64_t s = r.obs.size(0), n = r.obs.size(1), rows = s * n;
+    algos::PpoSettings ps;
+    ps.clip = rc_.ppo.clip;
+    ps.value_coef = rc_.optim.value_coef;
+    ps.entropy_coef = coef_.entropy;
+    ps.normalize_advantages = rc_.ppo.normalize_advantages;
+    ps.max_grad_norm = rc_.optim.max_grad_norm;
+    ps.epochs = rc_.ppo.epochs;
+    ps.minibatches = rc_.ppo.minibatches;
+    torch::Tensor old_logp;
+    {
+      torch::NoGradGuard no_grad;  // the rollout's policy: the surrogate's reference
+      models::GaussianOptionPass pass(*net_, obs, tasks);
+      old_logp = algos::gaussian_msol_terms(pass, batch, coef_).log_q;
+    }
+    const std::vector<int64_t> counts = {rows};
+    const int count = algos::minibatch_count(counts, ps);
+    double sum[4] = {0, 0, 0, 0};
+    int64_t steps = 0;
+    for (int epoch = 0; epoch < rc_.ppo.epochs; ++epoch) {
+      torch::Tensor advantages, returns;
+      {
+        // The regularised reward, values and advantages under the current posteriors, before every epoch.
+        torch::NoGradGuard no_grad;
+        models::GaussianOptionPass pass(*net_, obs, tasks);
+        const torch::Tensor action_ratio = (models::gaussian_log_prob(pass.prior_option(batch.z), batch.pre_tanh) -
+                                            models::gaussian_log_prob(pass.option(batch.z), batch.pre_tanh))
+                                               .reshape({s, n});
+        torch::Tensor termination_ratio = torch::zeros({s, n});
+        if (act_.hierarchical) {
+          const torch::Tensor b_index = batch.b.to(torch::kInt64);
+          const torch::Tensor prior_t = act_.fixed_termination_prior
+                                            ? algos::fixed_termination_prior_logp(batch.b, act_.termination_alpha)
+                                            : algos::pick(pass.prior_termination_logp(batch.z_prev), b_index);
+          termination_ratio =
+              ((prior_t - algos::pick(pass.termination_logp(batch.z_prev), b_index)) * batch.mask).reshape({s, n});
+        }
+        const torch::Tensor rewards = algos::regularised_reward(task_rewards(), action_ratio, termination_ratio,
+                                                                batch.mask.reshape({s, n}), beta_);
+        const torch::Tensor values = pass.value(batch.z_prev).reshape({s, n});
+        models::GaussianOptionPass next(*net_, r.next_obs, r.tasks);
+        const algos::Advantages a = algos::gae(rewards, values, algos::shifted_values(values, next.value(next_z_prev)),
+                                               r.done, rc_.optim.gamma, rc_.ppo.gae_lambda);
+        advantages = a.advantages.reshape({rows});
+        returns = a.returns.reshape({rows});
+        if (ps.normalize_advantages)
+          advantages = (advantages - advantages.mean()) / (advantages.std(/*unbiased=*/false) + 1e-8);
+      }
+      for (const algos::Minibatch& mb : algos::epoch_minibatches(counts, count, ppo_gen_)) {
+        const torch::Tensor idx = mb.position.reshape({-1});
+        algos::GaussianMsolBatch part{batch.z_prev.index_select(0, idx), batch.b.index_select(0, idx),
+                                      batch.z.index_select(0, idx),      batch.pre_tanh.index_select(0, idx),
+                                      batch.b_tilde.index_select(0, idx), batch.mask.index_select(0, idx),
+                                      returns.index_select(0, idx)};
+        models::GaussianOptionPass pass(*net_, obs.index_select(0, idx), tasks.index_select(0, idx));
+        const algos::MsolTerms t = algos::gaussian_msol_terms(pass, part, coef_);
+        algos::PpoSamples samples;
+        samples.new_logp = t.log_q.view({1, -1});
+        samples.old_logp = old_logp.index_select(0, idx).view({1, -1});
+        samples.advantages = advantages.index_select(0, idx).view({1, -1});
+        samples.values = t.value.view({1, -1});
+        samples.returns = part.returns.view({1, -1});
+        samples.entropy = t.entropy.view({1, -1});
+        if (coef_.learn_priors) {
+          samples.penalty = t.prior_nll.view({1, -1});
+          samples.penalty_coef = coef_.prior;
+        }
+        samples.weight = mb.weight;
+        const algos::PpoLoss loss = algos::ppo_loss(samples, ps);
+        optimizer_->zero_grad();
+        loss.total.backward();
+        if (ps.max_grad_norm > 0.0) torch::nn::utils::clip_grad_norm_(net_->trainable_parameters(), ps.max_grad_norm);
+        optimizer_->step();
+        sum[0] += loss.value;
+        sum[1] += loss.policy;
+        sum[2] += loss.penalty;
+        sum[3] += loss.entropy;
+        ++steps;
+      }
+    }
+    for (int k = 0; k < 4; ++k) losses[k] = sum[k] / double(std::max<int64_t>(steps, 1));
   }
 
   void before_transfer(int tasks) override {
@@ -161,6 +267,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
     out.tensor("option", z_cur_);
     out.tensor("reset_round", torch::tensor({reset_round_}, torch::kInt64));
     out.tensor("init_rng", init_.get_state());
+    out.tensor("ppo_rng", ppo_gen_.get_state());
   }
   void load(const Checkpoint& in) override {
     in.load_optimizer("optimizer", *optimizer_);
@@ -171,6 +278,9 @@ class GaussianMsolPolicy : public RolloutPolicy {
     torch::Tensor state = init_.get_state();
     in.load_tensor("init_rng", state);
     init_.set_state(state);
+    torch::Tensor ppo_state = ppo_gen_.get_state();
+    in.load_tensor("ppo_rng", ppo_state);
+    ppo_gen_.set_state(ppo_state);
   }
 
  private:
@@ -192,9 +302,13 @@ class GaussianMsolPolicy : public RolloutPolicy {
     const int64_t total_updates = phase.frames_per_task / (int64_t(rc_.env.envs_per_task) * rc_.optim.n_steps);
     beta_schedule_ = LinearSchedule{phase.beta_start, phase.beta_end, total_updates};
     entropy_schedule_ = LinearSchedule{phase.entropy_start, phase.entropy_end, total_updates};
-    optimizer_ = std::make_unique<torch::optim::RMSprop>(
-        net_->trainable_parameters(),
-        torch::optim::RMSpropOptions(phase.lr).alpha(rc_.optim.rms_alpha).eps(rc_.optim.rms_eps));
+    if (rc_.ppo.enabled)
+      optimizer_ = std::make_unique<torch::optim::Adam>(net_->trainable_parameters(),
+                                                        torch::optim::AdamOptions(phase.lr).eps(rc_.ppo.adam_eps));
+    else
+      optimizer_ = std::make_unique<torch::optim::RMSprop>(
+          net_->trainable_parameters(),
+          torch::optim::RMSpropOptions(phase.lr).alpha(rc_.optim.rms_alpha).eps(rc_.optim.rms_eps));
   }
 
   void reset_tasks() {
@@ -209,10 +323,11 @@ class GaussianMsolPolicy : public RolloutPolicy {
   }
 
   const RunConfig& rc_;
-  at::Generator init_;  // fresh heads (transfer, task resets) are drawn from it; saved in checkpoints
+  at::Generator init_;     // fresh heads (transfer, task resets) are drawn from it; saved in checkpoints
+  at::Generator ppo_gen_;  // PPO's minibatch shuffles; saved in checkpoints
   torch::Tensor low_, half_width_;
   std::shared_ptr<models::GaussianOptionPolicy> net_;
-  std::unique_ptr<torch::optim::RMSprop> optimizer_;
+  std::unique_ptr<torch::optim::Optimizer> optimizer_;
   algos::ActOptions act_;
   algos::MsolCoefficients coef_;
   LinearSchedule beta_schedule_, entropy_schedule_;
@@ -231,9 +346,6 @@ std::unique_ptr<Method> make_gaussian_msol_method(const MethodContext& ctx, bool
     throw io::ConfigError(fmt::format("transfer.mode = \"frozen-primitives\" adds the primitive actions to the master's "
                                       "choices; env.family = \"{}\" has continuous actions: use \"soft\" or \"frozen\"",
                                       ctx.rc.env.family));
-  if (ctx.rc.ppo.enabled)
-    throw io::ConfigError(fmt::format("optim.method = \"ppo\": MSOL and Distral with continuous actions (env.family = \"{}\") "
-                                      "train with A2C so far; set optim.method = \"a2c\"", ctx.rc.env.family));
   return make_rollout_method(ctx, hierarchical ? "msol" : "distral",
                              [hierarchical](const MethodContext& c, const PolicyShape& shape, at::Generator& init) {
                                return std::make_unique<GaussianMsolPolicy>(c.rc, shape, init, hierarchical);

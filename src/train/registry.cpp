@@ -44,7 +44,7 @@ const std::vector<MethodInfo>& methods() {
   static const std::vector<MethodInfo> table = {
       {"msol", "MSOL: hierarchical soft options", add_msol_keys, check_msol, options_method(MsolVariant::Msol),
        true, {"taxi-msol", "taxi-msol-ppo", "taxi-directional-msol", "moving-bandits-msol", "point-bandits-msol",
-        "ant-movement-msol"},
+        "point-bandits-msol-ppo", "ant-movement-msol"},
        {"*"}, true},
       {"distral", "Distral: one option, no hierarchy", nullptr, check_msol, options_method(MsolVariant::Distral),
        true, {"taxi-distral", "moving-bandits-distral-action", "point-bandits-distral"}, {"*"}, true},

@@ -96,14 +96,12 @@ TEST(Cli, TrainingADiscreteMethodOnAContinuousFamilyExitsTwoNamingTheMethodsThat
   EXPECT_FALSE(fs::exists(out));
 }
 
-// What MSOL with continuous actions does not do yet, and a transfer without trained options: one line each, exit 2,
+// What MSOL with continuous actions cannot do (primitive actions), and a transfer without trained options: one line each, exit 2,
 // no run directory.
-TEST(Cli, ContinuousMsolRefusesPpoPrimitiveActionsAndATransferWithoutTrainedOptions) {
+TEST(Cli, ContinuousMsolRefusesPrimitiveActionsAndATransferWithoutTrainedOptions) {
   const fs::path out = fs::temp_directory_path() / ("msol_cli_continuous_msol_" + std::to_string(::getpid()));
   const std::string config = std::string(MSOL_SOURCE_DIR) + "/configs/point-bandits-msol.toml";
   const std::vector<std::pair<std::string, std::string>> cases = {
-      {"--set optim.method=ppo", "optim.method = \"ppo\": MSOL and Distral with continuous actions (env.family = "
-                                 "\"point-bandits\") train with A2C so far; set optim.method = \"a2c\""},
       {"--set transfer.mode=frozen-primitives", "transfer.mode = \"frozen-primitives\" adds the primitive actions to "
                                                 "the master's choices; env.family = \"point-bandits\" has continuous "
                                                 "actions: use \"soft\" or \"frozen\""},

@@ -51,5 +51,20 @@ TEST(Learning, MsolGaussianOptionsOnPointBanditsTransferFasterThanFlatA2cLearns)
   fs::remove_all(dir);
 }
 
+// The same with PPO (20-step rollouts, 4 epochs of 4 minibatches, Adam 3e-4): 19.7 on seed 1 after 60k + 30k
+// frames per task (2026-12-22). In the long suite (about 50 s on a loaded machine).
+TEST(Learning, MsolGaussianOptionsWithPpoOnPointBanditsTransferFasterThanFlatA2cLearns) {
+  const fs::path dir = fresh_dir("learn_msol_ppo_continuous");
+  const train::RunSummary msol = run_quietly(
+      config_from("point-bandits-msol-ppo.toml", {"train.frames_per_task=60000", "transfer.frames_per_task=30000"}),
+      dir / "msol");
+  const train::RunSummary flat =
+      run_quietly(config_from("point-bandits-flat.toml", {"transfer.frames_per_task=30000"}), dir / "flat");
+  EXPECT_GT(msol.train->final_eval_return, 10.0);
+  EXPECT_GT(msol.transfer->final_eval_return, 15.0);
+  EXPECT_GT(msol.transfer->final_eval_return, flat.transfer->final_eval_return + 3.0);
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace msol

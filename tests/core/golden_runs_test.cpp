@@ -76,6 +76,9 @@ const std::vector<GoldenRun>& golden_runs() {
       // Continuous actions on the MuJoCo point mass: Gaussian options (MSOL, Distral) and the flat Gaussian policy.
       {"msol-point-bandits", "point-bandits-msol.toml",
        {"env.bandit_tasks=3", "env.envs_per_task=2", "train.task_reset_interval=20"}, "", "transfer-final.ckpt"},
+      {"msol-ppo-point-bandits", "point-bandits-msol-ppo.toml",
+       {"env.bandit_tasks=3", "env.envs_per_task=2", "train.task_reset_interval=3", "ppo.epochs=2"}, "",
+       "transfer-final.ckpt"},
       {"distral-point-bandits", "point-bandits-distral.toml", {"env.bandit_tasks=3", "env.envs_per_task=2"}, "",
        "transfer-final.ckpt"},
       {"flat-point-bandits", "point-bandits-flat.toml", {"env.bandit_tasks=3", "env.envs_per_task=2"}, "",

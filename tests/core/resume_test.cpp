@@ -97,7 +97,8 @@ TEST_P(ResumeStopped, StoppedTwiceAndResumedEndsBitwiseLikeTheUninterruptedRun) 
 // (100 train updates). With PPO (25 train updates of 20 steps; Adam and the minibatch shuffles must resume too,
 // and a task reset zeroes Adam's rows). Flat A2C: the transfer phase alone (60 updates). Random forces on the
 // MuJoCo point mass: float actions, and the simulations' states in the checkpoint. MSOL's Gaussian options on it:
-// 37 train updates with task resets every 10, stopped in training, then past its end into the transfer.
+// 37 train updates with task resets every 10, stopped in training, then past its end into the transfer; with PPO
+// (9 train updates of 20 steps, Adam's rows zeroed by a task reset every 3, the minibatch shuffles resumed).
 INSTANTIATE_TEST_SUITE_P(
     Methods, ResumeStopped,
     ::testing::Values(StopCase{"msol_a2c", "taxi-msol.toml", {}, 37, 80, true},
@@ -109,7 +110,11 @@ INSTANTIATE_TEST_SUITE_P(
                                7, 11, false},
                       StopCase{"msol_point_bandits", "point-bandits-msol.toml",
                                {"model.hidden=16", "model.hidden2=16", "model.features=16", "train.task_reset_interval=10"},
-                               20, 30, true}),
+                               20, 30, true},
+                      StopCase{"msol_ppo_point_bandits", "point-bandits-msol-ppo.toml",
+                               {"model.hidden=16", "model.hidden2=16", "model.features=16", "train.task_reset_interval=3",
+                                "ppo.epochs=2"},
+                               5, 6, true}),
     [](const ::testing::TestParamInfo<StopCase>& p) { return p.param.name; });
 
 bool io_no_ckpt(const fs::path& run) {
