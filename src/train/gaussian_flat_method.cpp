@@ -2,7 +2,7 @@
 // models/gaussian_policy.h on train/rollout_method.h. Actions are tanh-squashed draws scaled to the family's
 // bounds; the loss is the A2C loss of the flat baseline (policy gradient on n-step advantages with the
 // truncation bootstrap, value regression, an entropy bonus on the Gaussian before squashing), with RMSprop and
-// the gradient-norm clip of optim.*. The learning rate and entropy coefficient are each phase's (`lr`,
+// the gradient-norm clip of optim.*; or (optim.method = "ppo") PPO with Adam on GAE advantages (algos/ppo.h). The learning rate and entropy coefficient are each phase's (`lr`,
 // `entropy_start`, held constant); a transfer keeps the torso and starts fresh heads and a fresh optimiser.
 #include <fmt/format.h>
 #include <torch/torch.h>
@@ -11,7 +11,9 @@
 #include <stdexcept>
 #include <vector>
 
+#include "algos/ppo.h"
 #include "algos/returns.h"
+#include "envs/env.h"
 #include "models/gaussian_policy.h"
 #include "train/rollout_method.h"
 
@@ -21,7 +23,8 @@ namespace {
 class GaussianFlatPolicy : public RolloutPolicy {
  public:
   GaussianFlatPolicy(const RunConfig& rc, const PolicyShape& shape, at::Generator& init)
-      : rc_(rc), init_(init.clone()), low_(torch::tensor(shape.action_low)),
+      : rc_(rc), init_(init.clone()),
+        ppo_gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(rc.seed, 4231))), low_(torch::tensor(shape.action_low)),
         half_width_(0.5 * (torch::tensor(shape.action_high) - torch::tensor(shape.action_low))),
         net_(std::make_shared<models::GaussianActorCritic>(
             models::GaussianActorCriticShape{shape.obs_dim, shape.action_dim, shape.train_tasks, rc.model.hidden,
@@ -55,16 +58,21 @@ class GaussianFlatPolicy : public RolloutPolicy {
                                          pre_tanh_.size(), s));
     const torch::Tensor u = torch::stack(pre_tanh_).reshape({s * n, -1});
     pre_tanh_.clear();
-    const torch::Tensor tasks = r.tasks.repeat({s});
-    const models::GaussianActorCritic::Out out = net_->forward(r.obs.reshape({s * n, -1}), tasks);
-    torch::Tensor rewards = r.rewards, returns;
+    const torch::Tensor tasks = r.tasks.repeat({s}), obs = r.obs.reshape({s * n, -1});
+    torch::Tensor rewards = r.rewards, bootstrap;
     {
       torch::NoGradGuard no_grad;
-      const torch::Tensor bootstrap = net_->forward(r.next_obs, r.tasks).value;
+      bootstrap = net_->forward(r.next_obs, r.tasks).value;
       if (rc_.optim.truncation_bootstrap) {
         const torch::Tensor final_value = net_->forward(r.final_obs.reshape({s * n, -1}), tasks).value.reshape({s, n});
         rewards = algos::bootstrap_truncated(rewards, final_value, r.done - r.terminated, rc_.optim.gamma);
       }
+    }
+    if (rc_.ppo.enabled) return ppo_update(r, obs, tasks, u, rewards, bootstrap);
+    const models::GaussianActorCritic::Out out = net_->forward(obs, tasks);
+    torch::Tensor returns;
+    {
+      torch::NoGradGuard no_grad;
       returns = algos::n_step_returns(rewards, r.done, bootstrap, rc_.optim.gamma).reshape({s * n});
     }
     const torch::Tensor advantage = returns - out.value.detach();
@@ -79,27 +87,85 @@ class GaussianFlatPolicy : public RolloutPolicy {
     return {value_loss.item<double>(), policy_loss.item<double>(), entropy.item<double>()};
   }
 
+  // PPO: GAE advantages and lambda-returns once from the rollout's values, then epochs of clipped-surrogate
+  // minibatch steps (algos/ppo.h) against the rollout's log-probabilities.
+  std::vector<double> ppo_update(const Rollout& r, const torch::Tensor& obs, const torch::Tensor& tasks,
+                                 const torch::Tensor& u, const torch::Tensor& rewards, const torch::Tensor& bootstrap) {
+    const int64_t s = r.obs.size(0), n = r.obs.size(1);
+    algos::PpoSettings ps;
+    ps.clip = rc_.ppo.clip;
+    ps.epochs = rc_.ppo.epochs;
+    ps.minibatches = rc_.ppo.minibatches;
+    ps.value_coef = rc_.optim.value_coef;
+    ps.entropy_coef = entropy_coef_;
+    ps.normalize_advantages = rc_.ppo.normalize_advantages;
+    ps.max_grad_norm = rc_.optim.max_grad_norm;
+    torch::Tensor old_logp, advantages, returns;
+    {
+      torch::NoGradGuard no_grad;
+      const models::GaussianActorCritic::Out out = net_->forward(obs, tasks);
+      old_logp = models::squashed_log_prob(out.dist, u).view({1, -1});
+      const torch::Tensor values = out.value.reshape({s, n});
+      const algos::Advantages a = algos::gae(rewards, values, algos::shifted_values(values, bootstrap), r.done,
+                                             rc_.optim.gamma, rc_.ppo.gae_lambda);
+      returns = a.returns.reshape({1, -1});
+      advantages = a.advantages.reshape({1, -1});
+      if (ps.normalize_advantages)
+        advantages = algos::normalize_per_group(advantages, torch::ones_like(advantages));
+    }
+    const std::vector<int64_t> counts = {s * n};
+    const std::vector<torch::Tensor> params = net_->parameters();
+    const algos::PpoStats st = algos::ppo_update(counts, ps, *optimizer_, params, ppo_gen_, [&](const algos::Minibatch& mb) {
+      const torch::Tensor idx = mb.position.reshape({-1});
+      const models::GaussianActorCritic::Out out = net_->forward(obs.index_select(0, idx), tasks.index_select(0, idx));
+      algos::PpoSamples samples;
+      samples.new_logp = models::squashed_log_prob(out.dist, u.index_select(0, idx)).view({1, -1});
+      samples.old_logp = old_logp.index_select(1, idx);
+      samples.advantages = advantages.index_select(1, idx);
+      samples.values = out.value.view({1, -1});
+      samples.returns = returns.index_select(1, idx);
+      samples.entropy = models::gaussian_entropy(out.dist).view({1, -1});
+      samples.weight = mb.weight;
+      return algos::ppo_loss(samples, ps);
+    });
+    return {st.value, st.policy, st.entropy};
+  }
+
   void before_transfer(int tasks) override {
     net_->reset_heads(tasks, init_);
     start_phase(rc_.transfer);
   }
 
-  void save(CheckpointWriter& out) override { out.optimizer("flat", *optimizer_); }
-  void load(const Checkpoint& in) override { in.load_optimizer("flat", *optimizer_); }
+  void save(CheckpointWriter& out) override {
+    out.optimizer("flat", *optimizer_);
+    if (rc_.ppo.enabled) out.tensor("ppo_rng", ppo_gen_.get_state());  // A2C checkpoints keep their layout
+  }
+  void load(const Checkpoint& in) override {
+    in.load_optimizer("flat", *optimizer_);
+    if (!rc_.ppo.enabled) return;
+    torch::Tensor state = ppo_gen_.get_state();
+    in.load_tensor("ppo_rng", state);
+    ppo_gen_.set_state(state);
+  }
 
  private:
   void start_phase(const PhaseSettings& phase) {
     entropy_coef_ = phase.entropy_start;
-    optimizer_ = std::make_unique<torch::optim::RMSprop>(
-        net_->parameters(),
-        torch::optim::RMSpropOptions(phase.lr).alpha(rc_.optim.rms_alpha).eps(rc_.optim.rms_eps));
+    if (rc_.ppo.enabled)
+      optimizer_ = std::make_unique<torch::optim::Adam>(net_->parameters(),
+                                                        torch::optim::AdamOptions(phase.lr).eps(rc_.ppo.adam_eps));
+    else
+      optimizer_ = std::make_unique<torch::optim::RMSprop>(
+          net_->parameters(),
+          torch::optim::RMSpropOptions(phase.lr).alpha(rc_.optim.rms_alpha).eps(rc_.optim.rms_eps));
   }
 
   const RunConfig& rc_;
-  at::Generator init_;  // the heads of a transfer are drawn from it
+  at::Generator init_;     // the heads of a transfer are drawn from it
+  at::Generator ppo_gen_;  // PPO's minibatch shuffles; saved in checkpoints
   torch::Tensor low_, half_width_;
   std::shared_ptr<models::GaussianActorCritic> net_;
-  std::unique_ptr<torch::optim::RMSprop> optimizer_;
+  std::unique_ptr<torch::optim::Optimizer> optimizer_;
   double entropy_coef_ = 0.0;
   std::vector<torch::Tensor> pre_tanh_;  // this rollout's draws before squashing, one [N, A] per step
 };

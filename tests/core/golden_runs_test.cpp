@@ -83,6 +83,8 @@ const std::vector<GoldenRun>& golden_runs() {
        "transfer-final.ckpt"},
       {"flat-point-bandits", "point-bandits-flat.toml", {"env.bandit_tasks=3", "env.envs_per_task=2"}, "",
        "transfer-final.ckpt"},
+      {"flat-ppo-point-bandits", "point-bandits-flat-ppo.toml",
+       {"env.bandit_tasks=3", "env.envs_per_task=2", "ppo.epochs=2"}, "", "transfer-final.ckpt"},
   };
   return runs;
 }

@@ -111,6 +111,8 @@ INSTANTIATE_TEST_SUITE_P(
                       StopCase{"msol_point_bandits", "point-bandits-msol.toml",
                                {"model.hidden=16", "model.hidden2=16", "model.features=16", "train.task_reset_interval=10"},
                                20, 30, true},
+                      StopCase{"flat_ppo_point_bandits", "point-bandits-flat-ppo.toml",
+                               {"model.hidden=16", "model.hidden2=16", "ppo.epochs=2"}, 2, 2, false},
                       StopCase{"msol_ppo_point_bandits", "point-bandits-msol-ppo.toml",
                                {"model.hidden=16", "model.hidden2=16", "model.features=16", "train.task_reset_interval=3",
                                 "ppo.epochs=2"},
