@@ -27,10 +27,6 @@ GaussianDecision decide_gaussian(models::GaussianOptionPass& pass, const torch::
     d.z = torch::where(d.b > 0.5, choose(logq_h, o.greedy, gen), z_prev);
     // The termination prior learns whether the master would have switched, from a fresh sample.
     d.b_tilde = (models::sample_categorical(logq_h, gen) != z_prev).to(torch::kInt64);
-    const torch::Tensor b_index = d.b.to(torch::kInt64);
-    const torch::Tensor prior_t = o.fixed_termination_prior ? fixed_termination_prior_logp(d.b, o.termination_alpha)
-                                                            : pick(pass.prior_termination_logp(z_prev), b_index);
-    d.termination_log_ratio = (prior_t - pick(logq_t, b_index)) * d.mask;
   } else {
     d.b = torch::ones({n});
     d.z = torch::zeros({n}, torch::kInt64);
@@ -41,8 +37,26 @@ GaussianDecision decide_gaussian(models::GaussianOptionPass& pass, const torch::
   const models::SquashedGaussian q = pass.option(d.z);
   d.pre_tanh = o.greedy ? q.mean : models::sample_squashed(q, gen).pre_tanh;
   d.action = d.pre_tanh.tanh();
-  d.action_log_ratio = models::gaussian_log_prob(pass.prior_option(d.z), d.pre_tanh) - models::gaussian_log_prob(q, d.pre_tanh);
+  LogRatios r = gaussian_log_ratios(pass, z_prev, d.b, d.z, d.pre_tanh, d.mask, o);
+  d.action_log_ratio = r.action;
+  if (o.hierarchical) d.termination_log_ratio = r.termination;
   return d;
+}
+
+LogRatios gaussian_log_ratios(models::GaussianOptionPass& pass, const torch::Tensor& z_prev, const torch::Tensor& b,
+                              const torch::Tensor& z, const torch::Tensor& pre_tanh, const torch::Tensor& mask,
+                              const ActOptions& o) {
+  LogRatios r;
+  r.action = models::gaussian_log_prob(pass.prior_option(z), pre_tanh) - models::gaussian_log_prob(pass.option(z), pre_tanh);
+  if (!o.hierarchical) {
+    r.termination = torch::zeros_like(mask);
+    return r;
+  }
+  const torch::Tensor b_index = b.to(torch::kInt64);
+  const torch::Tensor prior_t = o.fixed_termination_prior ? fixed_termination_prior_logp(b, o.termination_alpha)
+                                                          : pick(pass.prior_termination_logp(z_prev), b_index);
+  r.termination = (prior_t - pick(pass.termination_logp(z_prev), b_index)) * mask;
+  return r;
 }
 
 MsolTerms gaussian_msol_terms(models::GaussianOptionPass& pass, const GaussianMsolBatch& batch, const MsolCoefficients& c) {

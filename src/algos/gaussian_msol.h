@@ -26,6 +26,12 @@ struct GaussianDecision {
 GaussianDecision decide_gaussian(models::GaussianOptionPass& pass, const torch::Tensor& z_prev, const torch::Tensor& start,
                                  const ActOptions& options, at::Generator& gen);
 
+// The regularised reward's log-ratios for steps already taken (b, z, u given) under the pass's parameters: what
+// decide_gaussian computes at sampling time, re-computed before every PPO epoch. Shapes [N].
+LogRatios gaussian_log_ratios(models::GaussianOptionPass& pass, const torch::Tensor& z_prev, const torch::Tensor& b,
+                              const torch::Tensor& z, const torch::Tensor& pre_tanh, const torch::Tensor& mask,
+                              const ActOptions& options);
+
 // One update's samples, rows aligned with the pass's observations.
 struct GaussianMsolBatch {
   torch::Tensor z_prev, b, z, pre_tanh, b_tilde, mask, returns;

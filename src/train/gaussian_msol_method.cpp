@@ -198,18 +198,9 @@ class GaussianMsolPolicy : public RolloutPolicy {
         // The regularised reward, values and advantages under the current posteriors, before every epoch.
         torch::NoGradGuard no_grad;
         models::GaussianOptionPass pass(*net_, obs, tasks);
-        const torch::Tensor action_ratio = (models::gaussian_log_prob(pass.prior_option(batch.z), batch.pre_tanh) -
-                                            models::gaussian_log_prob(pass.option(batch.z), batch.pre_tanh))
-                                               .reshape({s, n});
-        torch::Tensor termination_ratio = torch::zeros({s, n});
-        if (act_.hierarchical) {
-          const torch::Tensor b_index = batch.b.to(torch::kInt64);
-          const torch::Tensor prior_t = act_.fixed_termination_prior
-                                            ? algos::fixed_termination_prior_logp(batch.b, act_.termination_alpha)
-                                            : algos::pick(pass.prior_termination_logp(batch.z_prev), b_index);
-          termination_ratio =
-              ((prior_t - algos::pick(pass.termination_logp(batch.z_prev), b_index)) * batch.mask).reshape({s, n});
-        }
+        const algos::LogRatios ratios =
+            algos::gaussian_log_ratios(pass, batch.z_prev, batch.b, batch.z, batch.pre_tanh, batch.mask, act_);
+        const torch::Tensor action_ratio = ratios.action.reshape({s, n}), termination_ratio = ratios.termination.reshape({s, n});
         const torch::Tensor rewards = algos::regularised_reward(task_rewards(), action_ratio, termination_ratio,
                                                                 batch.mask.reshape({s, n}), beta_);
         const torch::Tensor values = pass.value(batch.z_prev).reshape({s, n});
