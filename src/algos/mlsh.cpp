@@ -2,6 +2,7 @@
 #include "algos/mlsh.h"
 
 #include <algorithm>
+#include <functional>
 #include <stdexcept>
 
 #include "models/categorical.h"
@@ -36,17 +37,19 @@ torch::Tensor at_positions(const torch::Tensor& x, const torch::Tensor& pos) {
   return x.gather(1, pos.unsqueeze(-1).expand({pos.size(0), pos.size(1), x.size(2)}));
 }
 
-// PPO over grouped rows for one pair of (policy, value) grouped networks.
-PpoStats grouped_ppo(models::GroupedMlp& policy, models::GroupedMlp& value, const GroupedRows& rows,
+using TermsFn = std::function<MlshPolicyImpl::ActionTerms(const torch::Tensor& x, const torch::Tensor& action)>;
+
+// PPO over grouped rows for one level: its policy's log-probabilities and entropies, its grouped value network.
+PpoStats grouped_ppo(const TermsFn& policy, models::GroupedMlp& value, const GroupedRows& rows,
                      const torch::Tensor& obs, const torch::Tensor& action, const torch::Tensor& old_logp,
                      const torch::Tensor& advantages, const torch::Tensor& returns, const PpoSettings& settings,
                      torch::optim::Optimizer& optimizer, const std::vector<torch::Tensor>& params, at::Generator& gen) {
   const torch::Tensor adv = settings.normalize_advantages ? normalize_per_group(advantages, rows.mask) : advantages;
   auto loss_fn = [&](const Minibatch& mb) {
     const torch::Tensor x = at_positions(obs, mb.position);
-    const Categorical pi = categorical(policy->forward(x));
+    const MlshPolicyImpl::ActionTerms pi = policy(x, at_positions(action, mb.position));
     PpoSamples s;
-    s.new_logp = pi.logp.gather(2, at_positions(action, mb.position).unsqueeze(-1)).squeeze(-1);
+    s.new_logp = pi.logp;
     s.old_logp = at_positions(old_logp, mb.position);
     s.advantages = at_positions(adv, mb.position);
     s.values = value->forward(x).squeeze(-1);
@@ -68,11 +71,15 @@ std::vector<torch::Tensor> parameters_of(std::initializer_list<models::GroupedMl
 }  // namespace
 
 MlshPolicyImpl::MlshPolicyImpl(const MlshNetConfig& c, at::Generator& gen) : config_(c) {
-  if (c.obs_dim < 1 || c.num_actions < 1 || c.num_subpolicies < 1 || c.num_tasks < 1)
-    throw std::invalid_argument("mlsh: obs_dim, num_actions, num_subpolicies and num_tasks must be positive");
+  if (c.obs_dim < 1 || (c.num_actions < 1) == (c.action_dim < 1) || c.num_subpolicies < 1 || c.num_tasks < 1)
+    throw std::invalid_argument("mlsh: obs_dim, num_subpolicies, num_tasks and one of num_actions and action_dim must be "
+                                "positive");
   const models::Activation tanh = models::Activation::Tanh;
+  const int out = c.continuous() ? c.action_dim : c.num_actions;
   subpolicy_ = register_module(
-      "subpolicy", models::GroupedMlp(c.num_subpolicies, c.obs_dim, c.hidden, c.layers, c.num_actions, tanh, kPolicyGain, gen));
+      "subpolicy", models::GroupedMlp(c.num_subpolicies, c.obs_dim, c.hidden, c.layers, out, tanh, kPolicyGain, gen));
+  if (c.continuous())
+    subpolicy_log_std_ = register_parameter("subpolicy_log_std", torch::zeros({c.num_subpolicies, c.action_dim}));
   subpolicy_value_ = register_module(
       "subpolicy_value", models::GroupedMlp(c.num_subpolicies, c.obs_dim, c.hidden, c.layers, 1, tanh, kValueGain, gen));
   build_masters(c.num_tasks, gen);
@@ -120,13 +127,29 @@ torch::Tensor MlshPolicyImpl::subpolicy_logp(const torch::Tensor& obs, const tor
   return torch::log_softmax(pick_group(subpolicy_->forward_all(obs), z), -1);
 }
 
+models::SquashedGaussian MlshPolicyImpl::subpolicy_gaussian(const torch::Tensor& obs, const torch::Tensor& z) {
+  return {pick_group(subpolicy_->forward_all(obs), z), subpolicy_log_std_.index_select(0, z)};
+}
+
+MlshPolicyImpl::ActionTerms MlshPolicyImpl::subpolicy_terms(const torch::Tensor& x, const torch::Tensor& action) {
+  const torch::Tensor y = subpolicy_->forward(x);
+  if (config_.continuous()) {
+    const models::SquashedGaussian d{y, subpolicy_log_std_.unsqueeze(1)};  // [m, 1, A] against [m, C, A]
+    return {models::squashed_log_prob(d, action), models::gaussian_entropy(d)};
+  }
+  const Categorical pi = categorical(y);
+  return {pi.logp.gather(2, action.unsqueeze(-1)).squeeze(-1), pi.entropy};
+}
+
 torch::Tensor MlshPolicyImpl::subpolicy_value(const torch::Tensor& obs, const torch::Tensor& z) {
   return pick_group(subpolicy_value_->forward_all(obs), z).squeeze(1);
 }
 
 std::vector<torch::Tensor> MlshPolicyImpl::master_parameters() { return parameters_of({&master_, &master_value_}); }
 std::vector<torch::Tensor> MlshPolicyImpl::subpolicy_parameters() {
-  return parameters_of({&subpolicy_, &subpolicy_value_});
+  std::vector<torch::Tensor> out = parameters_of({&subpolicy_, &subpolicy_value_});
+  if (subpolicy_log_std_.defined()) out.push_back(subpolicy_log_std_);
+  return out;
 }
 
 MlshSchedule::Step MlshSchedule::at(int64_t rollout, bool transfer) const {
@@ -162,11 +185,11 @@ torch::Tensor choose_subpolicies(const torch::Tensor& master_logp, double epsilo
   return torch::where(torch::rand({n}, gen) < epsilon, random, sampled);
 }
 
-void MlshRollout::allocate(int64_t steps, int64_t envs, int64_t obs_dim) {
+void MlshRollout::allocate(int64_t steps, int64_t envs, int64_t obs_dim, int64_t action_dim) {
   obs = torch::zeros({steps, envs, obs_dim});
   final_obs = torch::zeros({steps, envs, obs_dim});
   z = torch::zeros({steps, envs}, torch::kInt64);
-  a = torch::zeros({steps, envs}, torch::kInt64);
+  a = action_dim > 0 ? torch::zeros({steps, envs, action_dim}) : torch::zeros({steps, envs}, torch::kInt64);
   for (torch::Tensor* t : {&decision, &reward, &terminated, &truncated}) *t = torch::zeros({steps, envs});
   next_obs = torch::zeros({envs, obs_dim});
 }
@@ -236,10 +259,8 @@ void subpolicy_targets(MlshPolicyImpl& policy, const MlshRollout& ro, const Mlsh
     t.sub_rows = group_rows(r.z.data_ptr<int64_t>(), r.rows, r.m);
   }
   t.sub_obs = t.sub_rows.gather(r.obs);
-  t.sub_action = t.sub_rows.gather(ro.a.reshape({r.rows}));
-  t.sub_old_logp = torch::log_softmax(policy.subpolicy_->forward(t.sub_obs), -1)
-                       .gather(2, t.sub_action.unsqueeze(-1))
-                       .squeeze(-1);
+  t.sub_action = t.sub_rows.gather(ro.a.flatten(0, 1));
+  t.sub_old_logp = policy.subpolicy_terms(t.sub_obs, t.sub_action).logp;
   torch::Tensor sub_values = torch::zeros({r.rows});
   t.sub_rows.scatter_into(sub_values, policy.subpolicy_value_->forward(t.sub_obs).squeeze(-1));
   sub_values = sub_values.view({r.steps, r.n});
@@ -323,14 +344,21 @@ MlshTargets mlsh_targets(MlshPolicyImpl& policy, const MlshRollout& ro, const Ml
 
 PpoStats update_masters(MlshPolicyImpl& policy, const MlshTargets& t, const PpoSettings& settings,
                         torch::optim::Optimizer& optimizer, at::Generator& gen) {
-  return grouped_ppo(policy.master_, policy.master_value_, t.master_rows, t.master_obs, t.master_choice,
+  const TermsFn master = [&policy](const torch::Tensor& x, const torch::Tensor& choice) {
+    const Categorical pi = categorical(policy.master_->forward(x));
+    return MlshPolicyImpl::ActionTerms{pi.logp.gather(2, choice.unsqueeze(-1)).squeeze(-1), pi.entropy};
+  };
+  return grouped_ppo(master, policy.master_value_, t.master_rows, t.master_obs, t.master_choice,
                      t.master_old_logp, t.master_advantages, t.master_returns, settings, optimizer,
                      policy.master_parameters(), gen);
 }
 
 PpoStats update_subpolicies(MlshPolicyImpl& policy, const MlshTargets& t, const PpoSettings& settings,
                             torch::optim::Optimizer& optimizer, at::Generator& gen) {
-  return grouped_ppo(policy.subpolicy_, policy.subpolicy_value_, t.sub_rows, t.sub_obs, t.sub_action, t.sub_old_logp,
+  const TermsFn sub = [&policy](const torch::Tensor& x, const torch::Tensor& action) {
+    return policy.subpolicy_terms(x, action);
+  };
+  return grouped_ppo(sub, policy.subpolicy_value_, t.sub_rows, t.sub_obs, t.sub_action, t.sub_old_logp,
                      t.sub_advantages, t.sub_returns, settings, optimizer, policy.subpolicy_parameters(), gen);
 }
 

@@ -9,6 +9,11 @@
 // environment rewards, discounted by gamma per decision. Each sub-policy treats the master as part of the
 // environment: a step's advantage is GAE over environment steps with the value V_{z_t}(s_t) of the sub-policy
 // active at that step (ours: MLSH's paper leaves the sub-policies' critics unspecified).
+//
+// With continuous actions (a MuJoCo family) each sub-policy is a tanh-squashed diagonal Gaussian
+// (models/gaussian.h): its network gives the mean, a learned log-std vector per sub-policy (zeros at the start, as
+// the reference's MlpPolicy) the spread; rollouts keep the pre-tanh draw, and PPO uses the squashed log-density
+// and the Gaussian's entropy.
 #pragma once
 
 #include <torch/torch.h>
@@ -17,16 +22,19 @@
 #include <vector>
 
 #include "algos/ppo.h"
+#include "models/gaussian.h"
 #include "models/mlp.h"
 
 namespace msol::algos {
 
 struct MlshNetConfig {
   int obs_dim = 0;
-  int num_actions = 0;
+  int num_actions = 0;  // discrete actions; 0 with continuous ones
   int num_subpolicies = 2;
   int num_tasks = 1;
   int hidden = 32, layers = 2;  // 2x32 tanh for every network
+  int action_dim = 0;           // continuous: floats per action; 0 with discrete ones
+  bool continuous() const { return action_dim > 0; }
 };
 
 // Masters (one policy and one value network per task) and sub-policies (one policy and one value network
@@ -45,14 +53,23 @@ class MlshPolicyImpl : public torch::nn::Module {
 
   torch::Tensor master_logp(const torch::Tensor& obs);                            // [N, m]
   torch::Tensor master_value(const torch::Tensor& obs);                           // [N]
-  torch::Tensor subpolicy_logp(const torch::Tensor& obs, const torch::Tensor& z);  // [N, A]
+  torch::Tensor subpolicy_logp(const torch::Tensor& obs, const torch::Tensor& z);  // [N, A]; discrete actions
+  models::SquashedGaussian subpolicy_gaussian(const torch::Tensor& obs, const torch::Tensor& z);  // [N, A]; continuous
   torch::Tensor subpolicy_value(const torch::Tensor& obs, const torch::Tensor& z); // [N]
+
+  // Rows grouped by sub-policy, x [m, C, D], with their actions (int64 [m, C], or the pre-tanh draws [m, C, A]
+  // with continuous actions): each row's log-probability and entropy under its own sub-policy, [m, C] each.
+  struct ActionTerms {
+    torch::Tensor logp, entropy;
+  };
+  ActionTerms subpolicy_terms(const torch::Tensor& x, const torch::Tensor& action);
 
   std::vector<torch::Tensor> master_parameters();
   std::vector<torch::Tensor> subpolicy_parameters();
 
   models::GroupedMlp master_{nullptr}, master_value_{nullptr};       // groups = tasks
   models::GroupedMlp subpolicy_{nullptr}, subpolicy_value_{nullptr}; // groups = sub-policies
+  torch::Tensor subpolicy_log_std_;  // [m, A]: continuous actions only (undefined otherwise)
 
  private:
   void build_masters(int num_tasks, at::Generator& gen);
@@ -87,11 +104,12 @@ torch::Tensor choose_subpolicies(const torch::Tensor& master_logp, double epsilo
 struct MlshRollout {
   torch::Tensor obs;        // float [S, N, D]: the observation acted on
   torch::Tensor final_obs;  // float [S, N, D]: the last observation of an episode truncated at this step
-  torch::Tensor z, a;       // int64 [S, N]: active sub-policy and action
+  torch::Tensor z;          // int64 [S, N]: active sub-policy
+  torch::Tensor a;          // int64 [S, N]: the action; continuous: float [S, N, A], the pre-tanh draw
   torch::Tensor decision;   // float [S, N]: 1 where the master chose z at this step
   torch::Tensor reward, terminated, truncated;  // float [S, N]
   torch::Tensor next_obs;   // float [N, D]: observation after the last step
-  void allocate(int64_t steps, int64_t envs, int64_t obs_dim);
+  void allocate(int64_t steps, int64_t envs, int64_t obs_dim, int64_t action_dim = 0);  // action_dim > 0: continuous
 };
 
 // The master's semi-MDP transitions of a rollout, [K, N] (K the most decisions of any env), padded with
@@ -117,7 +135,7 @@ struct MlshTargets {
   GroupedRows master_rows;  // decision rows by task
   torch::Tensor master_obs, master_choice, master_old_logp, master_advantages, master_returns;  // [T, C, ...]
   GroupedRows sub_rows;     // every row, by active sub-policy
-  torch::Tensor sub_obs, sub_action, sub_old_logp, sub_advantages, sub_returns;  // [m, C, ...]
+  torch::Tensor sub_obs, sub_action, sub_old_logp, sub_advantages, sub_returns;  // [m, C, ...]; sub_action as a
   // Per-step values for logs and tests, [S, N].
   torch::Tensor sub_step_advantages, sub_step_returns;
 };

@@ -12,28 +12,27 @@
 
 #include "algos/mlsh.h"
 #include "envs/moving_bandits.h"
+#include "envs/task_family.h"
 #include "envs/vec_env.h"
+#include "models/gaussian.h"
 #include "models/hierarchical_policy.h"
 
 namespace msol::train {
 
-std::vector<OptionGoal> moving_bandits_option_goals(const OptionActor& act, int options, int episodes, int steps,
-                                                    bool plus_action, uint64_t seed, uint64_t stream) {
+namespace {
+
+// Each option alone on `episodes` envs of make_env for `steps` steps (step: one greedy step of the option on
+// every env); the same episodes (goal draws) for every option, since the stream does not depend on it.
+std::vector<OptionGoal> option_goals(const std::function<std::unique_ptr<envs::Env>()>& make_env, double radius_squared,
+                                     int options, int episodes, int steps, uint64_t seed, uint64_t stream,
+                                     const std::function<void(envs::VecEnv&, int)>& step) {
   std::vector<OptionGoal> out;
   for (int option = 0; option < options; ++option) {
-    // A time limit past the horizon, so that the engine does not reset the episode we measure.
     std::vector<std::unique_ptr<envs::Env>> list;
-    for (int e = 0; e < episodes; ++e)
-      list.push_back(std::make_unique<envs::MovingBanditsEnv>(envs::MovingBanditsConfig{0, plus_action, steps + 1}));
-    // The same episodes (goal draws) for every option: the stream does not depend on the option.
+    for (int e = 0; e < episodes; ++e) list.push_back(make_env());
     envs::VecEnv env(std::move(list), episodes, seed, stream);
     env.reset();
-    const int dim = env.spec().obs_dim;
-    std::vector<int64_t> actions(size_t(episodes), 0);
-    for (int t = 0; t < steps; ++t) {
-      act(env.obs(), episodes, dim, option, actions.data());
-      env.step(actions.data());
-    }
+    for (int t = 0; t < steps; ++t) step(env, option);
     int nearest0 = 0, within0 = 0, within1 = 0;
     for (int e = 0; e < episodes; ++e) {
       double x = 0, y = 0, g0x = 0, g0y = 0, g1x = 0, g1y = 0;
@@ -48,8 +47,8 @@ std::vector<OptionGoal> moving_bandits_option_goals(const OptionActor& act, int 
       const double d0 = (x - g0x) * (x - g0x) + (y - g0y) * (y - g0y);
       const double d1 = (x - g1x) * (x - g1x) + (y - g1y) * (y - g1y);
       nearest0 += d0 <= d1;
-      within0 += d0 < envs::MovingBanditsEnv::kRadiusSquared;
-      within1 += d1 < envs::MovingBanditsEnv::kRadiusSquared;
+      within0 += d0 < radius_squared;
+      within1 += d1 < radius_squared;
     }
     OptionGoal g;
     g.option = option;
@@ -61,6 +60,40 @@ std::vector<OptionGoal> moving_bandits_option_goals(const OptionActor& act, int 
     out.push_back(g);
   }
   return out;
+}
+
+}  // namespace
+
+std::vector<OptionGoal> moving_bandits_option_goals(const OptionActor& act, int options, int episodes, int steps,
+                                                    bool plus_action, uint64_t seed, uint64_t stream) {
+  // A time limit past the horizon, so that the engine does not reset the episode we measure.
+  const auto make_env = [&] {
+    return std::make_unique<envs::MovingBanditsEnv>(envs::MovingBanditsConfig{0, plus_action, steps + 1});
+  };
+  std::vector<int64_t> actions(size_t(episodes), 0);
+  return option_goals(make_env, envs::MovingBanditsEnv::kRadiusSquared, options, episodes, steps, seed, stream,
+                      [&](envs::VecEnv& env, int option) {
+                        act(env.obs(), episodes, env.spec().obs_dim, option, actions.data());
+                        env.step(actions.data());
+                      });
+}
+
+std::vector<OptionGoal> point_bandits_option_goals(const ContinuousOptionActor& act, int options, int episodes,
+                                                   int steps, uint64_t seed, uint64_t stream) {
+  envs::FamilySettings settings;
+  settings.time_limit = steps + 1;  // past the horizon, as above
+  const std::unique_ptr<envs::TaskFamily> family = envs::make_family("point-bandits", settings);
+  const double radius = family->goal_radius();
+  std::vector<float> actions(size_t(episodes) * size_t(family->spec().action_dim), 0.0f);
+  std::vector<float> obs;
+  return option_goals([&] { return family->make_env(0, envs::Phase::Train); }, radius * radius, options, episodes,
+                      steps, seed, stream, [&](envs::VecEnv& env, int option) {
+                        const int dim = env.spec().obs_dim;
+                        obs.resize(size_t(episodes) * size_t(dim));
+                        env.write_dense_obs(obs.data());
+                        act(obs.data(), episodes, dim, option, actions.data());
+                        env.step(actions.data());
+                      });
 }
 
 nlohmann::json option_goals_json(const std::vector<OptionGoal>& goals) {
@@ -86,6 +119,16 @@ OptionActor mlsh_subpolicy_actor(algos::MlshPolicyImpl& policy) {
     torch::NoGradGuard g;
     const torch::Tensor z = torch::full({rows}, option, torch::kInt64);
     write_actions(policy.subpolicy_logp(obs_tensor(obs, rows, dim), z).argmax(-1), actions);
+  };
+}
+
+ContinuousOptionActor mlsh_continuous_subpolicy_actor(algos::MlshPolicyImpl& policy, const models::ActionBounds& bounds) {
+  return [&policy, &bounds](const float* obs, int64_t rows, int dim, int option, float* actions) {
+    torch::NoGradGuard g;
+    const torch::Tensor z = torch::full({rows}, option, torch::kInt64);
+    const torch::Tensor a =
+        bounds.to_bounds(models::mode_squashed(policy.subpolicy_gaussian(obs_tensor(obs, rows, dim), z))).contiguous();
+    std::memcpy(actions, a.data_ptr<float>(), size_t(a.numel()) * sizeof(float));
   };
 }
 

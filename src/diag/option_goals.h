@@ -1,7 +1,7 @@
-// Which goal each option reaches on Moving Bandits: every option runs alone (greedy actions, no master, no
-// termination) for a number of steps on fresh episodes, and we record which of the two goals the agent ends
-// nearest to and whether it ends within the reward radius. Collapsed options (paper section 4.5) show up as
-// all options ending at the same goal.
+// Which goal each option reaches on Moving Bandits and on point-bandits: every option runs alone (greedy actions,
+// no master, no termination) for a number of steps on fresh episodes, and we record which of the two goals the
+// agent ends nearest to and whether it ends within the reward radius. Collapsed options (paper section 4.5) show
+// up as all options ending at the same goal.
 #pragma once
 
 #include <cstdint>
@@ -15,6 +15,7 @@ class MlshPolicyImpl;
 }
 namespace msol::models {
 class HierarchicalPolicyImpl;
+class ActionBounds;
 }
 
 namespace msol::train {
@@ -29,9 +30,16 @@ struct OptionGoal {
 // Greedy actions of option `option` for `rows` dense observations of obs_dim floats each.
 using OptionActor = std::function<void(const float* obs, int64_t rows, int obs_dim, int option, int64_t* actions)>;
 
+// The same with continuous actions: action_dim floats per row, within the family's bounds.
+using ContinuousOptionActor =
+    std::function<void(const float* obs, int64_t rows, int obs_dim, int option, float* actions)>;
+
 // Runs `episodes` fresh episodes per option, `steps` steps each, seeded from (seed, stream).
 std::vector<OptionGoal> moving_bandits_option_goals(const OptionActor& act, int options, int episodes, int steps,
                                                     bool plus_action, uint64_t seed, uint64_t stream);
+// The same on point-bandits (the MuJoCo point mass; its goal radius).
+std::vector<OptionGoal> point_bandits_option_goals(const ContinuousOptionActor& act, int options, int episodes,
+                                                   int steps, uint64_t seed, uint64_t stream);
 nlohmann::json option_goals_json(const std::vector<OptionGoal>& goals);
 
 // Moving Bandits' outcome measure : an option is dead when it
@@ -48,6 +56,8 @@ nlohmann::json option_goal_verdict_json(const OptionGoalVerdict& verdict);
 
 // MLSH: sub-policy k alone. MSOL: the option prior p^L(a|s, z=k) alone.
 OptionActor mlsh_subpolicy_actor(algos::MlshPolicyImpl& policy);
+// MLSH with continuous actions: sub-policy k's tanh(mean), mapped onto the bounds.
+ContinuousOptionActor mlsh_continuous_subpolicy_actor(algos::MlshPolicyImpl& policy, const models::ActionBounds& bounds);
 OptionActor msol_prior_actor(models::HierarchicalPolicyImpl& policy);
 
 }  // namespace msol::train

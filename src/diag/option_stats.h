@@ -75,6 +75,11 @@ struct OptionDistances {
 };
 // probs: [rows, options, actions] row-major probabilities.
 OptionDistances option_distances(const float* probs, int64_t rows, int options, int actions);
+// The same for options with diagonal Gaussian actions (tanh-squashed or not: a bijection leaves the total variation
+// unchanged), mean and log_std [rows, options, dim] row-major. The total variation of two Gaussians has no closed
+// form; each pair's distance is its upper bound from the Bhattacharyya coefficient, sqrt(1 - BC^2), so that the
+// collapse alarm (distance < threshold) never fires for options that differ by more than the threshold.
+OptionDistances gaussian_option_distances(const float* mean, const float* log_std, int64_t rows, int options, int dim);
 
 // The default of log.collapse_threshold: options whose actions differ in less than 10% of the probability mass
 // on average over the visited states act alike. Options at initialisation (near-uniform priors) are below it.

@@ -49,4 +49,11 @@ at::Tensor gaussian_kl(const SquashedGaussian& p, const SquashedGaussian& q) {
   return (q.log_std - p.log_std + 0.5 * (var_ratio + mean_term) - 0.5).sum(-1);
 }
 
+ActionBounds::ActionBounds(const std::vector<float>& low, const std::vector<float>& high)
+    : low_(torch::tensor(low)), half_width_(0.5 * (torch::tensor(high) - torch::tensor(low))) {}
+
+at::Tensor ActionBounds::to_bounds(const at::Tensor& squashed) const {
+  return torch::min(torch::max(low_ + (squashed + 1.0) * half_width_, low_), low_ + 2.0 * half_width_);
+}
+
 }  // namespace msol::models

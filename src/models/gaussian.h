@@ -6,6 +6,8 @@
 #include <ATen/core/Generator.h>
 #include <ATen/core/Tensor.h>
 
+#include <vector>
+
 namespace msol::models {
 
 // A batch of diagonal Gaussians over [..., D]: log_std broadcasts against mean (one learned vector per option).
@@ -38,5 +40,16 @@ at::Tensor gaussian_entropy(const SquashedGaussian& d);
 // KL(p || q) summed over D, exact also for the squashed distributions:
 // sum_d log(s_q / s_p) + (s_p^2 + (m_p - m_q)^2) / (2 s_q^2) - 1/2.
 at::Tensor gaussian_kl(const SquashedGaussian& p, const SquashedGaussian& q);
+
+// A family's action bounds: squashed actions in (-1, 1) mapped affinely onto [low, high] per component, clamped so
+// that rounding cannot step outside them.
+class ActionBounds {
+ public:
+  ActionBounds(const std::vector<float>& low, const std::vector<float>& high);
+  at::Tensor to_bounds(const at::Tensor& squashed) const;  // [..., D]
+
+ private:
+  at::Tensor low_, half_width_;
+};
 
 }  // namespace msol::models

@@ -24,8 +24,8 @@ class GaussianFlatPolicy : public RolloutPolicy {
  public:
   GaussianFlatPolicy(const RunConfig& rc, const PolicyShape& shape, at::Generator& init)
       : rc_(rc), init_(init.clone()),
-        ppo_gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(rc.seed, 4231))), low_(torch::tensor(shape.action_low)),
-        half_width_(0.5 * (torch::tensor(shape.action_high) - torch::tensor(shape.action_low))),
+        ppo_gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(rc.seed, 4231))),
+        bounds_(shape.action_low, shape.action_high),
         net_(std::make_shared<models::GaussianActorCritic>(
             models::GaussianActorCriticShape{shape.obs_dim, shape.action_dim, shape.train_tasks, rc.model.hidden,
                                              rc.model.hidden2},
@@ -45,8 +45,7 @@ class GaussianFlatPolicy : public RolloutPolicy {
       pre_tanh_.push_back(s.pre_tanh);
       squashed = s.action;
     }
-    // From (-1, 1) to the bounds; clamped so that rounding cannot step outside them.
-    return torch::min(torch::max(low_ + (squashed + 1.0) * half_width_, low_), low_ + 2.0 * half_width_);
+    return bounds_.to_bounds(squashed);
   }
 
   std::vector<std::string> update_columns() const override { return {"value_loss", "policy_loss", "entropy"}; }
@@ -163,7 +162,7 @@ class GaussianFlatPolicy : public RolloutPolicy {
   const RunConfig& rc_;
   at::Generator init_;     // the heads of a transfer are drawn from it
   at::Generator ppo_gen_;  // PPO's minibatch shuffles; saved in checkpoints
-  torch::Tensor low_, half_width_;
+  models::ActionBounds bounds_;
   std::shared_ptr<models::GaussianActorCritic> net_;
   std::unique_ptr<torch::optim::Optimizer> optimizer_;
   double entropy_coef_ = 0.0;

@@ -61,8 +61,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
   GaussianMsolPolicy(const RunConfig& rc, const PolicyShape& shape, at::Generator& init, bool hierarchical)
       : rc_(rc), init_(init.clone()),
         ppo_gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(rc.seed, 4229))),
-        low_(torch::tensor(shape.action_low)),
-        half_width_(0.5 * (torch::tensor(shape.action_high) - torch::tensor(shape.action_low))),
+        bounds_(shape.action_low, shape.action_high),
         net_(std::make_shared<models::GaussianOptionPolicy>(option_shape(rc, shape, hierarchical), init_)) {
     act_.hierarchical = hierarchical;
     act_.termination_alpha = rc.optim.termination_alpha;
@@ -92,8 +91,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
     } else {
       steps_.push_back({z_prev, d.z, d.b, d.b_tilde, d.mask, d.pre_tanh, d.action_log_ratio, d.termination_log_ratio});
     }
-    // From (-1, 1) to the bounds; clamped so that rounding cannot step outside them.
-    return torch::min(torch::max(low_ + (d.action + 1.0) * half_width_, low_), low_ + 2.0 * half_width_);
+    return bounds_.to_bounds(d.action);
   }
 
   void evaluation_flags(float* decision, float* ended, int n) const override {
@@ -316,7 +314,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
   const RunConfig& rc_;
   at::Generator init_;     // fresh heads (transfer, task resets) are drawn from it; saved in checkpoints
   at::Generator ppo_gen_;  // PPO's minibatch shuffles; saved in checkpoints
-  torch::Tensor low_, half_width_;
+  models::ActionBounds bounds_;
   std::shared_ptr<models::GaussianOptionPolicy> net_;
   std::unique_ptr<torch::optim::Optimizer> optimizer_;
   algos::ActOptions act_;

@@ -28,7 +28,8 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kAdamEps = 1e-5;  // as the baselines' MPI Adam that MLSH used
 
 nlohmann::json structure_json(const algos::MlshNetConfig& c) {
-  return {{"obs_dim", c.obs_dim}, {"num_actions", c.num_actions}, {"num_subpolicies", c.num_subpolicies},
+  return {{"obs_dim", c.obs_dim}, {"num_actions", c.num_actions}, {"action_dim", c.action_dim},
+          {"num_subpolicies", c.num_subpolicies},
           {"num_tasks", c.num_tasks}, {"hidden", c.hidden}, {"layers", c.layers}};
 }
 
@@ -36,6 +37,7 @@ algos::MlshNetConfig structure_from_json(const nlohmann::json& j) {
   algos::MlshNetConfig c;
   c.obs_dim = j.at("obs_dim");
   c.num_actions = j.at("num_actions");
+  c.action_dim = j.value("action_dim", 0);  // checkpoints before continuous actions had none
   c.num_subpolicies = j.at("num_subpolicies");
   c.num_tasks = j.at("num_tasks");
   c.hidden = j.at("hidden");
@@ -43,13 +45,30 @@ algos::MlshNetConfig structure_from_json(const nlohmann::json& j) {
   return c;
 }
 
-// The greedy MLSH policy: the master chooses at episode starts and every `duration` steps.
+// The greedy MLSH policy: the master chooses at episode starts and every `duration` steps; the active
+// sub-policy's most likely action (with continuous actions tanh of its mean, mapped onto the bounds).
 class MlshEvalActor : public EvalActor {
  public:
   MlshEvalActor(algos::MlshPolicyImpl& policy, int duration)
       : policy_(policy), duration_(duration), unused_(at::make_generator<at::CPUGeneratorImpl>(0)) {}
   void act(const envs::VecEnv& env, int64_t* actions, float* decision, float* ended) override {
     torch::NoGradGuard no_grad;
+    choose(env, decision, ended);
+    const torch::Tensor a = policy_.subpolicy_logp(obs_, z_).argmax(-1).contiguous();
+    std::memcpy(actions, a.data_ptr<int64_t>(), size_t(env.num_envs()) * sizeof(int64_t));
+  }
+  void act_continuous(const envs::VecEnv& env, float* actions, float* decision, float* ended) override {
+    torch::NoGradGuard no_grad;
+    choose(env, decision, ended);
+    if (!bounds_) bounds_.emplace(env.spec().action_low, env.spec().action_high);
+    const torch::Tensor a =
+        bounds_->to_bounds(models::mode_squashed(policy_.subpolicy_gaussian(obs_, z_))).contiguous();
+    std::memcpy(actions, a.data_ptr<float>(), size_t(a.numel()) * sizeof(float));
+  }
+
+ private:
+  // The master's greedy choice where it chooses; obs_ and z_ then hold this step's observation and sub-policy.
+  void choose(const envs::VecEnv& env, float* decision, float* ended) {
     const int n = env.num_envs(), dim = env.spec().obs_dim;
     if (!obs_.defined()) {
       obs_ = torch::zeros({n, dim});
@@ -70,16 +89,14 @@ class MlshEvalActor : public EvalActor {
       ended[i] = decide ? 1.0f : 0.0f;
       --left_[size_t(i)];
     }
-    const torch::Tensor a = policy_.subpolicy_logp(obs_, z_).argmax(-1).contiguous();
-    std::memcpy(actions, a.data_ptr<int64_t>(), size_t(n) * sizeof(int64_t));
   }
 
- private:
   algos::MlshPolicyImpl& policy_;
   int duration_;
   at::Generator unused_;
   torch::Tensor obs_, z_;
   std::vector<int> left_;
+  std::optional<models::ActionBounds> bounds_;
 };
 
 }  // namespace
@@ -133,7 +150,7 @@ const MlshBinding& mlsh_binding() {
     b.add("mlsh.entropy", MlshField<double>([](MlshSettings& s) -> double& { return s.master_ppo.entropy_coef; }),
           "mlsh: PPO entropy bonus", 0.0, 1e3);
     b.add("mlsh.goal_episodes", &MlshSettings::diagnostic_episodes,
-          "mlsh on moving-bandits: episodes per sub-policy of the option-goal diagnostic in summary.json", 1, 100000);
+          "mlsh on moving-bandits and point-bandits: episodes per sub-policy of the option-goal diagnostic in summary.json", 1, 100000);
     b.then([](MlshSettings& s) {  // one key per PPO setting for both levels
       s.subpolicy_ppo.clip = s.master_ppo.clip;
       s.subpolicy_ppo.epochs = s.master_ppo.epochs;
@@ -161,7 +178,8 @@ MlshLearner::MlshLearner(algos::MlshPolicy policy, const envs::TaskFamily& famil
   if (policy_->config().num_tasks != env_.num_tasks())
     throw std::logic_error("mlsh learner: the policy's masters do not match the engine's tasks");
   const int n = env_.num_envs();
-  rollout_.allocate(settings_.rollout_steps, n, env_.spec().obs_dim);
+  rollout_.allocate(settings_.rollout_steps, n, env_.spec().obs_dim, env_.spec().action_dim);
+  if (env_.continuous()) bounds_.emplace(env_.spec().action_low, env_.spec().action_high);
   z_cur_ = torch::zeros({n}, torch::kInt64);
   steps_left_ = torch::zeros({n}, torch::kInt64);
   master_entropy_ = torch::zeros({int64_t(settings_.rollout_steps) * n});
@@ -207,7 +225,6 @@ void MlshLearner::collect() {
   float* terminated = rollout_.terminated.data_ptr<float>();
   float* truncated = rollout_.truncated.data_ptr<float>();
   int64_t* z_store = rollout_.z.data_ptr<int64_t>();
-  int64_t* a_store = rollout_.a.data_ptr<int64_t>();
   int64_t* z = z_cur_.data_ptr<int64_t>();
   int64_t* left = steps_left_.data_ptr<int64_t>();
   for (int64_t t = 0; t < steps; ++t) {
@@ -237,10 +254,17 @@ void MlshLearner::collect() {
       --left[i];
       z_store[row0 + i] = z[i];
     }
-    const torch::Tensor a =
-        models::sample_categorical(policy_->subpolicy_logp(obs_t, z_cur_), gen_).contiguous();
-    std::memcpy(a_store + row0, a.data_ptr<int64_t>(), size_t(n) * sizeof(int64_t));
-    {
+    if (bounds_) {
+      const models::GaussianSample a = models::sample_squashed(policy_->subpolicy_gaussian(obs_t, z_cur_), gen_);
+      rollout_.a[t].copy_(a.pre_tanh);
+      const torch::Tensor action = bounds_->to_bounds(a.action).contiguous();
+      const algos::StageScope env_stage(algos::Stage::Env);
+      env_.step(action.data_ptr<float>());
+    } else {
+      int64_t* a_store = rollout_.a.data_ptr<int64_t>();
+      const torch::Tensor a =
+          models::sample_categorical(policy_->subpolicy_logp(obs_t, z_cur_), gen_).contiguous();
+      std::memcpy(a_store + row0, a.data_ptr<int64_t>(), size_t(n) * sizeof(int64_t));
       const algos::StageScope env_stage(algos::Stage::Env);
       env_.step(a_store + row0);
     }
@@ -386,6 +410,17 @@ OptionDistances subpolicy_distances(algos::MlshPolicyImpl& policy, const algos::
   torch::NoGradGuard no_grad;
   const int m = policy.config().num_subpolicies;
   const torch::Tensor obs = rollout.obs.flatten(0, 1);
+  if (policy.config().continuous()) {
+    std::vector<torch::Tensor> means, log_stds;
+    for (int k = 0; k < m; ++k) {
+      const models::SquashedGaussian g = policy.subpolicy_gaussian(obs, torch::full({obs.size(0)}, k, torch::kInt64));
+      means.push_back(g.mean);
+      log_stds.push_back(g.log_std);
+    }
+    const torch::Tensor mean = torch::stack(means, 1).contiguous(), log_std = torch::stack(log_stds, 1).contiguous();
+    return gaussian_option_distances(mean.data_ptr<float>(), log_std.data_ptr<float>(), mean.size(0), m,
+                                     int(mean.size(2)));
+  }
   std::vector<torch::Tensor> probs;
   for (int k = 0; k < m; ++k)
     probs.push_back(policy.subpolicy_logp(obs, torch::full({obs.size(0)}, k, torch::kInt64)).exp());
@@ -473,7 +508,8 @@ class MlshMethod : public Method {
   void init(Start how, const Checkpoint* c, const std::string& label) override {
     const envs::EnvSpec& es = family_.spec();
     const int train_tasks = int(family_.tasks(envs::Phase::Train).size());
-    const algos::MlshNetConfig net{es.obs_dim, es.num_actions, ms_.subpolicies, train_tasks, ms_.hidden, ms_.layers};
+    const algos::MlshNetConfig net{es.obs_dim, es.num_actions, ms_.subpolicies, train_tasks,
+                                   ms_.hidden, ms_.layers,     es.action_dim};
     if (how == Start::Fresh) {
       policy_ = algos::MlshPolicy(net, gen_);
       return;
@@ -484,11 +520,12 @@ class MlshMethod : public Method {
     } catch (const std::exception& e) {
       throw std::runtime_error(fmt::format("{}: checkpoint '{}' is not an MLSH checkpoint: {}", label, c->path(), e.what()));
     }
-    if (saved.obs_dim != net.obs_dim || saved.num_actions != net.num_actions ||
+    if (saved.obs_dim != net.obs_dim || saved.num_actions != net.num_actions || saved.action_dim != net.action_dim ||
         saved.num_subpolicies != net.num_subpolicies || saved.hidden != net.hidden || saved.layers != net.layers)
-      throw std::runtime_error(fmt::format("{}: the checkpoint's networks (obs_dim {}, actions {}, sub-policies {}, "
-                                           "{}x{}) do not fit this config", label, saved.obs_dim, saved.num_actions,
-                                           saved.num_subpolicies, saved.layers, saved.hidden));
+      throw std::runtime_error(fmt::format("{}: the checkpoint's networks (obs_dim {}, actions {}, action_dim {}, "
+                                           "sub-policies {}, {}x{}) do not fit this config", label, saved.obs_dim,
+                                           saved.num_actions, saved.action_dim, saved.num_subpolicies, saved.layers,
+                                           saved.hidden));
     policy_ = algos::MlshPolicy(saved, gen_);
     c->load_model(*policy_);
     if (how == Start::Resume) c->load_rng(gen_);  // the run's one RNG continues; --from keeps this run's
@@ -516,12 +553,19 @@ class MlshMethod : public Method {
       extra["train_ends_at_iteration_position"] = summary.train->updates % per_iteration;
     }
     // Sub-policies never change at transfer, so the goals after the run are those after option learning.
-    if (rc_.env.family == "moving-bandits") {
-      const std::vector<OptionGoal> goals = moving_bandits_option_goals(
-          mlsh_subpolicy_actor(*policy_), ms_.subpolicies, ms_.diagnostic_episodes, rc_.env.family_settings.time_limit,
-          rc_.env.family_settings.plus_action, rc_.seed, 200);
-      extra["subpolicy_goals"] = option_goals_json(goals);
-      if (ms_.subpolicies >= 2) extra["option_goal_verdict"] = option_goal_verdict_json(option_goal_verdict(goals));
+    std::optional<std::vector<OptionGoal>> goals;
+    if (rc_.env.family == "moving-bandits")
+      goals = moving_bandits_option_goals(mlsh_subpolicy_actor(*policy_), ms_.subpolicies, ms_.diagnostic_episodes,
+                                          rc_.env.family_settings.time_limit, rc_.env.family_settings.plus_action,
+                                          rc_.seed, 200);
+    if (rc_.env.family == "point-bandits") {
+      const models::ActionBounds bounds(family_.spec().action_low, family_.spec().action_high);
+      goals = point_bandits_option_goals(mlsh_continuous_subpolicy_actor(*policy_, bounds), ms_.subpolicies,
+                                         ms_.diagnostic_episodes, rc_.env.family_settings.time_limit, rc_.seed, 200);
+    }
+    if (goals) {
+      extra["subpolicy_goals"] = option_goals_json(*goals);
+      if (ms_.subpolicies >= 2) extra["option_goal_verdict"] = option_goal_verdict_json(option_goal_verdict(*goals));
     }
     extra["mlsh"] = {{"subpolicies", ms_.subpolicies}, {"duration", ms_.duration}, {"rollout_steps", ms_.rollout_steps},
                      {"frames_per_rollout", int64_t(rc_.env.envs_per_task) * ms_.rollout_steps},

@@ -1,17 +1,20 @@
 // MLSH as a method of the run loop: settings from the mlsh.* keys, the phase learner (rollouts with
 // fixed-duration sub-policy choices, the warm-up / joint schedule, PPO for both levels), its greedy actor for
-// the evaluation driver, and the registry hooks.
+// the evaluation driver, and the registry hooks. On a MuJoCo family the sub-policies are squashed Gaussians
+// (algos/mlsh.h) and actions are mapped onto the family's bounds.
 #pragma once
 
 #include <torch/torch.h>
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "algos/mlsh.h"
 #include "algos/ppo.h"
 #include "envs/task_family.h"
+#include "models/gaussian.h"
 #include "envs/vec_env.h"
 #include "io/config.h"
 #include "train/checkpoint.h"
@@ -83,6 +86,7 @@ class MlshLearner {
   torch::Tensor steps_left_;  // int64 [N]: steps until the master chooses again
   torch::Tensor master_entropy_;
   std::unique_ptr<torch::optim::Adam> master_opt_, subpolicy_opt_;
+  std::optional<models::ActionBounds> bounds_;  // continuous actions: the family's bounds
 };
 
 // Greedy evaluation: the master (no epsilon) every `duration` steps, greedy actions. termination_rate is the

@@ -255,11 +255,26 @@ PhaseSummary Run::run_phase(const PhasePlan& plan, const Checkpoint* resumed) {
   p.t0 = std::chrono::steady_clock::now();
   if (first == 0 && rc_.eval_at_start) evaluate_at_start(plan, p);
   for (int64_t u = first; u < p.updates; ++u) {
-    p.learner->update(u);
+    try {
+      p.learner->update(u);
+    } catch (const RunStopped&) {
+      throw;
+    } catch (const std::exception&) {
+      // Non-finite parameters fail elsewhere first (a continuous engine refuses a NaN action): still a divergence.
+      guard(plan, *p.learner, u, true);
+      throw;
+    }
     ++updates_here_;
     ++p.loop.window_updates;
     if (updates_here_ == poison_after_) poison_model();
-    after_update(plan, p, u + 1);
+    try {
+      after_update(plan, p, u + 1);
+    } catch (const RunStopped&) {
+      throw;
+    } catch (const std::exception&) {
+      guard(plan, *p.learner, u + 1, true);
+      throw;
+    }
   }
   if (p.progress) p.progress->finish();
 

@@ -47,6 +47,16 @@ const Baseline kMlsh{"moving-bandits-mlsh.toml",
                       "mlsh.goal_episodes=5"},
                      "mlsh"};
 
+// The same schedule with continuous actions on point-bandits (3 tasks): the pre-tanh draws, the log-std vectors
+// and the MuJoCo engine state cross the checkpoints.
+const Baseline kMlshContinuous{"point-bandits-mlsh.toml",
+                               {"train.frames_per_task=810", "transfer.frames_per_task=450", "mlsh.rollout_steps=45",
+                                "env.envs_per_task=2", "env.bandit_tasks=3", "mlsh.warmup=2", "mlsh.joint=1",
+                                "mlsh.epochs=1", "log.interval_frames=180", "eval.interval_frames=270",
+                                "eval.episodes_per_task=2", "log.checkpoint_interval_frames=180",
+                                "mlsh.goal_episodes=5"},
+                               "mlsh"};
+
 // 40 training and 20 transfer updates (15 frames per task each); a metrics row every 4, a checkpoint every 10.
 const Baseline kOptionCritic{"taxi-option-critic.toml",
                              {"train.frames_per_task=600", "transfer.frames_per_task=300", "log.interval_frames=60",
@@ -173,6 +183,10 @@ TEST(MlshResume, StoppedMidTrainingAndMidTransferEndsBitwiseLikeTheUninterrupted
   // Stops after rollout 5 (inside the second task iteration, one rollout in the metrics window) and after
   // transfer rollout 1.
   expect_stopped_twice_like_uninterrupted(kMlsh, "mlsh_stop", 5, 5);
+}
+
+TEST(MlshResume, ContinuousActionsStoppedMidTrainingAndMidTransferEndBitwiseLikeTheUninterruptedRun) {
+  expect_stopped_twice_like_uninterrupted(kMlshContinuous, "mlsh_continuous_stop", 5, 5);
 }
 
 TEST(MlshResume, KilledAfterAPeriodicCheckpointResumesFromItAndDropsTheLaterRows) {

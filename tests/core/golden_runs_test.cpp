@@ -85,6 +85,11 @@ const std::vector<GoldenRun>& golden_runs() {
        "transfer-final.ckpt"},
       {"flat-ppo-point-bandits", "point-bandits-flat-ppo.toml",
        {"env.bandit_tasks=3", "env.envs_per_task=2", "ppo.epochs=2"}, "", "transfer-final.ckpt"},
+      {"mlsh-point-bandits", "point-bandits-mlsh.toml",
+       {"env.bandit_tasks=3", "env.envs_per_task=2", "mlsh.rollout_steps=20", "mlsh.warmup=2", "mlsh.joint=1",
+        "mlsh.epochs=2", "mlsh.master_minibatch=8", "mlsh.subpolicy_minibatches=3", "mlsh.goal_episodes=4",
+        "train.frames_per_task=600", "transfer.frames_per_task=120", "log.interval_frames=60"},
+       "", "transfer-final.ckpt"},
   };
   return runs;
 }

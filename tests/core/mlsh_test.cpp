@@ -8,6 +8,7 @@
 #include <csignal>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 
 #include "algos/mlsh.h"
@@ -313,7 +314,7 @@ void expect_fixed_duration(const std::string& family_name, int duration, int rol
   s.duration = duration;
   const envs::EnvSpec& es = family->spec();
   const int tasks = int(family->tasks(envs::Phase::Train).size());
-  algos::MlshPolicy p(algos::MlshNetConfig{es.obs_dim, es.num_actions, 3, tasks, 8, 2}, gen);
+  algos::MlshPolicy p(algos::MlshNetConfig{es.obs_dim, es.num_actions, 3, tasks, 8, 2, es.action_dim}, gen);
   train::MlshLearner learner(p, *family, envs::Phase::Train, 2, s, false, 1, 0, gen);
   const int n = learner.engine().num_envs();
   std::vector<int> since(size_t(n), 0);          // steps since the episode started
@@ -352,6 +353,84 @@ void expect_fixed_duration(const std::string& family_name, int duration, int rol
 TEST(MlshDuration, MovingBanditsChoicesComeExactlyEveryNStepsFromEpisodeStarts) { expect_fixed_duration("moving-bandits", 10, 73); }
 
 TEST(MlshDuration, TaxiChoicesRestartAtEveryEpisodeStartEvenMidOption) { expect_fixed_duration("taxi", 7, 61); }
+
+TEST(MlshDuration, PointBanditsChoicesComeExactlyEveryNStepsWithContinuousActions) {
+  expect_fixed_duration("point-bandits", 10, 73);
+}
+
+// Continuous actions: each sub-policy is a squashed Gaussian with its own mean network and log-std vector; the
+// log-probabilities PPO uses (targets and updates) are the squashed density of the stored pre-tanh draw.
+TEST(MlshNetworks, ContinuousSubPoliciesAreSquashedGaussiansWithTheirOwnMeanAndLogStd) {
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(1);
+  algos::MlshPolicy p(algos::MlshNetConfig{1, 0, 2, 1, 4, 0, 2}, gen);
+  {
+    torch::NoGradGuard g;
+    for (auto& t : p->parameters()) t.zero_();
+    p->subpolicy_log_std_.copy_(torch::tensor({{0.0f, 0.0f}, {-1.0f, 0.5f}}));
+  }
+  set_bias(p->subpolicy_, 0, {0.5f, -0.5f});
+  set_bias(p->subpolicy_, 1, {1.0f, 2.0f});
+  torch::NoGradGuard g;
+  const torch::Tensor obs = torch::zeros({3, 1});
+  const models::SquashedGaussian d = p->subpolicy_gaussian(obs, torch::tensor({1, 0, 1}, torch::kInt64));
+  EXPECT_TRUE(torch::equal(d.mean, torch::tensor({{1.0f, 2.0f}, {0.5f, -0.5f}, {1.0f, 2.0f}})));
+  EXPECT_TRUE(torch::equal(d.log_std, torch::tensor({{-1.0f, 0.5f}, {0.0f, 0.0f}, {-1.0f, 0.5f}})));
+  // By hand: sum over components of log N(u; m, s) - log(1 - tanh(u)^2).
+  auto logp = [](std::vector<double> u, std::vector<double> m, std::vector<double> ls) {
+    double sum = 0.0;
+    for (size_t k = 0; k < u.size(); ++k) {
+      const double z = (u[k] - m[k]) / std::exp(ls[k]);
+      sum += -0.5 * z * z - ls[k] - 0.5 * std::log(2.0 * M_PI) - std::log(1.0 - std::tanh(u[k]) * std::tanh(u[k]));
+    }
+    return sum;
+  };
+  // One rollout step of two envs of the one task: env 0 ran sub-policy 0, env 1 sub-policy 1.
+  algos::MlshRollout ro;
+  ro.allocate(1, 2, 1, 2);
+  ASSERT_EQ(ro.a.scalar_type(), torch::kFloat);
+  ro.z.copy_(torch::tensor({{0, 1}}, torch::kInt64));
+  ro.a.copy_(torch::tensor({{{0.2f, -1.0f}, {1.5f, 0.3f}}}));
+  ro.decision.fill_(1.0f);
+  const algos::MlshTargets t = algos::mlsh_targets(*p, ro, algos::MlshReturnSettings{});
+  EXPECT_EQ(t.sub_rows.counts, (std::vector<int64_t>{1, 1}));
+  EXPECT_NEAR(t.sub_old_logp[0][0].item<float>(), logp({0.2, -1.0}, {0.5, -0.5}, {0.0, 0.0}), 1e-5);
+  EXPECT_NEAR(t.sub_old_logp[1][0].item<float>(), logp({1.5, 0.3}, {1.0, 2.0}, {-1.0, 0.5}), 1e-5);
+  const algos::MlshPolicyImpl::ActionTerms terms = p->subpolicy_terms(t.sub_obs, t.sub_action);
+  EXPECT_NEAR(terms.entropy[1][0].item<float>(), -1.0 + 0.5 + 2.0 * 0.5 * std::log(2.0 * M_PI * M_E), 1e-5);
+  // The log-std vectors are sub-policy parameters (what PPO steps and a transfer freezes).
+  bool listed = false;
+  for (const torch::Tensor& q : p->subpolicy_parameters()) listed |= q.is_same(p->subpolicy_log_std_);
+  EXPECT_TRUE(listed);
+}
+
+// With continuous actions, warm-up rollouts leave the sub-policies (means and log-stds) alone, a joint one
+// changes them, and a transfer keeps them frozen while fresh masters learn; every action stepped is in bounds.
+TEST(MlshTransfer, ContinuousSubPoliciesLearnOnJointRolloutsAndStayFrozenAtTransfer) {
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(3);
+  const auto family = envs::make_family("point-bandits", {});
+  const envs::EnvSpec& es = family->spec();
+  const train::MlshSettings s = small_settings(40);
+  algos::MlshPolicy p(algos::MlshNetConfig{es.obs_dim, 0, 2, 10, 8, 2, es.action_dim}, gen);
+  {
+    train::MlshLearner learner(p, *family, envs::Phase::Train, 2, s, false, 1, 0, gen);
+    const auto before = snapshot(p->subpolicy_parameters());
+    EXPECT_FALSE(learner.iterate(0).step.update_subpolicies);
+    EXPECT_FALSE(learner.iterate(1).step.update_subpolicies);
+    EXPECT_TRUE(same(before, snapshot(p->subpolicy_parameters())));
+    EXPECT_EQ(learner.rollout().a.sizes(), (std::vector<int64_t>{40, 20, 2}));
+    const auto r = learner.iterate(2);
+    EXPECT_TRUE(r.step.update_subpolicies);
+    EXPECT_GT(r.subpolicy.steps, 0);
+    EXPECT_FALSE(torch::equal(before.back(), p->subpolicy_log_std_));
+  }
+  p->replace_masters(int(family->tasks(envs::Phase::Test).size()), gen);
+  train::MlshLearner transfer(p, *family, envs::Phase::Test, 2, s, true, 1, 1, gen);
+  const auto subs = snapshot(p->subpolicy_parameters());
+  const auto masters = snapshot(p->master_parameters());
+  for (int64_t r = 0; r < 3; ++r) EXPECT_EQ(transfer.iterate(r).subpolicy.steps, 0);
+  EXPECT_TRUE(same(subs, snapshot(p->subpolicy_parameters())));
+  EXPECT_FALSE(same(masters, snapshot(p->master_parameters())));
+}
 
 TEST(MlshChoice, EpsilonReplacesTheMastersChoiceByAUniformSubPolicy) {
   at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(6);
@@ -449,6 +528,40 @@ TEST(MlshRun, StopSignalsAreCaughtWhileABaselineRunsAndTheOldHandlersComeBack) {
 // CI-sized learning test (fixed seed, a few seconds): with short rollouts, a 2 + 2 schedule and a faster
 // sub-policy learning rate, MLSH's deterministic training return on Moving Bandits rises from the random
 // policy's (about 1-2 of 50) to reaching a goal (about 20).
+TEST(MlshRun, PointBanditsRunsWithContinuousActionsAndReportsWhereEachSubPolicyEnds) {
+  const fs::path dir = fresh_dir("mlsh_point");
+  const io::Config c = testing::config_from(
+      "point-bandits-mlsh.toml", {"env.bandit_tasks=3", "env.envs_per_task=2", "train.frames_per_task=600",
+                                  "transfer.frames_per_task=300", "mlsh.rollout_steps=50", "mlsh.warmup=2",
+                                  "mlsh.joint=1", "mlsh.epochs=1", "log.interval_frames=100",
+                                  "eval.interval_frames=300", "eval.episodes_per_task=2", "mlsh.goal_episodes=10"});
+  train::RunOptions o;
+  o.out_dir = dir.string();
+  o.quiet = true;
+  const train::RunSummary s = train::run(c, o);
+  ASSERT_TRUE(s.train && s.transfer);
+  EXPECT_TRUE(std::isfinite(s.transfer->final_eval_return));
+  const std::vector<std::map<std::string, std::string>> rows = testing::read_csv(dir / "metrics.csv");
+  bool measured = false;  // the sub-policies' distance (the Gaussian bound) on a training row
+  for (const auto& r : rows)
+    if (r.at("phase") == "train" && r.at("option_distance_min") != "" && r.at("option_distance_min") != "nan") {
+      const double d = std::stod(r.at("option_distance_min"));
+      EXPECT_GE(d, 0.0);
+      EXPECT_LE(d, 1.0);
+      measured = true;
+    }
+  EXPECT_TRUE(measured);
+  std::ifstream sf(dir / "summary.json");
+  const nlohmann::json j = nlohmann::json::parse(sf);
+  ASSERT_EQ(j.at("subpolicy_goals").size(), 2u);
+  for (const auto& g : j.at("subpolicy_goals")) {
+    EXPECT_EQ(g.at("episodes").get<int>(), 10);
+    EXPECT_NEAR(g.at("nearest_goal0").get<double>() + g.at("nearest_goal1").get<double>(), 1.0, 1e-9);
+  }
+  EXPECT_TRUE(j.contains("option_goal_verdict"));
+  fs::remove_all(dir);
+}
+
 TEST(MlshLearning, MovingBanditsTrainingReturnRisesWellAboveRandomWithinASmallBudget) {
   const fs::path dir = fresh_dir("mlsh_learn");
   const io::Config c = bandits_config({"phases=train", "train.frames_per_task=36000", "mlsh.rollout_steps=200",

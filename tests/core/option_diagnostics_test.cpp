@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -295,6 +296,39 @@ TEST(DeadFeatures, ALastHiddenLayerPushedBelowZeroIsDeadAndAFreshOneIsNot) {
       if (p.key() == "last_bias") p.value().fill_(-100.0f);
   }
   EXPECT_DOUBLE_EQ(train::dead_feature_share(*policy, states), 1.0);
+}
+
+// point-bandits: scripted options that steer the point mass (proportional-derivative, as the family's reference)
+// to goal target(k); the observation is position, velocity, goal 0, goal 1.
+train::ContinuousOptionActor steer_to(std::vector<int> target) {
+  return [target](const float* obs, int64_t rows, int dim, int option, float* actions) {
+    for (int64_t r = 0; r < rows; ++r) {
+      const float* o = obs + r * dim;
+      const int g = target[size_t(option)];
+      for (int axis = 0; axis < 2; ++axis)
+        actions[r * 2 + axis] =
+            std::clamp(6.0f * (o[4 + 2 * g + axis] - o[axis]) - 2.0f * o[2 + axis], -1.0f, 1.0f);
+    }
+  };
+}
+
+TEST(OptionGoals, PointBanditsOptionsSteeredToTheirOwnGoalsEndThereAndToOneGoalCollapse) {
+  const std::vector<train::OptionGoal> own = train::point_bandits_option_goals(steer_to({0, 1}), 2, 40, 50, 1, 200);
+  ASSERT_EQ(own.size(), 2u);
+  EXPECT_EQ(own[0].episodes, 40);
+  EXPECT_GT(own[0].nearest_goal0, 0.9);
+  EXPECT_GT(own[0].within_goal0, 0.9);
+  EXPECT_GT(own[1].nearest_goal1, 0.9);
+  EXPECT_GT(own[1].within_goal1, 0.9);
+  EXPECT_FALSE(train::option_goal_verdict(own).alarm());
+  const train::OptionGoalVerdict one = train::option_goal_verdict(
+      train::point_bandits_option_goals(steer_to({1, 1}), 2, 40, 50, 1, 200));
+  EXPECT_TRUE(one.same_goal);
+  EXPECT_EQ(one.text, "every option ends nearest to goal 1");
+  // Standing still reaches no goal.
+  const auto still = [](const float*, int64_t rows, int, int, float* actions) { std::fill_n(actions, rows * 2, 0.0f); };
+  EXPECT_EQ(train::option_goal_verdict(train::point_bandits_option_goals(still, 2, 40, 50, 1, 200)).dead,
+            (std::vector<int>{0, 1}));
 }
 
 train::OptionGoal goal(int option, double nearest0, double within0, double within1) {

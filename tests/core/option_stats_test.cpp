@@ -168,6 +168,35 @@ TEST(OptionDistances, OptionsThatNeverShareAnActionAreAtOneAndDoNotFire) {
   EXPECT_FALSE(collapsed(d.closest, kDefaultCollapseThreshold));
 }
 
+// Gaussian options: the distance is sqrt(1 - BC^2), BC the Bhattacharyya coefficient, an upper bound on the total
+// variation (which has no closed form), so that the alarm never fires for options more than the threshold apart.
+TEST(OptionDistances, GaussianOptionsAreAtTheBhattacharyyaBoundOfTheirTotalVariation) {
+  // One row, three one-dimensional options: N(0, 1), N(0.1, 1) and N(4, 1).
+  const std::vector<float> mean = {0.0f, 0.1f, 4.0f}, log_std = {0.0f, 0.0f, 0.0f};
+  const OptionDistances d = gaussian_option_distances(mean.data(), log_std.data(), 1, 3, 1);
+  // Equal variances: BC = exp(-delta^2 / 8).
+  EXPECT_NEAR(d.mean_tv[0 * 3 + 1], std::sqrt(1.0 - std::exp(-0.01 / 4.0)), 1e-6);
+  EXPECT_NEAR(d.mean_tv[0 * 3 + 2], std::sqrt(1.0 - std::exp(-16.0 / 4.0)), 1e-6);
+  EXPECT_EQ(d.closest.a, 0);
+  EXPECT_EQ(d.closest.b, 1);
+  // Above the true total variations, 2 Phi(delta / 2) - 1 = erf(delta / (2 sqrt 2)).
+  EXPECT_GT(d.mean_tv[1], std::erf(0.1 / (2.0 * std::sqrt(2.0))));
+  EXPECT_GT(d.mean_tv[2], std::erf(4.0 / (2.0 * std::sqrt(2.0))));
+  EXPECT_TRUE(collapsed(d.closest, kDefaultCollapseThreshold));  // 0.05 apart at most
+  // Identical options are at 0; components are independent (BC multiplies); the spread counts:
+  // N(0, 1) against N(0, e^2) has BC = sqrt(2 e / (1 + e^2)) per component.
+  const std::vector<float> m2 = {0.0f, 0.0f, 0.0f, 0.0f, 1.0f, 1.0f}, ls2 = {0.0f, 0.0f, 0.0f, 0.0f, 1.0f, 1.0f};
+  const OptionDistances e = gaussian_option_distances(m2.data(), ls2.data(), 1, 3, 2);
+  EXPECT_DOUBLE_EQ(e.mean_tv[0 * 3 + 1], 0.0);
+  const double bc_mean = std::exp(-1.0 / (4.0 * (1.0 + std::exp(2.0))));
+  const double bc = std::pow(std::sqrt(2.0 * std::exp(1.0) / (1.0 + std::exp(2.0))) * bc_mean, 2);
+  EXPECT_NEAR(e.mean_tv[0 * 3 + 2], std::sqrt(1.0 - bc * bc), 1e-6);
+  // Means over rows.
+  const std::vector<float> m3 = {0.0f, 0.0f, 0.0f, 4.0f}, ls3 = {0.0f, 0.0f, 0.0f, 0.0f};
+  const OptionDistances f = gaussian_option_distances(m3.data(), ls3.data(), 2, 2, 1);
+  EXPECT_NEAR(f.closest.distance, 0.5 * std::sqrt(1.0 - std::exp(-4.0)), 1e-6);
+}
+
 TEST(OptionDistances, OneOptionHasNoPair) {
   const std::vector<float> probs = {1.0f, 0.0f};
   const OptionDistances d = option_distances(probs.data(), 1, 1, 2);

@@ -45,6 +45,14 @@ const std::vector<MethodCase>& cases() {
        {"env.bandit_tasks=3", "mlsh.rollout_steps=20", "mlsh.warmup=2", "mlsh.joint=1", "mlsh.epochs=2",
         "mlsh.master_minibatch=8", "mlsh.subpolicy_minibatches=3", "mlsh.goal_episodes=4"},
        4},
+      {"mlsh_point_bandits", "point-bandits-mlsh.toml",
+       {"env.bandit_tasks=3", "env.envs_per_task=3", "mlsh.rollout_steps=20", "mlsh.warmup=2", "mlsh.joint=1",
+        "mlsh.epochs=2", "mlsh.master_minibatch=8", "mlsh.subpolicy_minibatches=3", "mlsh.goal_episodes=4"},
+       4},
+      // Continuous actions: a NaN parameter first shows as a NaN action the engine refuses.
+      {"msol_point_bandits", "point-bandits-msol.toml",
+       {"env.bandit_tasks=3", "env.envs_per_task=3", "train.task_reset_interval=20"}, 13},
+      {"flat_point_bandits", "point-bandits-flat.toml", {"env.bandit_tasks=3", "env.envs_per_task=3"}, 13},
       {"option_critic", "taxi-option-critic.toml", {}, 13},
       {"random", "taxi-random.toml", {}, 13},
   };
