@@ -15,12 +15,15 @@
 
 #include <algorithm>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 #include <vector>
 
 #include "algos/gaussian_msol.h"
 #include "algos/ppo.h"
 #include "algos/returns.h"
+#include "diag/option_goals.h"
+#include "diag/option_stats.h"
 #include "envs/env.h"
 #include "io/config.h"
 #include "train/checkpoint.h"
@@ -89,7 +92,8 @@ class GaussianMsolPolicy : public RolloutPolicy {
       eval_decision_ = d.mask;
       eval_ended_ = d.b;
     } else {
-      steps_.push_back({z_prev, d.z, d.b, d.b_tilde, d.mask, d.pre_tanh, d.action_log_ratio, d.termination_log_ratio});
+      steps_.push_back({z_prev, d.z, d.b, d.b_tilde, d.mask, d.pre_tanh, d.action_log_ratio, d.termination_log_ratio,
+                        d.master_entropy});
     }
     return bounds_.to_bounds(d.action);
   }
@@ -123,6 +127,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
     };
     const torch::Tensor z = stacked(&Step::z), b = stacked(&Step::b), mask = stacked(&Step::mask);
     const torch::Tensor kl_option = -stacked(&Step::action_log_ratio), kl_termination = -stacked(&Step::termination_log_ratio);
+    if (act_.hierarchical) add_option_stats(z, b, r.done, kl_option, stacked(&Step::master_entropy), r.obs, r.tasks);
     algos::GaussianMsolBatch batch{stacked(&Step::z_prev).reshape({s * n}), b.reshape({s * n}), z.reshape({s * n}),
                                    stacked(&Step::pre_tanh).reshape({s * n, -1}), stacked(&Step::b_tilde).reshape({s * n}),
                                    mask.reshape({s * n}), torch::Tensor()};
@@ -245,6 +250,56 @@ class GaussianMsolPolicy : public RolloutPolicy {
     for (int k = 0; k < 4; ++k) losses[k] = sum[k] / double(std::max<int64_t>(steps, 1));
   }
 
+  // MSOL's option diagnostics, as the discrete method's: shares, durations, termination rates, the KL of each
+  // option's posterior to its prior, the master's entropy, and the collapse measure of the priors p^L (the
+  // Gaussian bound) on the states of the last rollout. Distral has one option: none.
+  OptionColumnSet option_column_set() const override {
+    return act_.hierarchical ? OptionColumnSet{net_->shape().options, true, true} : OptionColumnSet{};
+  }
+  OptionReport take_option_report() override {
+    OptionReport report;
+    if (!option_stats_) return report;
+    report.window = option_stats_->take();
+    if (last_obs_.defined()) {
+      torch::NoGradGuard no_grad;
+      const int m = net_->shape().options;
+      models::GaussianOptionPass pass(*net_, last_obs_, last_tasks_);
+      std::vector<torch::Tensor> means, log_stds;
+      for (int k = 0; k < m; ++k) {
+        const models::SquashedGaussian p = pass.prior_option(torch::full({last_obs_.size(0)}, k, torch::kInt64));
+        means.push_back(p.mean);
+        log_stds.push_back(p.log_std.expand_as(p.mean));
+      }
+      const torch::Tensor mean = torch::stack(means, 1).contiguous(), log_std = torch::stack(log_stds, 1).contiguous();
+      const OptionDistances d = gaussian_option_distances(mean.data_ptr<float>(), log_std.data_ptr<float>(),
+                                                          mean.size(0), m, int(mean.size(2)));
+      report.closest = d.closest;
+      report.mean_tv = d.mean_tv;
+    }
+    return report;
+  }
+
+  // point-bandits: which goal each option's prior reaches alone (its mean force; the episodes of MLSH's
+  // diagnostic, stream 200).
+  nlohmann::json summary_extra() override {
+    nlohmann::json extra = nlohmann::json::object();
+    if (!act_.hierarchical || rc_.env.family != "point-bandits") return extra;
+    const ContinuousOptionActor prior = [this](const float* obs, int64_t rows, int dim, int option, float* actions) {
+      torch::NoGradGuard no_grad;
+      const torch::Tensor o = torch::from_blob(const_cast<float*>(obs), {rows, dim}, torch::kFloat);
+      models::GaussianOptionPass pass(*net_, o, torch::zeros({rows}, torch::kInt64));
+      const torch::Tensor a =
+          bounds_.to_bounds(models::mode_squashed(pass.prior_option(torch::full({rows}, option, torch::kInt64))))
+              .contiguous();
+      std::copy_n(a.data_ptr<float>(), a.numel(), actions);
+    };
+    const std::vector<OptionGoal> goals = point_bandits_option_goals(
+        prior, net_->shape().options, 100, rc_.env.family_settings.time_limit, rc_.seed, 200);
+    extra["option_goals"] = option_goals_json(goals);
+    if (net_->shape().options >= 2) extra["option_goal_verdict"] = option_goal_verdict_json(option_goal_verdict(goals));
+    return extra;
+  }
+
   void before_transfer(int tasks) override {
     net_->prepare_transfer(transfer_setup(rc_, tasks), init_);
     z_cur_ = no_options(tasks);
@@ -257,6 +312,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
     out.tensor("reset_round", torch::tensor({reset_round_}, torch::kInt64));
     out.tensor("init_rng", init_.get_state());
     out.tensor("ppo_rng", ppo_gen_.get_state());
+    if (act_.hierarchical) out.tensor("option_stats", torch::tensor(stats().state(), torch::kFloat64));
   }
   void load(const Checkpoint& in) override {
     in.load_optimizer("optimizer", *optimizer_);
@@ -270,13 +326,33 @@ class GaussianMsolPolicy : public RolloutPolicy {
     torch::Tensor ppo_state = ppo_gen_.get_state();
     in.load_tensor("ppo_rng", ppo_state);
     ppo_gen_.set_state(ppo_state);
+    if (act_.hierarchical) {
+      torch::Tensor saved = torch::zeros({int64_t(stats().state().size())}, torch::kFloat64);
+      in.load_tensor("option_stats", saved);
+      stats().set_state({saved.data_ptr<double>(), saved.data_ptr<double>() + saved.numel()});
+    }
   }
 
  private:
   struct Step {
-    torch::Tensor z_prev, z, b, b_tilde, mask, pre_tanh, action_log_ratio, termination_log_ratio;
+    torch::Tensor z_prev, z, b, b_tilde, mask, pre_tanh, action_log_ratio, termination_log_ratio, master_entropy;
   };
   const char* name() const { return act_.hierarchical ? "msol" : "distral"; }
+  // The phase's option statistics, over its envs (as many as z_cur_ has).
+  OptionStats& stats() {
+    if (!option_stats_) option_stats_.emplace(net_->shape().options, int(z_cur_.size(0)));
+    return *option_stats_;
+  }
+  void add_option_stats(const torch::Tensor& z, const torch::Tensor& chosen, const torch::Tensor& done,
+                        const torch::Tensor& kl, const torch::Tensor& master_entropy, const torch::Tensor& obs,
+                        const torch::Tensor& tasks) {
+    const torch::Tensor zc = z.contiguous(), bc = chosen.contiguous(), dc = done.contiguous(), kc = kl.contiguous(),
+                        hc = master_entropy.contiguous();
+    stats().add({zc.size(0), zc.data_ptr<int64_t>(), bc.data_ptr<float>(), dc.data_ptr<float>(), kc.data_ptr<float>(),
+                 hc.data_ptr<float>()});
+    last_obs_ = obs.reshape({-1, obs.size(2)});
+    last_tasks_ = tasks.repeat({obs.size(0)});
+  }
   const PhaseSettings& settings() const { return transfer_ ? rc_.transfer : rc_.train; }
   // "No option" for every env of `tasks` tasks: what a phase starts from (every env starts an episode).
   torch::Tensor no_options(int tasks) const {
@@ -285,6 +361,8 @@ class GaussianMsolPolicy : public RolloutPolicy {
 
   void start_phase(bool transfer) {
     transfer_ = transfer;
+    option_stats_.reset();
+    last_obs_ = last_tasks_ = torch::Tensor();
     act_.fixed_termination_prior = !transfer;
     coef_.learn_priors = !transfer;
     const PhaseSettings& phase = settings();
@@ -326,6 +404,8 @@ class GaussianMsolPolicy : public RolloutPolicy {
   torch::Tensor z_cur_, eval_z_;                // the option of each training (evaluation) env after its last step
   torch::Tensor eval_decision_, eval_ended_;    // the evaluation's last decision flags
   std::vector<Step> steps_;                     // this rollout's decisions
+  std::optional<OptionStats> option_stats_;     // MSOL: this phase's option diagnostics
+  torch::Tensor last_obs_, last_tasks_;         // the last rollout's states, for the collapse measure
 };
 
 }  // namespace

@@ -122,7 +122,17 @@ class RolloutLearner : public Learner {
       row.push_back(v / double(std::max<int64_t>(updates, 1)));
       v = 0.0;
     }
+    const OptionColumnSet options = policy_.option_column_set();
+    if (options.options > 0) {
+      report_ = policy_.take_option_report();
+      const std::vector<double> o = option_row(options, report_, rc_.collapse_threshold);
+      row.insert(row.end(), o.begin(), o.end());
+    }
     return row;
+  }
+
+  const OptionReport* option_report() const override {
+    return policy_.option_column_set().options > 0 ? &report_ : nullptr;
   }
 
   std::string non_finite() const override {
@@ -195,6 +205,7 @@ class RolloutLearner : public Learner {
   std::vector<double> window_;  // sums of update()'s values since the last row
   Rollout r_;
   torch::Tensor start_;  // float [N]: this step's episode starts
+  OptionReport report_;  // options: the last row's
 };
 
 class RolloutMethod : public Method {
@@ -214,7 +225,15 @@ class RolloutMethod : public Method {
     if (!policy_) throw std::logic_error("the PolicyFactory of algo = \"" + name_ + "\" made no policy");
   }
 
-  std::vector<std::string> metric_columns() const override { return policy_->update_columns(); }
+  std::vector<std::string> metric_columns() const override {
+    std::vector<std::string> c = policy_->update_columns();
+    const OptionColumnSet options = policy_->option_column_set();
+    if (options.options > 0) {
+      const std::vector<std::string> o = option_columns(options);
+      c.insert(c.end(), o.begin(), o.end());
+    }
+    return c;
+  }
   // --from starts the networks from a trained run: optional unless the policy transfers what training learnt.
   void check_from(bool has_from) const override {
     if (policy_->transfer_needs_training()) require_trained_for_transfer(rc_, has_from);
@@ -257,7 +276,7 @@ class RolloutMethod : public Method {
   int64_t frames_per_update(const PhasePlan&) const override {
     return int64_t(rc_.env.envs_per_task) * rc_.optim.n_steps;
   }
-  nlohmann::json summary_extra(const RunSummary&) override { return nlohmann::json::object(); }
+  nlohmann::json summary_extra(const RunSummary&) override { return policy_->summary_extra(); }
 
  private:
   const RunConfig& rc_;

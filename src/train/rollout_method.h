@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "diag/option_stats.h"
 #include "train/checkpoint.h"
 #include "train/registry.h"
 #include "train/run_loop.h"  // Method, complete: the factories return it
@@ -73,6 +74,13 @@ class RolloutPolicy {
   virtual bool transfer_needs_training() const { return false; }
   // Before a transfer phase that starts afresh, for `tasks` test tasks (new heads, a fresh optimiser).
   virtual void before_transfer(int tasks) { (void)tasks; }
+  // Options, optional (diag/option_stats.h): which diagnostics columns follow update_columns() in metrics.csv
+  // (options = 0, the default: none), and at each metrics row the window's report. The policy keeps its own
+  // OptionStats, feeds it in update() and saves it with its state.
+  virtual OptionColumnSet option_column_set() const { return {}; }
+  virtual OptionReport take_option_report() { return {}; }
+  // summary.json's entries of the method (an option-goal diagnostic, ...). Default: none.
+  virtual nlohmann::json summary_extra() { return nlohmann::json::object(); }
   // Its state besides the networks (optimisers, counters): written into every checkpoint, read on --resume.
   virtual void save(CheckpointWriter& out) { (void)out; }
   virtual void load(const Checkpoint& in) { (void)in; }

@@ -95,6 +95,37 @@ TEST(OptionDiagnostics, MsolTaxiRowsHaveSharesSummingToOneRatesAndTheAlarmInTheS
 }
 
 // A checkpoint holds the whole alarm: a run resumed after its last metrics row reports the alarm as it was.
+// Gaussian options (point-bandits) have the same columns and summary: the collapse measure is the Gaussian bound
+// of their priors, and summary.json says which goal each prior reaches alone.
+TEST(OptionDiagnostics, MsolWithContinuousActionsHasTheSameColumnsTheGaussianMeasureAndTheOptionGoals) {
+  const RunOutput r =
+      run("diag_msol_point", "point-bandits-msol.toml", {"env.bandit_tasks=3", "env.envs_per_task=2"});
+  ASSERT_FALSE(r.rows.empty());
+  for (const auto& row : r.rows) {
+    const double shares = cell(row, "option_share_0") + cell(row, "option_share_1");
+    EXPECT_NEAR(shares, 1.0, 1e-9);
+    for (int k = 0; k < 2; ++k)
+      if (cell(row, fmt::format("option_share_{}", k)) > 0) {
+        EXPECT_FALSE(std::isnan(cell(row, fmt::format("option_kl_{}", k))));
+        EXPECT_GE(cell(row, fmt::format("option_duration_{}", k)), 1.0);
+      }
+    EXPECT_GE(cell(row, "option_master_entropy"), 0.0);
+    EXPECT_LE(cell(row, "option_master_entropy"), std::log(2.0) + 1e-6);
+    const double distance = cell(row, "option_distance_min");
+    EXPECT_TRUE(distance >= 0.0 && distance <= 1.0) << distance;
+    EXPECT_EQ(cell(row, "option_collapse"), distance < train::kDefaultCollapseThreshold ? 1.0 : 0.0);
+  }
+  for (const char* phase : {"train", "transfer"})
+    EXPECT_GT(r.summary.at("phases").at(phase).at("options").at("collapse").at("rows_measured").get<int64_t>(), 0);
+  ASSERT_EQ(r.summary.at("option_goals").size(), 2u);
+  EXPECT_EQ(r.summary.at("option_goals")[0].at("episodes").get<int>(), 100);
+  EXPECT_TRUE(r.summary.contains("option_goal_verdict"));
+  // Distral's one option has none of them.
+  const RunOutput d = run("diag_distral_point", "point-bandits-distral.toml", {"env.bandit_tasks=3", "env.envs_per_task=2"});
+  EXPECT_EQ(d.rows.front().count("option_share_0"), 0u);
+  EXPECT_FALSE(d.summary.contains("option_goals"));
+}
+
 TEST(OptionDiagnostics, TheLoopStateCarriesTheWholeCollapseAlarmThroughACheckpoint) {
   const train::RunConfig rc = train::resolve_run_config(testing::config_from("taxi-msol.toml", {}));
   train::loop::LoopState s(rc);
