@@ -6,14 +6,14 @@
 #include <torch/torch.h>
 
 #include <cmath>
+#include <utility>
+
+#include "models/policy_init.h"
 
 namespace msol::models {
 namespace {
 
-at::Tensor uniform_init(at::IntArrayRef sizes, int64_t fan_in, double gain, at::Generator& gen) {
-  const double bound = gain / std::sqrt(double(fan_in));
-  return (torch::rand(sizes, gen) * 2.0 - 1.0) * bound;
-}
+using init::uniform_fan_in;
 
 // Log-stds are kept within [-5, 2] where they are read: a std of e^-5 = 0.007 of the unit action range is as
 // precise as a force needs, and the regularised reward's log-ratios stay finite.
@@ -29,31 +29,22 @@ constexpr double kMeanGain = 0.01;
 
 }  // namespace
 
-// A parameter registered once: later calls (a transfer's heads for another number of tasks) replace its data and
-// keep the tensor, which the module and the heads' handles share.
 at::Tensor GaussianOptionPolicy::put(const std::string& name, at::Tensor value) {
-  auto params = named_parameters(false);
-  if (const at::Tensor* existing = params.find(name)) {
-    torch::NoGradGuard no_grad;
-    at::Tensor p = *existing;
-    p.set_data(value);
-    return p;
-  }
-  return register_parameter(name, value);
+  return init::put_parameter(*this, name, std::move(value));
 }
 
 GaussianOptionPolicy::Torso GaussianOptionPolicy::make_torso(const std::string& prefix, at::Generator& init) {
   const int64_t d = shape_.obs_dim, h = shape_.hidden, h2 = shape_.hidden2, f = shape_.features, m = shape_.options;
   Torso t;
-  t.w1 = put(prefix + "w1", uniform_init({d, h}, d, 1.0, init));
+  t.w1 = put(prefix + "w1", uniform_fan_in({d, h}, d, 1.0, init));
   t.b1 = put(prefix + "b1", torch::zeros({h}));
-  t.w2 = put(prefix + "w2", uniform_init({h, h2}, h, 1.0, init));
+  t.w2 = put(prefix + "w2", uniform_fan_in({h, h2}, h, 1.0, init));
   t.b2 = put(prefix + "b2", torch::zeros({h2}));
-  t.last_w = put(prefix + "last_w", uniform_init({h2, f}, h2, 1.0, init));
+  t.last_w = put(prefix + "last_w", uniform_fan_in({h2, f}, h2, 1.0, init));
   t.last_b = put(prefix + "last_b", torch::zeros({f}));
   // One vector per option and one for "no option", of about the state part's scale, so that options differ
   // from the first update.
-  t.option_vec = put(prefix + "option_vec", uniform_init({m + 1, f}, 1, 0.5, init));
+  t.option_vec = put(prefix + "option_vec", uniform_fan_in({m + 1, f}, 1, 0.5, init));
   return t;
 }
 
@@ -66,10 +57,10 @@ GaussianOptionPolicy::GaussianOptionPolicy(const GaussianOptionShape& shape, at:
         shape.features));
   torsos_.push_back(make_torso("torso0_", init));
   const int64_t f = shape.features, a = shape.action_dim, m = shape.options;
-  heads_.prior_mean_w = put("prior_mean_w", uniform_init({f, a}, f, kMeanGain, init));
+  heads_.prior_mean_w = put("prior_mean_w", uniform_fan_in({f, a}, f, kMeanGain, init));
   heads_.prior_mean_b = put("prior_mean_b", torch::zeros({a}));
   heads_.prior_log_std = put("prior_log_std", torch::full({m, a}, shape.initial_log_std));
-  heads_.prior_termination_w = put("prior_termination_w", uniform_init({f, 2}, f, kMeanGain, init));
+  heads_.prior_termination_w = put("prior_termination_w", uniform_fan_in({f, 2}, f, kMeanGain, init));
   heads_.prior_termination_b = put("prior_termination_b", torch::zeros({2}));
   fresh_task_heads(shape.tasks, init);
 }
@@ -77,9 +68,9 @@ GaussianOptionPolicy::GaussianOptionPolicy(const GaussianOptionShape& shape, at:
 void GaussianOptionPolicy::fresh_task_heads(int tasks, at::Generator& init) {
   shape_.tasks = tasks;
   const int64_t t = tasks, f = shape_.features, a = shape_.action_dim, m = shape_.options;
-  heads_.master_w = put("master_w", uniform_init({t, f, m}, f, kMeanGain, init));
+  heads_.master_w = put("master_w", uniform_fan_in({t, f, m}, f, kMeanGain, init));
   heads_.master_b = put("master_b", torch::zeros({t, m}));
-  heads_.value_w = put("value_w", uniform_init({t, f}, f, 1.0, init));
+  heads_.value_w = put("value_w", uniform_fan_in({t, f}, f, 1.0, init));
   heads_.value_b = put("value_b", torch::zeros({t}));
   // The posteriors start as the priors (their KL terms start at zero); copy_posteriors_from_priors fills them.
   heads_.termination_w = put("termination_w", torch::zeros({t, f, 2}));
@@ -104,9 +95,9 @@ void GaussianOptionPolicy::reset_task(int task, at::Generator& init) {
     throw std::out_of_range(fmt::format("Gaussian options: task {} to reset, of {}", task, shape_.tasks));
   torch::NoGradGuard no_grad;
   const int64_t f = shape_.features, m = shape_.options;
-  heads_.master_w[task].copy_(uniform_init({f, m}, f, kMeanGain, init));
+  heads_.master_w[task].copy_(uniform_fan_in({f, m}, f, kMeanGain, init));
   heads_.master_b[task].zero_();
-  heads_.value_w[task].copy_(uniform_init({f}, f, 1.0, init));
+  heads_.value_w[task].copy_(uniform_fan_in({f}, f, 1.0, init));
   heads_.value_b[task].zero_();
   copy_posteriors_from_priors(task);
 }

@@ -1,10 +1,12 @@
 // The policy's initialisation, shared by its encoder, heads and priors: orthogonal weights with the gains of
-// REFERENCE.md section 2, zero biases, and parameter copies between modules of the same layout.
+// REFERENCE.md section 2, zero biases, and parameter copies between modules of the same layout; for the Gaussian
+// networks, uniform fan-in draws from an explicit generator and parameters registered once, replaced in place.
 #pragma once
 
 #include <torch/torch.h>
 
 #include <cmath>
+#include <string>
 
 namespace msol::models::init {
 
@@ -29,6 +31,26 @@ inline void copy_parameters(torch::nn::Module& from, torch::nn::Module& to) {
   torch::NoGradGuard g;
   auto src = from.named_parameters(true);
   for (auto& p : to.named_parameters(true)) p.value().copy_(src[p.key()]);
+}
+
+// Uniform in +-gain / sqrt(fan_in), drawn from `gen`.
+inline torch::Tensor uniform_fan_in(at::IntArrayRef sizes, int64_t fan_in, double gain, at::Generator& gen) {
+  const double bound = gain / std::sqrt(double(fan_in));
+  return (torch::rand(sizes, gen) * 2.0 - 1.0) * bound;
+}
+
+// A parameter registered once: later calls (a transfer's heads for another number of tasks) replace its data and
+// keep the tensor, which the module and the caller's handles share. The dictionary named_parameters() returns is
+// a temporary, so the tensor is copied out of it (a reference into it would dangle).
+inline torch::Tensor put_parameter(torch::nn::Module& module, const std::string& name, torch::Tensor value) {
+  auto params = module.named_parameters(false);
+  if (const torch::Tensor* existing = params.find(name)) {
+    torch::NoGradGuard no_grad;
+    torch::Tensor p = *existing;
+    p.set_data(value);
+    return p;
+  }
+  return module.register_parameter(name, value);
 }
 
 }  // namespace msol::models::init
