@@ -1,17 +1,23 @@
 // The replay of a trained run: its config and checkpoint read back, the watched task's environment (seeded as
 // `msol play` seeds it), and the hierarchical policy's decisions on it. The per-task heads take one row per task,
-// so every row of the batch holds the watched observation and the watched task's row is used.
+// so every row of the batch holds the watched observation and the watched task's row is used. A continuous
+// family's run replays its Gaussian options (msol, distral: algos::decide_gaussian) or actor-critic (flat).
 #include "inspect/replay.h"
 
 #include <fmt/format.h>
 
 #include <algorithm>
 #include <filesystem>
+#include <optional>
 
+#include "algos/gaussian_msol.h"
 #include "algos/msol_act.h"
 #include "envs/task_family.h"
+#include "models/gaussian.h"
 #include "io/checkpoint_file.h"
 #include "io/config.h"
+#include "train/gaussian_flat_method.h"
+#include "train/gaussian_msol_method.h"
 #include "train/msol_method.h"
 #include "train/obs.h"
 #include "train/run_config.h"
@@ -53,7 +59,10 @@ struct Replay::Impl {
   std::unique_ptr<envs::TaskFamily> family;
   std::unique_ptr<envs::Env> env;
   envs::Rng rng;
-  MsolCheckpoint policy;
+  MsolCheckpoint policy;                                      // discrete actions
+  std::shared_ptr<models::GaussianOptionPolicy> gaussian_options;  // continuous: msol, distral
+  std::shared_ptr<models::GaussianActorCritic> gaussian_flat;      // continuous: flat
+  std::optional<models::ActionBounds> bounds;
   algos::ActOptions act;
   at::Generator gen;
   std::vector<std::string> action_names;
@@ -63,6 +72,50 @@ struct Replay::Impl {
   double return_so_far = 0.0;
   int64_t option = 0;  // the active option after the last step
   bool ended = false;  // the last step ended the episode: the next step resets first
+
+  bool continuous() const { return bounds.has_value(); }
+  // The step's outcome, the episode's counters and what the env shows after it.
+  ReplayStep finish(ReplayStep s, const envs::StepOutcome& out) {
+    s.t = ++t;
+    s.reward = double(out.reward);
+    return_so_far += s.reward;
+    s.return_so_far = return_so_far;
+    s.terminated = out.terminated;
+    s.truncated = out.truncated;
+    ended = out.terminated || out.truncated;
+    s.frame = env->render();
+    s.state = env->readable_state();
+    return s;
+  }
+  // The continuous policy's action for the watched row, and the option decision (flat: option 0, chosen at the
+  // episode's first step).
+  ReplayStep continuous_decision(bool first) {
+    const envs::EnvSpec& es = env->spec();
+    torch::Tensor x = torch::zeros({es.obs_dim});
+    env->write_obs(x.data_ptr<float>());
+    const torch::Tensor obs = x.unsqueeze(0).expand({tasks, es.obs_dim}).contiguous();
+    const torch::Tensor task_ids = torch::arange(tasks, torch::kInt64);
+    ReplayStep s;
+    torch::Tensor action;
+    if (gaussian_flat) {
+      const models::GaussianActorCritic::Out out = gaussian_flat->forward(obs, task_ids);
+      action = act.greedy ? models::mode_squashed(out.dist) : models::sample_squashed(out.dist, gen).action;
+      s.master_chose = first;
+    } else {
+      const int m = gaussian_options->shape().options;
+      const torch::Tensor start = torch::full({tasks}, first ? 1.0f : 0.0f);
+      const torch::Tensor z_prev = torch::full({tasks}, first ? int64_t(m) : option, torch::kInt64);
+      models::GaussianOptionPass pass(*gaussian_options, obs, task_ids);
+      const algos::GaussianDecision d = algos::decide_gaussian(pass, z_prev, start, act, gen);
+      action = d.action;
+      option = d.z[watched].item<int64_t>();
+      s.master_chose = act.hierarchical ? d.b[watched].item<float>() > 0.5f : first;
+    }
+    s.option = int(option);
+    const torch::Tensor a = bounds->to_bounds(action[watched]).contiguous();
+    s.force.assign(a.data_ptr<float>(), a.data_ptr<float>() + a.numel());
+    return s;
+  }
 
   // The watched observation in every row of a batch of `tasks` rows.
   torch::Tensor batch_obs() const {
@@ -102,10 +155,6 @@ Replay::Replay(const ReplayOptions& o) : impl_(std::make_unique<Impl>()) {
 
   r.family_name = rc.env.family;
   r.family = envs::make_family(rc.env.family, rc.env.family_settings);
-  if (r.family->spec().continuous())
-    throw std::invalid_argument(fmt::format("watch replays runs with discrete actions; '{}' is on {} (continuous "
-                                            "actions): draw its options and master with msol render-options {}",
-                                            o.run_dir, r.family_name, o.run_dir));
   const envs::Phase phase = r.phase == "train" ? envs::Phase::Train : envs::Phase::Test;
   const std::vector<std::string> tasks = r.family->tasks(phase);
   r.task = o.task.empty() ? tasks.front() : o.task;
@@ -116,12 +165,29 @@ Replay::Replay(const ReplayOptions& o) : impl_(std::make_unique<Impl>()) {
   r.watched = int(it - tasks.begin());
   r.tasks = int(tasks.size());
 
-  r.policy = load_msol_checkpoint(r.checkpoint);
-  if (r.policy.structure.config.num_tasks != int(tasks.size()))
-    throw std::runtime_error(fmt::format("checkpoint '{}' has heads for {} tasks where the {} phase of {} has {}",
-                                         r.checkpoint, r.policy.structure.config.num_tasks, r.phase, r.family_name,
-                                         tasks.size()));
-  r.policy.policy->eval();
+  if (r.family->spec().continuous()) {
+    const envs::EnvSpec& es = r.family->spec();
+    r.bounds.emplace(es.action_low, es.action_high);
+    if (r.algo == "flat") {
+      r.gaussian_flat = load_gaussian_flat(rc, *r.family, r.checkpoint);
+    } else {
+      r.gaussian_options = load_gaussian_options(rc, *r.family, r.checkpoint);
+      r.act.fixed_termination_prior = r.phase == "train";
+      r.act.termination_alpha = rc.optim.termination_alpha;
+    }
+    // A transfer checkpoint's heads are the test tasks', a training one's the training tasks' (the phase read).
+    const int heads = r.gaussian_flat ? r.gaussian_flat->shape().tasks : r.gaussian_options->shape().tasks;
+    if (heads != int(tasks.size()))
+      throw std::runtime_error(fmt::format("checkpoint '{}' has heads for {} tasks where the {} phase of {} has {}",
+                                           r.checkpoint, heads, r.phase, r.family_name, tasks.size()));
+  } else {
+    r.policy = load_msol_checkpoint(r.checkpoint);
+    if (r.policy.structure.config.num_tasks != int(tasks.size()))
+      throw std::runtime_error(fmt::format("checkpoint '{}' has heads for {} tasks where the {} phase of {} has {}",
+                                           r.checkpoint, r.policy.structure.config.num_tasks, r.phase, r.family_name,
+                                           tasks.size()));
+    r.policy.policy->eval();
+  }
   r.act.hierarchical = r.algo == "msol";
   r.act.greedy = !o.sampled;
   r.gen = at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(o.seed, kSampleStream));
@@ -138,8 +204,13 @@ const std::string& Replay::family() const { return impl_->family_name; }
 const std::string& Replay::task() const { return impl_->task; }
 const std::string& Replay::phase() const { return impl_->phase; }
 const std::string& Replay::checkpoint() const { return impl_->checkpoint; }
-int Replay::options() const { return impl_->policy.structure.config.num_options; }
+int Replay::options() const {
+  if (impl_->gaussian_options) return impl_->gaussian_options->shape().options;
+  if (impl_->gaussian_flat) return 1;
+  return impl_->policy.structure.config.num_options;
+}
 bool Replay::hierarchical() const { return impl_->act.hierarchical; }
+bool Replay::continuous() const { return impl_->continuous(); }
 const std::vector<std::string>& Replay::action_names() const { return impl_->action_names; }
 
 std::string Replay::option_label(int option) const {
@@ -162,6 +233,12 @@ ReplayStep Replay::step() {
   }
   const int m = options();
   const bool first = r.t == 0;
+  if (r.continuous()) {
+    ReplayStep s = r.continuous_decision(first);
+    s.terminated_option = s.master_chose && !first;
+    const envs::StepOutcome out = r.env->step_continuous(s.force.data(), r.rng);
+    return r.finish(s, out);
+  }
   const torch::Tensor start = torch::full({r.tasks}, first ? 1.0f : 0.0f);
   const torch::Tensor z_prev = torch::full({r.tasks}, first ? int64_t(m) : r.option, torch::kInt64);
   models::PolicyPass pass(*r.policy.policy, r.batch_obs());
@@ -175,16 +252,7 @@ ReplayStep Replay::step() {
   s.master_chose = r.act.hierarchical ? d.b[r.watched].item<float>() > 0.5f : first;
   s.terminated_option = s.master_chose && !first;
   const envs::StepOutcome out = r.env->step(s.action, r.rng);
-  s.t = ++r.t;
-  s.reward = double(out.reward);
-  r.return_so_far += s.reward;
-  s.return_so_far = r.return_so_far;
-  s.terminated = out.terminated;
-  s.truncated = out.truncated;
-  r.ended = out.terminated || out.truncated;
-  s.frame = r.env->render();
-  s.state = r.env->readable_state();
-  return s;
+  return r.finish(s, out);
 }
 
 }  // namespace msol::train

@@ -1,6 +1,7 @@
 // Replays episodes of a trained MSOL, Distral or flat run step by step (what `msol watch` shows): the policy of
 // the run's checkpoint of one phase, greedy or sampled, on one task, with the active option, the moments the
-// previous option terminates and the master chooses, and the reward so far.
+// previous option terminates and the master chooses, and the reward so far. Runs on a continuous family (MuJoCo)
+// replay their Gaussian policies: each step's action is then a vector of floats within the family's bounds.
 #pragma once
 
 #include <cstdint>
@@ -23,7 +24,8 @@ struct ReplayOptions {
 // One step of the watched episode: the decision taken on the state before it, and what followed.
 struct ReplayStep {
   int t = 0;  // from 1
-  int action = 0;
+  int action = 0;                  // discrete actions
+  std::vector<float> force;        // continuous actions: the action vector (action_dim floats); empty otherwise
   double reward = 0.0, return_so_far = 0.0;
   int option = 0;                  // the active option's index (>= options: a primitive action, see `primitive`)
   bool primitive = false;          // hard options + primitives: the master chose a primitive action for one step
@@ -50,7 +52,8 @@ class Replay {
   const std::string& checkpoint() const;  // the file replayed
   int options() const;                    // 1 for Distral and flat
   bool hierarchical() const;
-  const std::vector<std::string>& action_names() const;
+  bool continuous() const;                // actions are float vectors (ReplayStep::force)
+  const std::vector<std::string>& action_names() const;  // discrete actions' names; empty for continuous ones
   // The letter of an option ('A', 'B', ...), or the action name of a primitive.
   std::string option_label(int option) const;
 

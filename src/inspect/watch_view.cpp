@@ -2,6 +2,7 @@
 #include "inspect/watch_view.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <cmath>
 #include <ostream>
@@ -28,8 +29,15 @@ nlohmann::ordered_json watch_step_json(const Replay& replay, int episode, const 
   nlohmann::ordered_json j;
   j["episode"] = episode;
   j["t"] = s.t;
-  j["action"] = s.action;
-  j["action_name"] = replay.action_names().at(size_t(s.action));
+  if (replay.continuous()) {
+    nlohmann::ordered_json force = nlohmann::ordered_json::array();
+    for (float f : s.force) force.push_back(number(f));
+    j["action"] = force;
+    j["action_name"] = nullptr;
+  } else {
+    j["action"] = s.action;
+    j["action_name"] = replay.action_names().at(size_t(s.action));
+  }
   j["reward"] = number(s.reward);
   j["return"] = number(s.return_so_far);
   j["option"] = s.option;
@@ -70,9 +78,11 @@ void WatchScreen::step(const ReplayStep& s) {
   if (s.terminated) event += fmt::format("{}episode terminated", event.empty() ? "" : "; ");
   if (s.truncated) event += fmt::format("{}time limit", event.empty() ? "" : "; ");
   previous_label_ = label;
-  const std::string line = fmt::format("t={} option {} action {} ({}) reward {:g} return {:.2f}", s.t, label,
-                                       s.action, replay_.action_names().at(size_t(s.action)), s.reward,
-                                       s.return_so_far);
+  const std::string action = replay_.continuous()
+                                 ? fmt::format("({:.2f})", fmt::join(s.force, ", "))
+                                 : fmt::format("{} ({})", s.action, replay_.action_names().at(size_t(s.action)));
+  const std::string line =
+      fmt::format("t={} option {} action {} reward {:g} return {:.2f}", s.t, label, action, s.reward, s.return_so_far);
   if (trace_) {
     out_ << line << (event.empty() ? "" : "  <- " + event) << " | " << s.frame;
     return;

@@ -15,6 +15,8 @@
 #include "algos/returns.h"
 #include "envs/env.h"
 #include "models/gaussian_policy.h"
+#include "train/checkpoint.h"
+#include "train/gaussian_flat_method.h"
 #include "train/rollout_method.h"
 
 namespace msol::train {
@@ -175,6 +177,26 @@ std::unique_ptr<Method> make_gaussian_flat_method(const MethodContext& ctx) {
   return make_rollout_method(ctx, "flat", [](const MethodContext& c, const PolicyShape& shape, at::Generator& init) {
     return std::make_unique<GaussianFlatPolicy>(c.rc, shape, init);
   });
+}
+
+std::shared_ptr<models::GaussianActorCritic> load_gaussian_flat(const RunConfig& rc, const envs::TaskFamily& family,
+                                                                const std::string& checkpoint) {
+  const Checkpoint c = Checkpoint::read(checkpoint);
+  const nlohmann::json& st = c.structure();
+  if (st.value("method", "") != "flat" || !st.contains("action_dim"))
+    throw std::runtime_error(fmt::format("checkpoint '{}' is not of flat with continuous actions", checkpoint));
+  at::Generator init = at::make_generator<at::CPUGeneratorImpl>(0);  // every value is the checkpoint's
+  auto net = std::make_shared<models::GaussianActorCritic>(
+      models::GaussianActorCriticShape{family.spec().obs_dim, family.spec().action_dim,
+                                       int(family.tasks(envs::Phase::Train).size()), rc.model.hidden, rc.model.hidden2},
+      init);
+  if (st.value("transfer_prepared", false)) net->reset_heads(int(family.tasks(envs::Phase::Test).size()), init);
+  try {
+    c.load_model(*net);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(fmt::format("checkpoint '{}' does not fit the run's config: {}", checkpoint, e.what()));
+  }
+  return net;
 }
 
 }  // namespace msol::train

@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include "train/gaussian_flat_method.h"
 #include "train/gaussian_msol_method.h"
 #include "train/mlsh_method.h"
 #include "train/msol_method.h"
@@ -14,7 +15,6 @@ namespace msol::train {
 
 // Methods written on train/rollout_method.h: the factory in their one file.
 std::unique_ptr<Method> make_random_method(const MethodContext& ctx);
-std::unique_ptr<Method> make_gaussian_flat_method(const MethodContext& ctx);  // `flat` on continuous actions
 
 // `flat`: the MSOL network with one option, or on a continuous family the Gaussian actor-critic.
 std::unique_ptr<Method> make_flat_method(const MethodContext& ctx) {

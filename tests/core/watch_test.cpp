@@ -133,6 +133,52 @@ TEST_F(Watch, MovingBanditsPrintsOneReadableTraceLinePerStep) {
   EXPECT_NE(l.back().find("over after 50 steps"), std::string::npos) << l.back();
 }
 
+// Continuous actions (point-bandits): MSOL's Gaussian options and the flat Gaussian policy replay with one float
+// vector per step within the bounds, the rewards adding up to the return, the option changing only where the
+// master chose, the same steps from the same seed.
+TEST_F(Watch, ContinuousRunsReplayTheirForceVectorsWithOptionsAndReturns) {
+  const std::string configs = std::string(MSOL_SOURCE_DIR) + "/configs/";
+  const std::string small = " --quiet --set env.bandit_tasks=2 --set env.envs_per_task=2 --set eval.episodes_per_task=1";
+  const fs::path point = root_ / "point-msol", flat = root_ / "point-flat";
+  ASSERT_EQ(msol("train " + configs + "point-bandits-msol.toml --out " + point.string() + small +
+                 " --set train.frames_per_task=500 --set transfer.frames_per_task=200").status, 0);
+  ASSERT_EQ(msol("train " + configs + "point-bandits-flat.toml --out " + flat.string() + small +
+                 " --set transfer.frames_per_task=200").status, 0);
+  for (const auto& [run, options] : {std::pair{point, 2}, std::pair{flat, 1}}) {
+    for (const char* mode : {"", " --sampled"}) {
+      const std::string args = "watch " + run.string() + " --task goal1-1 --phase test --seed 3 --json" + mode;
+      const Result r = msol(args);
+      ASSERT_EQ(r.status, 0) << args << ": " << r.out.substr(0, 400);
+      const std::vector<nlohmann::json> steps = json_steps(r.out);
+      ASSERT_EQ(steps.size(), 50u) << args;  // one episode of the 50-step limit
+      double sum = 0.0;
+      int last_option = -1;
+      for (const nlohmann::json& j : steps) {
+        ASSERT_TRUE(j.at("action").is_array()) << j.dump();
+        ASSERT_EQ(j.at("action").size(), 2u);
+        for (const auto& f : j.at("action")) EXPECT_TRUE(f.get<double>() >= -1.0 && f.get<double>() <= 1.0) << j.dump();
+        EXPECT_TRUE(j.at("action_name").is_null());
+        sum += j.at("reward").get<double>();
+        EXPECT_NEAR(j.at("return").get<double>(), sum, 1e-6);
+        const int option = j.at("option").get<int>();
+        EXPECT_TRUE(option >= 0 && option < options) << j.dump();
+        if (!j.at("master_chose").get<bool>()) {
+          EXPECT_EQ(option, last_option) << j.dump();
+        }
+        last_option = option;
+      }
+      EXPECT_TRUE(steps.front().at("master_chose").get<bool>());
+      EXPECT_TRUE(steps.back().at("truncated").get<bool>());
+      EXPECT_EQ(msol(args).out, r.out) << "the same seed gives other steps";
+    }
+  }
+  // The terminal view names the force vector.
+  const Result view = msol("watch " + point.string() + " --task goal1-1 --phase test");
+  ASSERT_EQ(view.status, 0) << view.out;
+  EXPECT_NE(view.out.find("t=1 option "), std::string::npos) << view.out.substr(0, 400);
+  EXPECT_NE(view.out.find(" action ("), std::string::npos) << view.out.substr(0, 400);
+}
+
 TEST_F(Watch, BadInputIsOneLineAndANonZeroExit) {
   const fs::path mlsh = root_ / "mlsh";
   fs::create_directories(mlsh);
@@ -147,7 +193,7 @@ TEST_F(Watch, BadInputIsOneLineAndANonZeroExit) {
       {"watch " + taxi_run() + " --phase middle", "--phase 'middle' is unknown"},
       {"watch " + bandit_run() + " --phase test", "has no transfer checkpoint"},
       {"watch " + mlsh.string(), "watch supports msol, distral and flat runs"},
-      {"watch " + point.string(), "(continuous actions): draw its options and master with msol render-options"},
+      {"watch " + point.string(), "train-final.ckpt': not a msol checkpoint"},
   };
   for (const auto& [args, message] : cases) {
     const Result r = msol(args);
