@@ -2,7 +2,8 @@
 # that `PYTHONPATH=build/python python3 -c "import msol"` works from the build tree; and the pytest suites.
 set(MSOL_PYTHON_DIR ${CMAKE_BINARY_DIR}/python)
 
-pybind11_add_module(_msol MODULE NO_EXTRAS src/module.cpp src/envs.cpp src/train.cpp src/policy.cpp)
+pybind11_add_module(_msol MODULE NO_EXTRAS src/module.cpp src/envs.cpp src/train.cpp src/policy.cpp
+                    src/gaussian_policy.cpp)
 target_link_libraries(_msol PRIVATE msol_core)
 target_compile_options(_msol PRIVATE ${MSOL_WARNINGS})
 set_target_properties(_msol PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${MSOL_PYTHON_DIR}/msol)

@@ -13,11 +13,12 @@ The compiled part is the ``_msol`` extension built by msol's CMake project into 
 from . import _msol
 from ._msol import CheckpointError, ConfigError, Interrupted, RunStopped
 from .envs import SETTINGS, VecEnv, families, family_info
-from .runs import ActStep, Distributions, Policy, Run, load_run, read_metrics
+from .runs import ActStep, Distributions, GaussianDistributions, Policy, Run, load_run, read_metrics
 from .training import config_toml, resolve_config, train
 
 __all__ = [
-    "ActStep", "CheckpointError", "ConfigError", "Distributions", "Interrupted", "Policy", "Run", "RunStopped",
+    "ActStep", "CheckpointError", "ConfigError", "Distributions", "GaussianDistributions", "Interrupted", "Policy", "Run",
+    "RunStopped",
     "SETTINGS", "VecEnv", "config_toml", "families", "family_info", "load_run", "read_metrics", "resolve_config",
     "train",
 ]

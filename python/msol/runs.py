@@ -59,10 +59,27 @@ class Distributions:
 
 
 @dataclass
+class GaussianDistributions:
+    """What a policy with continuous actions (the MuJoCo families) says for B observations; m options, A action
+    dimensions. Each option's actions are tanh(u) mapped onto the family's bounds, u ~ N(mean, exp(log_std)^2)
+    per dimension: these are the Gaussians of u. float32 torch tensors. Distral has one option (master and
+    termination 1); flat has one and no prior (the prior fields are None)."""
+
+    master: "torch.Tensor"             # [B, m] q^H(z|s)
+    termination: "torch.Tensor"        # [B, m] q^T(b=1|s, z_prev=z)
+    mean: "torch.Tensor"               # [B, m, A] q^L(u|s,z)
+    log_std: "torch.Tensor"            # [B, m, A]
+    value: "torch.Tensor"              # [B, m+1] V(s, z_prev); column m: at an episode start
+    termination_prior: "torch.Tensor | None" = None  # [B, m] p^T(b=1|s, z)
+    prior_mean: "torch.Tensor | None" = None         # [B, m, A] p^L(u|s,z)
+    prior_log_std: "torch.Tensor | None" = None      # [B, m, A]
+
+
+@dataclass
 class ActStep:
     """One step of the hierarchical policy for B rows (torch tensors)."""
 
-    action: "torch.Tensor"          # int64 [B]
+    action: "torch.Tensor"          # int64 [B]; continuous actions: float32 [B, A] within the bounds
     option: "torch.Tensor"          # int64 [B]: z_t, pass it as prev_option next step
     new_option: "torch.Tensor"      # bool [B]: the master chose (the previous option ended, or episode start)
     could_continue: "torch.Tensor"  # bool [B]: there was a previous option to keep (not an episode start)
@@ -80,11 +97,19 @@ class Policy:
     ``act`` keeps no state: pass the options it returned as ``prev_option`` and the env's ``episode_start``
     flags at the next step (prev_option None means every row starts an episode). deterministic=True takes the
     argmax of b, z and a, as msol's evaluation; False samples from a generator seeded by ``seed``.
+
+    With continuous actions (``continuous`` True, the MuJoCo families), ``distributions`` returns
+    ``GaussianDistributions`` and ``act`` float action rows within the family's bounds; the run's config.toml
+    (next to ``checkpoints/``) says how the networks are built.
     """
 
     def __init__(self, checkpoint, seed: int = 0):
         self.checkpoint = Path(checkpoint)
-        self._p = _msol.Policy(str(checkpoint), seed)
+        self.continuous = bool(_msol.checkpoint_is_continuous(str(checkpoint)))
+        if self.continuous:
+            self._p = _msol.GaussianPolicy(str(checkpoint), str(self.checkpoint.parent.parent / "config.toml"), seed)
+        else:
+            self._p = _msol.Policy(str(checkpoint), seed)
 
     method = property(lambda self: self._p.method, doc='"msol", "distral" or "flat".')
     phase = property(lambda self: self._p.phase, doc='The checkpoint\'s phase, "train" or "transfer".')
@@ -92,10 +117,13 @@ class Policy:
     hierarchical = property(lambda self: self._p.hierarchical)
     num_tasks = property(lambda self: self._p.num_tasks)
     num_options = property(lambda self: self._p.num_options)
-    num_primitives = property(lambda self: self._p.num_primitives)
-    num_actions = property(lambda self: self._p.num_actions)
+    num_primitives = property(lambda self: 0 if self.continuous else self._p.num_primitives)
+    num_actions = property(lambda self: 0 if self.continuous else self._p.num_actions,
+                           doc="Discrete actions (0 with continuous ones).")
+    action_dim = property(lambda self: self._p.action_dim if self.continuous else 0,
+                          doc="Floats per continuous action (0 with discrete ones).")
     obs_dim = property(lambda self: self._p.obs_dim)
-    obs_active = property(lambda self: self._p.obs_active)
+    obs_active = property(lambda self: 0 if self.continuous else self._p.obs_active)
 
     @staticmethod
     def _rows_arg(values):
@@ -103,10 +131,11 @@ class Policy:
             return None
         return int(values) if isinstance(values, numbers.Integral) else _as_array(values)
 
-    def distributions(self, obs, task=None) -> Distributions:
+    def distributions(self, obs, task=None) -> "Distributions | GaussianDistributions":
         torch = _torch()
         d = self._p.distributions(_as_array(obs), self._rows_arg(task))
-        return Distributions(**{k: torch.from_numpy(v) for k, v in d.items()})
+        kind = GaussianDistributions if self.continuous else Distributions
+        return kind(**{k: torch.from_numpy(v) for k, v in d.items()})
 
     def act(self, obs, task=None, prev_option=None, episode_start=None, deterministic=True) -> ActStep:
         torch = _torch()
@@ -115,8 +144,9 @@ class Policy:
         return ActStep(**{k: torch.from_numpy(v) for k, v in d.items()})
 
     def __repr__(self) -> str:
+        actions = f"action_dim={self.action_dim}" if self.continuous else f"actions={self.num_actions}"
         return (f"Policy({self.method}, phase={self.phase!r}, update={self.update}, tasks={self.num_tasks}, "
-                f"options={self.num_options}, actions={self.num_actions})")
+                f"options={self.num_options}, {actions})")
 
 
 class Run:

@@ -16,5 +16,6 @@ const Exceptions& exceptions();
 void bind_envs(pybind11::module_& m);
 void bind_train(pybind11::module_& m);
 void bind_policy(pybind11::module_& m);
+void bind_gaussian_policy(pybind11::module_& m);
 
 }  // namespace msol::python

@@ -68,4 +68,5 @@ PYBIND11_MODULE(_msol, m) {
   python::bind_envs(m);
   python::bind_train(m);
   python::bind_policy(m);
+  python::bind_gaussian_policy(m);
 }

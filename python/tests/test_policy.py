@@ -182,14 +182,52 @@ def test_bad_policy_arguments_raise_clear_errors(runs, tmp_path):
         msol.Policy(bad)
 
 
-def test_a_policy_with_continuous_actions_is_refused_naming_what_draws_it(tmp_path):
+def test_a_policy_with_continuous_actions_gives_gaussians_and_force_rows(tmp_path):
+    """point-bandits: MSOL's Gaussian options and the flat Gaussian policy, read back from their checkpoints."""
+    small = {"env.bandit_tasks": 2, "env.envs_per_task": 2, "model.hidden": 8, "model.hidden2": 8,
+             "model.features": 8, "log.interval_frames": 100, "eval.interval_frames": 200,
+             "eval.episodes_per_task": 1}
     out = tmp_path / "point"
     msol.train(str(QUICK.parent / "point-bandits-msol.toml"),
-               {"phases": "train", "train.frames_per_task": 200, "env.bandit_tasks": 2, "model.hidden": 8,
-                "model.hidden2": 8, "model.features": 8, "log.interval_frames": 100, "eval.interval_frames": 200,
-                "eval.episodes_per_task": 1}, out=out)
-    with pytest.raises(Exception, match="continuous actions.*render-options"):
-        msol.Policy(out / "checkpoints" / "train-final.ckpt")
+               {**small, "train.frames_per_task": 200, "transfer.frames_per_task": 100}, out=out)
+    run = msol.load_run(out, phase="train")
+    p = run.policy
+    assert p.continuous and p.method == "msol" and p.hierarchical
+    assert (p.action_dim, p.num_options, p.num_tasks, p.num_actions, p.obs_dim) == (2, 2, 2, 0, 8)
+    env = run.make_env("train", envs_per_task=3)
+    d = p.distributions(env.obs)  # task-major rows of both tasks
+    assert isinstance(d, msol.GaussianDistributions)
+    assert d.master.shape == (6, 2) and d.mean.shape == (6, 2, 2) and d.prior_log_std.shape == (6, 2, 2)
+    assert d.value.shape == (6, 3) and d.termination.shape == (6, 2)
+    assert torch.allclose(d.master.sum(1), torch.ones(6))
+    # A fresh training run's posteriors are its priors' copies up to what 200 frames changed; both finite.
+    assert torch.isfinite(d.mean).all() and torch.isfinite(d.prior_mean).all()
+    step = p.act(env.obs)
+    assert step.action.dtype == torch.float32 and step.action.shape == (6, 2)
+    assert bool(step.new_option.all()) and not bool(step.could_continue.any())  # every row starts an episode
+    # Greedy: the master's argmax, then tanh of that option's mean (the bounds are [-1, 1]).
+    assert torch.equal(step.option, d.master.argmax(1))
+    chosen = d.mean[torch.arange(6), step.option]
+    assert torch.allclose(step.action, torch.tanh(chosen), atol=1e-6)
+    # One task for every row: the same rows as the task-major call's.
+    one = p.distributions(env.obs[3:6], task=1)
+    assert torch.allclose(one.mean, d.mean[3:6])
+    nxt = p.act(env.obs, prev_option=step.option, episode_start=np.zeros(6, dtype=bool))
+    assert bool(nxt.could_continue.all())
+    assert torch.equal(nxt.option[~nxt.new_option], step.option[~nxt.new_option])
+    with pytest.raises(ValueError, match="obs must have shape"):
+        p.act(np.zeros((3, 5), np.float32), task=0)
+    with pytest.raises(ValueError, match="prev_option values must be options 0..1"):
+        p.act(env.obs, prev_option=np.full(6, 2))
+    # The transfer checkpoint has the test tasks' heads; flat has one option and no prior.
+    assert msol.load_run(out).policy.phase == "transfer"
+    flat_out = tmp_path / "flat"
+    msol.train(str(QUICK.parent / "point-bandits-flat.toml"), {**small, "transfer.frames_per_task": 100}, out=flat_out)
+    f = msol.load_run(flat_out).policy
+    assert f.continuous and f.method == "flat" and f.num_options == 1
+    fd = f.distributions(env.obs[:4], task=0)
+    assert fd.prior_mean is None and fd.mean.shape == (4, 1, 2)
+    assert torch.allclose(f.act(env.obs[:4], task=0).action, torch.tanh(fd.mean[:, 0]), atol=1e-6)
 
 
 def test_two_threads_on_one_policy_get_the_answers_one_thread_gets(runs):
