@@ -86,11 +86,12 @@ TEST(Cli, AMissingModelFileStopsPlayWithOneLineNamingIt) {
 TEST(Cli, TrainingADiscreteMethodOnAContinuousFamilyExitsTwoNamingTheMethodsThatCan) {
   const fs::path out = fs::temp_directory_path() / ("msol_cli_continuous_" + std::to_string(::getpid()));
   fs::remove_all(out);
-  const Result r = run(std::string("train ") + MSOL_SOURCE_DIR + "/configs/moving-bandits-mlsh.toml --set "
+  const Result r = run(std::string("train ") + MSOL_SOURCE_DIR + "/configs/taxi-option-critic.toml --set "
                        "env.family=point-bandits --out " + out.string());
   EXPECT_EQ(r.status, 2) << r.out;
-  EXPECT_NE(r.out.find("algo = \"mlsh\" picks discrete actions and env.family = \"point-bandits\" takes 2 floats "
-                       "per step; the methods that train continuous actions so far: msol, distral, flat, random"),
+  EXPECT_NE(r.out.find("algo = \"option-critic\" picks discrete actions and env.family = \"point-bandits\" takes 2 "
+                       "floats per step; the methods that train continuous actions so far: msol, distral, mlsh, flat, "
+                       "random"),
             std::string::npos) << r.out;
   EXPECT_EQ(lines(r.out).size(), 1u) << r.out;
   EXPECT_FALSE(fs::exists(out));
