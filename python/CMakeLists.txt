@@ -3,7 +3,7 @@
 set(MSOL_PYTHON_DIR ${CMAKE_BINARY_DIR}/python)
 
 pybind11_add_module(_msol MODULE NO_EXTRAS src/module.cpp src/envs.cpp src/train.cpp src/policy.cpp
-                    src/gaussian_policy.cpp)
+                    src/gaussian_policy.cpp src/arrays.cpp)
 target_link_libraries(_msol PRIVATE msol_core)
 target_compile_options(_msol PRIVATE ${MSOL_WARNINGS})
 set_target_properties(_msol PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${MSOL_PYTHON_DIR}/msol)

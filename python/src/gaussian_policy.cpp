@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "algos/gaussian_msol.h"
+#include "arrays.h"
 #include "bindings.h"
 #include "envs/task_family.h"
 #include "io/config.h"
@@ -32,23 +33,6 @@ namespace py = pybind11;
 namespace msol::python {
 namespace {
 namespace fs = std::filesystem;
-
-// A NumPy array owning `t` (float32, int64 or bool), without a copy of the data.
-py::array owned(torch::Tensor t) {
-  t = t.contiguous();
-  py::dtype dtype = t.scalar_type() == torch::kFloat   ? py::dtype::of<float>()
-                    : t.scalar_type() == torch::kInt64 ? py::dtype::of<int64_t>()
-                                                       : py::dtype("bool");
-  std::vector<py::ssize_t> shape, strides;
-  for (int64_t d = 0; d < t.dim(); ++d) {
-    shape.push_back(t.size(d));
-    strides.push_back(t.stride(d) * py::ssize_t(t.element_size()));
-  }
-  auto holder = std::make_unique<torch::Tensor>(t);
-  void* data = holder->data_ptr();
-  py::capsule owner(holder.release(), [](void* p) { delete static_cast<torch::Tensor*>(p); });
-  return py::array(std::move(dtype), std::move(shape), std::move(strides), data, owner);
-}
 
 // int64 [b] from an int (every row) or an array of integers (one per row).
 torch::Tensor int_rows(const py::object& values, int64_t b, const char* name) {
@@ -120,7 +104,7 @@ class PyGaussianPolicy {
       named = flat_ ? flat_distributions(x, tasks) : option_distributions(x, tasks);
     }
     py::dict out;
-    for (const auto& [name, t] : named) out[name] = owned(t);
+    for (const auto& [name, t] : named) out[name] = to_numpy(t);
     return out;
   }
 
@@ -161,10 +145,10 @@ class PyGaussianPolicy {
       action = bounds_->to_bounds(action);
     }
     py::dict out;
-    out["action"] = owned(action);
-    out["option"] = owned(option);
-    out["new_option"] = owned(chose);
-    out["could_continue"] = owned(could_continue);
+    out["action"] = to_numpy(action);
+    out["option"] = to_numpy(option);
+    out["new_option"] = to_numpy(chose);
+    out["could_continue"] = to_numpy(could_continue);
     return out;
   }
 

@@ -14,6 +14,7 @@
 #include <string>
 
 #include "algos/msol_act.h"
+#include "arrays.h"
 #include "bindings.h"
 #include "train/checkpoint.h"
 #include "train/msol_method.h"
@@ -27,24 +28,6 @@ std::string shape_text(const py::array& a) {
   std::vector<std::string> dims;
   for (py::ssize_t k = 0; k < a.ndim(); ++k) dims.push_back(std::to_string(a.shape(k)));
   return fmt::format("({}{})", fmt::join(dims, ", "), dims.size() == 1 ? "," : "");
-}
-
-// A NumPy array owning (a contiguous copy of the handle of) `t`: the data are not copied.
-py::array to_numpy(torch::Tensor t) {
-  t = t.contiguous();
-  py::dtype dtype = t.scalar_type() == torch::kFloat   ? py::dtype::of<float>()
-                    : t.scalar_type() == torch::kInt64 ? py::dtype::of<int64_t>()
-                    : t.scalar_type() == torch::kBool  ? py::dtype("bool")
-                                                       : throw std::logic_error("to_numpy: unexpected dtype");
-  std::vector<py::ssize_t> shape, strides;
-  for (int64_t d = 0; d < t.dim(); ++d) {
-    shape.push_back(t.size(d));
-    strides.push_back(t.stride(d) * py::ssize_t(t.element_size()));
-  }
-  auto holder = std::make_unique<torch::Tensor>(t);
-  void* data = holder->data_ptr();
-  py::capsule owner(holder.release(), [](void* p) { delete static_cast<torch::Tensor*>(p); });
-  return py::array(std::move(dtype), std::move(shape), std::move(strides), data, owner);
 }
 
 // The rows a pass runs on and how the caller's rows are read back from them. Per-task heads need rows laid out
