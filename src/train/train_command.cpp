@@ -65,7 +65,7 @@ io::Config read_config(const TrainRequest& r, const std::optional<DistributedSet
   for (const auto& s : r.sets) config.set(s);
   if (dist) check_distributed_config(config, dist->world);  // first: it names what cannot be distributed
   resolve_run_config(config);                               // cross-key checks before anything is written
-  warn_ignored_sets(config, r.sets);
+  if (!dist || dist->rank == 0) warn_ignored_sets(config, r.sets);  // once for a run across processes
   return config;
 }
 

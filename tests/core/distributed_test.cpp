@@ -217,11 +217,16 @@ TEST(Distributed, TwoRanksOnLoopbackEqualOneProcess) {
   TempDir t;
   const fs::path config = write_tiny_config(t.path());
   ASSERT_EQ(testing::run_msol("train " + config.string() + " --quiet --out " + t.file("one")).status, 0);
-  run_ranks({config.string(), "--quiet", "--out", t.file("two")}, t.path());
+  // A key MSOL does not read changes nothing; its warning is printed once, by rank 0.
+  run_ranks({config.string(), "--quiet", "--out", t.file("two"), "--set", "mlsh.rollout_steps=7"}, t.path());
   expect_same_metrics(t.path() / "one", t.path() / "two");
   for (const char* ck : {"train-final.ckpt", "transfer-final.ckpt"})
     expect_same_networks(t.path() / "one/checkpoints" / ck, t.path() / "two/checkpoints" / ck);
   expect_same_evaluations(t.path() / "one", t.path() / "two");
+  auto read = [](const fs::path& f) { return std::string(std::istreambuf_iterator<char>(std::ifstream(f).rdbuf()), {}); };
+  const std::string warning = "msol: warning: --set mlsh.rollout_steps";
+  EXPECT_NE(read(t.path() / "rank0.log").find(warning), std::string::npos) << read(t.path() / "rank0.log");
+  EXPECT_EQ(read(t.path() / "rank1.log").find(warning), std::string::npos) << read(t.path() / "rank1.log");
 }
 
 TEST(Distributed, TaxiDistralAndFlatOnTwoRanksEqualOneProcess) {
