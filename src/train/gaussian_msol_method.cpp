@@ -258,8 +258,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
   }
   OptionReport take_option_report() override {
     OptionReport report;
-    if (!option_stats_) return report;
-    report.window = option_stats_->take();
+    report.window = stats().take();  // a full row of NaN before the phase's first rollout
     if (last_obs_.defined()) {
       torch::NoGradGuard no_grad;
       const int m = net_->shape().options;
