@@ -18,6 +18,16 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import FuncFormatter  # noqa: E402
+
+
+def frames_label(v: float, _pos=None) -> str:
+    """Frames on the x axis as 50k or 1.4M, so that six-digit ticks do not run into each other."""
+    if abs(v) >= 1e6:
+        return f"{v / 1e6:g}M"
+    if abs(v) >= 1e3:
+        return f"{v / 1e3:g}k"
+    return f"{v:g}"
 
 
 def main(results_dir: Path) -> None:
@@ -55,6 +65,7 @@ def main(results_dir: Path) -> None:
             ax.axhline(panel["optimum"], color="black", linestyle="--", linewidth=1, label="optimum")
         ax.set_title(panel["title"])
         ax.set_xlabel("frames per task")
+        ax.xaxis.set_major_formatter(FuncFormatter(frames_label))
         ax.set_ylabel("evaluation return")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
