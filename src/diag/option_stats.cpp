@@ -109,9 +109,17 @@ void OptionStats::set_state(const std::vector<double>& s) {
 }
 
 namespace {
-// Symmetric mean distances from the upper triangle's sums over rows, and the closest pair.
-void finish_distances(OptionDistances& d, int64_t rows) {
-  const int options = d.options;
+// The mean over rows of pair(r, i, j) for every pair i < j of options, symmetric with 0 on the diagonal, and the
+// closest pair.
+template <class Pair>
+OptionDistances mean_pair_distances(int64_t rows, int options, const Pair& pair) {
+  OptionDistances d;
+  d.options = options;
+  d.mean_tv.assign(size_t(options) * size_t(options), 0.0);
+  if (rows <= 0 || options < 2) return d;
+  for (int64_t r = 0; r < rows; ++r)
+    for (int i = 0; i < options; ++i)
+      for (int j = i + 1; j < options; ++j) d.mean_tv[size_t(i * options + j)] += pair(r, i, j);
   for (int i = 0; i < options; ++i)
     for (int j = i + 1; j < options; ++j) {
       double& v = d.mean_tv[size_t(i * options + j)];
@@ -119,49 +127,31 @@ void finish_distances(OptionDistances& d, int64_t rows) {
       d.mean_tv[size_t(j * options + i)] = v;
       if (d.closest.a < 0 || v < d.closest.distance) d.closest = {i, j, v};
     }
+  return d;
 }
 }  // namespace
 
 OptionDistances option_distances(const float* probs, int64_t rows, int options, int actions) {
-  OptionDistances d;
-  d.options = options;
-  d.mean_tv.assign(size_t(options) * size_t(options), 0.0);
-  if (rows <= 0 || options < 2) return d;
-  for (int64_t r = 0; r < rows; ++r) {
+  return mean_pair_distances(rows, options, [&](int64_t r, int i, int j) {
     const float* p = probs + r * options * actions;
-    for (int i = 0; i < options; ++i)
-      for (int j = i + 1; j < options; ++j) {
-        double tv = 0.0;
-        for (int a = 0; a < actions; ++a) tv += std::fabs(double(p[i * actions + a]) - double(p[j * actions + a]));
-        d.mean_tv[size_t(i * options + j)] += 0.5 * tv;
-      }
-  }
-  finish_distances(d, rows);
-  return d;
+    double tv = 0.0;
+    for (int a = 0; a < actions; ++a) tv += std::fabs(double(p[i * actions + a]) - double(p[j * actions + a]));
+    return 0.5 * tv;
+  });
 }
 
-
 OptionDistances gaussian_option_distances(const float* mean, const float* log_std, int64_t rows, int options, int dim) {
-  OptionDistances d;
-  d.options = options;
-  d.mean_tv.assign(size_t(options) * size_t(options), 0.0);
-  if (rows <= 0 || options < 2) return d;
-  for (int64_t r = 0; r < rows; ++r) {
+  return mean_pair_distances(rows, options, [&](int64_t r, int i, int j) {
     const float* m = mean + r * options * dim;
     const float* ls = log_std + r * options * dim;
-    for (int i = 0; i < options; ++i)
-      for (int j = i + 1; j < options; ++j) {
-        double log_bc = 0.0;  // log of the Bhattacharyya coefficient, a sum over independent components
-        for (int k = 0; k < dim; ++k) {
-          const double vi = std::exp(2.0 * double(ls[i * dim + k])), vj = std::exp(2.0 * double(ls[j * dim + k]));
-          const double diff = double(m[i * dim + k]) - double(m[j * dim + k]);
-          log_bc += 0.5 * std::log(2.0 * std::sqrt(vi * vj) / (vi + vj)) - diff * diff / (4.0 * (vi + vj));
-        }
-        d.mean_tv[size_t(i * options + j)] += std::sqrt(std::max(0.0, 1.0 - std::exp(2.0 * log_bc)));
-      }
-  }
-  finish_distances(d, rows);
-  return d;
+    double log_bc = 0.0;  // log of the Bhattacharyya coefficient, a sum over independent components
+    for (int k = 0; k < dim; ++k) {
+      const double vi = std::exp(2.0 * double(ls[i * dim + k])), vj = std::exp(2.0 * double(ls[j * dim + k]));
+      const double diff = double(m[i * dim + k]) - double(m[j * dim + k]);
+      log_bc += 0.5 * std::log(2.0 * std::sqrt(vi * vj) / (vi + vj)) - diff * diff / (4.0 * (vi + vj));
+    }
+    return std::sqrt(std::max(0.0, 1.0 - std::exp(2.0 * log_bc)));
+  });
 }
 
 std::vector<std::string> option_columns(const OptionColumnSet& set) {
