@@ -152,13 +152,7 @@ class GaussianFlatPolicy : public RolloutPolicy {
  private:
   void start_phase(const PhaseSettings& phase) {
     entropy_coef_ = phase.entropy_start;
-    if (rc_.ppo.enabled)
-      optimizer_ = std::make_unique<torch::optim::Adam>(net_->parameters(),
-                                                        torch::optim::AdamOptions(phase.lr).eps(rc_.ppo.adam_eps));
-    else
-      optimizer_ = std::make_unique<torch::optim::RMSprop>(
-          net_->parameters(),
-          torch::optim::RMSpropOptions(phase.lr).alpha(rc_.optim.rms_alpha).eps(rc_.optim.rms_eps));
+    optimizer_ = phase_optimizer(rc_, net_->parameters(), phase.lr);
   }
 
   const RunConfig& rc_;

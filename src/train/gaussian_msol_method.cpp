@@ -368,13 +368,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
     const int64_t total_updates = phase.frames_per_task / (int64_t(rc_.env.envs_per_task) * rc_.optim.n_steps);
     beta_schedule_ = LinearSchedule{phase.beta_start, phase.beta_end, total_updates};
     entropy_schedule_ = LinearSchedule{phase.entropy_start, phase.entropy_end, total_updates};
-    if (rc_.ppo.enabled)
-      optimizer_ = std::make_unique<torch::optim::Adam>(net_->trainable_parameters(),
-                                                        torch::optim::AdamOptions(phase.lr).eps(rc_.ppo.adam_eps));
-    else
-      optimizer_ = std::make_unique<torch::optim::RMSprop>(
-          net_->trainable_parameters(),
-          torch::optim::RMSpropOptions(phase.lr).alpha(rc_.optim.rms_alpha).eps(rc_.optim.rms_eps));
+    optimizer_ = phase_optimizer(rc_, net_->trainable_parameters(), phase.lr);
   }
 
   void reset_tasks() {

@@ -290,6 +290,13 @@ class RolloutMethod : public Method {
 
 }  // namespace
 
+std::unique_ptr<torch::optim::Optimizer> phase_optimizer(const RunConfig& rc, const std::vector<torch::Tensor>& params,
+                                                         double lr) {
+  if (rc.ppo.enabled) return std::make_unique<torch::optim::Adam>(params, torch::optim::AdamOptions(lr).eps(rc.ppo.adam_eps));
+  return std::make_unique<torch::optim::RMSprop>(
+      params, torch::optim::RMSpropOptions(lr).alpha(rc.optim.rms_alpha).eps(rc.optim.rms_eps));
+}
+
 std::unique_ptr<Method> make_rollout_method(const MethodContext& ctx, const std::string& name, PolicyFactory factory) {
   return std::make_unique<RolloutMethod>(ctx, name, factory);
 }

@@ -94,4 +94,9 @@ using PolicyFactory =
 // `[](const MethodContext& c) { return make_rollout_method(c, "NAME", make_my_policy); }`.
 std::unique_ptr<Method> make_rollout_method(const MethodContext& ctx, const std::string& name, PolicyFactory factory);
 
+// A phase's optimiser for a policy on this base: Adam with ppo.adam_eps under optim.method = "ppo", else RMSprop
+// with optim.rms_alpha and optim.rms_eps; `lr` the phase's.
+std::unique_ptr<torch::optim::Optimizer> phase_optimizer(const RunConfig& rc, const std::vector<torch::Tensor>& params,
+                                                         double lr);
+
 }  // namespace msol::train
