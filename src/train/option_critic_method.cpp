@@ -102,6 +102,23 @@ const io::Binding<algos::OptionCriticSettings>& oc_binding() {
   return bound;
 }
 
+// Where the transfer phase starts: the trained network (the paper's Option-Critic) or a fresh one, the ablation
+// that tells what the trained network brings to the unseen tasks.
+struct OcStart {
+  bool scratch = false;
+};
+const io::Binding<OcStart>& oc_start_binding() {
+  static const io::Binding<OcStart> bound = [] {
+    io::Binding<OcStart> b;
+    b.choice<bool>("oc.start", [](OcStart& s) -> bool& { return s.scratch; },
+                   "option-critic transfer: trained = the network of the option-learning phase (or --from); scratch "
+                   "= a fresh network learns the test tasks (phases = \"transfer\", no --from)",
+                   {{"trained", false}, {"scratch", true}});
+    return b;
+  }();
+  return bound;
+}
+
 }  // namespace
 
 OptionCriticLearnerSettings option_critic_settings(const io::Config& c, const RunConfig& rc, bool transfer) {
@@ -337,7 +354,8 @@ class OptionCriticMethod : public Method {
  public:
   explicit OptionCriticMethod(const MethodContext& ctx)
       : config_(ctx.config), rc_(ctx.rc), family_(ctx.family), slots_(task_slots(ctx.family)),
-        gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(ctx.rc.seed, 7919))) {
+        gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(ctx.rc.seed, 7919))),
+        scratch_(oc_start_binding().read(ctx.config).scratch) {
     const envs::EnvSpec& es = family_.spec();
     net_config_ = {es.obs_dim, slots_.count(), rc_.model.options, es.num_actions, rc_.model.hidden, rc_.model.hidden2};
   }
@@ -349,7 +367,15 @@ class OptionCriticMethod : public Method {
     c.insert(c.end(), options.begin(), options.end());
     return c;
   }
-  void check_from(bool has_from) const override { require_trained_for_transfer(rc_, has_from); }
+  void check_from(bool has_from) const override {
+    if (!scratch_) return require_trained_for_transfer(rc_, has_from);
+    if (rc_.run_train)
+      throw io::ConfigError("oc.start = \"scratch\" learns the test tasks with a fresh network and no option "
+                            "learning: set phases = \"transfer\" (--set phases=transfer)");
+    if (has_from)
+      throw io::ConfigError("oc.start = \"scratch\" starts from a fresh network: drop --from, or set oc.start = "
+                            "\"trained\" to transfer the trained one");
+  }
 
   void init(Start how, const Checkpoint* c, const std::string& label) override {
     net_ = models::OptionCriticNet(net_config_, gen_);
@@ -384,6 +410,7 @@ class OptionCriticMethod : public Method {
   TaskSlots slots_;
   at::Generator gen_;
   models::OptionCriticNetConfig net_config_;
+  bool scratch_;
   models::OptionCriticNet net_{nullptr};
 };
 
@@ -401,6 +428,9 @@ std::unique_ptr<Method> make_option_critic_method(const MethodContext& ctx) {
 
 // Option-Critic (Bacon et al. 2017), A2C style: optim.* (n_steps, gamma, RMSprop, clip, value_coef),
 // train.lr / transfer.lr, model.options, model.hidden and model.hidden2 (relu trunk) are shared keys.
-void add_option_critic_keys(io::ConfigSchema& schema) { oc_binding().add_to(schema); }
+void add_option_critic_keys(io::ConfigSchema& schema) {
+  oc_binding().add_to(schema);
+  oc_start_binding().add_to(schema);
+}
 
 }  // namespace msol::train

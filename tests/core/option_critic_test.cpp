@@ -206,6 +206,44 @@ TEST(OptionCriticRun, WritesTheSameRunDirectoryAsMsol) {
   fs::remove_all(again);
 }
 
+// oc.start = "scratch": the ablation of Fig. 4a, a fresh network on the held-out tasks; it refuses option learning
+// and --from, each with a line naming the fix.
+TEST(OptionCriticRun, ScratchStartLearnsTheTestTasksWithAFreshNetworkAndRefusesTrainingAndFrom) {
+  const fs::path dir = fresh_dir("oc_scratch");
+  const std::vector<std::string> small = {"transfer.frames_per_task=300", "log.interval_frames=150",
+                                          "eval.interval_frames=300", "eval.episodes_per_task=2", "model.hidden=32",
+                                          "model.hidden2=16", "env.split=gen", "oc.start=scratch"};
+  std::vector<std::string> sets = small;
+  sets.push_back("phases=transfer");
+  train::RunOptions o;
+  o.out_dir = dir.string();
+  o.quiet = true;
+  const train::RunSummary s = train::run(taxi_config(sets), o);
+  EXPECT_FALSE(s.train.has_value());
+  ASSERT_TRUE(s.transfer.has_value());
+  EXPECT_EQ(s.transfer->final_eval_task_returns.size(), 4u);
+  std::ifstream sf(dir / "summary.json");
+  EXPECT_EQ(nlohmann::json::parse(sf).at("task_slots").at("transfer"), nlohmann::json({8, 9, 10, 11}));
+
+  const fs::path other = fresh_dir("oc_scratch_refused");
+  o.out_dir = other.string();
+  try {
+    train::run(taxi_config(small), o);  // phases = train+transfer
+    ADD_FAILURE() << "oc.start = scratch with option learning ran";
+  } catch (const io::ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("phases = \"transfer\""), std::string::npos) << e.what();
+  }
+  o.from_checkpoint = dir.string();
+  try {
+    train::run(taxi_config(sets), o);
+    ADD_FAILURE() << "oc.start = scratch with --from ran";
+  } catch (const io::ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("drop --from"), std::string::npos) << e.what();
+  }
+  fs::remove_all(dir);
+  fs::remove_all(other);
+}
+
 // CI-sized learning test (fixed seed): Option-Critic on the 12 Taxi tasks rises clearly above the random
 // policy's return (about -4.7).
 TEST(OptionCriticLearning, TaxiTrainingReturnRisesClearlyWithinASmallBudget) {
