@@ -68,10 +68,11 @@ void HierarchicalPolicyImpl::prepare_transfer(const TransferSetup& s) {
   termination_ = replace_module("termination", TaskHeads(s.num_tasks, config_.features, 2, kPolicyGain));
   option_policy_ = replace_module("option_policy", TaskHeads(s.num_tasks, config_.features, config_.num_actions, kPolicyGain));
   value_ = replace_module("value", TaskHeads(s.num_tasks, config_.features, 1, kValueGain));
-  for (int t = 0; t < s.num_tasks; ++t) {
-    option_policy_->copy_task_from(t, prior_policy_);
-    termination_->copy_task_from(t, prior_termination_);
-  }
+  if (s.posteriors_from_priors || s.tie_posteriors)
+    for (int t = 0; t < s.num_tasks; ++t) {
+      option_policy_->copy_task_from(t, prior_policy_);
+      termination_->copy_task_from(t, prior_termination_);
+    }
   if (s.tie_posteriors) {
     for (auto& p : option_policy_->parameters()) p.set_requires_grad(false);
     for (auto& p : termination_->parameters()) p.set_requires_grad(false);

@@ -162,6 +162,7 @@ class HierarchicalPolicyImpl : public torch::nn::Module {
     bool reinit_master_encoder = true;
     bool tie_posteriors = false;
     bool primitives = false;
+    bool posteriors_from_priors = true;  // false: the new posteriors keep their fresh initialisation
   };
   void prepare_transfer(const TransferSetup& setup);
   // Task reset during option learning: fresh master and value heads, posteriors copied from the priors.

@@ -574,7 +574,7 @@ class MsolMethod : public Method {
     structure_.transfer_prepared = true;
     structure_.transfer = {int(family_.tasks(envs::Phase::Test).size()), rc_.transfer_setup.split_encoders,
                            rc_.transfer_setup.reinit_master_encoder, mode != TransferMode::Soft,
-                           mode == TransferMode::FrozenPrimitives};
+                           mode == TransferMode::FrozenPrimitives, rc_.transfer_setup.posteriors_from_priors};
     // Fresh heads are drawn from a seed of their own, so a resumed run draws the same ones.
     torch::manual_seed(envs::derive_seed(rc_.seed, 4242));
     policy_->prepare_transfer(structure_.transfer);

@@ -132,6 +132,10 @@ const B& binding() {
                    "encoder fine-tuned", {{"split", true}, {"shared", false}});
     b.add("transfer.reinit_master_encoder", F<bool>(setup(&TransferSettings::reinit_master_encoder)),
           "re-initialise the master/value encoder copy");
+    b.choice<bool>("transfer.posteriors", setup(&TransferSettings::posteriors_from_priors),
+                   "soft transfer (msol, distral): prior = each new task's intra-option policy and termination start "
+                   "as copies of the priors (the paper); fresh = they start from fresh heads and the priors only "
+                   "regularise them (an ablation)", {{"prior", true}, {"fresh", false}});
     b.choice<bool>("flat.encoder", [](RunConfig& r) -> bool& { return r.flat.pretrained_encoder; },
                    "algo = flat: scratch = a fresh network; pretrained = start from the encoder of the trained run given "
                    "with --from (as its master sees states)", {{"scratch", false}, {"pretrained", true}});
@@ -195,6 +199,9 @@ RunConfig resolve_run_config(const io::Config& c) {
                                         frames_per_update));
   }
   if (r.train.tasks_per_reset < 1) throw io::ConfigError("train.tasks_per_reset must be at least 1");
+  if (!r.transfer_setup.posteriors_from_priors && r.transfer_setup.mode != TransferMode::Soft)
+    throw io::ConfigError("transfer.posteriors = \"fresh\" needs transfer.mode = \"soft\": hard options keep the "
+                          "priors as their posteriors");
   if (const MethodInfo& m = method_info(r.algo); m.check) m.check(c, r);  // add_keys and check may be empty
   // Family settings are validated by the family itself; report them as config errors.
   std::unique_ptr<envs::TaskFamily> family;
@@ -203,6 +210,9 @@ RunConfig resolve_run_config(const io::Config& c) {
   } catch (const std::invalid_argument& e) {
     throw io::ConfigError(e.what());
   }
+  if (family->spec().continuous() && !r.transfer_setup.posteriors_from_priors)
+    throw io::ConfigError(fmt::format("transfer.posteriors = \"fresh\" is implemented for the discrete families only; "
+                                      "env.family = \"{}\" takes float actions: remove it", r.env.family));
   // The MuJoCo families: only methods whose policies return float actions train them.
   if (family->spec().continuous() && !method_info(r.algo).continuous) {
     std::string which;

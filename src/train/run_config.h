@@ -60,6 +60,7 @@ struct TransferSettings {
   TransferMode mode = TransferMode::Soft;
   bool split_encoders = true;
   bool reinit_master_encoder = true;
+  bool posteriors_from_priors = true;  // transfer.posteriors: the new tasks' posteriors start as copies of the priors
 };
 
 // Flat A2C (algo = "flat"): one policy per transfer task, learnt from scratch or on the encoder of a trained

@@ -184,6 +184,11 @@ TEST(Flat, ConfigChecksNameTheKeyToChange) {
   EXPECT_NE(message({"flat.encoder=pretrained"}, "taxi-msol.toml").find("applies to algo = \"flat\""), std::string::npos);
   EXPECT_NE(message({"transfer.mode=frozen-primitives"}, "taxi-distral.toml").find("needs algo = \"msol\""),
             std::string::npos);
+  EXPECT_NE(message({"transfer.posteriors=fresh"}, "taxi-msol-frozen.toml").find("needs transfer.mode = \"soft\""),
+            std::string::npos);
+  EXPECT_NE(message({"transfer.posteriors=fresh"}, "point-bandits-msol.toml").find("discrete families only"),
+            std::string::npos);
+  EXPECT_EQ(message({"transfer.posteriors=fresh"}, "taxi-distral-action.toml"), "no error");
   EXPECT_EQ(message({}), "no error");
   EXPECT_EQ(message({}, "taxi-msol-frozen-primitives.toml"), "no error");
 }

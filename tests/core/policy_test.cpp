@@ -214,6 +214,27 @@ TEST(Policy, TransferCopiesPriorsIntoPosteriorsFreezesPriorsAndResizesTasks) {
   EXPECT_TRUE(torch::allclose(pass.termination_logp(z), pass.prior_termination_logp(z), 1e-6, 1e-6));
 }
 
+// transfer.posteriors = "fresh": the new tasks' posteriors keep their fresh heads (trainable, unlike the priors'
+// copies), so they no longer equal the priors; the encoders are prepared as in the soft transfer.
+TEST(Policy, TransferWithFreshPosteriorsLeavesThemUnlikeThePriors) {
+  torch::manual_seed(3);
+  models::HierarchicalPolicy p(tiny(1, 3, 2));
+  {
+    torch::NoGradGuard g;
+    for (auto& t : p->parameters()) t.copy_(torch::randn_like(t));
+  }
+  models::HierarchicalPolicyImpl::TransferSetup setup{5, true, true, false};
+  setup.posteriors_from_priors = false;
+  p->prepare_transfer(setup);
+  EXPECT_EQ(p->option_policy_->tasks(), 5);
+  for (auto& t : p->option_policy_->parameters()) EXPECT_TRUE(t.requires_grad());
+  for (auto& t : p->prior_policy_->parameters()) EXPECT_FALSE(t.requires_grad());
+  models::PolicyPass pass(*p, random_obs(tiny(), 10));
+  const torch::Tensor z = torch::randint(0, 2, {10}, torch::kInt64);
+  EXPECT_GT((pass.action_logp(z) - pass.prior_action_logp(z)).abs().max().item<float>(), 1e-2);
+  EXPECT_GT((pass.termination_logp(z) - pass.prior_termination_logp(z)).abs().max().item<float>(), 1e-2);
+}
+
 TEST(Policy, FrozenTransferLeavesOnlyMasterAndValueTrainable) {
   models::HierarchicalPolicy p(tiny(1, 3, 2));
   p->prepare_transfer({4, true, true, true});
