@@ -34,19 +34,6 @@ namespace msol::python {
 namespace {
 namespace fs = std::filesystem;
 
-// int64 [b] from an int (every row) or an array of integers (one per row).
-torch::Tensor int_rows(const py::object& values, int64_t b, const char* name) {
-  if (py::isinstance<py::int_>(values)) return torch::full({b}, values.cast<int64_t>(), torch::kInt64);
-  const py::array a = py::array::ensure(values);
-  if (!a || (a.dtype().kind() != 'i' && a.dtype().kind() != 'u' && a.dtype().kind() != 'b'))
-    throw py::type_error(fmt::format("{} must be an integer or an array of integers", name));
-  if (a.ndim() != 1 || a.shape(0) != b)
-    throw py::value_error(fmt::format("{} must have one value per observation ({} of them)", name, b));
-  using Int64Array = py::array_t<int64_t, py::array::c_style | py::array::forcecast>;
-  const Int64Array v = Int64Array::ensure(a);
-  return torch::from_blob(const_cast<int64_t*>(v.data()), {b}, torch::kInt64).clone();
-}
-
 class PyGaussianPolicy {
  public:
   // checkpoint: a checkpoint of the run whose resolved config is `config` (its config.toml).

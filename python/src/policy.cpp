@@ -24,12 +24,6 @@ namespace py = pybind11;
 namespace msol::python {
 namespace {
 
-std::string shape_text(const py::array& a) {
-  std::vector<std::string> dims;
-  for (py::ssize_t k = 0; k < a.ndim(); ++k) dims.push_back(std::to_string(a.shape(k)));
-  return fmt::format("({}{})", fmt::join(dims, ", "), dims.size() == 1 ? "," : "");
-}
-
 // The rows a pass runs on and how the caller's rows are read back from them. Per-task heads need rows laid out
 // task-major with the same number per task; a caller's batch for one task (or a task per row) is repeated
 // once per task and each row read back from its task's copy.
@@ -140,20 +134,6 @@ class PyPolicy {
       throw py::value_error(fmt::format("checkpoint '{}' is of method '{}'; policies can be inspected for msol, "
                                         "distral and flat runs", path, method));
     return train::load_msol_checkpoint(path);
-  }
-
-  // An int64 tensor [b] from an array-like of integers (or bools), one per row.
-  static torch::Tensor int_rows(const py::object& values, int64_t b, const char* name) {
-    const py::array a = py::array::ensure(values);
-    if (!a) throw py::type_error(fmt::format("{} must be an array of integers", name));
-    const char kind = a.dtype().kind();
-    if (kind != 'i' && kind != 'u' && kind != 'b')
-      throw py::type_error(fmt::format("{} must be integers, got dtype {}", name, std::string(py::str(a.dtype()))));
-    if (a.ndim() != 1 || a.shape(0) != b)
-      throw py::value_error(fmt::format("{} must have shape ({},) (one per observation), got {}", name, b, shape_text(a)));
-    using Int64Array = py::array_t<int64_t, py::array::c_style | py::array::forcecast>;
-    const Int64Array v = Int64Array::ensure(a);
-    return torch::from_blob(const_cast<int64_t*>(v.data()), {b}, torch::kInt64).clone();
   }
 
   // The observations as the policy reads them: hot indices [B, obs_active] for one-hot policies (given as such,

@@ -172,6 +172,12 @@ def test_bad_policy_arguments_raise_clear_errors(runs, tmp_path):
         p.act(taxi_states(0), task=0, prev_option=np.zeros(3, np.int64))
     with pytest.raises(ValueError, match="prev_option values"):
         p.act(taxi_states(0), task=0, prev_option=np.full(36, 4))
+    # One int stands for every row, as an array of that int does.
+    np.testing.assert_array_equal(p.act(taxi_states(0), task=0, prev_option=1, episode_start=0).action,
+                                  p.act(taxi_states(0), task=0, prev_option=np.ones(36, np.int64),
+                                        episode_start=np.zeros(36, np.int64)).action)
+    with pytest.raises(TypeError, match="prev_option must be integers, got dtype float"):
+        p.act(taxi_states(0), task=0, prev_option=np.zeros(36, np.float32))
     with pytest.raises(TypeError, match="obs must be numbers"):
         p.distributions(np.array([["a"]]), task=0)
     with pytest.raises(ValueError, match="not a run directory"):
