@@ -5,7 +5,8 @@
 // checkpoints/train-final.ckpt when a figure draws its options, or while a run of the catalogue that starts from
 // it has no record of its own (once all have one, the checkpoint is pruned: a training checkpoint is about 4 MB,
 // the rest of a record tens of kB). The import writes run.json, the `from` of this machine. A record without its
-// checkpoint is not taken while a run that starts from it still has to run here: the training runs again.
+// checkpoint is not taken while a run that starts from it still has to run here: the training runs again, and so
+// do the recorded runs that start from it (their records came from the training run elsewhere).
 // `msol experiment ... --records DIR` imports the records of runs that OUT does not have before it plans, and
 // exports every finished run after the launch (also when a signal stopped it) or the aggregation.
 #pragma once
@@ -22,6 +23,7 @@ struct RecordCount {
   int present = 0;  // already there and the same run (export: same summary; import: OUT has the run)
   int pruned = 0;   // export: checkpoints removed from records that no run needs any more
   int rerun = 0;    // import: records left untaken because a run to do here starts from their pruned checkpoint
+  int rerun_dependents = 0;  // import: records left untaken because the run they start from runs here
 };
 
 // Copies the record of every run of the plan that OUT lacks (state NotStarted) into its run directory, after

@@ -186,6 +186,9 @@ int run_experiment(ExperimentRequest req) {
     if (n.rerun)
       std::printf("records: %d training run(s) %s again here: their checkpoints were pruned and a run that starts "
                   "from them has no record\n", n.rerun, req.plan_only ? "would run" : "run");
+    if (n.rerun_dependents)
+      std::printf("records: %d recorded run(s) %s again from them here, so that each starts from the training it is "
+                  "drawn with\n", n.rerun_dependents, req.plan_only ? "would run" : "run");
   }
   const int jobs = req.jobs > 0 ? req.jobs : cores();
   if (status) return print_status(plan);

@@ -56,20 +56,25 @@ TEST(ExperimentRecords, AnotherOutputTakesTheRecordsAndAMissingTransferRecordRun
   EXPECT_TRUE(says(again, "records: 0 written, 8 unchanged")) << again.out;
 
   // A transfer whose record is missing: its training run's checkpoint was pruned, so the training runs again here
-  // (and ends as its record says: same seed, same numbers), then the transfer from it.
+  // (and ends as its record says: same seed, same numbers), then the transfer from it, and the other transfer of
+  // that seed too, whose record was made from the first machine's training.
   const std::string train_summary = slurp(r.records / "train/seed1/summary.json");
   fs::remove_all(r.records / "soft/seed1");
   const auto plan = msol::testing::run_msol(r.launch("c", "--plan"));
   ASSERT_EQ(plan.status, 0) << plan.out;
-  EXPECT_TRUE(says(plan, "records: 6 finished run(s) would be taken")) << plan.out;
+  EXPECT_TRUE(says(plan, "records: 5 finished run(s) would be taken")) << plan.out;
   EXPECT_TRUE(says(plan, "records: 1 training run(s) would run again here")) << plan.out;
+  EXPECT_TRUE(says(plan, "records: 1 recorded run(s) would run again from them here")) << plan.out;
   EXPECT_FALSE(fs::exists(r.tmp.path() / "c/runs")) << "--plan wrote run directories";
   const auto rest = msol::testing::run_msol(r.launch("c"));
   ASSERT_EQ(rest.status, 0) << rest.out;
-  EXPECT_TRUE(says(rest, "2 runs finished now, 6 already finished")) << rest.out;
+  EXPECT_TRUE(says(rest, "3 runs finished now, 5 already finished")) << rest.out;
   EXPECT_TRUE(says(rest, "1 training checkpoint(s) pruned")) << rest.out;
-  EXPECT_NE(slurp(r.tmp.path() / "c/runs/soft/seed1/run.json").find((r.tmp.path() / "c/runs/train/seed1").string()),
-            std::string::npos);
+  for (const char* transfer : {"soft", "hard"})  // both start from the training that ran here
+    EXPECT_NE(slurp(r.tmp.path() / "c/runs" / transfer / "seed1/run.json").find((r.tmp.path() / "c/runs/train/seed1").string()),
+              std::string::npos) << transfer;
+  // The other seed's training and transfers were all taken from the records: nothing of seed 2 ran here.
+  EXPECT_FALSE(fs::exists(r.tmp.path() / "c/runs/train/seed2/checkpoints")) << "seed 2's training ran again";
   EXPECT_TRUE(fs::exists(r.records / "soft/seed1/summary.json"));
   EXPECT_FALSE(fs::exists(r.records / "train/seed1/checkpoints"));
   // The training run here ended where its record had: the summary differs only by its timing.
