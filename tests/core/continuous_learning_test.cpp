@@ -23,7 +23,8 @@ train::RunSummary run_quietly(const io::Config& config, const fs::path& dir) {
   return train::run(config, o);
 }
 
-// From the random policy's 1.6 to 8.4-12.7 of about 39 after 30k frames per task on seeds 1-5 (2026-12-22).
+// From the random policy's 1.6 to 13.4-20.7 of about 39 after 30k frames per task on seeds 1-5 (gamma 0.95,
+// 2026-12-22; 8.4-12.7 at gamma 0.99).
 TEST(Learning, FlatA2cWithContinuousActionsOnPointBanditsLearnsFromScratch) {
   const fs::path dir = fresh_dir("learn_flat_continuous");
   const train::RunSummary s = run_quietly(config_from("point-bandits-flat.toml", {"transfer.frames_per_task=30000"}), dir);
@@ -34,15 +35,16 @@ TEST(Learning, FlatA2cWithContinuousActionsOnPointBanditsLearnsFromScratch) {
   fs::remove_all(dir);
 }
 
-// 60k frames per task of option learning, then 30k of transfer: 20.1, 20.8, 20.7 on seeds 1-3 (the tasks of
-// one goal at the optimum, 2026-12-22), where flat A2C reaches 8.4-12.7 in the same 30k (seeds 1-5).
+// 60k frames per task of option learning, then 10k of transfer: 20.7, 19.7, 20.6 on seeds 1-3 (the tasks of
+// one goal at the optimum: the options drive to a goal from the start), where flat A2C is at 1.1-2.7 after the
+// same 10k (seeds 1-5; gamma 0.95, 2026-12-22). After 30k flat is at 13.4-20.7, too close to compare.
 TEST(Learning, MsolGaussianOptionsOnPointBanditsTransferFasterThanFlatA2cLearns) {
   const fs::path dir = fresh_dir("learn_msol_continuous");
   const train::RunSummary msol = run_quietly(
-      config_from("point-bandits-msol.toml", {"train.frames_per_task=60000", "transfer.frames_per_task=30000"}),
+      config_from("point-bandits-msol.toml", {"train.frames_per_task=60000", "transfer.frames_per_task=10000"}),
       dir / "msol");
   const train::RunSummary flat =
-      run_quietly(config_from("point-bandits-flat.toml", {"transfer.frames_per_task=30000"}), dir / "flat");
+      run_quietly(config_from("point-bandits-flat.toml", {"transfer.frames_per_task=10000"}), dir / "flat");
   const auto rows = testing::update_rows(read_csv(dir / "msol" / "metrics.csv"));
   EXPECT_LT(std::stod(rows.front().at("train_return")), 3.0);
   EXPECT_GT(msol.train->final_eval_return, 10.0);
@@ -51,15 +53,15 @@ TEST(Learning, MsolGaussianOptionsOnPointBanditsTransferFasterThanFlatA2cLearns)
   fs::remove_all(dir);
 }
 
-// The same with PPO (20-step rollouts, 4 epochs of 4 minibatches, Adam 3e-4): 19.7 on seed 1 after 60k + 30k
-// frames per task (2026-12-22). In the long suite (about 50 s on a loaded machine).
+// The same with PPO (20-step rollouts, 4 epochs of 4 minibatches, Adam 3e-4): 20.6 on seed 1 after 60k + 10k
+// frames per task (gamma 0.95, 2026-12-22). In the long suite (about 50 s on a loaded machine).
 TEST(Learning, MsolGaussianOptionsWithPpoOnPointBanditsTransferFasterThanFlatA2cLearns) {
   const fs::path dir = fresh_dir("learn_msol_ppo_continuous");
   const train::RunSummary msol = run_quietly(
-      config_from("point-bandits-msol-ppo.toml", {"train.frames_per_task=60000", "transfer.frames_per_task=30000"}),
+      config_from("point-bandits-msol-ppo.toml", {"train.frames_per_task=60000", "transfer.frames_per_task=10000"}),
       dir / "msol");
   const train::RunSummary flat =
-      run_quietly(config_from("point-bandits-flat.toml", {"transfer.frames_per_task=30000"}), dir / "flat");
+      run_quietly(config_from("point-bandits-flat.toml", {"transfer.frames_per_task=10000"}), dir / "flat");
   EXPECT_GT(msol.train->final_eval_return, 10.0);
   EXPECT_GT(msol.transfer->final_eval_return, 15.0);
   EXPECT_GT(msol.transfer->final_eval_return, flat.transfer->final_eval_return + 3.0);
