@@ -5,6 +5,9 @@
 <mujoco model="msol-ant">
   <compiler angle="degree"/>
   <option timestep="0.01" integrator="Euler"/>
+  <!-- At most 21 constraint rows and 4 contacts in 300k steps of random torques; MuJoCo's defaults (500 rows,
+       100 contacts) cost 3.3 MB of memory per environment. An overflow stops the run with an error. -->
+  <size njmax="200" nconmax="50"/>
   <default>
     <joint type="hinge" limited="true" damping="0.5" armature="0.02"/>
     <geom type="capsule" size="0.05" density="400" friction="1 0.05 0.05" condim="3"/>

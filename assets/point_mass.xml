@@ -3,6 +3,9 @@
      No gravity and no contacts: the plane is open, as in the discrete Moving Bandits. -->
 <mujoco model="msol-point-mass">
   <option timestep="0.02" gravity="0 0 0" integrator="Euler"/>
+  <!-- No contacts, limits or equalities: no constraint rows. MuJoCo's defaults (500 rows, 100 contacts) cost
+       3.2 MB of memory per environment; these 0.1 MB. An overflow stops the run with an error (mujoco_env.cpp). -->
+  <size njmax="10" nconmax="5"/>
   <default>
     <joint type="slide" damping="1" limited="false"/>
     <motor gear="1" ctrllimited="true" ctrlrange="-1 1"/>

@@ -49,6 +49,10 @@ double* MujocoEnv::mutable_qpos() { return data_->qpos; }
 double* MujocoEnv::mutable_qvel() { return data_->qvel; }
 double MujocoEnv::physics_time() const { return data_->time; }
 
+int MujocoEnv::buffer_overflow_count() const {
+  return data_->warning[mjWARN_CNSTRFULL].number + data_->warning[mjWARN_CONTACTFULL].number;
+}
+
 int MujocoEnv::instability_count() const {
   return data_->warning[mjWARN_BADQACC].number + data_->warning[mjWARN_BADQPOS].number +
          data_->warning[mjWARN_BADQVEL].number;
@@ -70,11 +74,16 @@ StepOutcome MujocoEnv::step_continuous(const float* action, Rng& /*rng*/) {
   if (!why.empty()) throw std::invalid_argument(fmt::format("{}: action {}", name_, why));
   std::copy(data_->qpos, data_->qpos + model_->nq, qpos_before_.begin());
   for (int u = 0; u < model_->nu; ++u) data_->ctrl[u] = double(action[u]);
-  const int unstable = instability_count();
+  const int unstable = instability_count(), overflows = buffer_overflow_count();
   for (int k = 0; k < frame_skip_; ++k) mj_step(model_.get(), data_.get());
   if (instability_count() != unstable)
     throw std::runtime_error(fmt::format("{}: MuJoCo found the simulation unstable at step {} of the episode (time "
                                          "{:.3f} s) and would reset it", name_, elapsed_ + 1, data_->time));
+  // A full constraint or contact buffer makes MuJoCo drop constraints silently: a different simulation.
+  if (buffer_overflow_count() != overflows)
+    throw std::runtime_error(fmt::format("{}: the model's constraint buffers overflowed at step {} of the episode "
+                                         "(more than njmax = {} rows or nconmax = {} contacts): raise them in the "
+                                         "model's <size> element", name_, elapsed_ + 1, model_->njmax, model_->nconmax));
   ++elapsed_;
   StepOutcome out = score(qpos_before_, action);
   out.truncated = !out.terminated && elapsed_ >= spec_.time_limit;

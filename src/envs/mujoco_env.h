@@ -63,6 +63,7 @@ class MujocoEnv : public Env {
 
  private:
   int instability_count() const;
+  int buffer_overflow_count() const;  // MuJoCo's constraint- and contact-buffer-full warnings so far
 
   std::string name_;
   MjModelPtr model_;

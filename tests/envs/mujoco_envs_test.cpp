@@ -292,6 +292,31 @@ TEST(MujocoModels, AModelOfTheWrongShapeIsRefused) {
   EXPECT_NE(load_error("point-bandits").find("not limited to ctrlrange"), std::string::npos) << load_error("point-bandits");
 }
 
+// MuJoCo drops the constraints that do not fit its buffers and only counts a warning: the engine stops instead.
+TEST(MujocoModels, AStepThatOverflowsTheConstraintBuffersIsAnErrorNamingTheSizes) {
+  std::ifstream in(find_asset("ant.xml"));
+  std::string xml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string sizes = "<size njmax=\"200\" nconmax=\"50\"/>";
+  ASSERT_NE(xml.find(sizes), std::string::npos);
+  xml.replace(xml.find(sizes), sizes.size(), "<size njmax=\"2\" nconmax=\"50\"/>");  // a standing ant needs more
+  const AssetsDir dir;
+  dir.write("ant.xml", xml);
+  const auto family = make_family("ant-movement");
+  auto env = family->make_env(0, Phase::Train);
+  Rng rng(1);
+  env->reset(rng);
+  const std::vector<float> zero(AntEnv::kNu, 0.0f);
+  std::string msg;
+  try {
+    for (int t = 0; t < 50 && msg.empty(); ++t) env->step_continuous(zero.data(), rng);
+  } catch (const std::runtime_error& e) {
+    msg = e.what();
+  }
+  EXPECT_NE(msg.find("njmax = 2"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("<size>"), std::string::npos) << msg;
+  // The project's own ant stands and walks within its buffers (the families' tests step it).
+}
+
 TEST(MujocoModels, FamiliesAreBuiltWithoutTouchingTheirModelFiles) {
   const AssetsDir dir;  // empty: every load would fail
   for (const std::string& name : kMujocoFamilies) {
