@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <optional>
 #include <map>
 #include <set>
@@ -99,16 +100,14 @@ RecordCount import_records(Plan& plan, const fs::path& records, bool dry_run) {
   // A record of a run that starts from one that runs here (its checkpoint was pruned, or it has no record) was
   // made from another run of that training, on this or another machine: it is not taken, and runs again from the
   // training here, so that every run of a figure starts from the training it is drawn with.
-  std::set<const PlannedRun*> taken(take.begin(), take.end());
   auto runs_here = [&](int index) {
-    const PlannedRun& s = plan.runs[size_t(index)];
-    return s.state != RunState::Finished && !taken.count(&s);
+    const PlannedRun* s = &plan.runs[size_t(index)];
+    return s->state != RunState::Finished && std::find(take.begin(), take.end(), s) == take.end();
   };
   for (bool changed = true; changed;) {
     changed = false;
     for (auto it = take.begin(); it != take.end();) {
       if ((*it)->depends_on >= 0 && runs_here((*it)->depends_on)) {
-        taken.erase(*it);
         it = take.erase(it);
         ++n.rerun_dependents;
         changed = true;
