@@ -71,9 +71,9 @@ target_compile_options(msol_io PRIVATE ${MSOL_WARNINGS})
 target_link_libraries(msol_io PUBLIC nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus fmt::fmt ZLIB::ZLIB)
 
 # Everything that learns, bottom up: models, algos, diag (option diagnostics), dist (collectives), train (the loop,
-# methods, checkpoint, registry), inspect (a trained run's replay and maps), perf (the bench).
+# checkpoint, the registry's interface), methods (one file each, the registry's table), inspect (a trained run's replay and maps), perf (the bench).
 file(GLOB MSOL_CORE_SOURCES CONFIGURE_DEPENDS src/models/*.cpp src/algos/*.cpp src/diag/*.cpp src/dist/*.cpp
-  src/train/*.cpp src/inspect/*.cpp src/perf/*.cpp)
+  src/train/*.cpp src/methods/*.cpp src/inspect/*.cpp src/perf/*.cpp)
 add_library(msol_core STATIC ${MSOL_CORE_SOURCES})
 target_include_directories(msol_core PUBLIC src)
 # Torch headers trip -Wshadow/-Wconversion; keep ours strict but silence theirs via SYSTEM includes.

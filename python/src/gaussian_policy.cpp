@@ -24,8 +24,8 @@
 #include "io/config.h"
 #include "models/gaussian.h"
 #include "train/checkpoint.h"
-#include "train/gaussian_flat_method.h"
-#include "train/gaussian_msol_method.h"
+#include "methods/gaussian_flat_method.h"
+#include "methods/gaussian_msol_method.h"
 #include "train/run_config.h"
 
 namespace py = pybind11;

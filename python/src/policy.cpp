@@ -17,7 +17,7 @@
 #include "arrays.h"
 #include "bindings.h"
 #include "train/checkpoint.h"
-#include "train/msol_method.h"
+#include "methods/msol_method.h"
 
 namespace py = pybind11;
 

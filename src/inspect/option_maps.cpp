@@ -13,8 +13,8 @@
 #include "io/config.h"
 #include "io/fs.h"
 #include "algos/gaussian_msol.h"
-#include "train/gaussian_msol_method.h"
-#include "train/msol_method.h"
+#include "methods/gaussian_msol_method.h"
+#include "methods/msol_method.h"
 #include "train/run_config.h"
 
 namespace msol::train {

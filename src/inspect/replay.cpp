@@ -16,9 +16,9 @@
 #include "models/gaussian.h"
 #include "io/checkpoint_file.h"
 #include "io/config.h"
-#include "train/gaussian_flat_method.h"
-#include "train/gaussian_msol_method.h"
-#include "train/msol_method.h"
+#include "methods/gaussian_flat_method.h"
+#include "methods/gaussian_msol_method.h"
+#include "methods/msol_method.h"
 #include "train/obs.h"
 #include "train/run_config.h"
 

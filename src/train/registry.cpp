@@ -1,66 +1,13 @@
-// The method registry: one line per method.
+// The method registry's lookups (by name, ignored keys, what runs across processes); the table itself, one line
+// per method, is methods/registry.cpp.
 #include "train/registry.h"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
-#include "train/gaussian_flat_method.h"
-#include "train/gaussian_msol_method.h"
-#include "train/mlsh_method.h"
-#include "train/msol_method.h"
-#include "train/option_critic_method.h"
 #include "train/run_loop.h"
 
 namespace msol::train {
-
-// Methods written on train/rollout_method.h: the factory in their one file.
-std::unique_ptr<Method> make_random_method(const MethodContext& ctx);
-
-// `flat`: the MSOL network with one option, or on a continuous family the Gaussian actor-critic.
-std::unique_ptr<Method> make_flat_method(const MethodContext& ctx) {
-  static const auto discrete = make_msol_method(MsolVariant::Flat);
-  return ctx.family.spec().continuous() ? make_gaussian_flat_method(ctx) : discrete(ctx);
-}
-
-namespace {
-// MSOL and Distral: the hierarchical policy of models/, or on a continuous family the Gaussian options.
-std::function<std::unique_ptr<Method>(const MethodContext&)> options_method(MsolVariant variant) {
-  const auto discrete = make_msol_method(variant);
-  return [discrete, variant](const MethodContext& ctx) {
-    return ctx.family.spec().continuous() ? make_gaussian_msol_method(ctx, variant == MsolVariant::Msol) : discrete(ctx);
-  };
-}
-
-// What the run loop reads for every method.
-const std::vector<std::string> kLoopKeys = {"seed", "threads", "algo", "phases", "env.", "eval.", "log.",
-                                            "train.frames_per_task", "transfer.frames_per_task"};
-const std::vector<std::string> kOptionCriticReads = {
-    "model.options",     "model.hidden",  "model.hidden2",    "optim.n_steps",     "optim.gamma",
-    "optim.rms_alpha",   "optim.rms_eps", "optim.max_grad_norm", "optim.value_coef", "optim.truncation_bootstrap",
-    "train.lr",          "transfer.lr"};
-}  // namespace
-
-const std::vector<MethodInfo>& methods() {
-  static const std::vector<MethodInfo> table = {
-      {"msol", "MSOL: hierarchical soft options", add_msol_keys, check_msol, options_method(MsolVariant::Msol),
-       true, {"taxi-msol", "taxi-msol-ppo", "taxi-directional-msol", "moving-bandits-msol", "point-bandits-msol",
-        "point-bandits-msol-ppo", "ant-movement-msol"},
-       {"*"}, true},
-      {"distral", "Distral: one option, no hierarchy", nullptr, check_msol, options_method(MsolVariant::Distral),
-       true, {"taxi-distral", "moving-bandits-distral-action", "point-bandits-distral"}, {"*"}, true},
-      {"mlsh", "MLSH: shared hard sub-policies of a fixed duration", add_mlsh_keys, check_mlsh, make_mlsh_method,
-       false, {"taxi-mlsh", "moving-bandits-mlsh", "point-bandits-mlsh", "ant-movement-mlsh"},
-       {"model.options", "optim.truncation_bootstrap"}, true},
-      {"option-critic", "Option-Critic with the task id as input", add_option_critic_keys, check_option_critic,
-       make_option_critic_method, false, {"taxi-option-critic"}, kOptionCriticReads},
-      {"flat", "A2C on the transfer tasks alone", nullptr, check_msol, make_flat_method, true,
-       {"taxi-flat", "point-bandits-flat", "point-bandits-flat-ppo", "ant-movement-flat"}, {"*"}, true},
-      {"random", "uniformly random actions, nothing learnt: the floor of every curve", nullptr, nullptr,
-       make_random_method, false, {"taxi-random", "moving-bandits-random", "point-bandits-random"}, {"optim.n_steps"},
-       true},
-  };
-  return table;
-}
 
 std::vector<std::string> method_names() {
   std::vector<std::string> names;
@@ -75,6 +22,10 @@ const MethodInfo& method_info(const std::string& name) {
 }
 
 namespace {
+// What the run loop reads for every method.
+const std::vector<std::string> kLoopKeys = {"seed", "threads", "algo", "phases", "env.", "eval.", "log.",
+                                            "train.frames_per_task", "transfer.frames_per_task"};
+
 bool matches(const std::string& pattern, const std::string& key) {
   if (pattern.empty() || pattern.back() != '.') return pattern == key;
   return key.rfind(pattern, 0) == 0;

@@ -1,6 +1,6 @@
 // The methods by name: each declares its name, what it is, its own config keys and cross-key checks, and how
-// to make it for a run, in one line of registry.cpp. The `algo` key's choices and the run loop's dispatch come
-// from this table.
+// to make it for a run, in one line of the table in methods/registry.cpp (the lookups are train/registry.cpp).
+// The `algo` key's choices and the run loop's dispatch come from this table.
 #pragma once
 
 #include <functional>

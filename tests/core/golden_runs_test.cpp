@@ -298,7 +298,7 @@ TEST_P(GoldenRunTest, AnEvaluationBeforeTheFirstUpdateChangesNoOtherRowNorThePar
   fs::remove_all(root);
 }
 
-// A method added to the registry (train/registry.cpp) without a golden run here fails this test: add its line
+// A method added to the registry (methods/registry.cpp) without a golden run here fails this test: add its line
 // above and record it (docs/ARCHITECTURE.md, the method recipe).
 TEST(GoldenRunList, CoversEveryMethodOfTheRegistry) {
   std::set<std::string> covered;

@@ -12,7 +12,7 @@
 #include "test_support.h"
 #include "update_rows.h"
 #include "algos/msol_act.h"
-#include "train/msol_method.h"
+#include "methods/msol_method.h"
 #include "train/run_config.h"
 #include "train/run_loop.h"
 

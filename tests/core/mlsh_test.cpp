@@ -14,7 +14,7 @@
 #include "algos/mlsh.h"
 #include "envs/task_family.h"
 #include "io/config.h"
-#include "train/mlsh_method.h"
+#include "methods/mlsh_method.h"
 #include "train/run_config.h"
 #include "train/run_loop.h"
 #include "test_support.h"

@@ -12,7 +12,7 @@
 #include "envs/task_family.h"
 #include "io/config.h"
 #include "models/mlp.h"
-#include "train/option_critic_method.h"
+#include "methods/option_critic_method.h"
 #include "train/run_config.h"
 #include "train/run_loop.h"
 #include "test_support.h"

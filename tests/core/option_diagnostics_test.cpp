@@ -16,7 +16,7 @@
 #include "envs/vec_env.h"
 #include "test_support.h"
 #include "update_rows.h"
-#include "train/msol_method.h"
+#include "methods/msol_method.h"
 #include "diag/option_goals.h"
 #include "diag/option_stats.h"
 #include "train/run_loop.h"

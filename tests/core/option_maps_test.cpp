@@ -12,8 +12,8 @@
 #include "test_support.h"
 #include "envs/task_family.h"
 #include "models/gaussian_options.h"
-#include "train/gaussian_msol_method.h"
-#include "train/msol_method.h"
+#include "methods/gaussian_msol_method.h"
+#include "methods/msol_method.h"
 #include "train/run_config.h"
 #include "train/run_loop.h"
 

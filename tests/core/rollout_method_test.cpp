@@ -1,4 +1,4 @@
-// The rollout method base (train/rollout_method.h) as a method author relies on it: the rollout it hands to
+// The rollout method base (methods/rollout_method.h) as a method author relies on it: the rollout it hands to
 // update() is what the engine did (observations acted on, actions, rewards, episode ends, each env's task), the
 // window holds the means of update()'s values, the evaluation draws from its own generator (the run's RNG is
 // untouched and the evaluation repeats), and a checkpoint continues the phase exactly.
@@ -12,7 +12,7 @@
 #include "envs/task_family.h"
 #include "test_support.h"
 #include "train/checkpoint.h"
-#include "train/rollout_method.h"
+#include "methods/rollout_method.h"
 #include "train/run_config.h"
 #include "train/run.h"
 #include "train/run_phases.h"

@@ -11,7 +11,7 @@
 #include "io/config.h"
 #include "io/metrics.h"
 #include "train/checkpoint.h"
-#include "train/msol_method.h"
+#include "methods/msol_method.h"
 #include "train/run_config.h"
 #include "train/run_loop.h"
 #include "test_support.h"

@@ -1,7 +1,7 @@
 // A method written as a policy: it says how to act and, if it learns, how to update from the last rollout; the
 // base here keeps the rest of the run loop's contract for it (the engine, the run's RNG, n-step rollouts, the
 // metrics window, checkpoints, the evaluation with its own generator, --from and --resume). The recipe is in
-// docs/ARCHITECTURE.md; train/random_method.cpp is the smallest method written on it.
+// docs/ARCHITECTURE.md; methods/random_method.cpp is the smallest method written on it.
 #pragma once
 
 #include <torch/torch.h>

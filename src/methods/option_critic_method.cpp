@@ -1,7 +1,7 @@
 // Option-Critic's method: A2C-style option learning on the training tasks with the task id as input, then
 // training on the test tasks (new task-id slots for unseen tasks); the run loop (train/run_loop.h) drives its
 // learner.
-#include "train/option_critic_method.h"
+#include "methods/option_critic_method.h"
 
 #include <fmt/format.h>
 

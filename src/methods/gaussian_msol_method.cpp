@@ -1,5 +1,5 @@
 // MSOL and Distral for continuous actions (`algo = "msol"` or `"distral"` on a MuJoCo family): the Gaussian
-// options of models/gaussian_options.h on train/rollout_method.h, with the sampling and loss terms of
+// options of models/gaussian_options.h on methods/rollout_method.h, with the sampling and loss terms of
 // algos/gaussian_msol.h and the A2C update of the discrete method: the regularised reward (eq. 9) with the fixed
 // Bernoulli(alpha) termination prior during option learning and the learned one at transfer, n-step returns with
 // the truncation bootstrap, the loss of appendix B with the prior distillation, annealed beta and entropy, task
@@ -8,7 +8,7 @@
 // MSOL's PPO does), the clipped surrogate takes the sample's ln q^H + ln q^T + ln q^L of the rollout as the old
 // log-probability, and the prior NLL is its penalty term. A transfer splits the torso and starts fresh heads for
 // the test tasks (soft fine-tuning), or ties the posteriors to the frozen priors (transfer.mode = "frozen").
-#include "train/gaussian_msol_method.h"
+#include "methods/gaussian_msol_method.h"
 
 #include <fmt/format.h>
 #include <torch/torch.h>
@@ -27,7 +27,7 @@
 #include "envs/env.h"
 #include "io/config.h"
 #include "train/checkpoint.h"
-#include "train/rollout_method.h"
+#include "methods/rollout_method.h"
 #include "train/schedule.h"
 
 namespace msol::train {

@@ -1,6 +1,6 @@
 // MSOL's method (networks across phases) and learner (one phase: rollout, update strategy, task resets,
 // metrics window, evaluation, checkpoint state).
-#include "train/msol_method.h"
+#include "methods/msol_method.h"
 
 #include <fmt/format.h>
 

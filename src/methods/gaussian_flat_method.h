@@ -1,4 +1,4 @@
-// Flat A2C/PPO with continuous actions (train/gaussian_flat_method.cpp): the method for the registry, and the
+// Flat A2C/PPO with continuous actions (methods/gaussian_flat_method.cpp): the method for the registry, and the
 // Gaussian actor-critic of a checkpoint for inspection (msol watch).
 #pragma once
 

@@ -1,7 +1,7 @@
 // MLSH's method: option learning on the training tasks with the masters re-initialised every task iteration
 // (W warm-up rollouts, U joint rollouts), then transfer to the test tasks with frozen sub-policies and fresh
 // masters; the run loop (train/run_loop.h) drives its learner.
-#include "train/mlsh_method.h"
+#include "methods/mlsh_method.h"
 
 #include <fmt/format.h>
 

@@ -1,7 +1,7 @@
 // The run loop's Method and Learner for a RolloutPolicy: n-step rollouts over every env of the phase, the
 // policy's update, the window of its columns, checkpoints of RNG, engine, window and the policy's own state,
 // and the greedy evaluation through an actor with its own generator.
-#include "train/rollout_method.h"
+#include "methods/rollout_method.h"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>

@@ -1,11 +1,11 @@
 // The uniformly random baseline (`algo = "random"`): every action equally likely, in training and in the
 // evaluation, nothing learnt. It gives each family's curves the floor a method has to rise above, and it is the
-// smallest method on train/rollout_method.h: this file and its registry line.
+// smallest method on methods/rollout_method.h: this file and its registry line.
 #include <torch/torch.h>
 
 #include <memory>
 
-#include "train/rollout_method.h"
+#include "methods/rollout_method.h"
 
 namespace msol::train {
 namespace {

@@ -1,5 +1,5 @@
 // Flat A2C for continuous actions (`algo = "flat"` on a MuJoCo family): the Gaussian actor-critic of
-// models/gaussian_policy.h on train/rollout_method.h. Actions are tanh-squashed draws scaled to the family's
+// models/gaussian_policy.h on methods/rollout_method.h. Actions are tanh-squashed draws scaled to the family's
 // bounds; the loss is the A2C loss of the flat baseline (policy gradient on n-step advantages with the
 // truncation bootstrap, value regression, an entropy bonus on the Gaussian before squashing), with RMSprop and
 // the gradient-norm clip of optim.*; or (optim.method = "ppo") PPO with Adam on GAE advantages (algos/ppo.h). The learning rate and entropy coefficient are each phase's (`lr`,
@@ -16,8 +16,8 @@
 #include "envs/env.h"
 #include "models/gaussian_policy.h"
 #include "train/checkpoint.h"
-#include "train/gaussian_flat_method.h"
-#include "train/rollout_method.h"
+#include "methods/gaussian_flat_method.h"
+#include "methods/rollout_method.h"
 
 namespace msol::train {
 namespace {

@@ -1,4 +1,4 @@
-// MSOL and Distral with continuous actions (train/gaussian_msol_method.cpp): the method for the registry, and the
+// MSOL and Distral with continuous actions (methods/gaussian_msol_method.cpp): the method for the registry, and the
 // Gaussian option policy of a checkpoint for inspection (msol render-options).
 #pragma once
 
