@@ -126,7 +126,7 @@ set(MSOL_GTEST_WORKDIR [==[${CMAKE_BINARY_DIR}]==])\ninclude([==[${CMAKE_SOURCE_
   set(MSOL_TEST_OPT "-O0" CACHE STRING "Optimisation flag of the test executables")
   file(GLOB MSOL_ENV_TESTS CONFIGURE_DEPENDS tests/envs/*.cpp)
   add_executable(msol_env_tests ${MSOL_ENV_TESTS})
-  target_link_libraries(msol_env_tests PRIVATE msol_envs GTest::gtest_main)
+  target_link_libraries(msol_env_tests PRIVATE msol_envs mujoco::mujoco GTest::gtest_main)  # the ant model test reads mjModel
   target_compile_options(msol_env_tests PRIVATE ${MSOL_WARNINGS} ${MSOL_TEST_OPT})
   msol_add_gtest_suites(msol_env_tests 900)
 

@@ -134,7 +134,7 @@ void register_play(CLI::App& app) {
   sub->add_flag("--plus-action", settings.plus_action, "Append a one-hot of the last action to the observation");
   sub->add_option("--scramble", settings.scramble, "taxi-directional: probability an action is ignored and rot re-drawn")
       ->capture_default_str();
-  sub->add_option("--time-limit", settings.time_limit, "Steps before truncation")->capture_default_str();
+  sub->add_option("--time-limit", settings.time_limit, "Steps before truncation (0: the family's own)")->capture_default_str();
   sub->callback([o, actions] {
     o->actions_given = actions->count() > 0;
     select_command([o] { return run_play(*o); });

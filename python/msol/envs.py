@@ -19,7 +19,7 @@ import numpy as np
 from . import _msol
 
 #: The family settings VecEnv accepts as keyword arguments (the config's ``env.*`` keys), with defaults.
-SETTINGS = {"shift": 0, "split": "all", "plus_action": False, "scramble": 0.0, "time_limit": 50,
+SETTINGS = {"shift": 0, "split": "all", "plus_action": False, "scramble": 0.0, "time_limit": 0,
             "bandit_tasks": 10}
 
 

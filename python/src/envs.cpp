@@ -221,7 +221,7 @@ void bind_envs(py::module_& m) {
         return family_info(*envs::make_family(name, {shift, split, plus_action, scramble, time_limit, bandit_tasks}));
       },
       py::arg("name"), py::arg("shift") = 0, py::arg("split") = "all", py::arg("plus_action") = false,
-      py::arg("scramble") = 0.0, py::arg("time_limit") = 50, py::arg("bandit_tasks") = 10,
+      py::arg("scramble") = 0.0, py::arg("time_limit") = 0, py::arg("bandit_tasks") = 10,
       "A family's spec, action names and task lists.");
 
   const envs::FamilySettings defaults;

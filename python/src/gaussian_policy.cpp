@@ -113,8 +113,8 @@ class PyGaussianPolicy {
       const std::lock_guard<std::mutex> one_pass_at_a_time(mutex_);
       torch::NoGradGuard no_grad;
       if (flat_) {
-        const models::GaussianActorCritic::Out o = flat_->forward(x, tasks);
-        action = deterministic ? models::mode_squashed(o.dist) : models::sample_squashed(o.dist, gen_).action;
+        const models::GaussianActorCritic::Out o = flat_->forward(flat_->normalize(x), tasks, false);
+        action = flat_->act(o.dist, deterministic, gen_).action;
         option = torch::zeros({b}, torch::kInt64);
         chose = torch::ones({b}, torch::kBool);
         could_continue = start < 0.5;
@@ -145,7 +145,7 @@ class PyGaussianPolicy {
   // Flat: one option, chosen anew at every step (master and termination 1), no prior.
   Named flat_distributions(const torch::Tensor& x, const torch::Tensor& tasks) {
     const int64_t b = x.size(0);
-    const models::GaussianActorCritic::Out o = flat_->forward(x, tasks);
+    const models::GaussianActorCritic::Out o = flat_->forward(flat_->normalize(x), tasks);
     return {{"master", torch::ones({b, 1})},
             {"termination", torch::ones({b, 1})},
             {"mean", o.dist.mean.unsqueeze(1)},

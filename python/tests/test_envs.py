@@ -26,11 +26,12 @@ def play(family, task, seed, actions, phase="train", extra=()):
 def test_families_lists_the_registry_with_specs():
     fams = msol.families()
     assert list(fams) == ["taxi", "taxi-directional", "taxi-large", "moving-bandits", "point-bandits",
-                          "ant-movement", "ant-bandits"]
+                          "ant-movement", "ant-bandits", "ant"]
     point = fams["point-bandits"]
     assert (point["action_space"], point["action_dim"], point["num_actions"], point["obs_dim"]) == ("continuous", 2, 0, 8)
     assert point["action_low"] == [-1.0, -1.0] and point["action_high"] == [1.0, 1.0]
     assert fams["ant-movement"]["tasks"] == ["+x", "-x", "+y", "-y"] and fams["ant-bandits"]["action_dim"] == 8
+    assert (fams["ant"]["obs_dim"], fams["ant"]["action_dim"], fams["ant"]["time_limit"]) == (27, 8, 1000)
     assert fams["taxi"]["action_space"] == "discrete" and fams["taxi"]["action_dim"] == 0
     taxi = fams["taxi"]
     assert (taxi["obs_dim"], taxi["obs_active"], taxi["num_actions"], taxi["time_limit"]) == (72, 1, 6, 50)

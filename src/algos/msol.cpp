@@ -47,11 +47,22 @@ MsolLoss msol_loss(models::PolicyPass& pass, const MsolBatch& batch, const MsolC
   return msol_loss_from_terms(msol_terms(pass, batch, c), batch.returns, c);
 }
 
-MsolLoss msol_loss_from_terms(const MsolTerms& t, const torch::Tensor& returns, const MsolCoefficients& c) {
+torch::Tensor standardize_per_task(const torch::Tensor& x, const torch::Tensor& task, int tasks) {
+  const torch::Tensor zeros = torch::zeros({tasks}, x.options());
+  const torch::Tensor count = zeros.index_add(0, task, torch::ones_like(x)).clamp_min(1.0);
+  const torch::Tensor centred = x - (zeros.index_add(0, task, x) / count).index_select(0, task);
+  const torch::Tensor std = (zeros.index_add(0, task, centred.square()) / count).sqrt();
+  return centred / (std.index_select(0, task) + 1e-8);
+}
+
+MsolLoss msol_loss_from_terms(const MsolTerms& t, const torch::Tensor& returns, const MsolCoefficients& c,
+                              const PolicyAdvantage& scale) {
   MsolLoss out;
   const torch::Tensor advantage = returns - t.value;
   out.value = 0.5 * advantage.pow(2).mean();
-  out.policy = -(advantage.detach() * t.log_q).mean();
+  const torch::Tensor policy_advantage =
+      scale.task.defined() ? standardize_per_task(advantage.detach(), scale.task, scale.tasks) : advantage.detach();
+  out.policy = -(policy_advantage * t.log_q).mean();
   out.entropy = t.entropy.mean();
   out.total = 2.0 * c.value * out.value + out.policy - c.entropy * out.entropy;
   if (c.learn_priors) {

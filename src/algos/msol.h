@@ -40,7 +40,18 @@ struct MsolCoefficients {
   double entropy = 0.1;  // lambda_H
   bool hierarchical = true;  // false: Distral, no master or termination terms at all
   bool learn_priors = true;  // false at transfer: priors are frozen, no distillation term
+  bool action_entropy = true;  // Gaussian options: false leaves the action's entropy out of H (optim.action_entropy)
 };
+
+// Optional scaling of the policy term's advantages: with `task` defined ([B] int64 task of each row, `tasks`
+// of them), standardised within each task (zero mean, unit std over its rows), so that every task's policy
+// gradient has one scale; the value term keeps the raw advantage.
+struct PolicyAdvantage {
+  torch::Tensor task;
+  int tasks = 0;
+};
+// x [B] standardised within each task of `task` [B] (population std, + 1e-8).
+torch::Tensor standardize_per_task(const torch::Tensor& x, const torch::Tensor& task, int tasks);
 
 // Scalar loss terms, for logging; `total` is what is differentiated.
 struct MsolLoss {
@@ -62,7 +73,8 @@ MsolTerms msol_terms(models::PolicyPass& pass, const MsolBatch& batch, const Mso
 
 // The loss of the per-row terms with returns [B] (what msol_loss computes after msol_terms; the Gaussian options
 // of algos/gaussian_msol.h build their terms otherwise and share this).
-MsolLoss msol_loss_from_terms(const MsolTerms& terms, const torch::Tensor& returns, const MsolCoefficients& c);
+MsolLoss msol_loss_from_terms(const MsolTerms& terms, const torch::Tensor& returns, const MsolCoefficients& c,
+                              const PolicyAdvantage& scale = {});
 
 // Appendix B: L = lambda_V A^2 - A^- (ln q^L + b ln q^H + mask ln q^T)
 //               + lambda_P (-ln p^L(a) - mask ln p^T(b~)) - lambda_H (H_a + mask H_b + b H_z),

@@ -60,6 +60,7 @@ class MujocoEnv : public Env {
   virtual void read_task_state(const double* in) = 0;
   double* mutable_qpos();
   double* mutable_qvel();
+  const mjData_* data() const { return data_.get(); }  // bodies' world positions (xpos, xmat) and the rest
 
  private:
   int instability_count() const;

@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "envs/ant.h"
+#include "envs/standard_ant.h"
 #include "envs/grid_map.h"
 #include "envs/moving_bandits.h"
 #include "envs/point_bandits.h"
@@ -232,6 +233,7 @@ namespace {
 struct Registration {
   const char* name;
   std::unique_ptr<TaskFamily> (*make)(const std::string& name, const FamilySettings& settings);
+  int default_time_limit = 50;  // the episode length when env.time_limit is 0
 };
 
 const Registration kRegistry[] = {
@@ -254,7 +256,16 @@ const Registration kRegistry[] = {
     {"point-bandits", [](const std::string& /*n*/, const FamilySettings& s) { return make_point_bandits_family(s); }},
     {"ant-movement", [](const std::string& /*n*/, const FamilySettings& s) { return make_ant_movement_family(s); }},
     {"ant-bandits", [](const std::string& /*n*/, const FamilySettings& s) { return make_ant_bandits_family(s); }},
+    {"ant", [](const std::string& /*n*/, const FamilySettings& s) { return make_standard_ant_family(s); },
+     StandardAntEnv::kDefaultTimeLimit},
 };
+
+const Registration& registration(const std::string& name) {
+  for (const Registration& r : kRegistry)
+    if (name == r.name) return r;
+  throw std::invalid_argument(
+      fmt::format("unknown environment family '{}'; known families: {}", name, fmt::join(family_names(), ", ")));
+}
 
 }  // namespace
 
@@ -264,11 +275,13 @@ std::vector<std::string> family_names() {
   return out;
 }
 
+int default_time_limit(const std::string& family) { return registration(family).default_time_limit; }
+
 std::unique_ptr<TaskFamily> make_family(const std::string& name, const FamilySettings& settings) {
-  for (const Registration& r : kRegistry)
-    if (name == r.name) return r.make(name, settings);
-  throw std::invalid_argument(
-      fmt::format("unknown environment family '{}'; known families: {}", name, fmt::join(family_names(), ", ")));
+  const Registration& r = registration(name);
+  FamilySettings s = settings;
+  if (s.time_limit == 0) s.time_limit = r.default_time_limit;
+  return r.make(name, s);
 }
 
 std::vector<std::string> bandit_task_names(int tasks) {

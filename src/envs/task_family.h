@@ -21,6 +21,7 @@
 //   point-bandits     Moving Bandits on a MuJoCo point mass, 2-D force actions (point_bandits.h)
 //   ant-movement      MuJoCo quadruped, 4 tasks: move along +x, -x, +y, -y; 8 motor actions (ant.h)
 //   ant-bandits       MuJoCo quadruped, two goals, one pays; tasks as moving-bandits (ant.h)
+//   ant               MuJoCo's standard ant (Gymnasium Ant-v4): run along +x, 1000-step episodes (standard_ant.h)
 // The MuJoCo families have continuous actions (EnvSpec::continuous(): action_dim floats within bounds, stepped
 // with Env::step_continuous and VecEnv::step(const float*)); their action_names() name the components, they have
 // no play keys, and their models are loaded (envs/mujoco_model.h) when the first env is made.
@@ -30,7 +31,7 @@
 //   split            "all" (train and test on all 12 tasks) | "gen" (train 8, test the 4 held out)
 //   plus_action      one-hot of the last action appended to the observation
 //   scramble         directional taxi: probability an action is ignored and rot re-drawn
-//   time_limit       episode length limit (default 50)
+//   time_limit       episode length limit; 0 (the default): the family's own, 50 (the ant: 1000)
 //   bandit_tasks     number of Moving Bandits tasks per phase (default 10, goals alternate 0,1,0,...); also
 //                    point-bandits and ant-bandits
 // The MuJoCo families refuse shift, split, scramble and plus_action other than their defaults.
@@ -62,7 +63,7 @@ struct FamilySettings {
   std::string split = "all";
   bool plus_action = false;
   double scramble = 0.0;
-  int time_limit = 50;
+  int time_limit = 0;  // 0: default_time_limit(family)
   int bandit_tasks = 10;
 };
 
@@ -130,5 +131,8 @@ class TaskFamily {
 std::unique_ptr<TaskFamily> make_family(const std::string& name, const FamilySettings& settings = {});
 // The names of the registry, in its order.
 std::vector<std::string> family_names();
+// A family's episode length when env.time_limit is 0 (50; the standard ant 1000); std::invalid_argument for an
+// unknown name.
+int default_time_limit(const std::string& family);
 
 }  // namespace msol::envs

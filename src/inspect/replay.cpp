@@ -98,8 +98,8 @@ struct Replay::Impl {
     ReplayStep s;
     torch::Tensor action;
     if (gaussian_flat) {
-      const models::GaussianActorCritic::Out out = gaussian_flat->forward(obs, task_ids);
-      action = act.greedy ? models::mode_squashed(out.dist) : models::sample_squashed(out.dist, gen).action;
+      const models::GaussianActorCritic::Out out = gaussian_flat->forward(gaussian_flat->normalize(obs), task_ids, false);
+      action = gaussian_flat->act(out.dist, act.greedy, gen).action;
       s.master_chose = first;
     } else {
       const int m = gaussian_options->shape().options;

@@ -1,9 +1,13 @@
-// Flat A2C for continuous actions (`algo = "flat"` on a MuJoCo family): the Gaussian actor-critic of
-// models/gaussian_policy.h on methods/rollout_method.h. Actions are tanh-squashed draws scaled to the family's
-// bounds; the loss is the A2C loss of the flat baseline (policy gradient on n-step advantages with the
+// Flat A2C or PPO for continuous actions (`algo = "flat"` on a MuJoCo family): the Gaussian actor-critic of
+// models/gaussian_policy.h on methods/rollout_method.h. Actions are tanh-squashed (or clipped) draws scaled to the
+// family's bounds; the loss is the A2C loss of the flat baseline (policy gradient on n-step advantages with the
 // truncation bootstrap, value regression, an entropy bonus on the Gaussian before squashing), with RMSprop and
-// the gradient-norm clip of optim.*; or (optim.method = "ppo") PPO with Adam on GAE advantages (algos/ppo.h). The learning rate and entropy coefficient are each phase's (`lr`,
-// `entropy_start`, held constant); a transfer keeps the torso and starts fresh heads and a fresh optimiser.
+// the gradient-norm clip of optim.*; or (optim.method = "ppo") PPO with Adam on GAE advantages (algos/ppo.h).
+// With normalize.obs the network standardises what it sees by running statistics it updates while acting in
+// training (and keeps frozen in evaluation); with normalize.reward the rollout's rewards are divided by the
+// running std of the discounted return before the returns are formed (algos/running_norm.h). The learning rate
+// and entropy coefficient are each phase's (`lr`, `entropy_start`, held constant); a transfer keeps the torso
+// and the observation statistics and starts fresh heads, a fresh optimiser and a fresh reward scale.
 #include <fmt/format.h>
 #include <torch/torch.h>
 
@@ -12,6 +16,7 @@
 #include <vector>
 
 #include "algos/ppo.h"
+#include "algos/running_norm.h"
 #include "algos/returns.h"
 #include "envs/env.h"
 #include "models/gaussian_policy.h"
@@ -20,6 +25,23 @@
 #include "methods/rollout_method.h"
 
 namespace msol::train {
+
+models::GaussianActorCriticShape gaussian_flat_shape(const RunConfig& rc, int obs_dim, int action_dim, int tasks) {
+  models::GaussianActorCriticShape s;
+  s.obs_dim = obs_dim;
+  s.action_dim = action_dim;
+  s.tasks = tasks;
+  s.hidden = rc.model.hidden;
+  s.hidden2 = rc.model.hidden2;
+  s.initial_log_std = rc.model.initial_log_std;
+  s.separate_value = rc.model.separate_value;
+  s.squash = rc.model.squash_actions;
+  s.orthogonal = rc.model.orthogonal_init;
+  s.obs_norm = rc.normalize.obs;
+  s.clip_obs = rc.normalize.clip_obs;
+  return s;
+}
+
 namespace {
 
 class GaussianFlatPolicy : public RolloutPolicy {
@@ -29,43 +51,43 @@ class GaussianFlatPolicy : public RolloutPolicy {
         ppo_gen_(at::make_generator<at::CPUGeneratorImpl>(envs::derive_seed(rc.seed, 4231))),
         bounds_(shape.action_low, shape.action_high),
         net_(std::make_shared<models::GaussianActorCritic>(
-            models::GaussianActorCriticShape{shape.obs_dim, shape.action_dim, shape.train_tasks, rc.model.hidden,
-                                             rc.model.hidden2},
-            init_)) {
-    start_phase(rc.train);
+            gaussian_flat_shape(rc, shape.obs_dim, shape.action_dim, shape.train_tasks), init_)) {
+    start_phase(rc.train, shape.train_tasks);
   }
 
   torch::nn::Module& model() override { return *net_; }
 
   torch::Tensor act(const ActInput& in, at::Generator& gen) override {
-    const models::GaussianActorCritic::Out out = net_->forward(in.obs, in.tasks);
-    torch::Tensor squashed;
-    if (in.evaluation) {
-      squashed = models::mode_squashed(out.dist);
-    } else {
-      const models::GaussianSample s = models::sample_squashed(out.dist, gen);
-      pre_tanh_.push_back(s.pre_tanh);
-      squashed = s.action;
-    }
-    return bounds_.to_bounds(squashed);
+    const bool norm = net_->shape().obs_norm;
+    if (norm && !in.evaluation) net_->observe(in.obs);
+    const torch::Tensor obs = net_->normalize(in.obs);
+    if (norm && !in.evaluation) norm_obs_.push_back(obs);  // what the update learns from, as acted on
+    const models::GaussianActorCritic::Out out = net_->forward(obs, in.tasks, false);
+    const models::UnitAction a = net_->act(out.dist, in.evaluation, gen);
+    if (!in.evaluation) draws_.push_back(a.draw);
+    return bounds_.to_bounds(a.action);
   }
 
   std::vector<std::string> update_columns() const override { return {"value_loss", "policy_loss", "entropy"}; }
 
   std::vector<double> update(const Rollout& r) override {
     const int64_t s = r.obs.size(0), n = r.obs.size(1);
-    if (int64_t(pre_tanh_.size()) != s)
+    if (int64_t(draws_.size()) != s)
       throw std::logic_error(fmt::format("flat (continuous): {} actions drawn for a rollout of {} steps",
-                                         pre_tanh_.size(), s));
-    const torch::Tensor u = torch::stack(pre_tanh_).reshape({s * n, -1});
-    pre_tanh_.clear();
-    const torch::Tensor tasks = r.tasks.repeat({s}), obs = r.obs.reshape({s * n, -1});
-    torch::Tensor rewards = r.rewards, bootstrap;
+                                         draws_.size(), s));
+    const torch::Tensor u = torch::stack(draws_).reshape({s * n, -1});
+    draws_.clear();
+    const bool norm = net_->shape().obs_norm;
+    const torch::Tensor tasks = r.tasks.repeat({s});
+    const torch::Tensor obs = norm ? torch::stack(norm_obs_).reshape({s * n, -1}) : r.obs.reshape({s * n, -1});
+    norm_obs_.clear();
+    torch::Tensor rewards = scaled_rewards(r), bootstrap;
     {
       torch::NoGradGuard no_grad;
-      bootstrap = net_->forward(r.next_obs, r.tasks).value;
+      bootstrap = net_->forward(net_->normalize(r.next_obs), r.tasks).value;
       if (rc_.optim.truncation_bootstrap) {
-        const torch::Tensor final_value = net_->forward(r.final_obs.reshape({s * n, -1}), tasks).value.reshape({s, n});
+        const torch::Tensor final_obs = net_->normalize(r.final_obs.reshape({s * n, -1}));
+        const torch::Tensor final_value = net_->forward(final_obs, tasks).value.reshape({s, n});
         rewards = algos::bootstrap_truncated(rewards, final_value, r.done - r.terminated, rc_.optim.gamma);
       }
     }
@@ -77,7 +99,7 @@ class GaussianFlatPolicy : public RolloutPolicy {
       returns = algos::n_step_returns(rewards, r.done, bootstrap, rc_.optim.gamma).reshape({s * n});
     }
     const torch::Tensor advantage = returns - out.value.detach();
-    const torch::Tensor policy_loss = -(models::squashed_log_prob(out.dist, u) * advantage).mean();
+    const torch::Tensor policy_loss = -(net_->log_prob(out.dist, u) * advantage).mean();
     const torch::Tensor value_loss = (returns - out.value).square().mean();
     const torch::Tensor entropy = models::gaussian_entropy(out.dist).mean();
     const torch::Tensor loss = policy_loss + rc_.optim.value_coef * value_loss - entropy_coef_ * entropy;
@@ -101,17 +123,19 @@ class GaussianFlatPolicy : public RolloutPolicy {
     ps.entropy_coef = entropy_coef_;
     ps.normalize_advantages = rc_.ppo.normalize_advantages;
     ps.max_grad_norm = rc_.optim.max_grad_norm;
+    const bool per_minibatch =
+        ps.normalize_advantages && rc_.ppo.advantage_norm == PpoRunSettings::AdvantageNorm::Minibatch;
     torch::Tensor old_logp, advantages, returns;
     {
       torch::NoGradGuard no_grad;
       const models::GaussianActorCritic::Out out = net_->forward(obs, tasks);
-      old_logp = models::squashed_log_prob(out.dist, u).view({1, -1});
+      old_logp = net_->log_prob(out.dist, u).view({1, -1});
       const torch::Tensor values = out.value.reshape({s, n});
       const algos::Advantages a = algos::gae(rewards, values, algos::shifted_values(values, bootstrap), r.done,
                                              rc_.optim.gamma, rc_.ppo.gae_lambda);
       returns = a.returns.reshape({1, -1});
       advantages = a.advantages.reshape({1, -1});
-      if (ps.normalize_advantages)
+      if (ps.normalize_advantages && !per_minibatch)
         advantages = algos::normalize_per_group(advantages, torch::ones_like(advantages));
     }
     const std::vector<int64_t> counts = {s * n};
@@ -120,9 +144,11 @@ class GaussianFlatPolicy : public RolloutPolicy {
       const torch::Tensor idx = mb.position.reshape({-1});
       const models::GaussianActorCritic::Out out = net_->forward(obs.index_select(0, idx), tasks.index_select(0, idx));
       algos::PpoSamples samples;
-      samples.new_logp = models::squashed_log_prob(out.dist, u.index_select(0, idx)).view({1, -1});
+      samples.new_logp = net_->log_prob(out.dist, u.index_select(0, idx)).view({1, -1});
       samples.old_logp = old_logp.index_select(1, idx);
       samples.advantages = advantages.index_select(1, idx);
+      if (per_minibatch)  // as SB3: standardised within the minibatch (unbiased std)
+        samples.advantages = (samples.advantages - samples.advantages.mean()) / (samples.advantages.std() + 1e-8);
       samples.values = out.value.view({1, -1});
       samples.returns = returns.index_select(1, idx);
       samples.entropy = models::gaussian_entropy(out.dist).view({1, -1});
@@ -134,15 +160,28 @@ class GaussianFlatPolicy : public RolloutPolicy {
 
   void before_transfer(int tasks) override {
     net_->reset_heads(tasks, init_);
-    start_phase(rc_.transfer);
+    start_phase(rc_.transfer, tasks);
   }
 
   void save(CheckpointWriter& out) override {
     out.optimizer("flat", *optimizer_);
     if (rc_.ppo.enabled) out.tensor("ppo_rng", ppo_gen_.get_state());  // A2C checkpoints keep their layout
+    if (scaler_) {
+      const std::vector<double> st = scaler_->state();
+      out.tensor("reward_scale", torch::tensor(st, torch::TensorOptions().dtype(torch::kFloat64)));
+    }
   }
   void load(const Checkpoint& in) override {
     in.load_optimizer("flat", *optimizer_);
+    if (scaler_) {
+      torch::Tensor st = torch::zeros({int64_t(scaler_->state().size())}, torch::TensorOptions().dtype(torch::kFloat64));
+      in.load_tensor("reward_scale", st);
+      try {
+        scaler_->load_state(std::vector<double>(st.data_ptr<double>(), st.data_ptr<double>() + st.numel()));
+      } catch (const std::invalid_argument& e) {
+        throw std::runtime_error(fmt::format("checkpoint '{}': {}", in.path(), e.what()));
+      }
+    }
     if (!rc_.ppo.enabled) return;
     torch::Tensor state = ppo_gen_.get_state();
     in.load_tensor("ppo_rng", state);
@@ -150,9 +189,22 @@ class GaussianFlatPolicy : public RolloutPolicy {
   }
 
  private:
-  void start_phase(const PhaseSettings& phase) {
+  void start_phase(const PhaseSettings& phase, int tasks) {
     entropy_coef_ = phase.entropy_start;
     optimizer_ = phase_optimizer(rc_, net_->parameters(), phase.lr);
+    if (rc_.normalize.reward)
+      scaler_ = std::make_unique<algos::RewardScaler>(tasks * rc_.env.envs_per_task, rc_.optim.gamma,
+                                                      rc_.normalize.clip_reward);
+  }
+
+  // The rollout's rewards, scaled step by step in time order under normalize.reward.
+  torch::Tensor scaled_rewards(const Rollout& r) {
+    if (!scaler_) return r.rewards;
+    torch::Tensor rewards = r.rewards.clone().contiguous();
+    const torch::Tensor done = r.done.contiguous();
+    const int64_t s = rewards.size(0), n = rewards.size(1);
+    for (int64_t t = 0; t < s; ++t) scaler_->scale(rewards.data_ptr<float>() + t * n, done.data_ptr<float>() + t * n);
+    return rewards;
   }
 
   const RunConfig& rc_;
@@ -162,7 +214,9 @@ class GaussianFlatPolicy : public RolloutPolicy {
   std::shared_ptr<models::GaussianActorCritic> net_;
   std::unique_ptr<torch::optim::Optimizer> optimizer_;
   double entropy_coef_ = 0.0;
-  std::vector<torch::Tensor> pre_tanh_;  // this rollout's draws before squashing, one [N, A] per step
+  std::vector<torch::Tensor> draws_;     // this rollout's draws before squashing or clipping, one [N, A] per step
+  std::vector<torch::Tensor> norm_obs_;  // normalize.obs: the standardised observations acted on, one [N, D] per step
+  std::unique_ptr<algos::RewardScaler> scaler_;  // normalize.reward
 };
 
 }  // namespace
@@ -181,8 +235,8 @@ std::shared_ptr<models::GaussianActorCritic> load_gaussian_flat(const RunConfig&
     throw std::runtime_error(fmt::format("checkpoint '{}' is not of flat with continuous actions", checkpoint));
   at::Generator init = at::make_generator<at::CPUGeneratorImpl>(0);  // every value is the checkpoint's
   auto net = std::make_shared<models::GaussianActorCritic>(
-      models::GaussianActorCriticShape{family.spec().obs_dim, family.spec().action_dim,
-                                       int(family.tasks(envs::Phase::Train).size()), rc.model.hidden, rc.model.hidden2},
+      gaussian_flat_shape(rc, family.spec().obs_dim, family.spec().action_dim,
+                          int(family.tasks(envs::Phase::Train).size())),
       init);
   if (st.value("transfer_prepared", false)) net->reset_heads(int(family.tasks(envs::Phase::Test).size()), init);
   try {

@@ -10,6 +10,9 @@
 
 namespace msol::train {
 
+// The actor-critic's form for a run's model.* and normalize.* keys.
+models::GaussianActorCriticShape gaussian_flat_shape(const RunConfig& rc, int obs_dim, int action_dim, int tasks);
+
 // `flat` on a continuous family.
 std::unique_ptr<Method> make_gaussian_flat_method(const MethodContext& ctx);
 

@@ -50,8 +50,10 @@ void reset_optimizer_rows(torch::optim::Optimizer& opt, const std::vector<torch:
 }
 
 models::GaussianOptionShape option_shape(const RunConfig& rc, const PolicyShape& shape, bool hierarchical) {
-  return {shape.obs_dim, shape.action_dim, hierarchical ? rc.model.options : 1, shape.train_tasks, rc.model.hidden,
-          rc.model.hidden2, rc.model.features};
+  return {shape.obs_dim,     shape.action_dim,      hierarchical ? rc.model.options : 1,
+          shape.train_tasks, rc.model.hidden,       rc.model.hidden2,
+          rc.model.features, rc.model.initial_log_std, rc.model.per_option_heads,
+          rc.model.initial_termination};
 }
 
 models::GaussianOptionPolicy::TransferSetup transfer_setup(const RunConfig& rc, int tasks) {
@@ -71,6 +73,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
     coef_.value = rc.optim.value_coef;
     coef_.prior = rc.optim.prior_coef;
     coef_.hierarchical = hierarchical;
+    coef_.action_entropy = rc.optim.action_entropy;
     start_phase(false);
     z_cur_ = no_options(shape.train_tasks);
   }
@@ -154,8 +157,10 @@ class GaussianMsolPolicy : public RolloutPolicy {
         batch.returns = algos::n_step_returns(rewards, r.done, next.value(next_z_prev), rc_.optim.gamma).reshape({s * n});
       }
       models::GaussianOptionPass pass(*net_, obs, tasks);
-      const algos::MsolLoss loss =
-          algos::msol_loss_from_terms(algos::gaussian_msol_terms(pass, batch, coef_), batch.returns, coef_);
+      const algos::MsolTerms terms = algos::gaussian_msol_terms(pass, batch, coef_);
+      algos::PolicyAdvantage scale;
+      if (rc_.optim.task_advantage_norm) scale = {tasks, int(r.tasks.max().item<int64_t>()) + 1};
+      const algos::MsolLoss loss = algos::msol_loss_from_terms(terms, batch.returns, coef_, scale);
       optimizer_->zero_grad();
       loss.total.backward();
       torch::nn::utils::clip_grad_norm_(net_->trainable_parameters(), rc_.optim.max_grad_norm);
@@ -193,6 +198,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
     }
     const std::vector<int64_t> counts = {rows};
     const int count = algos::minibatch_count(counts, ps);
+    const int task_count = int(r.tasks.max().item<int64_t>()) + 1;
     double sum[4] = {0, 0, 0, 0};
     int64_t steps = 0;
     for (int epoch = 0; epoch < rc_.ppo.epochs; ++epoch) {
@@ -212,7 +218,9 @@ class GaussianMsolPolicy : public RolloutPolicy {
                                                r.done, rc_.optim.gamma, rc_.ppo.gae_lambda);
         advantages = a.advantages.reshape({rows});
         returns = a.returns.reshape({rows});
-        if (ps.normalize_advantages)
+        if (ps.normalize_advantages && rc_.ppo.advantage_norm == PpoRunSettings::AdvantageNorm::Task)
+          advantages = algos::standardize_per_task(advantages, tasks, task_count);
+        else if (ps.normalize_advantages)
           advantages = (advantages - advantages.mean()) / (advantages.std(/*unbiased=*/false) + 1e-8);
       }
       for (const algos::Minibatch& mb : algos::epoch_minibatches(counts, count, ppo_gen_)) {

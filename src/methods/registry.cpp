@@ -49,7 +49,7 @@ const std::vector<MethodInfo>& methods() {
       {"option-critic", "Option-Critic with the task id as input", add_option_critic_keys, check_option_critic,
        make_option_critic_method, false, {"taxi-option-critic"}, kOptionCriticReads},
       {"flat", "A2C on the transfer tasks alone", nullptr, check_msol, make_flat_method, true,
-       {"taxi-flat", "point-bandits-flat", "point-bandits-flat-ppo", "ant-movement-flat"}, {"*"}, true},
+       {"taxi-flat", "point-bandits-flat", "point-bandits-flat-ppo", "ant-movement-flat", "ant-flat-ppo"}, {"*"}, true},
       {"random", "uniformly random actions, nothing learnt: the floor of every curve", nullptr, nullptr,
        make_random_method, false, {"taxi-random", "moving-bandits-random", "point-bandits-random"}, {"optim.n_steps"},
        true},

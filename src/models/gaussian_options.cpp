@@ -57,11 +57,19 @@ GaussianOptionPolicy::GaussianOptionPolicy(const GaussianOptionShape& shape, at:
         shape.features));
   torsos_.push_back(make_torso("torso0_", init));
   const int64_t f = shape.features, a = shape.action_dim, m = shape.options;
-  heads_.prior_mean_w = put("prior_mean_w", uniform_fan_in({f, a}, f, kMeanGain, init));
-  heads_.prior_mean_b = put("prior_mean_b", torch::zeros({a}));
+  if (shape.per_option_heads) {
+    heads_.prior_mean_w = put("prior_mean_w", uniform_fan_in({m, f, a}, f, kMeanGain, init));
+    heads_.prior_mean_b = put("prior_mean_b", torch::zeros({m, a}));
+  } else {
+    heads_.prior_mean_w = put("prior_mean_w", uniform_fan_in({f, a}, f, kMeanGain, init));
+    heads_.prior_mean_b = put("prior_mean_b", torch::zeros({a}));
+  }
   heads_.prior_log_std = put("prior_log_std", torch::full({m, a}, shape.initial_log_std));
   heads_.prior_termination_w = put("prior_termination_w", uniform_fan_in({f, 2}, f, kMeanGain, init));
-  heads_.prior_termination_b = put("prior_termination_b", torch::zeros({2}));
+  // Logits (continue, end) whose softmax is (1 - p, p): zeros at p = 0.5.
+  const double p_end = shape.initial_termination;
+  heads_.prior_termination_b = put("prior_termination_b", p_end == 0.5 ? torch::zeros({2})
+                                                                       : torch::tensor({std::log1p(-p_end), std::log(p_end)}));
   fresh_task_heads(shape.tasks, init);
 }
 
@@ -75,8 +83,8 @@ void GaussianOptionPolicy::fresh_task_heads(int tasks, at::Generator& init) {
   // The posteriors start as the priors (their KL terms start at zero); copy_posteriors_from_priors fills them.
   heads_.termination_w = put("termination_w", torch::zeros({t, f, 2}));
   heads_.termination_b = put("termination_b", torch::zeros({t, 2}));
-  heads_.mean_w = put("mean_w", torch::zeros({t, f, a}));
-  heads_.mean_b = put("mean_b", torch::zeros({t, a}));
+  heads_.mean_w = put("mean_w", shape_.per_option_heads ? torch::zeros({t, m, f, a}) : torch::zeros({t, f, a}));
+  heads_.mean_b = put("mean_b", shape_.per_option_heads ? torch::zeros({t, m, a}) : torch::zeros({t, a}));
   heads_.log_std = put("log_std", torch::zeros({t, m, a}));
   for (int k = 0; k < tasks; ++k) copy_posteriors_from_priors(k);
 }
@@ -191,7 +199,11 @@ SquashedGaussian GaussianOptionPass::option(const at::Tensor& z) {
   if (policy_.tied_) return prior_option(z);
   const auto& h = policy_.heads_;
   SquashedGaussian d;
-  d.mean = task_linear(features(GaussianOptionPolicy::Option, z), h.mean_w, h.mean_b, tasks_);
+  const at::Tensor f = features(GaussianOptionPolicy::Option, z);
+  if (policy_.shape().per_option_heads)
+    d.mean = torch::bmm(f.unsqueeze(1), h.mean_w.index({tasks_, z})).squeeze(1) + h.mean_b.index({tasks_, z});
+  else
+    d.mean = task_linear(f, h.mean_w, h.mean_b, tasks_);
   d.log_std = bounded_log_std(h.log_std.index({tasks_, z}));
   return d;
 }
@@ -199,7 +211,11 @@ SquashedGaussian GaussianOptionPass::option(const at::Tensor& z) {
 SquashedGaussian GaussianOptionPass::prior_option(const at::Tensor& z) {
   const auto& h = policy_.heads_;
   SquashedGaussian d;
-  d.mean = torch::addmm(h.prior_mean_b, features(GaussianOptionPolicy::Prior, z), h.prior_mean_w);
+  const at::Tensor f = features(GaussianOptionPolicy::Prior, z);
+  if (policy_.shape().per_option_heads)
+    d.mean = torch::bmm(f.unsqueeze(1), h.prior_mean_w.index_select(0, z)).squeeze(1) + h.prior_mean_b.index_select(0, z);
+  else
+    d.mean = torch::addmm(h.prior_mean_b, f, h.prior_mean_w);
   d.log_std = bounded_log_std(h.prior_log_std.index_select(0, z));
   return d;
 }

@@ -3,7 +3,7 @@
 //
 // A torso (two tanh layers over the observation) feeds the last hidden layer, into which the option enters as
 // one learned vector per option: features(s, z) = tanh(W s_emb + b + c_z), row m of c meaning "no option" (the
-// master's input). On these features sit per-task posterior heads (master q^H over the m options, termination
+// master's input). With per_option_heads each option also has its own action-mean head (posteriors and priors). On these features sit per-task posterior heads (master q^H over the m options, termination
 // q^T(b|s, z_prev), value V(s, z_prev), option mean of q^L(a|s, z) with a learned log-std per task, option and
 // action dimension) and the shared priors (mean of p^L with a log-std per option and dimension, p^T). During
 // option learning one torso serves every head; a transfer splits it, as the discrete policy does, into a frozen
@@ -26,6 +26,8 @@ struct GaussianOptionShape {
   int options = 2, tasks = 1;
   int hidden = 64, hidden2 = 64, features = 64;
   double initial_log_std = -0.5;
+  bool per_option_heads = false;     // a mean head per option (posteriors and priors) instead of one shared
+  double initial_termination = 0.5;  // q^T and p^T's probability of ending the option at the start
 };
 
 class GaussianOptionPolicy : public torch::nn::Module {
@@ -60,8 +62,8 @@ class GaussianOptionPolicy : public torch::nn::Module {
     at::Tensor master_w, master_b;            // [T, F, m], [T, m]
     at::Tensor termination_w, termination_b;  // [T, F, 2], [T, 2]
     at::Tensor value_w, value_b;              // [T, F], [T]
-    at::Tensor mean_w, mean_b, log_std;       // [T, F, A], [T, A], [T, m, A]
-    at::Tensor prior_mean_w, prior_mean_b, prior_log_std;  // [F, A], [A], [m, A]
+    at::Tensor mean_w, mean_b, log_std;       // [T, F, A], [T, A], [T, m, A] (per option: [T, m, F, A], [T, m, A])
+    at::Tensor prior_mean_w, prior_mean_b, prior_log_std;  // [F, A], [A], [m, A] (per option: [m, F, A], [m, A])
     at::Tensor prior_termination_w, prior_termination_b;   // [F, 2], [2]
   };
   const Torso& torso(Role r) const { return torsos_[size_t(role_torso_[size_t(r)])]; }

@@ -1,5 +1,5 @@
-// The flat Gaussian actor-critic: uniform fan-in initialisation from an explicit generator, per-task heads
-// gathered by each row's task.
+// The flat Gaussian actor-critic: weights from an explicit generator (uniform fan-in or orthogonal), per-task
+// heads gathered by each row's task, the running observation statistics.
 #include "models/gaussian_policy.h"
 
 #include <torch/torch.h>
@@ -7,18 +7,48 @@
 #include <cmath>
 #include <utility>
 
+#include "algos/running_norm.h"
 #include "models/policy_init.h"
 
 namespace msol::models {
 
 using init::uniform_fan_in;
 
+namespace {
+constexpr double kObsEpsilon = 1e-8;
+
+// A layer's [in, out] weight: uniform fan-in with `uniform_gain`, or orthogonal with `orthogonal_gain`.
+at::Tensor layer_weight(const GaussianActorCriticShape& s, int64_t in, int64_t out, double uniform_gain,
+                        double orthogonal_gain, at::Generator& gen) {
+  if (!s.orthogonal) return uniform_fan_in({in, out}, in, uniform_gain, gen);
+  return init::orthogonal_from(out, in, orthogonal_gain, gen).t().contiguous();
+}
+
+at::Tensor torso(const at::Tensor& obs, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,
+                 const at::Tensor& b2) {
+  return torch::tanh(torch::addmm(b2, torch::tanh(torch::addmm(b1, obs, w1)), w2));
+}
+}  // namespace
+
 GaussianActorCritic::GaussianActorCritic(const GaussianActorCriticShape& shape, at::Generator& init) : shape_(shape) {
   const int64_t d = shape.obs_dim, h = shape.hidden, h2 = shape.hidden2;
-  w1_ = register_parameter("w1", uniform_fan_in({d, h}, d, 1.0, init));
+  const double hidden_gain = std::sqrt(2.0);
+  w1_ = register_parameter("w1", layer_weight(shape, d, h, 1.0, hidden_gain, init));
   b1_ = register_parameter("b1", torch::zeros({h}));
-  w2_ = register_parameter("w2", uniform_fan_in({h, h2}, h, 1.0, init));
+  w2_ = register_parameter("w2", layer_weight(shape, h, h2, 1.0, hidden_gain, init));
   b2_ = register_parameter("b2", torch::zeros({h2}));
+  if (shape.separate_value) {
+    vw1_ = register_parameter("vw1", layer_weight(shape, d, h, 1.0, hidden_gain, init));
+    vb1_ = register_parameter("vb1", torch::zeros({h}));
+    vw2_ = register_parameter("vw2", layer_weight(shape, h, h2, 1.0, hidden_gain, init));
+    vb2_ = register_parameter("vb2", torch::zeros({h2}));
+  }
+  if (shape.obs_norm) {
+    const auto f64 = torch::TensorOptions().dtype(torch::kFloat64);
+    obs_mean_ = register_buffer("obs_mean", torch::zeros({d}, f64));
+    obs_var_ = register_buffer("obs_var", torch::ones({d}, f64));
+    obs_count_ = register_buffer("obs_count", torch::full({1}, 1e-4, f64));
+  }
   reset_heads(shape.tasks, init);
 }
 
@@ -27,20 +57,69 @@ void GaussianActorCritic::reset_heads(int tasks, at::Generator& init) {
   const int64_t t = tasks, h2 = shape_.hidden2, a = shape_.action_dim;
   // Small action means at the start (forces near 0, exploration from the log-std), a value head at full scale.
   auto put = [this](const char* name, at::Tensor value) { return init::put_parameter(*this, name, std::move(value)); };
-  mean_w_ = put("mean_w", uniform_fan_in({t, h2, a}, h2, 0.01, init));
+  at::Tensor mean_w, value_w;
+  if (shape_.orthogonal) {
+    std::vector<at::Tensor> means, values;
+    for (int64_t k = 0; k < t; ++k) {
+      means.push_back(init::orthogonal_from(a, h2, 0.01, init).t());
+      values.push_back(init::orthogonal_from(1, h2, 1.0, init).view({h2}));
+    }
+    mean_w = torch::stack(means).contiguous();
+    value_w = torch::stack(values).contiguous();
+  } else {
+    mean_w = uniform_fan_in({t, h2, a}, h2, 0.01, init);
+    value_w = uniform_fan_in({t, h2}, h2, 1.0, init);
+  }
+  mean_w_ = put("mean_w", mean_w);
   mean_b_ = put("mean_b", torch::zeros({t, a}));
   log_std_ = put("log_std", torch::full({t, a}, shape_.initial_log_std));
-  value_w_ = put("value_w", uniform_fan_in({t, h2}, h2, 1.0, init));
+  value_w_ = put("value_w", value_w);
   value_b_ = put("value_b", torch::zeros({t}));
 }
 
-GaussianActorCritic::Out GaussianActorCritic::forward(const at::Tensor& obs, const at::Tensor& tasks) {
-  const at::Tensor x = torch::tanh(torch::addmm(b2_, torch::tanh(torch::addmm(b1_, obs, w1_)), w2_));  // [N, H2]
+GaussianActorCritic::Out GaussianActorCritic::forward(const at::Tensor& obs, const at::Tensor& tasks, bool with_value) {
+  const at::Tensor x = torso(obs, w1_, b1_, w2_, b2_);  // [N, H2]
   Out out;
   out.dist.mean = torch::bmm(x.unsqueeze(1), mean_w_.index_select(0, tasks)).squeeze(1) + mean_b_.index_select(0, tasks);
   out.dist.log_std = log_std_.index_select(0, tasks);
-  out.value = (x * value_w_.index_select(0, tasks)).sum(-1) + value_b_.index_select(0, tasks);
+  if (with_value) {
+    const at::Tensor xv = shape_.separate_value ? torso(obs, vw1_, vb1_, vw2_, vb2_) : x;
+    out.value = (xv * value_w_.index_select(0, tasks)).sum(-1) + value_b_.index_select(0, tasks);
+  }
   return out;
+}
+
+at::Tensor GaussianActorCritic::normalize(const at::Tensor& raw) const {
+  if (!shape_.obs_norm) return raw;
+  const at::Tensor in = raw.contiguous();
+  at::Tensor out = torch::empty_like(in);
+  algos::standardize(obs_mean_.data_ptr<double>(), obs_var_.data_ptr<double>(), shape_.obs_dim, kObsEpsilon,
+                     shape_.clip_obs, in.data_ptr<float>(), in.size(0), out.data_ptr<float>());
+  return out;
+}
+
+void GaussianActorCritic::observe(const at::Tensor& raw) {
+  if (!shape_.obs_norm) return;
+  const at::Tensor in = raw.contiguous();
+  algos::merge_moments(obs_mean_.data_ptr<double>(), obs_var_.data_ptr<double>(), obs_count_.data_ptr<double>(),
+                       shape_.obs_dim, in.data_ptr<float>(), in.size(0));
+}
+
+UnitAction GaussianActorCritic::act(const SquashedGaussian& dist, bool greedy, at::Generator& gen) const {
+  torch::NoGradGuard no_grad;
+  UnitAction a;
+  if (greedy) {
+    a.draw = dist.mean;
+  } else {
+    const at::Tensor eps = at::randn(dist.mean.sizes(), gen, dist.mean.options());
+    a.draw = dist.mean + dist.log_std.exp() * eps;
+  }
+  a.action = shape_.squash ? a.draw.tanh() : a.draw.clamp(-1.0, 1.0);
+  return a;
+}
+
+at::Tensor GaussianActorCritic::log_prob(const SquashedGaussian& dist, const at::Tensor& draw) const {
+  return shape_.squash ? squashed_log_prob(dist, draw) : gaussian_log_prob(dist, draw);
 }
 
 }  // namespace msol::models

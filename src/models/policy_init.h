@@ -5,6 +5,7 @@
 
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -37,6 +38,17 @@ inline void copy_parameters(torch::nn::Module& from, torch::nn::Module& to) {
 inline torch::Tensor uniform_fan_in(at::IntArrayRef sizes, int64_t fan_in, double gain, at::Generator& gen) {
   const double bound = gain / std::sqrt(double(fan_in));
   return (torch::rand(sizes, gen) * 2.0 - 1.0) * bound;
+}
+
+// An [rows, cols] orthogonal matrix times `gain` drawn from `gen`, as torch.nn.init.orthogonal_ makes it: the Q
+// of a normal matrix's QR, its columns' signs set by R's diagonal (transposed when rows < cols).
+inline torch::Tensor orthogonal_from(int64_t rows, int64_t cols, double gain, at::Generator& gen) {
+  const int64_t big = std::max(rows, cols), small = std::min(rows, cols);
+  const torch::Tensor a = torch::randn({big, small}, gen);
+  auto [q, r] = torch::linalg_qr(a);
+  q = q * torch::sign(torch::diagonal(r)).unsqueeze(0);
+  if (rows < cols) q = q.t();
+  return (gain * q).contiguous();
 }
 
 // A parameter registered once: later calls (a transfer's heads for another number of tasks) replace its data and

@@ -3,6 +3,8 @@
 
 #include <fmt/format.h>
 
+#include <utility>
+
 #include <limits>
 #include <memory>
 
@@ -47,8 +49,8 @@ const B& binding() {
           "append a one-hot of the last action to the observation (Distral(+action))");
     b.add("env.scramble", F<double>(fs(&envs::FamilySettings::scramble)),
           "directional taxi: probability an action is ignored and rot re-drawn", 0.0, 1.0, false, true);
-    b.add("env.time_limit", F<int>(fs(&envs::FamilySettings::time_limit)), "steps before an episode is truncated", 1,
-          100000);
+    b.add("env.time_limit", F<int>(fs(&envs::FamilySettings::time_limit)),
+          "steps before an episode is truncated; 0: the family's own (50; ant 1000)", 0, 100000);
     b.add("env.bandit_tasks", F<int>(fs(&envs::FamilySettings::bandit_tasks)),
           "moving bandits: number of tasks per phase", 1, 1000);
 
@@ -63,6 +65,36 @@ const B& binding() {
                    "how the task posteriors q^L, q^T start: prior = copies of the priors (the KL terms start at zero); "
                    "independent = heads of their own (the authors' code); resets and transfer copy the priors either way",
                    {{"prior", true}, {"independent", false}});
+    auto model_flag = [](bool ModelSettings::*member) {
+      return F<bool>([member](RunConfig& r) -> bool& { return r.model.*member; });
+    };
+    b.choice<bool>("model.value_network", model_flag(&ModelSettings::separate_value),
+                   "flat on continuous actions: shared = one torso for actions and values; separate = a torso of its "
+                   "own for the value (SB3's PPO)", {{"shared", false}, {"separate", true}});
+    b.choice<bool>("model.actions", model_flag(&ModelSettings::squash_actions),
+                   "flat on continuous actions: tanh = squashed Gaussian; clip = Gaussian draws clipped to the bounds "
+                   "(SB3's PPO)", {{"tanh", true}, {"clip", false}});
+    b.choice<bool>("model.init", model_flag(&ModelSettings::orthogonal_init),
+                   "flat on continuous actions: uniform = fan-in uniform weights; orthogonal = orthogonal with gains "
+                   "sqrt(2), 0.01 (mean), 1 (value) (SB3's PPO)", {{"uniform", false}, {"orthogonal", true}});
+    b.add("model.initial_log_std", F<double>([](RunConfig& r) -> double& { return r.model.initial_log_std; }),
+          "continuous actions (flat, Gaussian options): the learned log-std's initial value (SB3's PPO: 0)", -5.0, 2.0);
+    b.choice<bool>("model.option_heads", model_flag(&ModelSettings::per_option_heads),
+                   "Gaussian options: shared = one action-mean head for all options (the option enters the features "
+                   "only); per_option = a mean head per option (DAC, PPOC)", {{"shared", false}, {"per_option", true}});
+    b.add("model.initial_termination", F<double>([](RunConfig& r) -> double& { return r.model.initial_termination; }),
+          "Gaussian options: each step's termination probability at the start (0.5: zero logits)", 0.0, 1.0, true,
+          true);
+    auto norm = [](auto member) { return [member](RunConfig& r) -> auto& { return r.normalize.*member; }; };
+    b.add("normalize.obs", F<bool>(norm(&NormalizeRunSettings::obs)),
+          "flat on continuous actions: standardise observations by their running mean and std (kept in "
+          "checkpoints, frozen in evaluation)");
+    b.add("normalize.reward", F<bool>(norm(&NormalizeRunSettings::reward)),
+          "flat on continuous actions: divide rewards by the running std of the discounted return (optim.gamma)");
+    b.add("normalize.clip_obs", F<double>(norm(&NormalizeRunSettings::clip_obs)),
+          "normalize.obs: clip standardised observations to +-this", 0.0, 1e6, true);
+    b.add("normalize.clip_reward", F<double>(norm(&NormalizeRunSettings::clip_reward)),
+          "normalize.reward: clip scaled rewards to +-this", 0.0, 1e6, true);
     b.add("model.features", model(&ModelSettings::features), "width of the last hidden layer on [state, option]", 1,
           65536);
 
@@ -97,6 +129,18 @@ const B& binding() {
     b.add("ppo.adam_eps", F<double>(ppo(&PpoRunSettings::adam_eps)), "optim.method = ppo: Adam epsilon", 0.0, 1.0, true);
     b.add("ppo.normalize_advantages", F<bool>(ppo(&PpoRunSettings::normalize_advantages)),
           "optim.method = ppo: standardise advantages over each rollout");
+    b.choice<PpoRunSettings::AdvantageNorm>(
+        "ppo.advantage_norm", ppo(&PpoRunSettings::advantage_norm),
+        "optim.method = ppo, ppo.normalize_advantages: standardised over the rollout, per minibatch (SB3; flat on "
+        "continuous actions) or within each task (Gaussian options)",
+        {{"rollout", PpoRunSettings::AdvantageNorm::Rollout}, {"minibatch", PpoRunSettings::AdvantageNorm::Minibatch},
+         {"task", PpoRunSettings::AdvantageNorm::Task}});
+    b.choice<bool>("optim.advantage_norm", optim(&OptimSettings::task_advantage_norm),
+                   "A2C with Gaussian options: none (the paper) or task = the policy term's advantages standardised "
+                   "within each task", {{"none", false}, {"task", true}});
+    b.add("optim.action_entropy", F<bool>(optim(&OptimSettings::action_entropy)),
+          "Gaussian options: the entropy bonus includes the action Gaussian's (false: the master's and "
+          "terminations' choices only, as DAC and PPOC)");
 
     auto train = [](auto member) { return [member](RunConfig& r) -> auto& { return r.train.*member; }; };
     b.add("train.frames_per_task", F<int64_t>(train(&PhaseSettings::frames_per_task)),
@@ -186,13 +230,13 @@ const io::ConfigSchema& run_config_schema() {
 }
 
 RunConfig resolve_run_config(const io::Config& c) {
-  const RunConfig r = binding().read(c);
+  RunConfig r = binding().read(c);
   if (r.ppo.enabled && int64_t(r.ppo.minibatches) > int64_t(r.optim.n_steps) * r.env.envs_per_task)
     throw io::ConfigError(fmt::format("ppo.minibatches = {} exceeds the {} rows per task of a rollout "
                                       "(optim.n_steps x env.envs_per_task); lower it or lengthen optim.n_steps",
                                       r.ppo.minibatches, int64_t(r.optim.n_steps) * r.env.envs_per_task));
   const int64_t frames_per_update = int64_t(r.env.envs_per_task) * r.optim.n_steps;
-  for (const auto& [name, phase, on] : {std::tuple{"train", &r.train, r.run_train}, std::tuple{"transfer", &r.transfer, r.run_transfer}}) {
+  for (const auto& [name, phase, on] : {std::tuple{"train", &std::as_const(r).train, r.run_train}, std::tuple{"transfer", &std::as_const(r).transfer, r.run_transfer}}) {
     if (on && phase->frames_per_task < frames_per_update)
       throw io::ConfigError(fmt::format("{}.frames_per_task = {} is less than one update ({} frames per task = "
                                         "env.envs_per_task x optim.n_steps); raise it", name, phase->frames_per_task,
@@ -210,6 +254,36 @@ RunConfig resolve_run_config(const io::Config& c) {
   } catch (const std::invalid_argument& e) {
     throw io::ConfigError(e.what());
   }
+  r.env.family_settings.time_limit = family->spec().time_limit;  // 0 resolved to the family's own
+  // The keys only the continuous flat actor-critic reads (methods/gaussian_flat_method.cpp).
+  const bool continuous_flat = family->spec().continuous() && r.algo == "flat";
+  const std::pair<const char*, bool> flat_only[] = {
+      {"model.value_network = \"separate\"", r.model.separate_value},
+      {"model.actions = \"clip\"", !r.model.squash_actions},
+      {"model.init = \"orthogonal\"", r.model.orthogonal_init},
+      {"normalize.obs = true", r.normalize.obs},
+      {"normalize.reward = true", r.normalize.reward},
+      {"ppo.advantage_norm = \"minibatch\"", r.ppo.advantage_norm == PpoRunSettings::AdvantageNorm::Minibatch}};
+  for (const auto& [key, set] : flat_only)
+    if (set && !continuous_flat)
+      throw io::ConfigError(fmt::format("{} applies to algo = \"flat\" on a continuous family only (this run: algo = "
+                                        "\"{}\", env.family = \"{}\"); remove it", key, r.algo, r.env.family));
+  // The keys only the Gaussian options read (methods/gaussian_msol_method.cpp).
+  const bool gaussian_options = family->spec().continuous() && (r.algo == "msol" || r.algo == "distral");
+  const std::pair<const char*, bool> options_only[] = {
+      {"model.option_heads = \"per_option\"", r.model.per_option_heads},
+      {"model.initial_termination", r.model.initial_termination != 0.5},
+      {"optim.advantage_norm = \"task\"", r.optim.task_advantage_norm},
+      {"optim.action_entropy = false", !r.optim.action_entropy},
+      {"ppo.advantage_norm = \"task\"", r.ppo.advantage_norm == PpoRunSettings::AdvantageNorm::Task}};
+  for (const auto& [key, set] : options_only)
+    if (set && !gaussian_options)
+      throw io::ConfigError(fmt::format("{} applies to algo = \"msol\" or \"distral\" on a continuous family only "
+                                        "(this run: algo = \"{}\", env.family = \"{}\"); remove it", key, r.algo,
+                                        r.env.family));
+  if (r.model.initial_log_std != -0.5 && !family->spec().continuous())
+    throw io::ConfigError(fmt::format("model.initial_log_std applies to continuous families only (env.family = "
+                                      "\"{}\" has discrete actions); remove it", r.env.family));
   if (family->spec().continuous() && !r.transfer_setup.posteriors_from_priors)
     throw io::ConfigError(fmt::format("transfer.posteriors = \"fresh\" is implemented for the discrete families only; "
                                       "env.family = \"{}\" takes float actions: remove it", r.env.family));

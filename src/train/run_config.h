@@ -25,6 +25,22 @@ struct ModelSettings {
   int options = 4, hidden = 512, hidden2 = 256, option_embed = 128, features = 512;
   double option_embed_gain = 1.4142135623730951;  // sqrt(2), as the encoder's other layers
   bool posteriors_from_priors = true;
+  // The continuous flat actor-critic's form (models/gaussian_policy.h): the defaults are the project's first,
+  // model.value_network = "separate", model.actions = "clip", model.init = "orthogonal" and
+  // model.initial_log_std = 0 are Stable-Baselines3's PPO MlpPolicy.
+  bool separate_value = false, squash_actions = true, orthogonal_init = false;
+  double initial_log_std = -0.5;  // also the Gaussian options' (posteriors and priors)
+  // Gaussian options (models/gaussian_options.h): per-option action-mean heads instead of one head shared by the
+  // options (which then differ by their additive vector alone), and the termination probability per step at
+  // the start (0.5: zero logits).
+  bool per_option_heads = false;
+  double initial_termination = 0.5;
+};
+
+// normalize.*: running observation and reward normalisation (algos/running_norm.h; SB3's VecNormalize).
+struct NormalizeRunSettings {
+  bool obs = false, reward = false;
+  double clip_obs = 10.0, clip_reward = 10.0;
 };
 
 // Settings shared by the phases' optimisation.
@@ -35,6 +51,12 @@ struct OptimSettings {
   double value_coef = 0.5, prior_coef = 1.0;
   double termination_alpha = 0.95;  // fixed termination prior p^T(b=0) during option learning
   bool truncation_bootstrap = true;
+  // Gaussian options under A2C: the policy term's advantages standardised within each task (optim.advantage_norm
+  // = "task"), so that every task's gradient has one scale; the paper's form: none.
+  bool task_advantage_norm = false;
+  // Gaussian options: false puts the entropy bonus on the master's and terminations' choices only (DAC, PPOC),
+  // not on the unbounded pre-squash Gaussian.
+  bool action_entropy = true;
 };
 
 // optim.method = "ppo": PPO instead of A2C for the MSOL/Distral/flat phase loop (train/msol_ppo.h), with Adam.
@@ -43,6 +65,9 @@ struct PpoRunSettings {
   int epochs = 4, minibatches = 4;
   double clip = 0.2, gae_lambda = 0.95, adam_eps = 1e-5;
   bool normalize_advantages = true;
+  // Where they are standardised: over the rollout, per minibatch (SB3; flat on continuous actions) or within each
+  // task (Gaussian options).
+  enum class AdvantageNorm { Rollout, Minibatch, Task } advantage_norm = AdvantageNorm::Rollout;
 };
 
 struct PhaseSettings {
@@ -81,6 +106,7 @@ struct RunConfig {
   ModelSettings model;
   OptimSettings optim;
   PpoRunSettings ppo;
+  NormalizeRunSettings normalize;
   PhaseSettings train{1400000, 1e-3, 0.02, 0.1, 0.1, 0.05, 0, 2};
   PhaseSettings transfer{200000, 1e-3, 0.1, 0.1, 0.05, 0.05, 0, 2};  // beta and entropy constant
   TransferSettings transfer_setup;

@@ -31,7 +31,7 @@ TEST(Cli, EnvsJsonListsEveryFamilyWithItsSpec) {
   const Result r = run("envs --json");
   ASSERT_EQ(r.status, 0) << r.out;
   const auto j = nlohmann::json::parse(r.out);
-  ASSERT_EQ(j.size(), 7u);
+  ASSERT_EQ(j.size(), 8u);
   EXPECT_EQ(j[0].at("name"), "taxi");
   EXPECT_EQ(j[0].at("obs_dim"), 72);
   EXPECT_EQ(j[0].at("num_actions"), 6);

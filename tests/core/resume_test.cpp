@@ -113,6 +113,11 @@ INSTANTIATE_TEST_SUITE_P(
                                20, 30, true},
                       StopCase{"flat_ppo_point_bandits", "point-bandits-flat-ppo.toml",
                                {"model.hidden=16", "model.hidden2=16", "ppo.epochs=2"}, 2, 2, false},
+                      // Observation statistics, the reward scale and per-minibatch advantages (SB3's PPO) resume too.
+                      StopCase{"flat_ppo_ant", "ant-flat-ppo.toml",
+                               {"model.hidden=16", "model.hidden2=16", "optim.n_steps=32", "ppo.minibatches=4",
+                                "ppo.epochs=2", "env.time_limit=60"},
+                               5, 7, false},
                       StopCase{"msol_ppo_point_bandits", "point-bandits-msol-ppo.toml",
                                {"model.hidden=16", "model.hidden2=16", "model.features=16", "train.task_reset_interval=3",
                                 "ppo.epochs=2"},

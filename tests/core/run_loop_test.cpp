@@ -53,6 +53,8 @@ const std::vector<MethodCase>& cases() {
       {"msol_point_bandits", "point-bandits-msol.toml",
        {"env.bandit_tasks=3", "env.envs_per_task=3", "train.task_reset_interval=20"}, 13},
       {"flat_point_bandits", "point-bandits-flat.toml", {"env.bandit_tasks=3", "env.envs_per_task=3"}, 13},
+      {"flat_ppo_ant", "ant-flat-ppo.toml", {"optim.n_steps=15", "ppo.minibatches=3", "ppo.epochs=2", "env.time_limit=40"},
+       13},
       {"option_critic", "taxi-option-critic.toml", {}, 13},
       {"random", "taxi-random.toml", {}, 13},
   };

@@ -28,7 +28,7 @@ TEST(Families, FamilyNamesAreTheRegistryInItsOrderAndEachNameBuildsItsFamily) {
   // The registry table's order (task_family.cpp); `msol envs` and `msol play --help` list families in it.
   const std::vector<std::string> names = family_names();
   EXPECT_EQ(names, (std::vector<std::string>{"taxi", "taxi-directional", "taxi-large", "moving-bandits", "point-bandits",
-                                             "ant-movement", "ant-bandits"}));
+                                             "ant-movement", "ant-bandits", "ant"}));
   EXPECT_EQ(std::set<std::string>(names.begin(), names.end()).size(), names.size()) << "a name is registered twice";
   for (const std::string& name : names) EXPECT_EQ(make_family(name)->name(), name);
 }
@@ -210,7 +210,9 @@ TEST(Families, SettingsOutOfRangeAreRejected) {
   EXPECT_THROW(make_family("taxi", with([](FamilySettings& s) { s.scramble = 0.1; })), std::invalid_argument);
   EXPECT_THROW(make_family("taxi-directional", with([](FamilySettings& s) { s.scramble = 1.0; })),
                std::invalid_argument);
-  EXPECT_THROW(make_family("taxi-large", with([](FamilySettings& s) { s.time_limit = 0; })), std::invalid_argument);
+  EXPECT_THROW(make_family("taxi-large", with([](FamilySettings& s) { s.time_limit = -1; })), std::invalid_argument);
+  // 0 is the family's own episode length.
+  EXPECT_EQ(make_family("taxi-large", with([](FamilySettings& s) { s.time_limit = 0; }))->spec().time_limit, 50);
   EXPECT_THROW(make_family("moving-bandits", with([](FamilySettings& s) { s.shift = 1; })), std::invalid_argument);
   EXPECT_THROW(make_family("moving-bandits", with([](FamilySettings& s) { s.split = "gen"; })), std::invalid_argument);
   EXPECT_THROW(make_family("moving-bandits", with([](FamilySettings& s) { s.bandit_tasks = 0; })),
@@ -294,6 +296,8 @@ std::vector<PlayCase> play_cases() {
   add("point_bandits_limit9", "point-bandits", short_limit);
   add("ant_movement", "ant-movement", plain);
   add("ant_bandits", "ant-bandits", plain);
+  add("ant", "ant", plain);
+  add("ant_limit9", "ant", short_limit);
   return cases;
 }
 

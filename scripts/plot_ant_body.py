@@ -1,0 +1,97 @@
+#!/usr/bin/python3
+"""Draws one evaluation episode of a trained policy on the standard ant from above: the torso's path, and the
+body (torso and the four legs from hip to knee to foot, as `msol watch --json` reports their floor-plane
+positions) every 0.5 s, coloured by time. No OpenGL: matplotlib lines from the bodies' positions.
+
+Usage: plot_ant_body.py RUN_DIR OUT.png [--msol build/msol] [--phase test] [--seed 1] [--every 10]
+(or: plot_ant_body.py --steps EPISODE.jsonl OUT.png, from a saved `msol watch RUN --json` episode)
+"""
+import argparse
+import json
+import subprocess
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib import cm  # noqa: E402
+
+
+def read_steps(args):
+    if args.steps:
+        with open(args.steps) as f:
+            lines = f.read().splitlines()
+    else:
+        cmd = [args.msol, "watch", args.run, "--json", "--episodes", "1", "--seed", str(args.seed), "--phase",
+               args.phase]
+        out = subprocess.run(cmd, capture_output=True, text=True)
+        if out.returncode != 0:
+            sys.exit(f"plot_ant_body: {' '.join(cmd)} failed: {out.stderr.strip()}")
+        lines = out.stdout.splitlines()
+    steps = [json.loads(line) for line in lines if line.strip()]
+    if not steps or "foot1_x" not in steps[0].get("state", {}):
+        sys.exit("plot_ant_body: the episode has no leg positions (is it a run on env.family = \"ant\"?)")
+    return steps
+
+
+def draw_body(ax, s, colour, width):
+    ax.plot([s["x"]], [s["y"]], "o", color=colour, markersize=4 * width)
+    for leg in range(1, 5):
+        xs = [s["x"], s[f"hip{leg}_x"], s[f"knee{leg}_x"], s[f"foot{leg}_x"]]
+        ys = [s["y"], s[f"hip{leg}_y"], s[f"knee{leg}_y"], s[f"foot{leg}_y"]]
+        ax.plot(xs, ys, "-", color=colour, linewidth=width, solid_capstyle="round")
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run", nargs="?")
+    p.add_argument("out")
+    p.add_argument("--steps", help="a saved `msol watch --json` episode instead of RUN_DIR")
+    p.add_argument("--msol", default="build/msol")
+    p.add_argument("--phase", default="test", help="flat trains in the transfer (test) phase")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--every", type=int, default=10, help="steps between drawings (10 x 0.05 s = 0.5 s)")
+    args = p.parse_args()
+    if not args.steps and not args.run:
+        p.error("give RUN_DIR or --steps EPISODE.jsonl")
+    steps = read_steps(args)
+    states = [s["state"] for s in steps]
+    dt = 0.05
+    duration = len(states) * dt
+    distance = states[-1]["x"] - states[0]["x"]
+    ret = steps[-1]["return"]
+
+    fig, (top, body) = plt.subplots(2, 1, figsize=(14, 8), gridspec_kw={"height_ratios": [1, 2.2]})
+    xs = [s["x"] for s in states]
+    ys = [s["y"] for s in states]
+    top.plot(xs, ys, "-", color="black", linewidth=1)
+    top.plot(xs[0], ys[0], "o", color="tab:green", label="start")
+    top.plot(xs[-1], ys[-1], "s", color="tab:red", label="end" + (" (fell)" if steps[-1].get("terminated") else ""))
+    top.set_aspect("equal", adjustable="datalim")
+    top.set_xlabel("x (m)")
+    top.set_ylabel("y (m)")
+    top.set_title(f"torso path: {len(states)} steps ({duration:.0f} s), x {distance:+.1f} m, return {ret:.0f}")
+    top.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    top.grid(alpha=0.3)
+
+    colours = cm.viridis
+    shown = states[:: args.every]
+    for i, s in enumerate(shown):
+        draw_body(body, s, colours(i / max(1, len(shown) - 1)), 1.2)
+    body.plot(xs, ys, "-", color="black", linewidth=0.5, alpha=0.5)
+    body.set_aspect("equal", adjustable="datalim")
+    body.set_xlabel("x (m)")
+    body.set_ylabel("y (m)")
+    body.set_title(f"the body from above every {args.every * dt:.1f} s (torso dot, legs hip-knee-foot), "
+                   "colour = time")
+    sm = plt.cm.ScalarMappable(cmap=colours, norm=plt.Normalize(0, duration))
+    fig.colorbar(sm, ax=body, label="time (s)", fraction=0.02, pad=0.01)
+    body.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=110)
+    print(f"plot_ant_body: {args.out} ({len(shown)} drawings, x {distance:+.2f} m in {duration:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
