@@ -1,6 +1,8 @@
 // GAE, grouped minibatches and the clipped-surrogate PPO loss and update loop.
 #include "algos/ppo.h"
 
+#include "algos/fused_optim.h"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -285,8 +287,14 @@ PpoStats ppo_update(const std::vector<int64_t>& counts, const PpoSettings& setti
       optimizer.zero_grad();
       l.total.backward();
       stage.emplace(Stage::Optimizer);
-      if (settings.max_grad_norm > 0.0) torch::nn::utils::clip_grad_norm_(params, settings.max_grad_norm);
-      optimizer.step();
+      // FusedAdam folds the clip into its pass, bit for bit as clip_grad_norm_ and step (algos/fused_optim.h).
+      auto* fused = dynamic_cast<FusedAdam*>(&optimizer);
+      if (fused && settings.max_grad_norm > 0.0) {
+        fused->clip_and_step(params, settings.max_grad_norm);
+      } else {
+        if (settings.max_grad_norm > 0.0) torch::nn::utils::clip_grad_norm_(params, settings.max_grad_norm);
+        optimizer.step();
+      }
       stage.reset();
       stats.policy += l.policy;
       stats.value += l.value;

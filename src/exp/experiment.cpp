@@ -150,6 +150,7 @@ io::Config resolve(const Catalogue& c, const RunDef& def, int seed, double scale
     // Every curve of a figure starts at frame 0, so that areas under curves compare over one span.
     config.set_value("eval.at_start", true);
     for (const auto& s : def.sets) config.set(s);
+    train::resolve_family_defaults(config);  // as `msol train` writes config.toml
     config.set_value("seed", int64_t(seed));
     if (scale != 1.0) {
       // MLSH learns in whole rollouts: a scaled budget keeps at least one.

@@ -3,6 +3,8 @@
 // and the greedy evaluation through an actor with its own generator.
 #include "methods/rollout_method.h"
 
+#include "algos/fused_optim.h"
+
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
@@ -292,7 +294,8 @@ class RolloutMethod : public Method {
 
 std::unique_ptr<torch::optim::Optimizer> phase_optimizer(const RunConfig& rc, const std::vector<torch::Tensor>& params,
                                                          double lr) {
-  if (rc.ppo.enabled) return std::make_unique<torch::optim::Adam>(params, torch::optim::AdamOptions(lr).eps(rc.ppo.adam_eps));
+  // FusedAdam: torch's Adam bit for bit (algos/fused_optim.h), one pass per parameter.
+  if (rc.ppo.enabled) return std::make_unique<algos::FusedAdam>(params, torch::optim::AdamOptions(lr).eps(rc.ppo.adam_eps));
   return std::make_unique<torch::optim::RMSprop>(
       params, torch::optim::RMSpropOptions(lr).alpha(rc.optim.rms_alpha).eps(rc.optim.rms_eps));
 }

@@ -3,6 +3,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <utility>
 
 #include <limits>
@@ -227,6 +228,14 @@ const io::ConfigSchema& run_config_schema() {
     return s;
   }();
   return schema;
+}
+
+void resolve_family_defaults(io::Config& config) {
+  if (config.get_int("env.time_limit") != 0) return;
+  const std::string family = config.get_string("env.family");
+  const std::vector<std::string> known = envs::family_names();
+  if (std::find(known.begin(), known.end(), family) == known.end()) return;
+  config.set_value("env.time_limit", int64_t(envs::default_time_limit(family)));
 }
 
 RunConfig resolve_run_config(const io::Config& c) {

@@ -124,6 +124,10 @@ struct RunConfig {
 
 // The schema of every key (defaults are the paper's Taxi MSOL settings).
 const io::ConfigSchema& run_config_schema();
+// Writes the family's own values into keys whose default defers to the family (env.time_limit = 0), so that a
+// run's saved config.toml says what ran and compares equal to the same run planned elsewhere. An unknown
+// family is left for resolve_run_config to report.
+void resolve_family_defaults(io::Config& config);
 // Typed view with cross-key checks (envs and tasks, phases and budgets); throws io::ConfigError.
 RunConfig resolve_run_config(const io::Config& config);
 

@@ -63,6 +63,7 @@ io::Config read_config(const TrainRequest& r, const std::optional<DistributedSet
   }
   if (!r.config_path.empty()) config.merge_file(r.config_path);
   for (const auto& s : r.sets) config.set(s);
+  resolve_family_defaults(config);  // config.toml says the episode length that ran
   if (dist) check_distributed_config(config, dist->world);  // first: it names what cannot be distributed
   resolve_run_config(config);                               // cross-key checks before anything is written
   if (!dist || dist->rank == 0) warn_ignored_sets(config, r.sets);  // once for a run across processes
