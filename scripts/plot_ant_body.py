@@ -30,7 +30,7 @@ def read_steps(args):
             sys.exit(f"plot_ant_body: {' '.join(cmd)} failed: {out.stderr.strip()}")
         lines = out.stdout.splitlines()
     steps = [json.loads(line) for line in lines if line.strip()]
-    if not steps or "foot1_x" not in steps[0].get("state", {}):
+    if not steps or "foot1_x" not in steps[0]:
         sys.exit("plot_ant_body: the episode has no leg positions (is it a run on env.family = \"ant\"?)")
     return steps
 
@@ -52,17 +52,18 @@ def main():
     p.add_argument("--phase", default="test", help="flat trains in the transfer (test) phase")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--every", type=int, default=10, help="steps between drawings (10 x 0.05 s = 0.5 s)")
+    p.add_argument("--zoom-seconds", type=float, default=5.0, help="the enlarged panel's span")
     args = p.parse_args()
     if not args.steps and not args.run:
         p.error("give RUN_DIR or --steps EPISODE.jsonl")
     steps = read_steps(args)
-    states = [s["state"] for s in steps]
+    states = steps  # `msol watch --json` puts the state's entries beside the step's
     dt = 0.05
     duration = len(states) * dt
     distance = states[-1]["x"] - states[0]["x"]
     ret = steps[-1]["return"]
 
-    fig, (top, body) = plt.subplots(2, 1, figsize=(14, 8), gridspec_kw={"height_ratios": [1, 2.2]})
+    fig, (top, body, zoom) = plt.subplots(3, 1, figsize=(14, 11), gridspec_kw={"height_ratios": [1, 1.6, 1.6]})
     xs = [s["x"] for s in states]
     ys = [s["y"] for s in states]
     top.plot(xs, ys, "-", color="black", linewidth=1)
@@ -88,6 +89,18 @@ def main():
     sm = plt.cm.ScalarMappable(cmap=colours, norm=plt.Normalize(0, duration))
     fig.colorbar(sm, ax=body, label="time (s)", fraction=0.02, pad=0.01)
     body.grid(alpha=0.3)
+
+    # The first seconds at a scale where the legs show: each drawing offset by nothing, the real positions.
+    first = [s for s in shown if s["t"] * dt <= args.zoom_seconds]
+    for i, s in enumerate(first):
+        draw_body(zoom, s, colours(i / max(1, len(shown) - 1)), 2.0)
+    head = [s for s in states if s["t"] * dt <= args.zoom_seconds]
+    zoom.plot([s["x"] for s in head], [s["y"] for s in head], "-", color="black", linewidth=0.7, alpha=0.6)
+    zoom.set_aspect("equal", adjustable="datalim")
+    zoom.set_xlabel("x (m)")
+    zoom.set_ylabel("y (m)")
+    zoom.set_title(f"the first {args.zoom_seconds:.0f} s, enlarged ({len(first)} drawings, same colours)")
+    zoom.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)
     print(f"plot_ant_body: {args.out} ({len(shown)} drawings, x {distance:+.2f} m in {duration:.0f} s)")
