@@ -4,13 +4,53 @@
 #include <fmt/format.h>
 #include <mujoco/mujoco.h>
 
+#include <atomic>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <mutex>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace msol::envs {
 namespace fs = std::filesystem;
+
+namespace {
+
+std::atomic<MujocoWarningSink> g_warning_sink{nullptr};
+
+std::string one_line(const char* message) {
+  std::string m = message != nullptr ? message : "";
+  for (char& c : m)
+    if (c == '\n' || c == '\r') c = ' ';
+  while (!m.empty() && m.back() == ' ') m.pop_back();
+  return m;
+}
+
+void on_warning(const char* message) {
+  if (const MujocoWarningSink sink = g_warning_sink.load()) {
+    sink(message);
+    return;
+  }
+  std::fprintf(stderr, "msol: MuJoCo warning: %s\n", one_line(message).c_str());
+}
+
+// MuJoCo's error handler must not return (MuJoCo would end the process): it throws through MuJoCo's frames, as
+// MuJoCo's Python bindings do.
+[[noreturn]] void on_error(const char* message) { throw std::runtime_error("MuJoCo error: " + one_line(message)); }
+
+}  // namespace
+
+void install_mujoco_handlers() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    mju_user_warning = on_warning;
+    mju_user_error = on_error;
+  });
+}
+
+MujocoWarningSink set_mujoco_warning_sink(MujocoWarningSink sink) { return g_warning_sink.exchange(sink); }
 
 std::string find_asset(const std::string& file) {
   if (const char* dir = std::getenv("MSOL_ASSETS_DIR"); dir != nullptr && *dir != '\0') {
@@ -41,6 +81,7 @@ std::string find_asset(const std::string& file) {
 }
 
 MjModelPtr load_model(const std::string& path, const ModelShape& shape) {
+  install_mujoco_handlers();
   char error[1000] = "";
   mjModel* raw = mj_loadXML(path.c_str(), nullptr, error, int(sizeof error));
   if (raw == nullptr) {

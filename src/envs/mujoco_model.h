@@ -26,6 +26,16 @@ struct ModelShape {
 // MuJoCo's own message (or the mismatch).
 MjModelPtr load_model(const std::string& path, const ModelShape& shape);
 
+// MuJoCo's own messages: by default it appends warnings to MUJOCO_LOG.TXT in the current directory and ends the
+// process on an error. msol installs its handlers before the first model loads (load_model does): a warning goes
+// to the sink below (default: one line on stderr, "msol: MuJoCo warning: ..."; the run loop points it at its
+// log), and an error throws std::runtime_error("MuJoCo error: ...") instead of returning to MuJoCo, as MuJoCo's
+// own bindings do, so that the run stops with one line and keeps its last checkpoint. Idempotent.
+void install_mujoco_handlers();
+// Where MuJoCo's warnings go (empty: the default); returns the previous sink.
+using MujocoWarningSink = void (*)(const char* message);
+MujocoWarningSink set_mujoco_warning_sink(MujocoWarningSink sink);
+
 // Loads find_asset(file) once, on first use (families are built for their names and specs without touching files).
 class LazyModel {
  public:

@@ -296,7 +296,10 @@ std::vector<PlayCase> play_cases() {
   add("point_bandits_limit9", "point-bandits", short_limit);
   add("ant_movement", "ant-movement", plain);
   add("ant_bandits", "ant-bandits", plain);
-  add("ant", "ant", plain);
+  // The ant's own 1000-step episodes are longer than this test plays: its time limits here are 100 and 9.
+  FamilySettings ant_limit = plain;
+  ant_limit.time_limit = 100;
+  add("ant_limit100", "ant", ant_limit);
   add("ant_limit9", "ant", short_limit);
   return cases;
 }

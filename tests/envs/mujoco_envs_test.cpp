@@ -14,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include <mujoco/mujoco.h>
+
 #include "envs/ant.h"
 #include "envs/mujoco_model.h"
 #include "envs/point_bandits.h"
@@ -488,6 +490,48 @@ TEST(AntBandits, OtherSettingsThanTheirOwnAreRefused) {
   tasks.bandit_tasks = 4;
   EXPECT_EQ(make_family("ant-bandits", tasks)->tasks(Phase::Test),
             (std::vector<std::string>{"goal0-0", "goal1-1", "goal0-2", "goal1-3"}));
+}
+
+}  // namespace
+}  // namespace msol::envs
+
+namespace msol::envs {
+namespace {
+
+std::vector<std::string>& warnings_seen() {
+  static std::vector<std::string> seen;
+  return seen;
+}
+void record_warning(const char* message) { warnings_seen().emplace_back(message); }
+
+// MuJoCo's default handlers append to MUJOCO_LOG.TXT in the current directory and end the process on an error;
+// msol's send warnings to its sink and turn errors into exceptions, writing no file.
+TEST(MujocoMessages, WarningsGoToMsolsSinkErrorsThrowAndNoLogFileIsWritten) {
+  const fs::path dir = fs::temp_directory_path() / fmt::format("msol_mujoco_log_{}", ::getpid());
+  fs::create_directories(dir);
+  const fs::path before = fs::current_path();
+  fs::current_path(dir);
+  install_mujoco_handlers();
+  const MujocoWarningSink previous = set_mujoco_warning_sink(record_warning);
+  warnings_seen().clear();
+  mju_warning("a test warning");
+  EXPECT_EQ(warnings_seen(), std::vector<std::string>{"a test warning"});
+  try {
+    mju_error("a test error\nwith a second line");
+    ADD_FAILURE() << "mju_error returned";
+  } catch (const std::runtime_error& e) {
+    EXPECT_EQ(std::string(e.what()), "MuJoCo error: a test error with a second line");
+  }
+  // A model load installs them too, and stepping the ant after them still works.
+  const auto family = make_family("ant");
+  VecEnv v(*family, Phase::Train, 1, 1);
+  v.reset();
+  std::vector<float> zero(8, 0.0f);
+  v.step(zero.data());
+  set_mujoco_warning_sink(previous);
+  EXPECT_FALSE(fs::exists(dir / "MUJOCO_LOG.TXT"));
+  fs::current_path(before);
+  fs::remove_all(dir);
 }
 
 }  // namespace

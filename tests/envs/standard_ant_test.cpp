@@ -118,7 +118,9 @@ TEST(StandardAntModel, TheBodyFallsFreelyAsOnePieceBeforeAFootTouches) {
   EXPECT_NEAR(d->qpos[2], 2.0 - 0.5 * g * t * t, 1e-12);
   EXPECT_NEAR(d->qvel[2], -g * t, 1e-12);
   for (int j = 0; j < m->nq; ++j)
-    if (j != 2) EXPECT_NEAR(d->qpos[j], q0[size_t(j)], 1e-12) << "qpos " << j;
+    if (j != 2) {
+      EXPECT_NEAR(d->qpos[j], q0[size_t(j)], 1e-12) << "qpos " << j;
+    }
   EXPECT_EQ(d->ncon, 0);
 }
 
