@@ -1,4 +1,4 @@
-# msol.VecEnv against the C++ engine as `msol play --json` drives it, Taxi's transition facts (REFERENCE.md
+# msol.VecEnv against the C++ engine as `msol play --json` drives it, Taxi's transition facts (docs/ENVIRONMENTS.md
 # section 1), Gymnasium's autoreset semantics, copies by default and the documented lifetime of the zero-copy views
 # (views=True), and bad arguments.
 import gc

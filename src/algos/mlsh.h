@@ -1,4 +1,4 @@
-// Meta Learning of Shared Hierarchies (Frans et al. 2018; REFERENCE.md section 4): a master per task picks one
+// Meta Learning of Shared Hierarchies (Frans et al. 2018; docs/FIDELITY.md, "The construction we follow"): a master per task picks one
 // of m sub-policies every N steps (fixed duration; with probability epsilon a uniformly random one), the
 // sub-policies are shared exactly by all tasks, and both are trained with PPO on T-step rollouts. A task
 // iteration re-initialises the masters, then runs W warm-up rollouts that update the masters only and U joint

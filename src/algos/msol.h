@@ -1,4 +1,4 @@
-// The MSOL objective (paper section 3 and appendix B; REFERENCE.md section 2): the regularised reward,
+// The MSOL objective (paper section 3 and appendix B; docs/FIDELITY.md, "The construction we follow"): the regularised reward,
 // n-step returns and the A2C loss with the prior distillation and entropy terms. Distral is the same
 // machinery with one option and no master or termination terms.
 #pragma once

@@ -1,5 +1,5 @@
 // Option-Critic (Bacon et al. 2017) trained A2C style on several tasks at once, the task id an extra input
-// (paper section 6.3; REFERENCE.md section 4): a critic Q(s, o), terminations beta(s, o), intra-option
+// (paper section 6.3; docs/FIDELITY.md, "The construction we follow"): a critic Q(s, o), terminations beta(s, o), intra-option
 // policies pi(a|s, o) and an epsilon-greedy policy over options, V(s) = (1-eps) max_o Q(s,o) + eps mean_o Q(s,o).
 #pragma once
 

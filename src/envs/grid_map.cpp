@@ -1,4 +1,4 @@
-// Parsing of ASCII grid maps and the built-in maps of REFERENCE.md section 1.
+// Parsing of ASCII grid maps and the built-in maps of docs/ENVIRONMENTS.md.
 #include "envs/grid_map.h"
 
 #include <fmt/format.h>
@@ -84,7 +84,7 @@ std::string GridMap::ascii() const {
 
 namespace {
 
-// REFERENCE.md section 1. Shifted maps move every landmark one (shift1) or two (shift2) cells towards the
+// docs/ENVIRONMENTS.md. Shifted maps move every landmark one (shift1) or two (shift2) cells towards the
 // middle row; the blocked cells stay where they are.
 const std::map<std::string, std::string_view>& map_sources() {
   static const std::map<std::string, std::string_view> sources = {

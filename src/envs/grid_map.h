@@ -44,7 +44,7 @@ class GridMap {
   std::vector<Cell> start_cells_;
 };
 
-// Maps of REFERENCE.md section 1, by name: "small", "small-shift1", "small-shift2", "large", "large-shift1",
+// Maps of docs/ENVIRONMENTS.md, by name: "small", "small-shift1", "small-shift2", "large", "large-shift1",
 // "large-shift2". Throws std::invalid_argument listing the known names for an unknown one.
 const GridMap& builtin_map(const std::string& name);
 std::vector<std::string> builtin_map_names();

@@ -1,4 +1,4 @@
-// Moving Bandits dynamics (REFERENCE.md section 1).
+// Moving Bandits dynamics (docs/ENVIRONMENTS.md).
 #include "envs/moving_bandits.h"
 
 #include <fmt/format.h>

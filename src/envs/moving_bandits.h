@@ -1,4 +1,4 @@
-// Moving Bandits (MLSH; REFERENCE.md section 1): two goals drawn anew every episode, reward 1 for each step
+// Moving Bandits (MLSH; docs/ENVIRONMENTS.md): two goals drawn anew every episode, reward 1 for each step
 // within 50 units of the correct one. Which goal is correct (the task) is not observed.
 //
 // Parameters (MovingBanditsConfig)

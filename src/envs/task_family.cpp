@@ -39,7 +39,7 @@ struct TaxiTask {
   Landmark pickup, dropoff;
 };
 
-// REFERENCE.md section 1, in this order.
+// docs/ENVIRONMENTS.md, in this order.
 constexpr TaxiTask kTaxiTasks[12] = {
     {Landmark::R, Landmark::G}, {Landmark::R, Landmark::Y}, {Landmark::R, Landmark::B}, {Landmark::G, Landmark::R},
     {Landmark::G, Landmark::Y}, {Landmark::G, Landmark::B}, {Landmark::B, Landmark::Y}, {Landmark::B, Landmark::R},

@@ -1,4 +1,4 @@
-// Taxi and Directional Taxi dynamics, exactly as REFERENCE.md section 1.
+// Taxi and Directional Taxi dynamics, exactly as docs/ENVIRONMENTS.md.
 #include "envs/taxi.h"
 
 #include <fmt/format.h>
@@ -50,7 +50,7 @@ StepOutcome TaxiEnv::pick_or_drop() {
     passenger_ = true;
   } else if (passenger_ && taxi_ == config_.map->landmark(config_.dropoff)) {
     // The delivery step earns +2 instead of the step cost: this is what makes the mean optimum 1.03 on the
-    // training tasks and 0.59 on the test tasks (REFERENCE.md section 1); +1.9 would give 0.94 and 0.49.
+    // training tasks and 0.59 on the test tasks (docs/ENVIRONMENTS.md); +1.9 would give 0.94 and 0.49.
     out.reward = kDropoffReward;
     out.terminated = true;
   }

@@ -1,4 +1,4 @@
-// Taxi and Directional Taxi (REFERENCE.md section 1): pick the passenger up at one landmark, drop it off at
+// Taxi and Directional Taxi (docs/ENVIRONMENTS.md): pick the passenger up at one landmark, drop it off at
 // another. -0.1 per step; a successful dropoff earns +2 (instead of -0.1) and terminates; truncation at the
 // time limit.
 //

@@ -1,4 +1,4 @@
-// The hierarchical policy of MSOL (REFERENCE.md section 2): a shared encoder with the option injected before
+// The hierarchical policy of MSOL (docs/FIDELITY.md, "The construction we follow"): a shared encoder with the option injected before
 // the last hidden layer, per-task posterior heads (master q^H, termination q^T, intra-option q^L, value V)
 // and shared learned priors (p^L, p^T).
 //

@@ -1,5 +1,5 @@
 // The policy's initialisation, shared by its encoder, heads and priors: orthogonal weights with the gains of
-// REFERENCE.md section 2, zero biases, and parameter copies between modules of the same layout; for the Gaussian
+// docs/FIDELITY.md, "The construction we follow", zero biases, and parameter copies between modules of the same layout; for the Gaussian
 // networks, uniform fan-in draws from an explicit generator and parameters registered once, replaced in place.
 #pragma once
 
@@ -15,7 +15,7 @@ inline const double kEncoderGain = std::sqrt(2.0);
 inline constexpr double kPolicyGain = 0.01;
 inline constexpr double kValueGain = 1.0;
 
-// Orthogonal [out, in] weight with the given gain, zero bias (REFERENCE.md section 2).
+// Orthogonal [out, in] weight with the given gain, zero bias (docs/FIDELITY.md, "The construction we follow").
 inline void init_linear(torch::nn::Linear& l, double gain) {
   torch::NoGradGuard g;
   torch::nn::init::orthogonal_(l->weight, gain);

@@ -1,6 +1,6 @@
 // render-options' data (paper Fig. 3): per cell, the arrow is the argmax of the option's prior there and the
 // shading its termination probability, computed here independently from the observation layout of
-// REFERENCE.md (one-hot index pas*36 + (y-1)*6 + (x-1)); a task's posteriors likewise; Moving Bandits paths
+// docs/ENVIRONMENTS.md (one-hot index pas*36 + (y-1)*6 + (x-1)); a task's posteriors likewise; Moving Bandits paths
 // start at the agent's start; with continuous actions (point-bandits) each option's first step is its prior's mean
 // force, recomputed here on a fresh environment, and the master's episode is drawn too.
 #include <gtest/gtest.h>

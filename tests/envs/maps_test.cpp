@@ -1,4 +1,4 @@
-// Grid maps: the built-in small, large and shifted maps match REFERENCE.md section 1 cell by cell, and the
+// Grid maps: the built-in small, large and shifted maps match docs/ENVIRONMENTS.md cell by cell, and the
 // parser rejects malformed pictures with a reason.
 #include <gtest/gtest.h>
 
@@ -23,7 +23,7 @@ struct MapFacts {
   Cell r, g, y, b;
 };
 
-// REFERENCE.md section 1, written out.
+// docs/ENVIRONMENTS.md, written out.
 const CellSet kSmallBlocked = {{3, 1}, {3, 2}, {2, 5}, {2, 6}, {4, 5}, {4, 6}};
 const CellSet kLargeBlocked = {{4, 1}, {4, 2}, {2, 7}, {2, 8}, {5, 7}, {5, 8}};
 

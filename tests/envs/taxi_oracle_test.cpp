@@ -88,7 +88,7 @@ TEST(TaxiOracle, FollowingTheDirectionalOracleDeliversWithExactlyItsReturn) {
   }
 }
 
-// REFERENCE.md: mean optimum about 1.03 on the training tasks and 0.59 on the test tasks.
+// docs/ENVIRONMENTS.md: mean optimum about 1.03 on the training tasks and 0.59 on the test tasks.
 TEST(TaxiOracle, MeanOptimumOverManyStartsMatchesThePaperFigures) {
   const auto family = make_family("taxi");
   for (const auto& [phase, expected] : {std::pair{Phase::Train, 1.03}, std::pair{Phase::Test, 0.59}}) {

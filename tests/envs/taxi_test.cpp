@@ -1,5 +1,5 @@
 // Taxi (plain, small map): moves, walls, observation index, rewards, pickup/dropoff, time limit and start
-// state statistics, each checked against the values of REFERENCE.md section 1 written out independently.
+// state statistics, each checked against the values of docs/ENVIRONMENTS.md written out independently.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -13,7 +13,7 @@
 namespace msol::envs {
 namespace {
 
-// REFERENCE.md section 1, written out here rather than read back from the map under test.
+// docs/ENVIRONMENTS.md, written out here rather than read back from the map under test.
 const std::set<std::pair<int, int>> kBlocked = {{3, 1}, {3, 2}, {2, 5}, {2, 6}, {4, 5}, {4, 6}};
 const std::map<Landmark, Cell> kLandmarks = {
     {Landmark::R, {1, 1}}, {Landmark::G, {6, 1}}, {Landmark::Y, {1, 6}}, {Landmark::B, {5, 6}}};
