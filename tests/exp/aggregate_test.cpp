@@ -85,11 +85,20 @@ TEST(ExperimentAggregate, ScoresFramesToNinetyAndAreaFromHandMadeRuns) {
   EXPECT_EQ(aggregate_experiment(plan, twice).machines.at("vector width avx512, GEMM onednn"), 5);
 
   const std::string md = write_results(r);
-  EXPECT_NE(md.find("| soft | 2/2 | 300 | -2.205 ± 2.795 | 0.450 ["), std::string::npos) << md;
-  EXPECT_NE(md.find("| 1/2 [0.09, 0.91] | never (1/2 seeds) | 0.2"), std::string::npos) << md;  // seed 1 ends at 1
+  // Per seed first: seed 1's final scores 1 and 0.9 (mean 0.95), seed 2's 0; then 1/2 at 0.9 (seed 1 ends at 1).
+  EXPECT_NE(md.find("| soft | 2/2 | 300 | 0.95 0.00 | 1/2 [0.09, 0.91] |"), std::string::npos) << md;
+  // The IQM's whole-seed interval over the 4 draws: seed 1 twice 0.95, both 0.45 (twice), seed 2 twice 0.
+  EXPECT_NE(md.find("| 0.450 [0.000, 0.950] |"), std::string::npos) << md;
+  // Median of the final returns 0.59 and -5, their mean and sample std (ddof 1): 5.59 / sqrt(2) = 3.953.
+  EXPECT_NE(md.find("| -2.205; -2.205 ± 3.953 |"), std::string::npos) << md;
+  EXPECT_NE(md.find("never (1/2 seeds; evaluated every 100)"), std::string::npos) << md;
+  // hard (100 and 300: 200) and flat (its one seed at its evaluation at 200) are a tie, said on both rows.
+  EXPECT_NE(md.find("200 (2/2 seeds; evaluated every 150), tie with flat"), std::string::npos) << md;
+  EXPECT_NE(md.find("200 (1/1 seeds; evaluated every 200), tie with hard"), std::string::npos) << md;
+  EXPECT_NE(md.find("exact over all 2^2 = 4 draws of 2 seeds"), std::string::npos) << md;
   EXPECT_NE(md.find("| flat | 1/2 | 200 of 300 |"), std::string::npos) << md;
   EXPECT_NE(md.find("[n/a]"), std::string::npos) << md;
-  EXPECT_NE(md.find("mean score, 0-200 frames"), std::string::npos) << md;
+  EXPECT_NE(md.find("mean score over seeds, 0-200 frames"), std::string::npos) << md;
   EXPECT_NE(md.find("Ran with: vector width avx512, GEMM onednn (5 runs)"), std::string::npos) << md;
   const std::string csv = slurp(r.dir / "table.csv");
   EXPECT_NE(csv.find("\"soft\",transfer,false,2,2,300,300,"), std::string::npos) << csv;
@@ -100,6 +109,17 @@ TEST(ExperimentAggregate, ScoresFramesToNinetyAndAreaFromHandMadeRuns) {
   EXPECT_EQ(methods.at(2).at("frames_per_task_done"), 200.0);
   EXPECT_EQ(methods.at(2).at("frames_per_task_planned"), 300);
   EXPECT_EQ(methods.at(1).at("optimum"), 0.5);  // median of the hard seeds' optima 1 and 0
+  EXPECT_EQ(methods.at(0).at("seed_final_scores"), nlohmann::json::array({0.95, 0.0}));
+  EXPECT_EQ(methods.at(1).at("frames_to_90pct").at("per_seed"), nlohmann::json::array({100.0, 300.0}));
+  EXPECT_EQ(methods.at(0).at("scores").at("iqm").at("high"), 0.95);
+  EXPECT_NEAR(soft.mean_score.point, 0.475, 1e-12);  // 1, 0.9, 0, 0
+  EXPECT_NEAR(soft.optimality_gap.point, 0.525, 1e-12);  // 0, 0.1, 1, 1
+  EXPECT_NEAR(soft.median_score.point, 0.45, 1e-12);
+  EXPECT_TRUE(soft.poi_of.empty());  // no curve of the panel is MSOL
+  const std::string profile = slurp(r.dir / "profiles.csv");
+  EXPECT_NE(profile.find("\"Taxi\",\"soft\",0.50,0.500000,"), std::string::npos) << profile;  // 1 and 0.9 of 4 above 0.5
+  const std::string seeds = slurp(r.dir / "seed_curves.csv");
+  EXPECT_NE(seeds.find("\"Taxi\",\"soft\",2,300,-5"), std::string::npos) << seeds;
 }
 
 // Taxi's returns are float sums: a run that never delivers ends at -5.0000000745, a score of -1.3e-8.
@@ -114,7 +134,9 @@ TEST(ExperimentAggregate, AScoreAFloatRoundingBelowTheFloorPrintsAsZeroNotMinusZ
   EXPECT_LT(method(r, "soft").iqm.point, 0.0);  // the number itself is kept
   const std::string md = write_results(r);
   EXPECT_EQ(md.find("-0.000"), std::string::npos) << md;
-  EXPECT_NE(md.find("| soft | 2/2 | 300 | -5.000 ± 0.000 | 0.000 [0.000, 0.000] |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| soft | 2/2 | 300 | 0.00 0.00 | 0/2 ["), std::string::npos) << md;
+  EXPECT_NE(md.find("| 0.000 [0.000, 0.000] |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| -5.000; -5.000 ± 0.000 |"), std::string::npos) << md;
   EXPECT_EQ(slurp(r.dir / "table.csv").find("-0.0000"), std::string::npos) << slurp(r.dir / "table.csv");
 }
 
@@ -171,6 +193,25 @@ TEST(ExperimentAggregate, ALimitUnderTheSameLabelAsACurveHasCurveRowsOfItsOwn) {
   EXPECT_NE(curves.find("\"Taxi\",\"flat\",100,"), std::string::npos) << curves;
   EXPECT_EQ(curves.find("\"Taxi\",\"flat\",1000,"), std::string::npos) << curves;
   EXPECT_NE(curves.find("\"Taxi\",\"flat (limit)\",1000,"), std::string::npos) << curves;
+}
+
+// The panel's MSOL curve against every other, its limit included: one seed each scoring 1 on the one task, a tie.
+TEST(ExperimentAggregate, TheProbabilityOfImprovementOfThePanelsMsolCurveOverEachOther) {
+  const SoftAndLimit f("poi", "MSOL");
+  const ExperimentResult& r = f.r;
+  EXPECT_TRUE(method(r, "MSOL").poi_of.empty());
+  EXPECT_EQ(method(r, "flat").poi_of, "MSOL");
+  EXPECT_DOUBLE_EQ(method(r, "flat").poi.point, 0.5);
+  EXPECT_TRUE(std::isnan(method(r, "flat").poi.low));  // one seed each: no interval
+  const std::string md = write_results(r);
+  EXPECT_NE(md.find("| P(MSOL > method) [95% CI] |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| 0.500 [n/a] |"), std::string::npos) << md;
+  const nlohmann::json meta = nlohmann::json::parse(slurp(r.dir / "results.json"));
+  const auto& poi = meta.at("panels").at(0).at("probability_of_improvement");
+  ASSERT_EQ(poi.size(), 1u);
+  EXPECT_EQ(poi.at(0).at("over"), "flat (limit)");
+  EXPECT_EQ(poi.at(0).at("point"), 0.5);
+  EXPECT_NE(slurp(r.dir / "table.csv").find(",\"MSOL\",0.5000,nan,nan,"), std::string::npos) << slurp(r.dir / "table.csv");
 }
 
 TEST(ExperimentAggregate, ALimitThatIsNotABooleanIsRefusedNamingTheKey) {
