@@ -16,14 +16,18 @@
 
 #include "exp/locks.h"
 #include "io/fs.h"
+#include "io/gzip.h"
 #include "io/metrics.h"
 
 namespace msol::exp {
 namespace fs = std::filesystem;
 namespace {
 
-// The files every record holds; the aggregation reads the last two, the plan's checks the first.
-constexpr const char* kRecordFiles[] = {"config.toml", "summary.json", "metrics.csv"};
+// The files every record holds; the aggregation reads the last two, the plan's checks the first. A record keeps
+// metrics.csv compressed, as metrics.csv.gz; one written before that holds metrics.csv and is read as it is.
+constexpr const char* kRecordFiles[] = {"config.toml", "summary.json"};
+constexpr const char* kMetrics = "metrics.csv";
+constexpr const char* kMetricsGz = "metrics.csv.gz";
 constexpr const char* kCheckpoint = "checkpoints/train-final.ckpt";
 
 fs::path record_dir(const fs::path& records, const PlannedRun& r) {
@@ -90,6 +94,9 @@ RecordCount import_records(Plan& plan, const fs::path& records, bool dry_run) {
       if (!fs::exists(rec / f))
         throw std::runtime_error(fmt::format("record {} has no {}; remove the record or export it again",
                                              rec.string(), f));
+    if (!fs::exists(rec / kMetricsGz) && !fs::exists(rec / kMetrics))
+      throw std::runtime_error(fmt::format("record {} has no {} (nor {}); remove the record or export it again",
+                                           rec.string(), kMetricsGz, kMetrics));
     run_dir_state(rec, plan, r, /*check_from=*/false);  // throws naming the record and the first differing key
     if (still_needed(r, i)) {
       ++n.rerun;
@@ -124,6 +131,11 @@ RecordCount import_records(Plan& plan, const fs::path& records, bool dry_run) {
       if (!lock) continue;  // another launch has just started it
       const fs::path staged = fresh_staging(r->dir, "import");
       for (const char* f : kRecordFiles) copy_into(rec / f, staged / f);
+      // The run directory gets metrics.csv as msol train writes it (a resumed or aggregated run reads it there).
+      if (fs::exists(rec / kMetricsGz))
+        io::write_file_atomic((staged / kMetrics).string(), io::read_gzip_file((rec / kMetricsGz).string()));
+      else
+        copy_into(rec / kMetrics, staged / kMetrics);
       if (fs::exists(rec / kCheckpoint)) copy_into(rec / kCheckpoint, staged / kCheckpoint);
       if (r->depends_on >= 0)  // where this machine keeps the run it started from, as msol train writes it
         io::write_json_atomic((staged / "run.json").string(),
@@ -165,6 +177,7 @@ RecordCount export_records(const Plan& plan, const Catalogue& catalogue, const f
     }
     const fs::path staged = fresh_staging(rec, "export");
     for (const char* f : kRecordFiles) copy_into(r.dir / f, staged / f);
+    io::write_gzip_file_atomic((staged / kMetricsGz).string(), io::read_file((r.dir / kMetrics).string(), "metrics file"));
     if (wants_checkpoint) copy_into(r.dir / kCheckpoint, staged / kCheckpoint);
     move_into_place(staged, rec);
     ++n.copied;

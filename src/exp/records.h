@@ -1,7 +1,9 @@
 // Run records: the few files of a finished run that its figures need, in a folder that can be committed, so that
 // an experiment can be split over sessions and machines whose run directories are not kept.
 //
-// A record is RECORDS/<run id>/seed<S>/ with the run's config.toml, summary.json and metrics.csv, plus
+// A record is RECORDS/<run id>/seed<S>/ with the run's config.toml, summary.json and metrics.csv.gz (its
+// metrics.csv compressed with gzip through zlib, about a tenth of the size; a record written before holds the plain
+// metrics.csv, read as it is; the import writes metrics.csv into the run directory either way), plus
 // checkpoints/train-final.ckpt when a figure draws its options, or while a run of the catalogue that starts from
 // it has no record of its own (once all have one, the checkpoint is pruned: a training checkpoint is about 4 MB,
 // the rest of a record tens of kB). The import writes run.json, the `from` of this machine. A record without its

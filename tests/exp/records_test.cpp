@@ -40,7 +40,8 @@ TEST(ExperimentRecords, AnotherOutputTakesTheRecordsAndAMissingTransferRecordRun
   EXPECT_TRUE(says(first, "2 training checkpoint(s) pruned")) << first.out;
   EXPECT_FALSE(fs::exists(r.records / "train/seed1/checkpoints"));
   EXPECT_TRUE(fs::exists(r.records / "train/seed1/summary.json"));
-  EXPECT_TRUE(fs::exists(r.records / "soft/seed1/metrics.csv"));
+  EXPECT_TRUE(fs::exists(r.records / "soft/seed1/metrics.csv.gz"));  // compressed in the record
+  EXPECT_FALSE(fs::exists(r.records / "soft/seed1/metrics.csv"));
   EXPECT_FALSE(fs::exists(r.records / "soft/seed1/checkpoints"));
   EXPECT_FALSE(fs::exists(r.records / "soft/seed1/run.json"));  // where `from` was on that machine: not kept
 
@@ -50,6 +51,27 @@ TEST(ExperimentRecords, AnotherOutputTakesTheRecordsAndAMissingTransferRecordRun
   EXPECT_TRUE(says(taken, "records: 8 finished run(s) taken")) << taken.out;
   EXPECT_TRUE(says(taken, "8 of 8 runs finished")) << taken.out;
   EXPECT_EQ(slurp(r.tmp.path() / "b/results/tiny/table.csv"), slurp(r.tmp.path() / "a/results/tiny/table.csv"));
+  // The run directories made from the records hold metrics.csv as msol train writes it, byte for byte.
+  EXPECT_EQ(slurp(r.tmp.path() / "b/runs/soft/seed1/metrics.csv"), slurp(r.tmp.path() / "a/runs/soft/seed1/metrics.csv"));
+  // Records written before metrics were compressed (a plain metrics.csv) are read as they are: the same table.
+  const fs::path old_records = r.tmp.path() / "old-records";
+  fs::copy(r.records, old_records, fs::copy_options::recursive);
+  for (const auto& f : fs::recursive_directory_iterator(old_records))
+    if (f.path().filename() == "metrics.csv.gz") {
+      const fs::path plain = f.path().parent_path() / "metrics.csv";
+      fs::copy_file(r.tmp.path() / "a/runs" / f.path().parent_path().parent_path().filename() /
+                        f.path().parent_path().filename() / "metrics.csv", plain);
+    }
+  for (const auto& d : fs::recursive_directory_iterator(old_records))
+    if (d.path().filename() == "metrics.csv.gz") fs::remove(d.path());
+  const auto old = msol::testing::run_msol("experiment tiny --experiments " + r.experiments.string() + " --out " +
+                                           (r.tmp.path() / "d").string() + " --records " + old_records.string() +
+                                           " --jobs 2 --quiet --aggregate-only");
+  ASSERT_EQ(old.status, 0) << old.out;
+  EXPECT_TRUE(says(old, "records: 8 finished run(s) taken")) << old.out;
+  EXPECT_EQ(slurp(r.tmp.path() / "d/results/tiny/table.csv"), slurp(r.tmp.path() / "a/results/tiny/table.csv"));
+  EXPECT_TRUE(fs::exists(old_records / "soft/seed1/metrics.csv"));  // an unchanged record is left as it was
+  EXPECT_FALSE(fs::exists(old_records / "soft/seed1/metrics.csv.gz"));
   const auto again = msol::testing::run_msol(r.launch("b"));
   ASSERT_EQ(again.status, 0) << again.out;
   EXPECT_TRUE(says(again, "0 runs finished now, 8 already finished")) << again.out;
@@ -100,11 +122,11 @@ TEST(ExperimentRecords, ARecordOfAnotherBudgetOrWithAFileMissingIsRefusedInOneLi
   EXPECT_EQ(std::count(other_budget.out.begin(), other_budget.out.end(), '\n'), 1) << other_budget.out;
   EXPECT_FALSE(fs::exists(r.tmp.path() / "b/runs")) << "a refused import wrote run directories";
 
-  fs::remove(r.records / "flat/seed2/metrics.csv");
+  fs::remove(r.records / "flat/seed2/metrics.csv.gz");
   const auto missing = msol::testing::run_msol(r.launch("c"));
   EXPECT_NE(missing.status, 0) << missing.out;
-  EXPECT_TRUE(says(missing, "record " + (r.records / "flat/seed2").string() + " has no metrics.csv; remove the "
-                            "record or export it again")) << missing.out;
+  EXPECT_TRUE(says(missing, "record " + (r.records / "flat/seed2").string() + " has no metrics.csv.gz (nor "
+                            "metrics.csv); remove the record or export it again")) << missing.out;
   EXPECT_EQ(std::count(missing.out.begin(), missing.out.end(), '\n'), 1) << missing.out;
 }
 
