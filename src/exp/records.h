@@ -2,7 +2,7 @@
 // an experiment can be split over sessions and machines whose run directories are not kept.
 //
 // A record is RECORDS/<run id>/seed<S>/ with the run's config.toml, summary.json and metrics.csv.gz (its
-// metrics.csv compressed with gzip through zlib, about a tenth of the size; a record written before holds the plain
+// metrics.csv compressed with gzip through zlib, about 40% of the size; a record written before holds the plain
 // metrics.csv, read as it is; the import writes metrics.csv into the run directory either way), plus
 // checkpoints/train-final.ckpt when a figure draws its options, or while a run of the catalogue that starts from
 // it has no record of its own (once all have one, the checkpoint is pruned: a training checkpoint is about 4 MB,
