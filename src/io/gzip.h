@@ -1,6 +1,7 @@
 // gzip files through zlib: a run record's metrics.csv is kept as metrics.csv.gz (about 40% of its size on the
-// committed records), written deterministically (no name, no time in the header: the same text gives the same bytes) and read back whole,
-// also when it holds several gzip members one after another (as `cat a.gz b.gz` makes).
+// committed records), written deterministically (no name, no time in the header: the same text gives the same
+// bytes) and read back whole, also when it holds several gzip members one after another (as `cat a.gz b.gz`
+// makes).
 #pragma once
 
 #include <string>
