@@ -52,6 +52,22 @@ void install_mujoco_handlers() {
 
 MujocoWarningSink set_mujoco_warning_sink(MujocoWarningSink sink) { return g_warning_sink.exchange(sink); }
 
+std::vector<std::string> folders_near_executable(const std::string& folder) {
+  std::vector<std::string> out;
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    fs::path dir = exe.parent_path();
+    for (int up = 0; up < 4 && !dir.empty(); ++up, dir = dir.parent_path()) {
+      out.push_back((dir / folder).string());
+      if (dir == dir.root_path()) break;
+    }
+  }
+  const fs::path cwd = fs::current_path(ec);
+  if (!ec) out.push_back((cwd / folder).string());
+  return out;
+}
+
 std::string find_asset(const std::string& file) {
   if (const char* dir = std::getenv("MSOL_ASSETS_DIR"); dir != nullptr && *dir != '\0') {
     // An explicit directory is the answer even if the file is missing there: the load then says so.
@@ -59,15 +75,7 @@ std::string find_asset(const std::string& file) {
   }
   std::vector<fs::path> candidates;
   std::error_code ec;
-  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  if (!ec) {
-    fs::path dir = exe.parent_path();
-    for (int up = 0; up < 4 && !dir.empty(); ++up, dir = dir.parent_path()) {
-      candidates.push_back(dir / "assets");
-      if (dir == dir.root_path()) break;
-    }
-  }
-  candidates.push_back(fs::current_path(ec) / "assets");
+  for (const std::string& d : folders_near_executable("assets")) candidates.emplace_back(d);
 #ifdef MSOL_ASSETS_FALLBACK
   candidates.emplace_back(MSOL_ASSETS_FALLBACK);
 #endif

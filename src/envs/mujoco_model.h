@@ -4,12 +4,17 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 struct mjModel_;  // MuJoCo's compiled model (mjModel in <mujoco/mujoco.h>)
 
 namespace msol::envs {
 
 using MjModelPtr = std::shared_ptr<const mjModel_>;
+
+// The project's folders as a program finds them (`assets/` here, `configs/` for `msol bench`): `folder` in the
+// executable's directory and up to four levels above it, then in the current directory, in that order.
+std::vector<std::string> folders_near_executable(const std::string& folder);
 
 // The path of the model file `file` (e.g. "ant.xml"): under $MSOL_ASSETS_DIR when that is set, else the first
 // assets/ directory holding it near the executable (up to four levels up), in the current directory, or in the

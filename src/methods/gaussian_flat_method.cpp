@@ -15,6 +15,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "algos/a2c.h"
 #include "algos/ppo.h"
 #include "algos/running_norm.h"
 #include "algos/returns.h"
@@ -98,16 +99,14 @@ class GaussianFlatPolicy : public RolloutPolicy {
       torch::NoGradGuard no_grad;
       returns = algos::n_step_returns(rewards, r.done, bootstrap, rc_.optim.gamma).reshape({s * n});
     }
-    const torch::Tensor advantage = returns - out.value.detach();
-    const torch::Tensor policy_loss = -(net_->log_prob(out.dist, u) * advantage).mean();
-    const torch::Tensor value_loss = (returns - out.value).square().mean();
-    const torch::Tensor entropy = models::gaussian_entropy(out.dist).mean();
-    const torch::Tensor loss = policy_loss + rc_.optim.value_coef * value_loss - entropy_coef_ * entropy;
+    const algos::A2cLoss l = algos::a2c_loss(net_->log_prob(out.dist, u), out.value, returns,
+                                             models::gaussian_entropy(out.dist), rc_.optim.value_coef, entropy_coef_);
+    const torch::Tensor& loss = l.total;
     optimizer_->zero_grad();
     loss.backward();
     torch::nn::utils::clip_grad_norm_(net_->parameters(), rc_.optim.max_grad_norm);
     optimizer_->step();
-    return {value_loss.item<double>(), policy_loss.item<double>(), entropy.item<double>()};
+    return {l.value.item<double>(), l.policy.item<double>(), l.entropy.item<double>()};
   }
 
   // PPO: GAE advantages and lambda-returns once from the rollout's values, then epochs of clipped-surrogate

@@ -1,6 +1,8 @@
 // `msol bench`'s report as one JSON object and as a table, and where the paper configs are.
 #include "perf/bench_report.h"
 
+#include "envs/mujoco_model.h"  // folders_near_executable: the one lookup of the project's folders
+
 #include <fmt/format.h>
 
 #include <cmath>
@@ -21,19 +23,8 @@ nlohmann::ordered_json number_or_null(double v) { return std::isfinite(v) ? nloh
 }  // namespace
 
 std::string find_configs_dir() {
-  std::vector<fs::path> candidates;
-  std::error_code ec;
-  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  if (!ec) {
-    fs::path dir = exe.parent_path();
-    for (int up = 0; up < 4 && !dir.empty(); ++up, dir = dir.parent_path()) {
-      candidates.push_back(dir / "configs");
-      if (dir == dir.root_path()) break;
-    }
-  }
-  candidates.push_back(fs::current_path() / "configs");
-  for (const fs::path& c : candidates)
-    if (fs::exists(c / "taxi-msol.toml")) return c.string();
+  for (const std::string& c : envs::folders_near_executable("configs"))
+    if (fs::exists(fs::path(c) / "taxi-msol.toml")) return c;
   throw io::ConfigError("cannot find the paper configs (configs/taxi-msol.toml) near the executable or in the "
                         "current directory; pass --configs-dir DIR");
 }
