@@ -483,4 +483,20 @@ void release_grads(const std::vector<torch::Tensor>& params) {
     if (p.mutable_grad().defined()) p.mutable_grad().reset();
 }
 
+void reset_optimizer_rows(torch::optim::Optimizer& opt, const std::vector<torch::Tensor>& params, int row) {
+  torch::NoGradGuard no_grad;
+  auto zero_row = [row](const torch::Tensor& t) {
+    if (t.defined()) t[row].zero_();
+  };
+  for (const auto& p : params) {
+    auto it = opt.state().find(c10::guts::to_string(p.unsafeGetTensorImpl()));
+    if (it == opt.state().end()) continue;
+    if (auto* rms = dynamic_cast<torch::optim::RMSpropParamState*>(it->second.get())) {
+      for (const auto& t : {rms->square_avg(), rms->momentum_buffer(), rms->grad_avg()}) zero_row(t);
+    } else if (auto* adam = dynamic_cast<torch::optim::AdamParamState*>(it->second.get())) {
+      for (const auto& t : {adam->exp_avg(), adam->exp_avg_sq(), adam->max_exp_avg_sq()}) zero_row(t);
+    }
+  }
+}
+
 }  // namespace msol::algos

@@ -44,4 +44,8 @@ class FusedAdam : public torch::optim::Adam {
 // afresh instead of adding to zeroed buffers, which gives the same values without zeroing and adding.
 void release_grads(const std::vector<torch::Tensor>& params);
 
+// Zeroes the optimiser's statistics (RMSprop's or Adam's, torch's or fused) of row `row` of each of `params`
+// (per-task parameters): a reset task starts afresh.
+void reset_optimizer_rows(torch::optim::Optimizer& opt, const std::vector<torch::Tensor>& params, int row);
+
 }  // namespace msol::algos

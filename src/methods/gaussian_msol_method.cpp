@@ -19,6 +19,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "algos/fused_optim.h"
 #include "algos/gaussian_msol.h"
 #include "algos/ppo.h"
 #include "algos/returns.h"
@@ -32,22 +33,6 @@
 
 namespace msol::train {
 namespace {
-
-// Zeroes the optimiser's statistics (RMSprop's or Adam's) of row `task` of per-task parameters (a reset task starts afresh).
-void reset_optimizer_rows(torch::optim::Optimizer& opt, const std::vector<torch::Tensor>& params, int task) {
-  torch::NoGradGuard no_grad;
-  for (const auto& p : params) {
-    auto it = opt.state().find(c10::guts::to_string(p.unsafeGetTensorImpl()));
-    if (it == opt.state().end()) continue;
-    if (auto* rms = dynamic_cast<torch::optim::RMSpropParamState*>(it->second.get())) {
-      for (const auto& t : {rms->square_avg(), rms->momentum_buffer(), rms->grad_avg()})
-        if (t.defined()) t[task].zero_();
-    } else if (auto* adam = dynamic_cast<torch::optim::AdamParamState*>(it->second.get())) {
-      for (const auto& t : {adam->exp_avg(), adam->exp_avg_sq(), adam->max_exp_avg_sq()})
-        if (t.defined()) t[task].zero_();
-    }
-  }
-}
 
 models::GaussianOptionShape option_shape(const RunConfig& rc, const PolicyShape& shape, bool hierarchical) {
   return {shape.obs_dim,     shape.action_dim,      hierarchical ? rc.model.options : 1,
@@ -385,7 +370,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
     for (int i = 0; i < count; ++i) {
       const int task = int((reset_round_ + int64_t(i) * tasks / count) % tasks);
       net_->reset_task(task, init_);
-      reset_optimizer_rows(*optimizer_, net_->task_head_parameters(), task);
+      algos::reset_optimizer_rows(*optimizer_, net_->task_head_parameters(), task);
     }
     ++reset_round_;
   }

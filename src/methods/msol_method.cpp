@@ -10,11 +10,13 @@
 #include <limits>
 #include <optional>
 
+#include "algos/fused_optim.h"
 #include "algos/msol.h"
 #include "algos/msol_act.h"
 #include "algos/msol_update.h"
 #include "algos/stage_clock.h"
 #include "diag/option_goals.h"
+#include "diag/policy_probes.h"
 #include "diag/option_stats.h"
 #include "dist/distributed.h"
 #include "envs/vec_env.h"
@@ -27,32 +29,6 @@
 namespace msol::train {
 namespace {
 
-// The evaluation of all tasks from each rank's part (task_returns of this rank's tasks, the rest summed).
-EvalResult reduce_evaluation(const ProcessGroup& group, const EvalResult& mine, const TaskRange& tasks) {
-  // [task returns..., optimum share, terminations, decisions, task optima...]; every rank's optimum is its envs'
-  // mean.
-  const int64_t total = tasks.total;
-  torch::Tensor buf = torch::zeros({2 * total + 3}, torch::kFloat64);
-  auto* v = buf.data_ptr<double>();
-  for (int k = 0; k < tasks.count; ++k) {
-    v[tasks.first + k] = mine.task_returns[size_t(k)];
-    v[total + 3 + tasks.first + k] = mine.task_optimal_returns[size_t(k)];
-  }
-  v[total] = mine.optimal_return * tasks.count / tasks.total;
-  v[total + 1] = mine.terminations;
-  v[total + 2] = mine.decisions;
-  group.all_reduce(buf, "the evaluation");
-  EvalResult r;
-  r.task_returns.assign(v, v + total);
-  for (double t : r.task_returns) r.mean_return += t / double(r.task_returns.size());
-  r.optimal_return = v[total];
-  r.terminations = v[total + 1];
-  r.decisions = v[total + 2];
-  r.task_optimal_returns.assign(v + total + 3, v + 2 * total + 3);
-  r.termination_rate = r.decisions > 0 ? r.terminations / r.decisions : 0.0;
-  return r;
-}
-
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 // Sums over the updates since the last metrics row, kept as one tensor to avoid per-update reads.
@@ -61,25 +37,6 @@ enum WindowSlot : int64_t {
 };
 constexpr const char* kSlotNames[kSlots] = {"value_loss", "policy_loss", "prior_loss", "entropy", "kl_option",
                                            "kl_termination", "terminations", "decisions", "gradient norm"};
-
-// Zeroes the optimiser statistics (RMSprop's or Adam's) of task `task` in per-task head parameters (a reset
-// task starts afresh).
-void reset_optimizer_rows(torch::optim::Optimizer& opt, const std::vector<torch::Tensor>& params, int task) {
-  auto& states = opt.state();
-  torch::NoGradGuard g;
-  auto zero_row = [task](const torch::Tensor& t) {
-    if (t.defined()) t[task].zero_();
-  };
-  for (const auto& p : params) {
-    auto it = states.find(c10::guts::to_string(p.unsafeGetTensorImpl()));
-    if (it == states.end()) continue;
-    if (auto* rms = dynamic_cast<torch::optim::RMSpropParamState*>(it->second.get())) {
-      for (const auto& t : {rms->square_avg(), rms->momentum_buffer(), rms->grad_avg()}) zero_row(t);
-    } else if (auto* adam = dynamic_cast<torch::optim::AdamParamState*>(it->second.get())) {
-      for (const auto& t : {adam->exp_avg(), adam->exp_avg_sq(), adam->max_exp_avg_sq()}) zero_row(t);
-    }
-  }
-}
 
 // The greedy hierarchical policy for evaluation (argmax for b, z and a).
 class MsolEvalActor : public EvalActor {
@@ -296,7 +253,7 @@ void MsolLearner::reset_tasks() {
   for (int i = 0; i < count; ++i) {
     const int task = int((reset_round_ + int64_t(i) * tasks / count) % tasks);
     policy_->reset_task(task);
-    reset_optimizer_rows(updater_->optimizer(), head_params, task);
+    algos::reset_optimizer_rows(updater_->optimizer(), head_params, task);
   }
   ++reset_round_;
 }
@@ -678,36 +635,6 @@ MsolCheckpoint load_msol_checkpoint(const std::string& path) {
   const Checkpoint c = Checkpoint::read(path);
   auto [s, p] = read_policy(c);
   return {s, p, c.phase(), c.update()};
-}
-
-OptionDistances prior_option_distances(models::HierarchicalPolicyImpl& policy, const torch::Tensor& obs) {
-  torch::NoGradGuard no_grad;
-  const int m = policy.config().num_options;
-  const int64_t rows = obs.size(0);
-  models::PolicyPass pass(policy, obs);
-  // The pass caches features by the option tensor's storage: every option tensor stays alive until the end.
-  std::vector<torch::Tensor> options, probs;
-  for (int k = 0; k < m; ++k) {
-    options.push_back(torch::full({rows}, k, torch::kInt64));
-    probs.push_back(pass.prior_action_logp(options.back()).exp());
-  }
-  const torch::Tensor p = torch::stack(probs, 1).contiguous();  // [rows, m, A]
-  return option_distances(p.data_ptr<float>(), rows, m, int(p.size(2)));
-}
-
-double dead_feature_share(models::HierarchicalPolicyImpl& policy, const torch::Tensor& obs) {
-  torch::NoGradGuard no_grad;
-  const int m = policy.config().num_options;
-  const int64_t rows = obs.size(0);
-  models::PolicyPass pass(policy, obs);
-  std::vector<torch::Tensor> options;
-  torch::Tensor active;
-  for (int k = 0; k <= m; ++k) {  // k = m: no option (what the master reads)
-    options.push_back(torch::full({rows}, k, torch::kInt64));
-    const torch::Tensor on = (pass.features(models::Role::Option, options.back()) > 0).any(0);
-    active = active.defined() ? active.logical_or(on) : on;
-  }
-  return 1.0 - active.to(torch::kFloat64).mean().item<double>();
 }
 
 void add_msol_keys(io::ConfigSchema&) {}

@@ -12,6 +12,7 @@
 #include "diag/option_stats.h"
 #include "io/config.h"
 #include "models/hierarchical_policy.h"
+#include "diag/policy_probes.h"  // prior_option_distances, dead_feature_share (callers of this header used them here)
 #include "train/registry.h"
 
 namespace msol::train {
@@ -37,11 +38,6 @@ struct MsolCheckpoint {
 };
 MsolCheckpoint load_msol_checkpoint(const std::string& path);
 
-// The collapse measure of the option priors p^L(.|s, z) at the observations `obs` (rows as PolicyPass takes them).
-OptionDistances prior_option_distances(models::HierarchicalPolicyImpl& policy, const torch::Tensor& obs);
-// The share of the options' last hidden layer units (the option encoder's) that are zero at every one of `obs`
-// for every option and for none: 1 when the layer is dead.
-double dead_feature_share(models::HierarchicalPolicyImpl& policy, const torch::Tensor& obs);
 
 void add_msol_keys(io::ConfigSchema& schema);
 void check_msol(const io::Config& config, const RunConfig& rc);

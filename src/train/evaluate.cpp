@@ -1,6 +1,8 @@
 // The evaluation driver: fresh engine, greedy actor, returns until every env has finished one episode.
 #include "train/evaluate.h"
 
+#include "dist/distributed.h"
+
 #include <stdexcept>
 #include <vector>
 
@@ -56,6 +58,31 @@ EvalResult evaluate(EvalActor& actor, const envs::TaskFamily& family, envs::Phas
   r.termination_rate = decisions > 0 ? terminations / decisions : 0.0;
   r.terminations = terminations;
   r.decisions = decisions;
+  return r;
+}
+
+EvalResult reduce_evaluation(const ProcessGroup& group, const EvalResult& mine, const TaskRange& tasks) {
+  // [task returns..., optimum share, terminations, decisions, task optima...]; every rank's optimum is its envs'
+  // mean.
+  const int64_t total = tasks.total;
+  torch::Tensor buf = torch::zeros({2 * total + 3}, torch::kFloat64);
+  auto* v = buf.data_ptr<double>();
+  for (int k = 0; k < tasks.count; ++k) {
+    v[tasks.first + k] = mine.task_returns[size_t(k)];
+    v[total + 3 + tasks.first + k] = mine.task_optimal_returns[size_t(k)];
+  }
+  v[total] = mine.optimal_return * tasks.count / tasks.total;
+  v[total + 1] = mine.terminations;
+  v[total + 2] = mine.decisions;
+  group.all_reduce(buf, "the evaluation");
+  EvalResult r;
+  r.task_returns.assign(v, v + total);
+  for (double t : r.task_returns) r.mean_return += t / double(r.task_returns.size());
+  r.optimal_return = v[total];
+  r.terminations = v[total + 1];
+  r.decisions = v[total + 2];
+  r.task_optimal_returns.assign(v + total + 3, v + 2 * total + 3);
+  r.termination_rate = r.decisions > 0 ? r.terminations / r.decisions : 0.0;
   return r;
 }
 

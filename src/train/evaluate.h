@@ -39,4 +39,10 @@ class EvalActor {
 EvalResult evaluate(EvalActor& actor, const envs::TaskFamily& family, envs::Phase phase, int episodes_per_task,
                     uint64_t seed, uint64_t stream, int first_task = 0, int task_count = -1);
 
+class ProcessGroup;
+struct TaskRange;
+// One run across processes: the evaluation of all tasks from each rank's part `mine` (its tasks' returns, the
+// rest summed over the ranks; dist/distributed.h).
+EvalResult reduce_evaluation(const ProcessGroup& group, const EvalResult& mine, const TaskRange& tasks);
+
 }  // namespace msol::train
