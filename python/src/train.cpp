@@ -35,7 +35,8 @@ io::Config load_config(const ConfigSource& src, const std::string& resume_dir) {
   if (src.path) config.merge_file(*src.path);
   if (src.toml) config.merge_string(*src.toml, src.toml_name);
   for (const auto& s : src.sets) config.set(s);
-  train::resolve_run_config(config);  // cross-key checks before anything is written
+  train::resolve_family_defaults(config);  // as `msol train`: config.toml says the episode length that ran
+  train::resolve_run_config(config);       // cross-key checks before anything is written
   return config;
 }
 
