@@ -17,11 +17,10 @@ using init::uniform_fan_in;
 namespace {
 constexpr double kObsEpsilon = 1e-8;
 
-// A layer's [in, out] weight: uniform fan-in with `uniform_gain`, or orthogonal with `orthogonal_gain`.
-at::Tensor layer_weight(const GaussianActorCriticShape& s, int64_t in, int64_t out, double uniform_gain,
-                        double orthogonal_gain, at::Generator& gen) {
-  if (!s.orthogonal) return uniform_fan_in({in, out}, in, uniform_gain, gen);
-  return init::orthogonal_from(out, in, orthogonal_gain, gen).t().contiguous();
+// A hidden layer's [in, out] weight: uniform fan-in (gain 1), or orthogonal with SB3's hidden gain sqrt(2).
+at::Tensor layer_weight(const GaussianActorCriticShape& s, int64_t in, int64_t out, at::Generator& gen) {
+  if (!s.orthogonal) return uniform_fan_in({in, out}, in, 1.0, gen);
+  return init::orthogonal_from(out, in, std::sqrt(2.0), gen).t().contiguous();
 }
 
 at::Tensor torso(const at::Tensor& obs, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,
@@ -32,15 +31,14 @@ at::Tensor torso(const at::Tensor& obs, const at::Tensor& w1, const at::Tensor& 
 
 GaussianActorCritic::GaussianActorCritic(const GaussianActorCriticShape& shape, at::Generator& init) : shape_(shape) {
   const int64_t d = shape.obs_dim, h = shape.hidden, h2 = shape.hidden2;
-  const double hidden_gain = std::sqrt(2.0);
-  w1_ = register_parameter("w1", layer_weight(shape, d, h, 1.0, hidden_gain, init));
+  w1_ = register_parameter("w1", layer_weight(shape, d, h, init));
   b1_ = register_parameter("b1", torch::zeros({h}));
-  w2_ = register_parameter("w2", layer_weight(shape, h, h2, 1.0, hidden_gain, init));
+  w2_ = register_parameter("w2", layer_weight(shape, h, h2, init));
   b2_ = register_parameter("b2", torch::zeros({h2}));
   if (shape.separate_value) {
-    vw1_ = register_parameter("vw1", layer_weight(shape, d, h, 1.0, hidden_gain, init));
+    vw1_ = register_parameter("vw1", layer_weight(shape, d, h, init));
     vb1_ = register_parameter("vb1", torch::zeros({h}));
-    vw2_ = register_parameter("vw2", layer_weight(shape, h, h2, 1.0, hidden_gain, init));
+    vw2_ = register_parameter("vw2", layer_weight(shape, h, h2, init));
     vb2_ = register_parameter("vb2", torch::zeros({h2}));
   }
   if (shape.obs_norm) {
@@ -108,12 +106,7 @@ void GaussianActorCritic::observe(const at::Tensor& raw) {
 UnitAction GaussianActorCritic::act(const SquashedGaussian& dist, bool greedy, at::Generator& gen) const {
   torch::NoGradGuard no_grad;
   UnitAction a;
-  if (greedy) {
-    a.draw = dist.mean;
-  } else {
-    const at::Tensor eps = at::randn(dist.mean.sizes(), gen, dist.mean.options());
-    a.draw = dist.mean + dist.log_std.exp() * eps;
-  }
+  a.draw = greedy ? dist.mean : sample_squashed(dist, gen).pre_tanh;  // the Gaussian's draw, squashed or not
   a.action = shape_.squash ? a.draw.tanh() : a.draw.clamp(-1.0, 1.0);
   return a;
 }

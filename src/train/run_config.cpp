@@ -279,9 +279,10 @@ RunConfig resolve_run_config(const io::Config& c) {
                                         "\"{}\", env.family = \"{}\"); remove it", key, r.algo, r.env.family));
   // The keys only the Gaussian options read (methods/gaussian_msol_method.cpp).
   const bool gaussian_options = family->spec().continuous() && (r.algo == "msol" || r.algo == "distral");
+  const ModelSettings defaults;
   const std::pair<const char*, bool> options_only[] = {
       {"model.option_heads = \"per_option\"", r.model.per_option_heads},
-      {"model.initial_termination", r.model.initial_termination != 0.5},
+      {"model.initial_termination", r.model.initial_termination != defaults.initial_termination},
       {"optim.advantage_norm = \"task\"", r.optim.task_advantage_norm},
       {"optim.action_entropy = false", !r.optim.action_entropy},
       {"ppo.advantage_norm = \"task\"", r.ppo.advantage_norm == PpoRunSettings::AdvantageNorm::Task}};
@@ -290,7 +291,7 @@ RunConfig resolve_run_config(const io::Config& c) {
       throw io::ConfigError(fmt::format("{} applies to algo = \"msol\" or \"distral\" on a continuous family only "
                                         "(this run: algo = \"{}\", env.family = \"{}\"); remove it", key, r.algo,
                                         r.env.family));
-  if (r.model.initial_log_std != -0.5 && !family->spec().continuous())
+  if (r.model.initial_log_std != defaults.initial_log_std && !family->spec().continuous())
     throw io::ConfigError(fmt::format("model.initial_log_std applies to continuous families only (env.family = "
                                       "\"{}\" has discrete actions); remove it", r.env.family));
   if (family->spec().continuous() && !r.transfer_setup.posteriors_from_priors)
