@@ -101,9 +101,8 @@ class GaussianFlatPolicy : public RolloutPolicy {
     }
     const algos::A2cLoss l = algos::a2c_loss(net_->log_prob(out.dist, u), out.value, returns,
                                              models::gaussian_entropy(out.dist), rc_.optim.value_coef, entropy_coef_);
-    const torch::Tensor& loss = l.total;
     optimizer_->zero_grad();
-    loss.backward();
+    l.total.backward();
     torch::nn::utils::clip_grad_norm_(net_->parameters(), rc_.optim.max_grad_norm);
     optimizer_->step();
     return {l.value.item<double>(), l.policy.item<double>(), l.entropy.item<double>()};

@@ -144,7 +144,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
       models::GaussianOptionPass pass(*net_, obs, tasks);
       const algos::MsolTerms terms = algos::gaussian_msol_terms(pass, batch, coef_);
       algos::PolicyAdvantage scale;
-      if (rc_.optim.task_advantage_norm) scale = {tasks, int(r.tasks.max().item<int64_t>()) + 1};
+      if (rc_.optim.task_advantage_norm) scale = {tasks, net_->shape().tasks};
       const algos::MsolLoss loss = algos::msol_loss_from_terms(terms, batch.returns, coef_, scale);
       optimizer_->zero_grad();
       loss.total.backward();
@@ -183,7 +183,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
     }
     const std::vector<int64_t> counts = {rows};
     const int count = algos::minibatch_count(counts, ps);
-    const int task_count = int(r.tasks.max().item<int64_t>()) + 1;
+    const int task_count = net_->shape().tasks;
     double sum[4] = {0, 0, 0, 0};
     int64_t steps = 0;
     for (int epoch = 0; epoch < rc_.ppo.epochs; ++epoch) {
