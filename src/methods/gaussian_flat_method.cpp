@@ -237,11 +237,7 @@ std::shared_ptr<models::GaussianActorCritic> load_gaussian_flat(const RunConfig&
                           int(family.tasks(envs::Phase::Train).size())),
       init);
   if (st.value("transfer_prepared", false)) net->reset_heads(int(family.tasks(envs::Phase::Test).size()), init);
-  try {
-    c.load_model(*net);
-  } catch (const std::exception& e) {
-    throw std::runtime_error(fmt::format("checkpoint '{}' does not fit the run's config: {}", checkpoint, e.what()));
-  }
+  load_inspected_model(c, *net);
   return net;
 }
 

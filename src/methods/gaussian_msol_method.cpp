@@ -422,11 +422,7 @@ std::shared_ptr<models::GaussianOptionPolicy> load_gaussian_options(const RunCon
   auto net = std::make_shared<models::GaussianOptionPolicy>(option_shape(rc, shape, method == "msol"), init);
   if (st.value("transfer_prepared", false))
     net->prepare_transfer(transfer_setup(rc, int(family.tasks(envs::Phase::Test).size())), init);
-  try {
-    c.load_model(*net);
-  } catch (const std::exception& e) {
-    throw std::runtime_error(fmt::format("checkpoint '{}' does not fit the run's config: {}", checkpoint, e.what()));
-  }
+  load_inspected_model(c, *net);
   return net;
 }
 

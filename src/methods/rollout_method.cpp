@@ -292,6 +292,14 @@ class RolloutMethod : public Method {
 
 }  // namespace
 
+void load_inspected_model(const Checkpoint& checkpoint, torch::nn::Module& model) {
+  try {
+    checkpoint.load_model(model);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(fmt::format("checkpoint '{}' does not fit the run's config: {}", checkpoint.path(), e.what()));
+  }
+}
+
 std::unique_ptr<torch::optim::Optimizer> phase_optimizer(const RunConfig& rc, const std::vector<torch::Tensor>& params,
                                                          double lr) {
   // FusedAdam: torch's Adam bit for bit (algos/fused_optim.h), one pass per parameter.

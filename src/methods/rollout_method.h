@@ -94,6 +94,10 @@ using PolicyFactory =
 // `[](const MethodContext& c) { return make_rollout_method(c, "NAME", make_my_policy); }`.
 std::unique_ptr<Method> make_rollout_method(const MethodContext& ctx, const std::string& name, PolicyFactory factory);
 
+// Loads a checkpoint's networks into `model` for inspection (msol watch, Python); a layout that does not fit
+// throws std::runtime_error("checkpoint 'PATH' does not fit the run's config: ...").
+void load_inspected_model(const Checkpoint& checkpoint, torch::nn::Module& model);
+
 // A phase's optimiser for a policy on this base: Adam with ppo.adam_eps under optim.method = "ppo", else RMSprop
 // with optim.rms_alpha and optim.rms_eps; `lr` the phase's.
 std::unique_ptr<torch::optim::Optimizer> phase_optimizer(const RunConfig& rc, const std::vector<torch::Tensor>& params,
