@@ -4,7 +4,9 @@ transfer ends at 90% of the optimum or more (k/n with its Wilson 95% interval), 
 per goal, whether the option alarm fired for every failed seed, and each seed's final score; from the runs'
 summary.json in OUT (as given to `msol experiment --out`) or in a records folder.
 
-Usage: collapse_table.py DIR RUN [RUN...]     (DIR: OUT/runs or a records folder; RUN: a transfer run id)
+Usage: collapse_table.py DIR RUN[:FIRST-LAST] [RUN...]
+  DIR: OUT/runs or a records folder; RUN: a transfer run id, optionally with the seeds to count (e.g.
+  pb-msol-prior01-squashed:16-30); without a range, every seed DIR holds.
 """
 import json
 import math
@@ -40,8 +42,13 @@ def main():
     root = Path(sys.argv[1])
     print("| variant (run) | seeds | transfer at 90% [Wilson 95%] | one option per goal | alarm on every failed seed | final score per seed |")
     print("|---|---|---|---|---|---|")
-    for run in sys.argv[2:]:
+    for arg in sys.argv[2:]:
+        run, _, span = arg.partition(":")
         rows = seed_rows(root, run)
+        if span:
+            first, _, last = span.partition("-")
+            rows = {s: v for s, v in rows.items() if int(first) <= s <= int(last or first)}
+            run = f"{run}` seeds `{span}"
         n = len(rows)
         k = sum(1 for s, _, _ in rows.values() if s >= 0.9)
         own = sum(1 for _, _, text in rows.values() if text == "each option reaches its own goal")

@@ -26,7 +26,7 @@ def play(family, task, seed, actions, phase="train", extra=()):
 def test_families_lists_the_registry_with_specs():
     fams = msol.families()
     assert list(fams) == ["taxi", "taxi-directional", "taxi-large", "moving-bandits", "point-bandits",
-                          "ant-movement", "ant-bandits", "ant"]
+                          "ant-movement", "ant-bandits", "ant", "ant-directions"]
     point = fams["point-bandits"]
     assert (point["action_space"], point["action_dim"], point["num_actions"], point["obs_dim"]) == ("continuous", 2, 0, 8)
     assert point["action_low"] == [-1.0, -1.0] and point["action_high"] == [1.0, 1.0]

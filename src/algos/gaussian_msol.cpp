@@ -64,7 +64,9 @@ MsolTerms gaussian_msol_terms(models::GaussianOptionPass& pass, const GaussianMs
   t.value = pass.value(batch.z_prev);
   const models::SquashedGaussian q = pass.option(batch.z);
   t.log_q = models::squashed_log_prob(q, batch.pre_tanh);
-  t.entropy = c.action_entropy ? models::gaussian_entropy(q) : torch::zeros_like(t.value);
+  t.entropy = !c.action_entropy   ? torch::zeros_like(t.value)
+              : c.squashed_entropy ? models::squashed_entropy_at(q, batch.pre_tanh)
+                                   : models::gaussian_entropy(q);
   if (c.hierarchical) {
     const torch::Tensor logq_h = pass.master_logp();
     const torch::Tensor logq_t = pass.termination_logp(batch.z_prev);

@@ -41,6 +41,7 @@ struct MsolCoefficients {
   bool hierarchical = true;  // false: Distral, no master or termination terms at all
   bool learn_priors = true;  // false at transfer: priors are frozen, no distillation term
   bool action_entropy = true;  // Gaussian options: false leaves the action's entropy out of H (optim.action_entropy)
+  bool squashed_entropy = false;  // Gaussian options: the action's entropy after tanh (models::squashed_entropy_at)
 };
 
 // Optional scaling of the policy term's advantages: with `task` defined ([B] int64 task of each row, `tasks`

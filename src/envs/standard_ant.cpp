@@ -25,11 +25,38 @@ int body_id(const mjModel* m, const char* name) {
 }  // namespace
 
 StandardAntEnv::StandardAntEnv(MjModelPtr model, StandardAntConfig config)
-    : MujocoEnv("ant", std::move(model), config.frame_skip, config.time_limit, kObsDim, 0), config_(config) {
+    : MujocoEnv(config.observe_goals ? "ant-directions" : "ant", std::move(model), config.frame_skip, config.time_limit,
+                config.observe_goals ? kGoalObsDim : kObsDim, config.observe_goals ? 4 : 0),
+      config_(config) {
   const double norm = std::hypot(config_.direction[0], config_.direction[1]);
   if (std::abs(norm - 1.0) > 1e-9)
     throw std::invalid_argument(fmt::format("ant: direction ({}, {}) is not a unit vector", config_.direction[0],
                                             config_.direction[1]));
+  if (config_.correct_goal < -1 || config_.correct_goal > 1 || (config_.correct_goal >= 0 && !config_.observe_goals))
+    throw std::invalid_argument(fmt::format("ant: correct_goal {} needs observe_goals and must be -1, 0 or 1",
+                                            config_.correct_goal));
+}
+
+void StandardAntEnv::set_goals(double g0x, double g0y, double g1x, double g1y) {
+  goals_[0][0] = g0x;
+  goals_[0][1] = g0y;
+  goals_[1][0] = g1x;
+  goals_[1][1] = g1y;
+}
+
+void StandardAntEnv::write_task_state(double* out) const {
+  if (!config_.observe_goals) return;
+  for (int g = 0; g < 2; ++g)
+    for (int axis = 0; axis < 2; ++axis) out[2 * g + axis] = goals_[g][axis];
+}
+
+void StandardAntEnv::read_task_state(const double* in) {
+  if (!config_.observe_goals) return;
+  for (int k = 0; k < 4; ++k)
+    if (!(std::fabs(in[k]) <= kGoalDistance + 1e-9))
+      throw std::invalid_argument(fmt::format("ant-directions: state goal coordinate {} is beyond {} m", in[k],
+                                              kGoalDistance));
+  set_goals(in[0], in[1], in[2], in[3]);
 }
 
 void StandardAntEnv::start_episode(Rng& rng) {
@@ -40,6 +67,14 @@ void StandardAntEnv::start_episode(Rng& rng) {
   for (int j = 0; j < kNq; ++j) q[j] += position(rng);
   double* v = mutable_qvel();
   for (int j = 0; j < kNv; ++j) v[j] += kVelocityNoise * velocity(rng);
+  if (!config_.observe_goals) return;
+  // After the body's noise, so that the ant's draws match `ant`'s: goal 0 at a uniform angle, goal 1 a quarter
+  // to three quarters of a turn away, both kGoalDistance from the origin.
+  constexpr double kTwoPi = 6.283185307179586;
+  std::uniform_real_distribution<double> angle(0.0, kTwoPi), apart(0.25 * kTwoPi, 0.75 * kTwoPi);
+  const double a0 = angle(rng), a1 = a0 + apart(rng);
+  set_goals(kGoalDistance * std::cos(a0), kGoalDistance * std::sin(a0), kGoalDistance * std::cos(a1),
+            kGoalDistance * std::sin(a1));
 }
 
 bool StandardAntEnv::healthy() const {
@@ -55,7 +90,11 @@ bool StandardAntEnv::healthy() const {
 StepOutcome StandardAntEnv::score(const std::vector<double>& before, const float* action) {
   const double* q = qpos();
   const double* d = config_.direction;
-  const double speed = ((q[0] - before[0]) * d[0] + (q[1] - before[1]) * d[1]) / control_dt();
+  double speed = ((q[0] - before[0]) * d[0] + (q[1] - before[1]) * d[1]) / control_dt();
+  if (config_.correct_goal >= 0) {
+    const double* g = goals_[config_.correct_goal];
+    speed = (std::hypot(before[0] - g[0], before[1] - g[1]) - std::hypot(q[0] - g[0], q[1] - g[1])) / control_dt();
+  }
   double cost = 0.0;
   for (int u = 0; u < kNu; ++u) cost += double(action[u]) * double(action[u]);
   StepOutcome out;
@@ -71,6 +110,9 @@ void StandardAntEnv::write_obs(float* out) const {
   int k = 0;
   for (int j = 2; j < kNq; ++j) out[k++] = static_cast<float>(q[j]);
   for (int j = 0; j < kNv; ++j) out[k++] = static_cast<float>(v[j]);
+  if (!config_.observe_goals) return;
+  for (const double value : {q[0], q[1], goals_[0][0], goals_[0][1], goals_[1][0], goals_[1][1]})
+    out[k++] = static_cast<float>(value);
 }
 
 std::array<double, 3> StandardAntEnv::body_position(const char* name) const {
@@ -94,6 +136,10 @@ ReadableState StandardAntEnv::readable_state() const {
   const double* q = qpos();
   const double* v = qvel();
   ReadableState s = {{"x", q[0]}, {"y", q[1]}, {"z", q[2]}, {"vx", v[0]}, {"vy", v[1]}, {"vz", v[2]}};
+  if (config_.observe_goals)
+    for (const auto& [key, value] : {std::pair{"g0x", goals_[0][0]}, {"g0y", goals_[0][1]}, {"g1x", goals_[1][0]},
+                                     {"g1y", goals_[1][1]}, {"correct", double(config_.correct_goal)}})
+      s.emplace_back(key, value);
   for (int leg = 1; leg <= 4; ++leg) {
     const auto hip = body_position(fmt::format("thigh{}", leg).c_str());
     const auto knee = body_position(fmt::format("shin{}", leg).c_str());
@@ -114,13 +160,27 @@ std::string StandardAntEnv::render() const {
 
 namespace {
 
+// A task of either family: the direction its speed is measured along, or the goal that pays.
+struct AntTask {
+  const char* name;
+  double dx, dy;
+  int goal;
+};
+
+constexpr double kDiagonal = 0.70710678118654752440;  // 1 / sqrt(2)
+const std::vector<AntTask> kForward = {{"+x", 1, 0, -1}};
+const std::vector<AntTask> kDirections = {{"+x", 1, 0, -1}, {"-x", -1, 0, -1}, {"+y", 0, 1, -1}, {"-y", 0, -1, -1}};
+const std::vector<AntTask> kDirectionTests = {{"+x+y", kDiagonal, kDiagonal, -1},  {"-x+y", -kDiagonal, kDiagonal, -1},
+                                              {"-x-y", -kDiagonal, -kDiagonal, -1}, {"+x-y", kDiagonal, -kDiagonal, -1},
+                                              {"goal0", 1, 0, 0},                     {"goal1", 1, 0, 1}};
+
 class StandardAntFamily final : public TaskFamily {
  public:
-  explicit StandardAntFamily(FamilySettings s)
-      : name_("ant"), settings_(std::move(s)),
+  StandardAntFamily(FamilySettings s, bool directions)
+      : name_(directions ? "ant-directions" : "ant"), directions_(directions), settings_(std::move(s)),
         model_("ant_v4.xml", {StandardAntEnv::kNq, StandardAntEnv::kNv, StandardAntEnv::kNu}) {
     check_mujoco_settings(name_, settings_);
-    spec_.obs_dim = StandardAntEnv::kObsDim;
+    spec_.obs_dim = directions ? StandardAntEnv::kGoalObsDim : StandardAntEnv::kObsDim;
     spec_.time_limit = settings_.time_limit;
     spec_.action_dim = StandardAntEnv::kNu;
     spec_.action_low.assign(StandardAntEnv::kNu, -1.0f);
@@ -128,15 +188,28 @@ class StandardAntFamily final : public TaskFamily {
   }
   const std::string& name() const override { return name_; }
   const EnvSpec& spec() const override { return spec_; }
-  std::vector<std::string> tasks(Phase /*phase*/) const override { return {"+x"}; }
-  std::unique_ptr<Env> make_env(int task, Phase /*phase*/) const override {
-    if (task != 0) throw std::out_of_range(fmt::format("{}: task {} outside [0, 1)", name_, task));
+  std::vector<std::string> tasks(Phase phase) const override {
+    std::vector<std::string> out;
+    for (const AntTask& t : task_list(phase)) out.emplace_back(t.name);
+    return out;
+  }
+  std::unique_ptr<Env> make_env(int task, Phase phase) const override {
+    const std::vector<AntTask>& list = task_list(phase);
+    if (task < 0 || task >= int(list.size()))
+      throw std::out_of_range(fmt::format("{}: task {} outside [0, {})", name_, task, list.size()));
     StandardAntConfig c;
+    c.direction[0] = list[size_t(task)].dx;
+    c.direction[1] = list[size_t(task)].dy;
     c.time_limit = settings_.time_limit;
+    c.observe_goals = directions_;
+    c.correct_goal = list[size_t(task)].goal;
     return std::make_unique<StandardAntEnv>(model_.get(), c);
   }
   std::string description() const override {
-    return "MuJoCo's standard ant (Gymnasium Ant-v4): run along +x (speed + 1 while healthy - control cost)";
+    return directions_ ? "MuJoCo's standard ant: run along +x, -x, +y, -y (training), the diagonals or to the "
+                         "unobserved correct one of two goals (test)"
+                       : "MuJoCo's standard ant (Gymnasium Ant-v4): run along +x (speed + 1 while healthy - control "
+                         "cost)";
   }
   double optimal_return(const Env& env) const override {
     if (dynamic_cast<const StandardAntEnv*>(&env) == nullptr)
@@ -170,7 +243,13 @@ class StandardAntFamily final : public TaskFamily {
   bool can_terminate() const override { return true; }
 
  private:
+  const std::vector<AntTask>& task_list(Phase phase) const {
+    if (!directions_) return kForward;
+    return phase == Phase::Train ? kDirections : kDirectionTests;
+  }
+
   std::string name_;
+  bool directions_;
   FamilySettings settings_;
   LazyModel model_;
   EnvSpec spec_;
@@ -179,7 +258,11 @@ class StandardAntFamily final : public TaskFamily {
 }  // namespace
 
 std::unique_ptr<TaskFamily> make_standard_ant_family(const FamilySettings& settings) {
-  return std::make_unique<StandardAntFamily>(settings);
+  return std::make_unique<StandardAntFamily>(settings, false);
+}
+
+std::unique_ptr<TaskFamily> make_ant_directions_family(const FamilySettings& settings) {
+  return std::make_unique<StandardAntFamily>(settings, true);
 }
 
 }  // namespace msol::envs

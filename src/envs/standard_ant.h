@@ -18,6 +18,15 @@
 //   ankle 2, hip 3, ankle 3.
 // readable_state() adds the floor-plane position of every leg's hip, knee and foot (`msol watch --json`: the
 //   body drawings of scripts/plot_ant_body.py).
+//
+//   ant-directions   the same ant on locomotion tasks for options (Gymnasium Ant-v4's model, health rule and
+//         reset unchanged). Training tasks +x, -x, +y, -y: reward = speed along the direction + 1 - control
+//         cost, as `ant`. Test tasks: the four diagonals +x+y, -x+y, -x-y, +x-y (the same reward along the unit
+//         diagonal), and goal0, goal1: two goals drawn every episode kGoalDistance from the start, at a uniform
+//         angle and the second 90-270 degrees from the first; reward = the speed towards the correct goal (the
+//         task, not observed: the rate at which the torso's distance to it falls) + 1 - control cost.
+//         Observation 33 for every task (one network serves both phases): the 27 above, then the torso's x, y,
+//         goal 0's x, y and goal 1's x, y (goals are drawn for the direction tasks too and mean nothing there).
 #pragma once
 
 #include <array>
@@ -32,11 +41,14 @@ struct StandardAntConfig {
   double direction[2] = {1.0, 0.0};
   int time_limit = 1000;
   int frame_skip = 5;
+  bool observe_goals = false;  // ant-directions: the 33 observations, goals drawn every episode
+  int correct_goal = -1;       // -1: the reward is the speed along `direction`; 0 or 1: towards that goal
 };
 
 class StandardAntEnv final : public MujocoEnv {
  public:
-  static constexpr int kNq = 15, kNv = 14, kNu = 8, kObsDim = 27;
+  static constexpr int kNq = 15, kNv = 14, kNu = 8, kObsDim = 27, kGoalObsDim = 33;
+  static constexpr double kGoalDistance = 4.0;
   static constexpr double kHealthyReward = 1.0, kControlCost = 0.5;
   static constexpr double kHealthyZLow = 0.2, kHealthyZHigh = 1.0;
   static constexpr double kPositionNoise = 0.1, kVelocityNoise = 0.1;
@@ -51,16 +63,20 @@ class StandardAntEnv final : public MujocoEnv {
   std::array<double, 3> body_position(const char* name) const;
   // World position of leg `leg`'s foot (1-4): the far end of its shin capsule.
   std::array<double, 3> foot_position(int leg) const;
+  double goal(int g, int axis) const { return goals_[g][axis]; }
+  void set_goals(double g0x, double g0y, double g1x, double g1y);
 
  private:
   void start_episode(Rng& rng) override;
   StepOutcome score(const std::vector<double>& qpos_before, const float* action) override;
-  void write_task_state(double* /*out*/) const override {}
-  void read_task_state(const double* /*in*/) override {}
+  void write_task_state(double* out) const override;
+  void read_task_state(const double* in) override;
 
   StandardAntConfig config_;
+  double goals_[2][2] = {{0, 0}, {0, 0}};
 };
 
 std::unique_ptr<TaskFamily> make_standard_ant_family(const FamilySettings& settings);
+std::unique_ptr<TaskFamily> make_ant_directions_family(const FamilySettings& settings);
 
 }  // namespace msol::envs

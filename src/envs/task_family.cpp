@@ -258,6 +258,8 @@ const Registration kRegistry[] = {
     {"ant-bandits", [](const std::string& /*n*/, const FamilySettings& s) { return make_ant_bandits_family(s); }},
     {"ant", [](const std::string& /*n*/, const FamilySettings& s) { return make_standard_ant_family(s); },
      StandardAntEnv::kDefaultTimeLimit},
+    {"ant-directions", [](const std::string& /*n*/, const FamilySettings& s) { return make_ant_directions_family(s); },
+     StandardAntEnv::kDefaultTimeLimit},
 };
 
 const Registration& registration(const std::string& name) {

@@ -35,10 +35,13 @@ namespace msol::train {
 namespace {
 
 models::GaussianOptionShape option_shape(const RunConfig& rc, const PolicyShape& shape, bool hierarchical) {
-  return {shape.obs_dim,     shape.action_dim,      hierarchical ? rc.model.options : 1,
-          shape.train_tasks, rc.model.hidden,       rc.model.hidden2,
-          rc.model.features, rc.model.initial_log_std, rc.model.per_option_heads,
-          rc.model.initial_termination};
+  models::GaussianOptionShape s{shape.obs_dim,     shape.action_dim,      hierarchical ? rc.model.options : 1,
+                                shape.train_tasks, rc.model.hidden,       rc.model.hidden2,
+                                rc.model.features, rc.model.initial_log_std, rc.model.per_option_heads,
+                                rc.model.initial_termination, rc.model.prior_trains_torso};
+  s.obs_norm = rc.normalize.obs;
+  s.clip_obs = rc.normalize.clip_obs;
+  return s;
 }
 
 models::GaussianOptionPolicy::TransferSetup transfer_setup(const RunConfig& rc, int tasks) {
@@ -59,6 +62,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
     coef_.prior = rc.optim.prior_coef;
     coef_.hierarchical = hierarchical;
     coef_.action_entropy = rc.optim.action_entropy;
+    coef_.squashed_entropy = rc.optim.squashed_entropy;
     start_phase(false);
     z_cur_ = no_options(shape.train_tasks);
   }
@@ -71,6 +75,8 @@ class GaussianMsolPolicy : public RolloutPolicy {
     torch::Tensor& current = in.evaluation ? eval_z_ : z_cur_;
     if (!current.defined() || current.size(0) != in.obs.size(0)) current = torch::full({in.obs.size(0)}, m, torch::kInt64);
     const torch::Tensor z_prev = torch::where(in.start > 0.5, torch::full_like(current, m), current);
+    // normalize.obs: the statistics learn from option learning's observations and stay as they are from then on.
+    if (!in.evaluation && !transfer_) net_->observe(in.obs);
     models::GaussianOptionPass pass(*net_, in.obs, in.tasks);
     algos::ActOptions o = act_;
     o.greedy = in.evaluation;

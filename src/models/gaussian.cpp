@@ -43,6 +43,14 @@ at::Tensor gaussian_entropy(const SquashedGaussian& d) {
   return (d.log_std + (kHalfLog2Pi + 0.5)).expand_as(d.mean).sum(-1);
 }
 
+at::Tensor squashed_entropy_at(const SquashedGaussian& d, const at::Tensor& u) {
+  const at::Tensor std = d.log_std.exp();
+  const at::Tensor eps = ((u - d.mean) / std).detach();
+  const at::Tensor u_rep = d.mean + std * eps;  // u, differentiable in mean and std
+  const at::Tensor log_det = 2.0 * (kLog2 - u_rep - torch::softplus(-2.0 * u_rep));  // log(1 - tanh(u)^2)
+  return gaussian_entropy(d) + log_det.sum(-1);
+}
+
 at::Tensor gaussian_kl(const SquashedGaussian& p, const SquashedGaussian& q) {
   const at::Tensor var_ratio = (2.0 * (p.log_std - q.log_std)).exp();
   const at::Tensor mean_term = (p.mean - q.mean).square() * (-2.0 * q.log_std).exp();

@@ -37,6 +37,11 @@ at::Tensor pre_tanh_of(const at::Tensor& action);
 // The entropy of the Gaussian before squashing, sum_d (log std_d + 0.5 log(2 pi e)): the bonus that methods
 // maximise (the squashed entropy has no closed form; it differs by E[log-determinant]).
 at::Tensor gaussian_entropy(const SquashedGaussian& d);
+// The entropy of the squashed action tanh(u) at a draw u, one reparameterised sample: gaussian_entropy(d) +
+// sum_d log(1 - tanh(mean + std eps)^2) with eps = (u - mean) / std held fixed. Its expectation is the squashed
+// distribution's entropy (at most D log 2); its gradient pulls a saturated mean back towards the range where
+// tanh still moves, which the pre-squash entropy cannot see. Shape [...].
+at::Tensor squashed_entropy_at(const SquashedGaussian& d, const at::Tensor& pre_tanh);
 // KL(p || q) summed over D, exact also for the squashed distributions:
 // sum_d log(s_q / s_p) + (s_p^2 + (m_p - m_q)^2) / (2 s_q^2) - 1/2.
 at::Tensor gaussian_kl(const SquashedGaussian& p, const SquashedGaussian& q);

@@ -56,6 +56,7 @@ GaussianOptionPolicy::GaussianOptionPolicy(const GaussianOptionShape& shape, at:
         "all be positive", shape.obs_dim, shape.action_dim, shape.options, shape.tasks, shape.hidden, shape.hidden2,
         shape.features));
   torsos_.push_back(make_torso("torso0_", init));
+  if (shape.obs_norm) obs_norm_ = ObsNormalizer(*this, shape.obs_dim, shape.clip_obs);
   const int64_t f = shape.features, a = shape.action_dim, m = shape.options;
   if (shape.per_option_heads) {
     heads_.prior_mean_w = put("prior_mean_w", uniform_fan_in({m, f, a}, f, kMeanGain, init));
@@ -159,7 +160,7 @@ std::vector<at::Tensor> GaussianOptionPolicy::task_head_parameters() {
 }
 
 GaussianOptionPass::GaussianOptionPass(GaussianOptionPolicy& policy, const at::Tensor& obs, const at::Tensor& tasks)
-    : policy_(policy), obs_(obs), tasks_(tasks),
+    : policy_(policy), obs_(policy.normalize(obs)), tasks_(tasks),
       no_option_(torch::full({obs.size(0)}, policy.shape().options, torch::kInt64)) {}
 
 at::Tensor GaussianOptionPass::features(GaussianOptionPolicy::Role role, const at::Tensor& option) {
@@ -208,10 +209,15 @@ SquashedGaussian GaussianOptionPass::option(const at::Tensor& z) {
   return d;
 }
 
+at::Tensor GaussianOptionPass::prior_features(const at::Tensor& z) {
+  const at::Tensor f = features(GaussianOptionPolicy::Prior, z);
+  return policy_.shape().prior_trains_torso ? f : f.detach();
+}
+
 SquashedGaussian GaussianOptionPass::prior_option(const at::Tensor& z) {
   const auto& h = policy_.heads_;
   SquashedGaussian d;
-  const at::Tensor f = features(GaussianOptionPolicy::Prior, z);
+  const at::Tensor f = prior_features(z);
   if (policy_.shape().per_option_heads)
     d.mean = torch::bmm(f.unsqueeze(1), h.prior_mean_w.index_select(0, z)).squeeze(1) + h.prior_mean_b.index_select(0, z);
   else
@@ -223,7 +229,7 @@ SquashedGaussian GaussianOptionPass::prior_option(const at::Tensor& z) {
 at::Tensor GaussianOptionPass::prior_termination_logp(const at::Tensor& z_prev) {
   const auto& h = policy_.heads_;
   return torch::log_softmax(
-      torch::addmm(h.prior_termination_b, features(GaussianOptionPolicy::Prior, z_prev), h.prior_termination_w), -1);
+      torch::addmm(h.prior_termination_b, prior_features(z_prev), h.prior_termination_w), -1);
 }
 
 }  // namespace msol::models

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "models/gaussian.h"
+#include "models/obs_norm.h"
 
 namespace msol::models {
 
@@ -28,6 +29,14 @@ struct GaussianOptionShape {
   double initial_log_std = -0.5;
   bool per_option_heads = false;     // a mean head per option (posteriors and priors) instead of one shared
   double initial_termination = 0.5;  // q^T and p^T's probability of ending the option at the start
+  // The prior distillation's gradient reaches the shared torso (the paper's form) or the prior heads only (the
+  // priors read the torso's features as the posteriors shape them).
+  bool prior_trains_torso = true;
+  // Running observation statistics (buffers obs_mean, obs_var, obs_count): every pass reads standardised
+  // observations clipped to +-clip_obs; they are updated during option learning and frozen at transfer, so
+  // that the frozen priors keep reading what they were trained on.
+  bool obs_norm = false;
+  double clip_obs = 10.0;
 };
 
 class GaussianOptionPolicy : public torch::nn::Module {
@@ -49,6 +58,9 @@ class GaussianOptionPolicy : public torch::nn::Module {
   // priors.
   void reset_task(int task, at::Generator& init);
   bool tied() const { return tied_; }
+  // Merges raw observations [B, D] into the running statistics (nothing without obs_norm); standardises them.
+  void observe(const at::Tensor& raw) { obs_norm_.observe(raw); }
+  at::Tensor normalize(const at::Tensor& raw) const { return obs_norm_.normalize(raw); }
   int torsos() const { return int(torsos_.size()); }
   // The parameters an optimiser updates (the frozen priors excluded); the per-task heads' parameters, whose
   // optimiser rows a task reset clears.
@@ -80,11 +92,12 @@ class GaussianOptionPolicy : public torch::nn::Module {
   std::vector<Torso> torsos_;
   std::array<int, 3> role_torso_{0, 0, 0};
   Heads heads_;
+  ObsNormalizer obs_norm_;
   bool tied_ = false, priors_frozen_ = false;
 };
 
-// One forward evaluation on observations [B, D] of envs of tasks [B] (int64): each torso's state embedding once,
-// each (torso, option tensor) feature map once.
+// One forward evaluation on raw observations [B, D] (standardised here under obs_norm) of envs of tasks [B]
+// (int64): each torso's state embedding once, each (torso, option tensor) feature map once.
 class GaussianOptionPass {
  public:
   GaussianOptionPass(GaussianOptionPolicy& policy, const at::Tensor& obs, const at::Tensor& tasks);
@@ -98,6 +111,7 @@ class GaussianOptionPass {
 
  private:
   at::Tensor features(GaussianOptionPolicy::Role role, const at::Tensor& option);
+  at::Tensor prior_features(const at::Tensor& option);  // detached unless the distillation trains the torso
   GaussianOptionPolicy& policy_;
   at::Tensor obs_, tasks_, no_option_;
   std::array<std::optional<at::Tensor>, 3> state_part_;  // per torso: W s_emb + b, [B, F]

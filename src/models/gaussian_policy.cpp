@@ -7,7 +7,6 @@
 #include <cmath>
 #include <utility>
 
-#include "algos/running_norm.h"
 #include "models/policy_init.h"
 
 namespace msol::models {
@@ -15,7 +14,6 @@ namespace msol::models {
 using init::uniform_fan_in;
 
 namespace {
-constexpr double kObsEpsilon = 1e-8;
 
 // A hidden layer's [in, out] weight: uniform fan-in (gain 1), or orthogonal with SB3's hidden gain sqrt(2).
 at::Tensor layer_weight(const GaussianActorCriticShape& s, int64_t in, int64_t out, at::Generator& gen) {
@@ -41,12 +39,7 @@ GaussianActorCritic::GaussianActorCritic(const GaussianActorCriticShape& shape, 
     vw2_ = register_parameter("vw2", layer_weight(shape, h, h2, init));
     vb2_ = register_parameter("vb2", torch::zeros({h2}));
   }
-  if (shape.obs_norm) {
-    const auto f64 = torch::TensorOptions().dtype(torch::kFloat64);
-    obs_mean_ = register_buffer("obs_mean", torch::zeros({d}, f64));
-    obs_var_ = register_buffer("obs_var", torch::ones({d}, f64));
-    obs_count_ = register_buffer("obs_count", torch::full({1}, 1e-4, f64));
-  }
+  if (shape.obs_norm) obs_norm_ = ObsNormalizer(*this, int(d), shape.clip_obs);
   reset_heads(shape.tasks, init);
 }
 
@@ -87,21 +80,9 @@ GaussianActorCritic::Out GaussianActorCritic::forward(const at::Tensor& obs, con
   return out;
 }
 
-at::Tensor GaussianActorCritic::normalize(const at::Tensor& raw) const {
-  if (!shape_.obs_norm) return raw;
-  const at::Tensor in = raw.contiguous();
-  at::Tensor out = torch::empty_like(in);
-  algos::standardize(obs_mean_.data_ptr<double>(), obs_var_.data_ptr<double>(), shape_.obs_dim, kObsEpsilon,
-                     shape_.clip_obs, in.data_ptr<float>(), in.size(0), out.data_ptr<float>());
-  return out;
-}
+at::Tensor GaussianActorCritic::normalize(const at::Tensor& raw) const { return obs_norm_.normalize(raw); }
 
-void GaussianActorCritic::observe(const at::Tensor& raw) {
-  if (!shape_.obs_norm) return;
-  const at::Tensor in = raw.contiguous();
-  algos::merge_moments(obs_mean_.data_ptr<double>(), obs_var_.data_ptr<double>(), obs_count_.data_ptr<double>(),
-                       shape_.obs_dim, in.data_ptr<float>(), in.size(0));
-}
+void GaussianActorCritic::observe(const at::Tensor& raw) { obs_norm_.observe(raw); }
 
 UnitAction GaussianActorCritic::act(const SquashedGaussian& dist, bool greedy, at::Generator& gen) const {
   torch::NoGradGuard no_grad;

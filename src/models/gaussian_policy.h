@@ -14,6 +14,7 @@
 #include <torch/nn/module.h>
 
 #include "models/gaussian.h"
+#include "models/obs_norm.h"
 
 namespace msol::models {
 
@@ -63,7 +64,7 @@ class GaussianActorCritic : public torch::nn::Module {
   at::Tensor w1_, b1_, w2_, b2_;                              // torso: [D, H], [H], [H, H2], [H2]
   at::Tensor vw1_, vb1_, vw2_, vb2_;                          // the value's own torso (separate_value)
   at::Tensor mean_w_, mean_b_, log_std_, value_w_, value_b_;  // heads: [T, H2, A], [T, A], [T, A], [T, H2], [T]
-  at::Tensor obs_mean_, obs_var_, obs_count_;                 // double [D], [D], [1] (obs_norm)
+  ObsNormalizer obs_norm_;                                    // buffers obs_mean, obs_var, obs_count (obs_norm)
 };
 
 }  // namespace msol::models

@@ -60,6 +60,9 @@ inline torch::Tensor put_parameter(torch::nn::Module& module, const std::string&
     torch::NoGradGuard no_grad;
     torch::Tensor p = *existing;
     p.set_data(value);
+    // The old value's gradient belongs to it (and may not have the new shape: fresh heads for another number of
+    // tasks); the next backward starts the new value's.
+    p.mutable_grad() = torch::Tensor();
     return p;
   }
   return module.register_parameter(name, value);

@@ -83,13 +83,18 @@ const B& binding() {
     b.choice<bool>("model.option_heads", model_flag(&ModelSettings::per_option_heads),
                    "Gaussian options: shared = one action-mean head for all options (the option enters the features "
                    "only); per_option = a mean head per option (DAC, PPOC)", {{"shared", false}, {"per_option", true}});
+    b.choice<bool>("model.prior_gradient", model_flag(&ModelSettings::prior_trains_torso),
+                   "Gaussian options: torso = the prior distillation's gradient trains the shared torso (the paper's "
+                   "form); heads = it trains the prior heads only, which read the torso as the posteriors shape it",
+                   {{"torso", true}, {"heads", false}});
     b.add("model.initial_termination", F<double>([](RunConfig& r) -> double& { return r.model.initial_termination; }),
           "Gaussian options: each step's termination probability at the start (0.5: zero logits)", 0.0, 1.0, true,
           true);
     auto norm = [](auto member) { return [member](RunConfig& r) -> auto& { return r.normalize.*member; }; };
     b.add("normalize.obs", F<bool>(norm(&NormalizeRunSettings::obs)),
-          "flat on continuous actions: standardise observations by their running mean and std (kept in "
-          "checkpoints, frozen in evaluation)");
+          "continuous actions (flat, Gaussian options): standardise observations by their running mean and std "
+          "(kept in checkpoints, frozen in evaluation; for options learnt during option learning and frozen at "
+          "transfer)");
     b.add("normalize.reward", F<bool>(norm(&NormalizeRunSettings::reward)),
           "flat on continuous actions: divide rewards by the running std of the discounted return (optim.gamma)");
     b.add("normalize.clip_obs", F<double>(norm(&NormalizeRunSettings::clip_obs)),
@@ -142,6 +147,10 @@ const B& binding() {
     b.add("optim.action_entropy", F<bool>(optim(&OptimSettings::action_entropy)),
           "Gaussian options: the entropy bonus includes the action Gaussian's (false: the master's and "
           "terminations' choices only, as DAC and PPOC)");
+    b.choice<bool>("optim.action_entropy_form", optim(&OptimSettings::squashed_entropy),
+                   "Gaussian options: gaussian = the action entropy bonus is the pre-squash Gaussian's (unbounded); "
+                   "squashed = the squashed action's, a reparameterised one-sample estimate (bounded by log 2 per "
+                   "dimension, it penalises saturated means, as SAC's)", {{"gaussian", false}, {"squashed", true}});
 
     auto train = [](auto member) { return [member](RunConfig& r) -> auto& { return r.train.*member; }; };
     b.add("train.frames_per_task", F<int64_t>(train(&PhaseSettings::frames_per_task)),
@@ -270,7 +279,6 @@ RunConfig resolve_run_config(const io::Config& c) {
       {"model.value_network = \"separate\"", r.model.separate_value},
       {"model.actions = \"clip\"", !r.model.squash_actions},
       {"model.init = \"orthogonal\"", r.model.orthogonal_init},
-      {"normalize.obs = true", r.normalize.obs},
       {"normalize.reward = true", r.normalize.reward},
       {"ppo.advantage_norm = \"minibatch\"", r.ppo.advantage_norm == PpoRunSettings::AdvantageNorm::Minibatch}};
   for (const auto& [key, set] : flat_only)
@@ -283,9 +291,15 @@ RunConfig resolve_run_config(const io::Config& c) {
   const std::pair<const char*, bool> options_only[] = {
       {"model.option_heads = \"per_option\"", r.model.per_option_heads},
       {"model.initial_termination", r.model.initial_termination != defaults.initial_termination},
+      {"model.prior_gradient = \"heads\"", !r.model.prior_trains_torso},
       {"optim.advantage_norm = \"task\"", r.optim.task_advantage_norm},
       {"optim.action_entropy = false", !r.optim.action_entropy},
+      {"optim.action_entropy_form = \"squashed\"", r.optim.squashed_entropy},
       {"ppo.advantage_norm = \"task\"", r.ppo.advantage_norm == PpoRunSettings::AdvantageNorm::Task}};
+  if (r.normalize.obs && !continuous_flat && !gaussian_options)
+    throw io::ConfigError(fmt::format("normalize.obs = true applies to continuous families with algo = \"flat\", "
+                                      "\"msol\" or \"distral\" (this run: algo = \"{}\", env.family = \"{}\"); "
+                                      "remove it", r.algo, r.env.family));
   for (const auto& [key, set] : options_only)
     if (set && !gaussian_options)
       throw io::ConfigError(fmt::format("{} applies to algo = \"msol\" or \"distral\" on a continuous family only "

@@ -35,6 +35,8 @@ struct ModelSettings {
   // the start (0.5: zero logits).
   bool per_option_heads = false;
   double initial_termination = 0.5;
+  // Gaussian options: the prior distillation trains the shared torso (the paper's form) or the prior heads only.
+  bool prior_trains_torso = true;
 };
 
 // normalize.*: running observation and reward normalisation (algos/running_norm.h; SB3's VecNormalize).
@@ -57,6 +59,9 @@ struct OptimSettings {
   // Gaussian options: false puts the entropy bonus on the master's and terminations' choices only (DAC, PPOC),
   // not on the unbounded pre-squash Gaussian.
   bool action_entropy = true;
+  // Gaussian options: the action's entropy bonus of the squashed action (bounded, it sees a saturated mean)
+  // instead of the pre-squash Gaussian's (optim.action_entropy_form).
+  bool squashed_entropy = false;
 };
 
 // optim.method = "ppo": PPO instead of A2C for the MSOL/Distral/flat phase loop (train/msol_ppo.h), with Adam.

@@ -31,7 +31,7 @@ TEST(Cli, EnvsJsonListsEveryFamilyWithItsSpec) {
   const Result r = run("envs --json");
   ASSERT_EQ(r.status, 0) << r.out;
   const auto j = nlohmann::json::parse(r.out);
-  ASSERT_EQ(j.size(), 8u);
+  ASSERT_EQ(j.size(), 9u);
   EXPECT_EQ(j[0].at("name"), "taxi");
   EXPECT_EQ(j[0].at("obs_dim"), 72);
   EXPECT_EQ(j[0].at("num_actions"), 6);
@@ -44,6 +44,8 @@ TEST(Cli, EnvsJsonListsEveryFamilyWithItsSpec) {
   EXPECT_EQ(j[5].at("name"), "ant-movement");
   EXPECT_EQ(j[5].at("obs_dim"), 27);
   EXPECT_EQ(j[6].at("action_names").size(), 8u);
+  EXPECT_EQ(j[8].at("name"), "ant-directions");
+  EXPECT_EQ(j[8].at("obs_dim"), 33);
 }
 
 TEST(Cli, EnvsTableShowsContinuousActionSpacesWithTheirBounds) {

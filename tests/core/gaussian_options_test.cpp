@@ -213,5 +213,95 @@ TEST(GaussianOptions, TheLossGradientsMatchCentralDifferences) {
   EXPECT_EQ(checked, 30);
 }
 
+TEST(GaussianOptions, WithPriorGradientHeadsTheDistillationTrainsThePriorHeadsAndLeavesTheTorsoAlone) {
+  // The prior NLL alone, backpropagated: with the paper's form it reaches the shared torso; with
+  // prior_trains_torso = false only the prior heads get its gradient, while the prior's values are unchanged.
+  const torch::Tensor obs = some_obs(8, 7), tasks = rows_tasks();
+  at::Generator g = at::make_generator<at::CPUGeneratorImpl>(8);
+  const torch::Tensor z = torch::tensor({1, 0, 2, 2, 0, 1, 1, 0}, torch::kInt64);
+  const torch::Tensor pre_tanh = torch::randn({8, kActions}, g);
+  torch::Tensor nll[2];
+  for (const bool trains_torso : {true, false}) {
+    at::Generator init = at::make_generator<at::CPUGeneratorImpl>(11);
+    GaussianOptionShape shape{kObs, kActions, kOptions, kTasks, 8, 8, 6};
+    shape.prior_trains_torso = trains_torso;
+    GaussianOptionPolicy net(shape, init);
+    GaussianOptionPass pass(net, obs, tasks);
+    const torch::Tensor loss =
+        -(squashed_log_prob(pass.prior_option(z), pre_tanh).mean() + pass.prior_termination_logp(z).select(1, 1).mean());
+    nll[trains_torso ? 0 : 1] = loss.detach();
+    loss.backward();
+    const auto& t = net.torso(GaussianOptionPolicy::Prior);
+    for (const at::Tensor& p : {t.w1, t.w2, t.last_w, t.option_vec}) {
+      const bool reached = p.grad().defined() && p.grad().abs().sum().item<double>() > 0.0;
+      EXPECT_EQ(reached, trains_torso) << "torso gradient with prior_trains_torso = " << trains_torso;
+    }
+    for (const at::Tensor& p : {net.heads().prior_mean_w, net.heads().prior_log_std, net.heads().prior_termination_w})
+      EXPECT_GT(p.grad().abs().sum().item<double>(), 0.0) << "the prior heads still learn";
+  }
+  EXPECT_TRUE(torch::equal(nll[0], nll[1])) << "the same priors: only the gradient's reach differs";
+}
+
+TEST(GaussianOptions, WithObsNormEveryPassReadsObservationsStandardisedByTheRunningStatistics) {
+  at::Generator g = at::make_generator<at::CPUGeneratorImpl>(21);
+  const torch::Tensor seen = torch::randn({400, kObs}, g) * 3.0 + 5.0;
+  GaussianOptionShape shape{kObs, kActions, kOptions, kTasks, 8, 8, 6};
+  at::Generator init_a = at::make_generator<at::CPUGeneratorImpl>(11), init_b = at::make_generator<at::CPUGeneratorImpl>(11);
+  GaussianOptionPolicy plain(shape, init_a);
+  shape.obs_norm = true;
+  shape.clip_obs = 2.0;
+  GaussianOptionPolicy norm(shape, init_b);
+  norm.observe(seen);
+  const auto buffers = norm.named_buffers();
+  ASSERT_TRUE(buffers.contains("obs_mean") && buffers.contains("obs_var") && buffers.contains("obs_count"));
+  EXPECT_TRUE(plain.named_buffers().is_empty()) << "no statistics without obs_norm";
+  const torch::Tensor mean = seen.to(torch::kFloat64).mean(0), var = seen.to(torch::kFloat64).var(0, false);
+  EXPECT_TRUE(torch::allclose(buffers["obs_mean"], mean, 1e-5, 1e-5));
+  EXPECT_TRUE(torch::allclose(buffers["obs_var"], var, 1e-4, 1e-4));
+  // The same weights on observations standardised (and clipped to +-2) by hand give the same distributions.
+  const torch::Tensor obs = some_obs(8, 3) * 4.0 + 5.0, tasks = rows_tasks();
+  const torch::Tensor by_hand = ((obs.to(torch::kFloat64) - mean) / (var + 1e-8).sqrt()).clamp(-2.0, 2.0).to(torch::kFloat);
+  const torch::Tensor z = torch::tensor({1, 0, 2, 2, 0, 1, 1, 0}, torch::kInt64);
+  GaussianOptionPass raw_pass(norm, obs, tasks), hand_pass(plain, by_hand, tasks);
+  expect_same(raw_pass.option(z), hand_pass.option(z), 1e-5);
+  expect_same(raw_pass.prior_option(z), hand_pass.prior_option(z), 1e-5);
+  EXPECT_TRUE(torch::allclose(raw_pass.value(z), hand_pass.value(z), 1e-5, 1e-5));
+  EXPECT_TRUE(torch::allclose(raw_pass.master_logp(), hand_pass.master_logp(), 1e-5, 1e-5));
+}
+
+TEST(GaussianOptions, ATransferToAnotherNumberOfTasksTrainsAfterTheTrainingPhasesGradients) {
+  // Option learning on 2 tasks leaves gradients on the [2, ...] heads; the transfer's heads are [3, ...], and the
+  // first backward after it must start their gradients afresh (ant-directions: 4 training tasks, 6 test tasks).
+  Net n;
+  const torch::Tensor obs = some_obs(8, 4);
+  algos::MsolCoefficients c;
+  algos::GaussianMsolBatch batch;
+  batch.z_prev = torch::tensor({3, 0, 1, 2, 3, 2, 1, 0}, torch::kInt64);
+  batch.z = torch::tensor({1, 0, 2, 2, 0, 1, 1, 0}, torch::kInt64);
+  batch.b = floats({1, 0, 1, 0, 1, 1, 0, 0});
+  batch.mask = floats({0, 1, 1, 1, 0, 1, 1, 1});
+  batch.b_tilde = torch::tensor({1, 0, 1, 1, 0, 0, 1, 0}, torch::kInt64);
+  at::Generator g = at::make_generator<at::CPUGeneratorImpl>(6);
+  batch.pre_tanh = torch::randn({8, kActions}, g);
+  batch.returns = torch::randn({8}, g);
+  auto backward = [&](const torch::Tensor& tasks) {
+    GaussianOptionPass p(n.policy, obs, tasks);
+    algos::msol_loss_from_terms(algos::gaussian_msol_terms(p, batch, c), batch.returns, c).total.backward();
+  };
+  backward(rows_tasks());
+  ASSERT_TRUE(n.policy.heads().master_w.grad().defined());
+  n.policy.prepare_transfer({3, true, true, false}, n.gen);
+  EXPECT_EQ(n.policy.heads().master_w.sizes()[0], 3);
+  EXPECT_FALSE(n.policy.heads().master_w.grad().defined()) << "the training heads' gradient is gone";
+  c.learn_priors = false;
+  backward(torch::tensor({0, 1, 2, 0, 1, 2, 2, 1}, torch::kInt64));
+  for (const at::Tensor& p : n.policy.trainable_parameters()) {
+    if (p.grad().defined()) {
+      EXPECT_EQ(p.grad().sizes(), p.sizes());
+    }
+  }
+  EXPECT_GT(n.policy.heads().master_w.grad().select(0, 2).abs().sum().item<double>(), 0.0) << "task 2 learns";
+}
+
 }  // namespace
 }  // namespace msol::models

@@ -59,6 +59,47 @@ TEST(SquashedGaussian, EntropyAndKlMatchTheirClosedForms) {
   EXPECT_EQ(gaussian_entropy(rows).sizes(), (std::vector<int64_t>{3}));
 }
 
+// The entropy of a = tanh(u), u ~ N(m, s^2), by quadrature: -int p(a) log p(a) da with p(a) = N(u; m, s) /
+// (1 - tanh(u)^2), written in u (da = (1 - tanh(u)^2) du), midpoints of 200000 cells over m +- 12 s.
+double squashed_entropy_by_quadrature(double m, double s) {
+  const int cells = 200000;
+  const double lo = m - 12 * s, width = 24 * s / cells;
+  double h = 0.0;
+  for (int i = 0; i < cells; ++i) {
+    const double u = lo + (i + 0.5) * width;
+    // log(1 - tanh(u)^2) = log(4 sech(u)^2 / 4) = log 4 - 2|u| - 2 log(1 + e^{-2|u|}), finite where tanh rounds to 1.
+    const double log_det = std::log(4.0) - 2 * std::fabs(u) - 2 * std::log1p(std::exp(-2 * std::fabs(u)));
+    const double log_p_of_a = normal_log_pdf(u, m, s) - log_det;
+    h -= std::exp(normal_log_pdf(u, m, s)) * log_p_of_a * width;
+  }
+  return h;
+}
+
+TEST(SquashedGaussian, TheSquashedEntropyEstimateAveragesToTheEntropyOfTheActionAndPullsSaturatedMeansIn) {
+  const int64_t n = 400000;
+  at::Generator gen = at::detail::createCPUGenerator(9);
+  for (const auto& [m, s] : {std::pair{0.0, 1.0}, {1.5, 0.5}, {-3.0, 2.0}}) {
+    const SquashedGaussian d{d64({m}).expand({n, 1}).contiguous(), d64({std::log(s)})};
+    const GaussianSample draw = sample_squashed(d, gen);
+    const double estimate = squashed_entropy_at(d, draw.pre_tanh).mean().item<double>();
+    const double want = squashed_entropy_by_quadrature(m, s);
+    EXPECT_NEAR(estimate, want, 0.01) << "mean " << m << " std " << s;
+    EXPECT_LT(want, std::log(2.0)) << "bounded by the uniform's log 2";
+    EXPECT_LT(want, gaussian_entropy(SquashedGaussian{d64({m}), d64({std::log(s)})}).item<double>());
+  }
+  // A saturated mean: the pre-squash entropy's gradient has no component along the mean; the squashed one points
+  // the mean back towards zero, at every draw.
+  const torch::Tensor mean = d64({4.0, -4.0}).requires_grad_(true), log_std = d64({0.0, 0.0}).requires_grad_(true);
+  const SquashedGaussian d{mean, log_std};
+  squashed_entropy_at(d, d64({4.3, -3.2})).backward();
+  EXPECT_LT(mean.grad()[0].item<double>(), 0.0);
+  EXPECT_GT(mean.grad()[1].item<double>(), 0.0);
+  // At the mean itself (eps = 0) the estimate is the Gaussian's entropy plus the log-determinant there.
+  const SquashedGaussian at_mean{d64({0.7}), d64({std::log(0.3)})};
+  EXPECT_NEAR(squashed_entropy_at(at_mean, d64({0.7})).item<double>(),
+              gaussian_entropy(at_mean).item<double>() + std::log(1.0 - std::pow(std::tanh(0.7), 2)), 1e-12);
+}
+
 TEST(SquashedGaussian, TheSquashedKlEstimatedFromDrawsIsTheClosedForm) {
   const SquashedGaussian p{d64({0.3, -1.0}), d64({std::log(0.5), std::log(1.2)})};
   const SquashedGaussian q{d64({-0.2, 0.5}), d64({std::log(0.9), std::log(0.7)})};

@@ -189,6 +189,15 @@ TEST(Flat, ConfigChecksNameTheKeyToChange) {
   EXPECT_NE(message({"transfer.posteriors=fresh"}, "point-bandits-msol.toml").find("discrete families only"),
             std::string::npos);
   EXPECT_EQ(message({"transfer.posteriors=fresh"}, "taxi-distral-action.toml"), "no error");
+  // The Gaussian options' keys: refused elsewhere, naming the key; accepted by MSOL and Distral on point-bandits.
+  for (const std::string set : {"optim.action_entropy_form=squashed", "model.prior_gradient=heads"}) {
+    const std::string key = set.substr(0, set.find('='));
+    EXPECT_NE(message({set}, "taxi-msol.toml").find(key), std::string::npos) << set;
+    EXPECT_NE(message({set}, "point-bandits-flat.toml").find("on a continuous family only"), std::string::npos) << set;
+    EXPECT_EQ(message({set}, "point-bandits-msol.toml"), "no error") << set;
+    EXPECT_EQ(message({set}, "point-bandits-distral.toml"), "no error") << set;
+  }
+  EXPECT_NE(message({"optim.action_entropy_form=bounded"}, "point-bandits-msol.toml").find("squashed"), std::string::npos);
   EXPECT_EQ(message({}), "no error");
   EXPECT_EQ(message({}, "taxi-msol-frozen-primitives.toml"), "no error");
 }

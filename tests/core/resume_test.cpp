@@ -118,11 +118,41 @@ INSTANTIATE_TEST_SUITE_P(
                                {"model.hidden=16", "model.hidden2=16", "optim.n_steps=32", "ppo.minibatches=4",
                                 "ppo.epochs=2", "env.time_limit=60"},
                                5, 7, false},
+                      // The Gaussian options' observation statistics travel in the checkpoint too.
+                      StopCase{"msol_point_bandits_obs_norm", "point-bandits-msol.toml",
+                               {"model.hidden=16", "model.hidden2=16", "model.features=16", "normalize.obs=true"},
+                               20, 30, true},
                       StopCase{"msol_ppo_point_bandits", "point-bandits-msol-ppo.toml",
                                {"model.hidden=16", "model.hidden2=16", "model.features=16", "train.task_reset_interval=3",
                                 "ppo.epochs=2"},
                                5, 6, true}),
     [](const ::testing::TestParamInfo<StopCase>& p) { return p.param.name; });
+
+// normalize.obs on Gaussian options: the statistics learn from option learning's observations (and are in the
+// checkpoint) and stay as they are through the transfer, so that the frozen priors read what they were trained on.
+TEST(ObservationStatistics, GaussianOptionsLearnThemInOptionLearningAndFreezeThemAtTransfer) {
+  const fs::path a = fresh("obs_norm_options");
+  std::vector<std::string> sets = kSmallResume;
+  for (const char* s : {"model.hidden=16", "model.hidden2=16", "model.features=16", "normalize.obs=true"})
+    sets.emplace_back(s);
+  train::RunOptions o;
+  o.quiet = true;
+  o.out_dir = a.string();
+  train::run(testing::config_from("point-bandits-msol.toml", sets), o);
+  const auto trained = testing::network_tensors(a / "checkpoints" / "train-final.ckpt");
+  const auto transferred = testing::network_tensors(a / "checkpoints" / "transfer-final.ckpt");
+  for (const char* name : {"obs_mean", "obs_var", "obs_count"}) {
+    ASSERT_TRUE(trained.count(name) && transferred.count(name)) << name;
+    EXPECT_TRUE(torch::equal(trained.at(name), transferred.at(name))) << name << " changed in the transfer";
+  }
+  // Every acting step of option learning went into them: 37 updates (1500 frames per task in whole rollouts of 5
+  // steps x 8 envs) x 40 x 10 tasks = 14,800 rows, on the count's start of 1e-4; the goals' coordinates are uniform
+  // in [-1, 1]: variance about 1/3.
+  EXPECT_NEAR(trained.at("obs_count").item<double>(), 14800.0001, 1e-6);
+  const torch::Tensor var = trained.at("obs_var");
+  for (int j = 4; j < 8; ++j) EXPECT_NEAR(var[j].item<double>(), 1.0 / 3.0, 0.05) << "goal coordinate " << j;
+  fs::remove_all(a);
+}
 
 bool io_no_ckpt(const fs::path& run) {
   const fs::path ck = run / "checkpoints";

@@ -28,7 +28,7 @@ TEST(Families, FamilyNamesAreTheRegistryInItsOrderAndEachNameBuildsItsFamily) {
   // The registry table's order (task_family.cpp); `msol envs` and `msol play --help` list families in it.
   const std::vector<std::string> names = family_names();
   EXPECT_EQ(names, (std::vector<std::string>{"taxi", "taxi-directional", "taxi-large", "moving-bandits", "point-bandits",
-                                             "ant-movement", "ant-bandits", "ant"}));
+                                             "ant-movement", "ant-bandits", "ant", "ant-directions"}));
   EXPECT_EQ(std::set<std::string>(names.begin(), names.end()).size(), names.size()) << "a name is registered twice";
   for (const std::string& name : names) EXPECT_EQ(make_family(name)->name(), name);
 }
@@ -301,6 +301,7 @@ std::vector<PlayCase> play_cases() {
   ant_limit.time_limit = 100;
   add("ant_limit100", "ant", ant_limit);
   add("ant_limit9", "ant", short_limit);
+  add("ant_directions_limit100", "ant-directions", ant_limit);
   return cases;
 }
 

@@ -232,6 +232,116 @@ TEST(StandardAnt, ResetNoiseIsUniformOnPositionsAndNormalOnVelocities) {
   EXPECT_NEAR(sd, 0.1, 0.003);
 }
 
+TEST(AntDirections, TrainingTasksAreTheFourDirectionsAndTestTasksTheDiagonalsAndTwoGoals) {
+  const auto family = make_family("ant-directions");
+  EXPECT_EQ(family->tasks(Phase::Train), (std::vector<std::string>{"+x", "-x", "+y", "-y"}));
+  EXPECT_EQ(family->tasks(Phase::Test), (std::vector<std::string>{"+x+y", "-x+y", "-x-y", "+x-y", "goal0", "goal1"}));
+  EXPECT_EQ(family->spec().obs_dim, 33);
+  EXPECT_EQ(family->spec().action_dim, 8);
+  EXPECT_EQ(default_time_limit("ant-directions"), 1000);
+  EXPECT_THROW(family->make_env(4, Phase::Train), std::out_of_range);
+  EXPECT_THROW(family->make_env(6, Phase::Test), std::out_of_range);
+}
+
+// The reward of each task from one sliding step: the torso's displacement along the task's unit direction, or the
+// fall of its distance to the task's goal, per second, + 1 - half the squared control.
+TEST(AntDirections, EachTaskPaysTheSpeedAlongItsDirectionOrTowardsItsGoal) {
+  const auto family = make_family("ant-directions");
+  const double r = 0.70710678118654752440;
+  const struct {
+    Phase phase;
+    int task;
+    double dx, dy;
+    int goal;
+  } cases[] = {{Phase::Train, 0, 1, 0, -1}, {Phase::Train, 1, -1, 0, -1}, {Phase::Train, 2, 0, 1, -1},
+               {Phase::Train, 3, 0, -1, -1}, {Phase::Test, 0, r, r, -1},   {Phase::Test, 1, -r, r, -1},
+               {Phase::Test, 2, -r, -r, -1}, {Phase::Test, 3, r, -r, -1},  {Phase::Test, 4, 0, 0, 0},
+               {Phase::Test, 5, 0, 0, 1}};
+  for (const auto& c : cases) {
+    auto env = family->make_env(c.task, c.phase);
+    Rng rng(4);
+    env->reset(rng);
+    auto& ant = dynamic_cast<StandardAntEnv&>(*env);
+    ant.set_goals(3.0, -1.0, -2.0, 2.5);
+    std::vector<double> q(ant.qpos(), ant.qpos() + 15), v(14, 0.0);
+    v[0] = 0.8;  // sliding along +x and -y
+    v[1] = -0.6;
+    ant.set_physics(q, v);
+    const double x0 = ant.qpos()[0], y0 = ant.qpos()[1];
+    std::vector<float> a = {0.5f, -0.5f, 0.25f, 0.0f, 1.0f, -1.0f, 0.0f, 0.1f};
+    const StepOutcome out = env->step_continuous(a.data(), rng);
+    const double x1 = ant.qpos()[0], y1 = ant.qpos()[1];
+    double speed = ((x1 - x0) * c.dx + (y1 - y0) * c.dy) / 0.05;
+    if (c.goal == 0) speed = (std::hypot(x0 - 3.0, y0 + 1.0) - std::hypot(x1 - 3.0, y1 + 1.0)) / 0.05;
+    if (c.goal == 1) speed = (std::hypot(x0 + 2.0, y0 - 2.5) - std::hypot(x1 + 2.0, y1 - 2.5)) / 0.05;
+    EXPECT_GT(std::abs(speed), 0.1) << "the step moved the torso";
+    double cost = 0.0;
+    for (const float u : a) cost += double(u) * double(u);
+    EXPECT_NEAR(out.reward, speed + 1.0 - 0.5 * cost, 1e-5) << phase_name(c.phase) << " task " << c.task;
+  }
+}
+
+TEST(AntDirections, GoalsAreFourMetresOutAQuarterToThreeQuartersOfATurnApartAndObserved) {
+  const auto family = make_family("ant-directions");
+  auto env = family->make_env(4, Phase::Test);
+  auto& ant = dynamic_cast<StandardAntEnv&>(*env);
+  Rng rng(12);
+  double min_apart = 10.0, max_apart = 0.0, sum_x = 0.0;
+  const int episodes = 2000;
+  std::vector<float> obs(33);
+  for (int e = 0; e < episodes; ++e) {
+    env->reset(rng);
+    double angle[2];
+    for (int g = 0; g < 2; ++g) {
+      EXPECT_NEAR(std::hypot(ant.goal(g, 0), ant.goal(g, 1)), 4.0, 1e-9);
+      angle[g] = std::atan2(ant.goal(g, 1), ant.goal(g, 0));
+    }
+    double apart = std::abs(angle[1] - angle[0]);
+    apart = std::min(apart, 2 * kPi - apart);  // 0..pi
+    min_apart = std::min(min_apart, apart);
+    max_apart = std::max(max_apart, apart);
+    sum_x += ant.goal(0, 0);
+    // The observation: the ant's 27 numbers, then the torso's x, y and both goals.
+    ant.write_obs(obs.data());
+    for (int j = 0; j < 13; ++j) ASSERT_EQ(obs[size_t(j)], float(ant.qpos()[j + 2]));
+    ASSERT_EQ(obs[27], float(ant.qpos()[0]));
+    ASSERT_EQ(obs[28], float(ant.qpos()[1]));
+    ASSERT_EQ(obs[29], float(ant.goal(0, 0)));
+    ASSERT_EQ(obs[30], float(ant.goal(0, 1)));
+    ASSERT_EQ(obs[31], float(ant.goal(1, 0)));
+    ASSERT_EQ(obs[32], float(ant.goal(1, 1)));
+  }
+  EXPECT_GE(min_apart, kPi / 2 - 1e-9);
+  EXPECT_LT(min_apart, kPi / 2 + 0.01) << "as close as a quarter turn";
+  EXPECT_GT(max_apart, kPi - 0.01) << "as far as opposite";
+  EXPECT_NEAR(sum_x / episodes, 0.0, 0.2) << "goal 0 at a uniform angle";
+}
+
+TEST(AntDirections, TheGoalsTravelWithTheSavedStateAndABrokenGoalIsRefusedUnchanged) {
+  const auto family = make_family("ant-directions");
+  auto env = family->make_env(5, Phase::Test);
+  auto& ant = dynamic_cast<StandardAntEnv&>(*env);
+  Rng rng(3);
+  env->reset(rng);
+  const std::vector<double> state = env->save_state();
+  auto other = family->make_env(5, Phase::Test);
+  Rng other_rng(99);
+  other->reset(other_rng);
+  other->load_state(state);
+  auto& copy = dynamic_cast<StandardAntEnv&>(*other);
+  for (int g = 0; g < 2; ++g)
+    for (int axis = 0; axis < 2; ++axis) EXPECT_EQ(copy.goal(g, axis), ant.goal(g, axis));
+  std::vector<double> broken = state;
+  broken.back() = 9.0;  // goal 1's y, beyond 4 m
+  const double before = copy.goal(1, 1);
+  EXPECT_THROW(other->load_state(broken), std::invalid_argument);
+  EXPECT_EQ(copy.goal(1, 1), before);
+  // The plain ant keeps no goals: its state has no task part.
+  auto plain = make_family("ant")->make_env(0, Phase::Train);
+  plain->reset(rng);
+  EXPECT_EQ(plain->save_state().size() + 4, state.size());
+}
+
 // The body picture's points: each foot is the far end of its shin, 0.4 sqrt(2) from the knee.
 TEST(StandardAnt, ReadableStateNamesEveryLegsHipKneeAndFoot) {
   const auto family = make_family("ant");
