@@ -63,6 +63,27 @@ std::string read_or_empty(const fs::path& f) {
   return fs::exists(f) ? io::read_file(f.string(), "summary") : std::string();
 }
 
+// Copies record `rec` into run r's directory, staged and moved into place under the run's lock: false (nothing
+// written) if another launch holds the lock.
+bool copy_record(const Plan& plan, const fs::path& rec, const PlannedRun& r) {
+  std::optional<FileLock> lock =
+      FileLock::try_take(run_lock_file(r.dir), holder_text("msol experiment: import of " + r.label()), false);
+  if (!lock) return false;
+  const fs::path staged = fresh_staging(r.dir, "import");
+  for (const char* f : kRecordFiles) copy_into(rec / f, staged / f);
+  // The run directory gets metrics.csv as msol train writes it (a resumed or aggregated run reads it there).
+  if (fs::exists(rec / kMetricsGz))
+    io::write_file_atomic((staged / kMetrics).string(), io::read_gzip_file((rec / kMetricsGz).string()));
+  else
+    copy_into(rec / kMetrics, staged / kMetrics);
+  if (fs::exists(rec / kCheckpoint)) copy_into(rec / kCheckpoint, staged / kCheckpoint);
+  if (r.depends_on >= 0)  // where this machine keeps the run it started from, as msol train writes it
+    io::write_json_atomic((staged / "run.json").string(),
+                          nlohmann::json{{"from", fs::absolute(plan.runs[size_t(r.depends_on)].dir).string()}});
+  move_into_place(staged, r.dir);
+  return true;
+}
+
 }  // namespace
 
 RecordCount import_records(Plan& plan, const fs::path& records, bool dry_run) {
@@ -124,24 +145,7 @@ RecordCount import_records(Plan& plan, const fs::path& records, bool dry_run) {
     }
   }
   for (PlannedRun* r : take) {
-    const fs::path rec = record_dir(records, *r);
-    if (!dry_run) {
-      std::optional<FileLock> lock = FileLock::try_take(run_lock_file(r->dir),
-                                                        holder_text("msol experiment: import of " + r->label()), false);
-      if (!lock) continue;  // another launch has just started it
-      const fs::path staged = fresh_staging(r->dir, "import");
-      for (const char* f : kRecordFiles) copy_into(rec / f, staged / f);
-      // The run directory gets metrics.csv as msol train writes it (a resumed or aggregated run reads it there).
-      if (fs::exists(rec / kMetricsGz))
-        io::write_file_atomic((staged / kMetrics).string(), io::read_gzip_file((rec / kMetricsGz).string()));
-      else
-        copy_into(rec / kMetrics, staged / kMetrics);
-      if (fs::exists(rec / kCheckpoint)) copy_into(rec / kCheckpoint, staged / kCheckpoint);
-      if (r->depends_on >= 0)  // where this machine keeps the run it started from, as msol train writes it
-        io::write_json_atomic((staged / "run.json").string(),
-                              nlohmann::json{{"from", fs::absolute(plan.runs[size_t(r->depends_on)].dir).string()}});
-      move_into_place(staged, r->dir);
-    }
+    if (!dry_run && !copy_record(plan, record_dir(records, *r), *r)) continue;  // another launch has just started it
     r->state = RunState::Finished;
     ++n.copied;
   }
