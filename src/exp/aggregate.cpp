@@ -154,6 +154,106 @@ bool all_finite(const std::vector<std::vector<double>>& rows) {
 
 }  // namespace
 
+namespace {
+
+// One curve's statistics from its finished runs (one per seed): curves, final returns and scores, their
+// intervals over whole seeds, frames to a score of 0.9, and k/n seeds at 0.9.
+void summarise_runs(MethodResult& m, const std::vector<RunResult>& runs) {
+  std::vector<Curve> curves;
+  std::vector<std::vector<double>> task_scores;
+  std::vector<double> finals, optima, floors, done;
+  std::vector<std::optional<double>> reach;
+  int final_90 = 0;
+  std::vector<double> intervals;
+  for (const RunResult& run : runs) {
+    if (run.scale.valid() && run.scale.score(run.final_return) >= 0.9) ++final_90;
+    curves.push_back(run.curve);
+    task_scores.push_back(run.task_scores);
+    finals.push_back(run.final_return);
+    m.seed_scores.push_back(mean(run.task_scores));
+    intervals.push_back(evaluation_interval(run.curve));
+    done.push_back(run.frames_done);
+    if (std::isfinite(run.scale.optimum)) optima.push_back(run.scale.optimum);
+    if (std::isfinite(run.scale.floor)) floors.push_back(run.scale.floor);
+    reach.push_back(run.scale.valid() ? frames_to_reach(normalised(run.curve, run.scale), 0.9) : std::nullopt);
+  }
+  m.curve = aggregate(curves, common_grid(curves));
+  m.seed_curves = curves;
+  m.final_returns = finals;
+  m.reach_per_seed = reach;
+  m.final_median = median(finals);
+  m.final_mean = mean(finals);
+  m.final_std = sample_std(finals);
+  m.frames_done = median(done);
+  m.optimum = median(optima);
+  m.floor = median(floors);
+  if (all_finite(task_scores)) {
+    const ScoreAggregates a = score_aggregates(task_scores);
+    m.median_score = a.median;
+    m.iqm = a.iqm;
+    m.mean_score = a.mean;
+    m.optimality_gap = a.optimality_gap;
+    m.profile = performance_profile(task_scores, profile_taus());
+    m.task_scores = task_scores;
+  } else {
+    m.median_score = m.iqm = m.mean_score = m.optimality_gap = IntervalEstimate{kNaN, kNaN, kNaN};
+  }
+  if (m.scored()) m.to_90 = summarise_reach(reach);
+  m.to_90.seeds = m.seeds_finished;
+  m.to_90.eval_interval = median(intervals);
+  m.final_90 = m.scored() ? wilson_interval(final_90, m.seeds_finished) : Proportion{0, m.seeds_finished, kNaN, kNaN};
+}
+
+// What compares a panel's methods (rows first.. of `methods`, their runs in panel_runs): the mean score over the
+// panel's common span, MSOL's probability of improvement over each other method, and ties in frames to 0.9.
+void compare_panel(std::vector<MethodResult>& methods, size_t first, const std::vector<std::vector<RunResult>>& panel_runs) {
+  // The panel's common span: from frame 0 to the shortest finished curve of its methods (limits left out).
+  double span = std::numeric_limits<double>::infinity();
+  for (size_t k = 0; k < panel_runs.size(); ++k)
+    if (!methods[first + k].limit)
+      for (const RunResult& run : panel_runs[k])
+        if (!run.curve.frames.empty()) span = std::min(span, run.curve.frames.back());
+  for (size_t k = 0; k < panel_runs.size(); ++k) {
+    MethodResult& m = methods[first + k];
+    m.auc_span = std::isfinite(span) ? span : kNaN;
+    std::vector<double> aucs;
+    for (const RunResult& run : panel_runs[k])
+      aucs.push_back(run.scale.valid() && std::isfinite(span) ? mean_over_span(normalised(run.curve, run.scale), 0.0, span)
+                                                              : kNaN);
+    m.auc = kNaN;
+    bool finite = !aucs.empty();
+    for (double a : aucs) finite = finite && std::isfinite(a);
+    if (finite) m.auc = mean(aucs);
+  }
+  // Probability of improvement of the panel's MSOL curve (the first label starting with "MSOL") over each other.
+  size_t msol = panel_runs.size();
+  for (size_t k = 0; k < panel_runs.size() && msol == panel_runs.size(); ++k)
+    if (methods[first + k].label.rfind("MSOL", 0) == 0) msol = k;
+  if (msol < panel_runs.size()) {
+    const MethodResult& x = methods[first + msol];
+    for (size_t k = 0; k < panel_runs.size(); ++k) {
+      MethodResult& y = methods[first + k];
+      if (k == msol || x.task_scores.empty() || y.task_scores.empty() ||
+          x.task_scores.front().size() != y.task_scores.front().size())
+        continue;
+      y.poi_of = x.label;
+      y.poi = probability_of_improvement(x.task_scores, y.task_scores);
+    }
+  }
+  // Equal frames to 0.9 are ties (the crossings lie within the evaluation interval before them).
+  for (size_t k = 0; k < panel_runs.size(); ++k) {
+    MethodResult& a = methods[first + k];
+    if (!a.to_90.median) continue;
+    for (size_t l = 0; l < panel_runs.size(); ++l) {
+      const MethodResult& b = methods[first + l];
+      if (l != k && b.to_90.median && *b.to_90.median == *a.to_90.median)
+        a.to_90_ties.push_back(b.label + (b.limit ? " (limit)" : ""));
+    }
+  }
+}
+
+}  // namespace
+
 ExperimentResult aggregate_experiment(const Plan& plan, const ExperimentDef& e) {
   ExperimentResult result;
   result.def = &e;
@@ -186,95 +286,11 @@ ExperimentResult aggregate_experiment(const Plan& plan, const ExperimentDef& e) 
         if (counted.insert(r.dir.string()).second) ++result.machines[runs.back().machine];
       }
       m.seeds_finished = int(runs.size());
-      std::vector<Curve> curves;
-      std::vector<std::vector<double>> task_scores;
-      std::vector<double> finals, optima, floors, done;
-      std::vector<std::optional<double>> reach;
-      int final_90 = 0;
-      std::vector<double> intervals;
-      for (const RunResult& run : runs) {
-        if (run.scale.valid() && run.scale.score(run.final_return) >= 0.9) ++final_90;
-        curves.push_back(run.curve);
-        task_scores.push_back(run.task_scores);
-        finals.push_back(run.final_return);
-        m.seed_scores.push_back(mean(run.task_scores));
-        intervals.push_back(evaluation_interval(run.curve));
-        done.push_back(run.frames_done);
-        if (std::isfinite(run.scale.optimum)) optima.push_back(run.scale.optimum);
-        if (std::isfinite(run.scale.floor)) floors.push_back(run.scale.floor);
-        reach.push_back(run.scale.valid() ? frames_to_reach(normalised(run.curve, run.scale), 0.9) : std::nullopt);
-      }
-      m.curve = aggregate(curves, common_grid(curves));
-      m.seed_curves = curves;
-      m.final_returns = finals;
-      m.reach_per_seed = reach;
-      m.final_median = median(finals);
-      m.final_mean = mean(finals);
-      m.final_std = sample_std(finals);
-      m.frames_done = median(done);
-      m.optimum = median(optima);
-      m.floor = median(floors);
-      if (all_finite(task_scores)) {
-        const ScoreAggregates a = score_aggregates(task_scores);
-        m.median_score = a.median;
-        m.iqm = a.iqm;
-        m.mean_score = a.mean;
-        m.optimality_gap = a.optimality_gap;
-        m.profile = performance_profile(task_scores, profile_taus());
-        m.task_scores = task_scores;
-      } else {
-        m.median_score = m.iqm = m.mean_score = m.optimality_gap = IntervalEstimate{kNaN, kNaN, kNaN};
-      }
-      if (m.scored()) m.to_90 = summarise_reach(reach);
-      m.to_90.seeds = m.seeds_finished;
-      m.to_90.eval_interval = median(intervals);
-      m.final_90 = m.scored() ? wilson_interval(final_90, m.seeds_finished) : Proportion{0, m.seeds_finished, kNaN, kNaN};
+      summarise_runs(m, runs);
       result.methods.push_back(std::move(m));
       panel_runs.push_back(std::move(runs));
     }
-    // The panel's common span: from frame 0 to the shortest finished curve of its methods (limits left out).
-    double span = std::numeric_limits<double>::infinity();
-    for (size_t k = 0; k < panel_runs.size(); ++k)
-      if (!result.methods[first + k].limit)
-        for (const RunResult& run : panel_runs[k])
-          if (!run.curve.frames.empty()) span = std::min(span, run.curve.frames.back());
-    for (size_t k = 0; k < panel_runs.size(); ++k) {
-      MethodResult& m = result.methods[first + k];
-      m.auc_span = std::isfinite(span) ? span : kNaN;
-      std::vector<double> aucs;
-      for (const RunResult& run : panel_runs[k])
-        aucs.push_back(run.scale.valid() && std::isfinite(span) ? mean_over_span(normalised(run.curve, run.scale), 0.0, span)
-                                                                : kNaN);
-      m.auc = kNaN;
-      bool finite = !aucs.empty();
-      for (double a : aucs) finite = finite && std::isfinite(a);
-      if (finite) m.auc = mean(aucs);
-    }
-    // Probability of improvement of the panel's MSOL curve (the first label starting with "MSOL") over each other.
-    size_t msol = panel_runs.size();
-    for (size_t k = 0; k < panel_runs.size() && msol == panel_runs.size(); ++k)
-      if (result.methods[first + k].label.rfind("MSOL", 0) == 0) msol = k;
-    if (msol < panel_runs.size()) {
-      const MethodResult& x = result.methods[first + msol];
-      for (size_t k = 0; k < panel_runs.size(); ++k) {
-        MethodResult& y = result.methods[first + k];
-        if (k == msol || x.task_scores.empty() || y.task_scores.empty() ||
-            x.task_scores.front().size() != y.task_scores.front().size())
-          continue;
-        y.poi_of = x.label;
-        y.poi = probability_of_improvement(x.task_scores, y.task_scores);
-      }
-    }
-    // Equal frames to 0.9 are ties (the crossings lie within the evaluation interval before them).
-    for (size_t k = 0; k < panel_runs.size(); ++k) {
-      MethodResult& a = result.methods[first + k];
-      if (!a.to_90.median) continue;
-      for (size_t l = 0; l < panel_runs.size(); ++l) {
-        const MethodResult& b = result.methods[first + l];
-        if (l != k && b.to_90.median && *b.to_90.median == *a.to_90.median)
-          a.to_90_ties.push_back(b.label + (b.limit ? " (limit)" : ""));
-      }
-    }
+    compare_panel(result.methods, first, panel_runs);
   }
   return result;
 }
@@ -340,9 +356,10 @@ std::string method_name(const MethodResult& m) { return m.label + (m.limit ? " (
 
 }  // namespace
 
-std::string write_results(const ExperimentResult& result) {
-  fs::create_directories(result.dir);
-  const ExperimentDef& e = *result.def;
+namespace {
+
+// curves.csv (median curves with their intervals), seed_curves.csv (every seed), profiles.csv (score profiles).
+void write_curve_files(const ExperimentResult& result) {
   std::string curves = "panel,method,frames_per_task,median,std,runs,median_low,median_high\n";
   for (const auto& m : result.methods)
     for (size_t k = 0; k < m.curve.frames.size(); ++k)
@@ -366,105 +383,148 @@ std::string write_results(const ExperimentResult& result) {
       profiles += fmt::format("\"{}\",\"{}\",{},{},{},{}\n", m.panel, method_name(m), cell(taus[k], 2),
                               cell(m.profile[k].point, 6), cell(m.profile[k].low, 6), cell(m.profile[k].high, 6));
   io::write_file_atomic((result.dir / "profiles.csv").string(), profiles);
+}
 
-  std::string csv =
-      "panel,method,phase,limit,seeds,seeds_finished,frames_per_task_planned,frames_per_task_done,final_median,"
-      "final_std,floor,optimum,iqm_score,iqm_score_low,iqm_score_high,frames_to_90pct,seeds_reaching_90pct,"
-      "auc_score,auc_span,seeds_final_90pct,final_90pct_low,final_90pct_high,final_mean,seed_final_scores,"
-      "median_score,median_score_low,median_score_high,mean_score,mean_score_low,mean_score_high,optimality_gap,"
-      "optimality_gap_low,optimality_gap_high,poi_of,poi,poi_low,poi_high,eval_interval,frames_to_90pct_ties,"
-      "interval_resamples\n";
-  std::string md = fmt::format("### {}: {}\n\nPaper: {}\n\n", e.name, e.title, e.claim);
-  std::string last_panel = "\x01";
-  for (const auto& m : result.methods) {
-    std::string ties;
-    for (size_t i = 0; i < m.to_90_ties.size(); ++i) ties += (i ? ";" : "") + m.to_90_ties[i];
-    std::string per_seed;
-    for (size_t i = 0; i < m.seed_scores.size(); ++i) per_seed += (i ? ";" : "") + cell(m.seed_scores[i], 4);
-    csv += fmt::format("\"{}\",\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}", m.panel, m.label, m.phase,
-                       m.limit ? "true" : "false", m.seeds_planned, m.seeds_finished, m.frames_per_task,
-                       cell(m.frames_done, 0), cell(m.final_median, 4), cell(m.final_std, 4), cell(m.floor, 4),
-                       cell(m.optimum, 4), cell(m.iqm.point, 4), cell(m.iqm.low, 4), cell(m.iqm.high, 4),
-                       reach_csv(m), m.to_90.reached, cell(m.auc, 4), cell(m.auc_span, 0),
-                       m.scored() ? std::to_string(m.final_90.k) : "nan", cell(m.final_90.low, 3),
-                       cell(m.final_90.high, 3));
-    csv += fmt::format(",{},\"{}\",{},{},{},{},{},{},{},{},{},\"{}\",{},{},{},{},\"{}\",\"{}\"\n", cell(m.final_mean, 4),
-                       per_seed, cell(m.median_score.point, 4), cell(m.median_score.low, 4),
-                       cell(m.median_score.high, 4), cell(m.mean_score.point, 4), cell(m.mean_score.low, 4),
-                       cell(m.mean_score.high, 4), cell(m.optimality_gap.point, 4), cell(m.optimality_gap.low, 4),
-                       cell(m.optimality_gap.high, 4), m.poi_of, cell(m.poi.point, 4), cell(m.poi.low, 4),
-                       cell(m.poi.high, 4), cell(m.to_90.eval_interval, 0), ties, draws_text(m.task_scores.size()));
-    if (m.panel != last_panel) {
-      last_panel = m.panel;
-      std::string msol;
-      for (const auto& o : result.methods)
-        if (o.panel == m.panel && !o.poi_of.empty()) msol = o.poi_of;
-      md += fmt::format("**{}**\n\n| method | seeds | frames/task | final score per seed | final score ≥ 0.9 [95% CI] | "
-                        "score median [95% CI] | score IQM [95% CI] | score mean [95% CI] | optimality gap [95% CI] | "
-                        "P({} > method) [95% CI] | frames to a score of 0.9 (first evaluation at or above) | "
-                        "mean score over seeds, 0-{} frames | final return: median; mean ± sample std |\n"
-                        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
-                        m.panel, msol.empty() ? "MSOL" : msol, frames_text(m.auc_span));
-    }
-    const std::string frames = std::isfinite(m.frames_done) && int64_t(m.frames_done) != m.frames_per_task
-                                   ? fmt::format("{} of {}", frames_text(m.frames_done), frames_text(double(m.frames_per_task)))
-                                   : frames_text(double(m.frames_per_task));
-    const std::string final_90 =
-        m.scored() && m.seeds_finished > 0
-            ? fmt::format("{}/{} [{:.2f}, {:.2f}]", m.final_90.k, m.final_90.n, m.final_90.low, m.final_90.high)
-            : "n/a";
-    const std::string returns = fmt::format("{}; {} ± {}", cell(m.final_median), cell(m.final_mean),
-                                            std::isfinite(m.final_std) ? cell(m.final_std) : "n/a");
-    md += fmt::format("| {} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", method_name(m),
-                      m.seeds_finished, m.seeds_planned, frames, seed_scores_text(m), final_90,
-                      interval_text(m.median_score), interval_text(m.iqm), interval_text(m.mean_score),
-                      interval_text(m.optimality_gap), m.poi_of.empty() ? "-" : interval_text(m.poi), reach_text(m),
-                      std::isfinite(m.auc) ? cell(m.auc) : "n/a", returns);
-    if (&m == &result.methods.back() || (&m + 1)->panel != m.panel) {
-      std::set<size_t> counts;
-      std::string msol;
-      size_t msol_n = 0;
-      std::set<std::string> joint;
-      for (const auto& o : result.methods)
-        if (o.panel == m.panel) {
-          counts.insert(o.task_scores.size());
-          if (o.poi_of.empty() && o.label.rfind("MSOL", 0) == 0 && msol.empty()) {
-            msol = o.label;
-            msol_n = o.task_scores.size();
-          }
+// table.csv's columns, and one method's row.
+constexpr const char* kTableCsvHeader =
+    "panel,method,phase,limit,seeds,seeds_finished,frames_per_task_planned,frames_per_task_done,final_median,"
+    "final_std,floor,optimum,iqm_score,iqm_score_low,iqm_score_high,frames_to_90pct,seeds_reaching_90pct,"
+    "auc_score,auc_span,seeds_final_90pct,final_90pct_low,final_90pct_high,final_mean,seed_final_scores,"
+    "median_score,median_score_low,median_score_high,mean_score,mean_score_low,mean_score_high,optimality_gap,"
+    "optimality_gap_low,optimality_gap_high,poi_of,poi,poi_low,poi_high,eval_interval,frames_to_90pct_ties,"
+    "interval_resamples\n";
+
+std::string table_csv_row(const MethodResult& m) {
+  std::string csv;
+  std::string ties;
+  for (size_t i = 0; i < m.to_90_ties.size(); ++i) ties += (i ? ";" : "") + m.to_90_ties[i];
+  std::string per_seed;
+  for (size_t i = 0; i < m.seed_scores.size(); ++i) per_seed += (i ? ";" : "") + cell(m.seed_scores[i], 4);
+  csv += fmt::format("\"{}\",\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}", m.panel, m.label, m.phase,
+                     m.limit ? "true" : "false", m.seeds_planned, m.seeds_finished, m.frames_per_task,
+                     cell(m.frames_done, 0), cell(m.final_median, 4), cell(m.final_std, 4), cell(m.floor, 4),
+                     cell(m.optimum, 4), cell(m.iqm.point, 4), cell(m.iqm.low, 4), cell(m.iqm.high, 4),
+                     reach_csv(m), m.to_90.reached, cell(m.auc, 4), cell(m.auc_span, 0),
+                     m.scored() ? std::to_string(m.final_90.k) : "nan", cell(m.final_90.low, 3),
+                     cell(m.final_90.high, 3));
+  csv += fmt::format(",{},\"{}\",{},{},{},{},{},{},{},{},{},\"{}\",{},{},{},{},\"{}\",\"{}\"\n", cell(m.final_mean, 4),
+                     per_seed, cell(m.median_score.point, 4), cell(m.median_score.low, 4),
+                     cell(m.median_score.high, 4), cell(m.mean_score.point, 4), cell(m.mean_score.low, 4),
+                     cell(m.mean_score.high, 4), cell(m.optimality_gap.point, 4), cell(m.optimality_gap.low, 4),
+                     cell(m.optimality_gap.high, 4), m.poi_of, cell(m.poi.point, 4), cell(m.poi.low, 4),
+                     cell(m.poi.high, 4), cell(m.to_90.eval_interval, 0), ties, draws_text(m.task_scores.size()));
+  return csv;
+}
+
+// table.md: the header of a panel's table (its MSOL names the P(MSOL > method) column).
+std::string panel_header_md(const ExperimentResult& result, const MethodResult& m) {
+  std::string md;
+  std::string msol;
+  for (const auto& o : result.methods)
+    if (o.panel == m.panel && !o.poi_of.empty()) msol = o.poi_of;
+  md += fmt::format("**{}**\n\n| method | seeds | frames/task | final score per seed | final score ≥ 0.9 [95% CI] | "
+                    "score median [95% CI] | score IQM [95% CI] | score mean [95% CI] | optimality gap [95% CI] | "
+                    "P({} > method) [95% CI] | frames to a score of 0.9 (first evaluation at or above) | "
+                    "mean score over seeds, 0-{} frames | final return: median; mean ± sample std |\n"
+                    "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+                    m.panel, msol.empty() ? "MSOL" : msol, frames_text(m.auc_span));
+  return md;
+}
+
+// table.md: one method's row.
+std::string method_row_md(const MethodResult& m) {
+  std::string md;
+  const std::string frames = std::isfinite(m.frames_done) && int64_t(m.frames_done) != m.frames_per_task
+                                 ? fmt::format("{} of {}", frames_text(m.frames_done), frames_text(double(m.frames_per_task)))
+                                 : frames_text(double(m.frames_per_task));
+  const std::string final_90 =
+      m.scored() && m.seeds_finished > 0
+          ? fmt::format("{}/{} [{:.2f}, {:.2f}]", m.final_90.k, m.final_90.n, m.final_90.low, m.final_90.high)
+          : "n/a";
+  const std::string returns = fmt::format("{}; {} ± {}", cell(m.final_median), cell(m.final_mean),
+                                          std::isfinite(m.final_std) ? cell(m.final_std) : "n/a");
+  md += fmt::format("| {} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", method_name(m),
+                    m.seeds_finished, m.seeds_planned, frames, seed_scores_text(m), final_90,
+                    interval_text(m.median_score), interval_text(m.iqm), interval_text(m.mean_score),
+                    interval_text(m.optimality_gap), m.poi_of.empty() ? "-" : interval_text(m.poi), reach_text(m),
+                    std::isfinite(m.auc) ? cell(m.auc) : "n/a", returns);
+  return md;
+}
+
+// table.md: what a panel's intervals resample and how its columns are read, after its last row.
+std::string panel_notes_md(const ExperimentResult& result, const MethodResult& m) {
+  std::string md;
+    std::set<size_t> counts;
+    std::string msol;
+    size_t msol_n = 0;
+    std::set<std::string> joint;
+    for (const auto& o : result.methods)
+      if (o.panel == m.panel) {
+        counts.insert(o.task_scores.size());
+        if (o.poi_of.empty() && o.label.rfind("MSOL", 0) == 0 && msol.empty()) {
+          msol = o.label;
+          msol_n = o.task_scores.size();
         }
-      for (const auto& o : result.methods)
-        if (o.panel == m.panel && !o.poi_of.empty()) joint.insert(joint_draws_text(msol_n, o.task_scores.size()));
-      md += "\nIntervals: 95% percentile intervals of a bootstrap over whole seeds (a drawn seed brings every task of "
-            "its run along): ";
-      for (auto it = counts.begin(); it != counts.end(); ++it)
-        md += (it == counts.begin() ? "" : "; ") + draws_text(*it);
-      md += ". Final score per seed: the mean over its tasks of its final evaluation's scores.";
-      if (!joint.empty()) {
-        md += fmt::format(" P({} > method): the chance that a run of {} scores above a run of the method on a task "
-                          "(Mann-Whitney, ties counting 1/2), averaged over tasks; its interval resamples the seeds "
-                          "of both independently (",
-                          msol, msol);
-        for (auto it = joint.begin(); it != joint.end(); ++it) md += (it == joint.begin() ? "" : "; ") + *it;
-        md += ").";
       }
-      md += " Frames to 0.9: each seed's first evaluation at or above a score of 0.9 (its crossing lies up to one "
-            "evaluation interval before it), the median over every seed, a seed that never reaches it counting as "
-            "never; equal values are ties.";
-      md += " Mean score: the mean over seeds of each seed's mean score over the span.";
-      md += m.scored() ? fmt::format(" Score: 0 at the floor return {} (never succeeding), 1 at the optimum of each "
-                                     "run's evaluation starts (median {}).\n\n", cell(m.floor), cell(m.optimum))
-                       : std::string("\n\n");
+    for (const auto& o : result.methods)
+      if (o.panel == m.panel && !o.poi_of.empty()) joint.insert(joint_draws_text(msol_n, o.task_scores.size()));
+    md += "\nIntervals: 95% percentile intervals of a bootstrap over whole seeds (a drawn seed brings every task of "
+          "its run along): ";
+    for (auto it = counts.begin(); it != counts.end(); ++it)
+      md += (it == counts.begin() ? "" : "; ") + draws_text(*it);
+    md += ". Final score per seed: the mean over its tasks of its final evaluation's scores.";
+    if (!joint.empty()) {
+      md += fmt::format(" P({} > method): the chance that a run of {} scores above a run of the method on a task "
+                        "(Mann-Whitney, ties counting 1/2), averaged over tasks; its interval resamples the seeds "
+                        "of both independently (",
+                        msol, msol);
+      for (auto it = joint.begin(); it != joint.end(); ++it) md += (it == joint.begin() ? "" : "; ") + *it;
+      md += ").";
     }
-  }
-  if (!result.machines.empty()) {
-    md += "Ran with:";
-    for (const auto& [machine, count] : result.machines) md += fmt::format(" {} ({} runs);", machine, count);
-    md.back() = '\n';
-  }
-  io::write_file_atomic((result.dir / "table.csv").string(), csv);
-  io::write_file_atomic((result.dir / "table.md").string(), md);
+    md += " Frames to 0.9: each seed's first evaluation at or above a score of 0.9 (its crossing lies up to one "
+          "evaluation interval before it), the median over every seed, a seed that never reaches it counting as "
+          "never; equal values are ties.";
+    md += " Mean score: the mean over seeds of each seed's mean score over the span.";
+    md += m.scored() ? fmt::format(" Score: 0 at the floor return {} (never succeeding), 1 at the optimum of each "
+                                   "run's evaluation starts (median {}).\n\n", cell(m.floor), cell(m.optimum))
+                     : std::string("\n\n");
+  return md;
+}
 
+// results.json: one method.
+nlohmann::json method_json(const MethodResult& m) {
+  nlohmann::json reach = nlohmann::json::array();
+  for (const auto& r : m.reach_per_seed) reach.push_back(r ? nlohmann::json(*r) : nlohmann::json(nullptr));
+  nlohmann::json j = {{"label", m.label}, {"run", m.run}, {"phase", m.phase}, {"limit", m.limit},
+                      {"seeds_finished", m.seeds_finished}, {"optimum", number_or_null(m.optimum)},
+                      {"floor", number_or_null(m.floor)}, {"frames_per_task_planned", m.frames_per_task},
+                      {"frames_per_task_done", number_or_null(m.frames_done)},
+                      {"final_median", number_or_null(m.final_median)},
+                      {"final_mean", number_or_null(m.final_mean)},
+                      {"final_std_ddof1", number_or_null(m.final_std)},
+                      {"seeds", m.seeds},
+                      {"final_returns", numbers_json(m.final_returns)},
+                      {"seed_final_scores", numbers_json(m.seed_scores)},
+                      {"scores", {{"median", interval_json(m.median_score)}, {"iqm", interval_json(m.iqm)},
+                                  {"mean", interval_json(m.mean_score)},
+                                  {"optimality_gap", interval_json(m.optimality_gap)},
+                                  {"interval", draws_text(m.task_scores.size())}}},
+                      {"frames_to_90pct", {{"median", m.to_90.median ? nlohmann::json(*m.to_90.median) : nlohmann::json(nullptr)},
+                                           {"reached", m.to_90.reached}, {"seeds", m.seeds_finished},
+                                           {"per_seed", reach},
+                                           {"evaluation_interval", number_or_null(m.to_90.eval_interval)},
+                                           {"ties", m.to_90_ties}}},
+                      {"mean_score_over_span", number_or_null(m.auc)}};
+  if (!m.poi_of.empty()) {
+    j["probability_of_improvement"] = {{"of", m.poi_of}, {"over", method_name(m)}, {"point", number_or_null(m.poi.point)},
+                                       {"low", number_or_null(m.poi.low)}, {"high", number_or_null(m.poi.high)}};
+  }
+  return j;
+}
+
+// results.json: the experiment, its panels and their methods.
+void write_results_json(const ExperimentResult& result) {
+  const ExperimentDef& e = *result.def;
   nlohmann::json meta = {{"name", e.name}, {"title", e.title}, {"claim", e.claim}};
   nlohmann::json panels = nlohmann::json::array();
   for (const auto& p : e.panels) {
@@ -474,33 +534,8 @@ std::string write_results(const ExperimentResult& result) {
     for (const auto& m : result.methods) {
       if (m.panel != p.title) continue;
       if (std::isfinite(m.optimum) && !m.limit) optimum = m.optimum;
-      nlohmann::json reach = nlohmann::json::array();
-      for (const auto& r : m.reach_per_seed) reach.push_back(r ? nlohmann::json(*r) : nlohmann::json(nullptr));
-      nlohmann::json j = {{"label", m.label}, {"run", m.run}, {"phase", m.phase}, {"limit", m.limit},
-                          {"seeds_finished", m.seeds_finished}, {"optimum", number_or_null(m.optimum)},
-                          {"floor", number_or_null(m.floor)}, {"frames_per_task_planned", m.frames_per_task},
-                          {"frames_per_task_done", number_or_null(m.frames_done)},
-                          {"final_median", number_or_null(m.final_median)},
-                          {"final_mean", number_or_null(m.final_mean)},
-                          {"final_std_ddof1", number_or_null(m.final_std)},
-                          {"seeds", m.seeds},
-                          {"final_returns", numbers_json(m.final_returns)},
-                          {"seed_final_scores", numbers_json(m.seed_scores)},
-                          {"scores", {{"median", interval_json(m.median_score)}, {"iqm", interval_json(m.iqm)},
-                                      {"mean", interval_json(m.mean_score)},
-                                      {"optimality_gap", interval_json(m.optimality_gap)},
-                                      {"interval", draws_text(m.task_scores.size())}}},
-                          {"frames_to_90pct", {{"median", m.to_90.median ? nlohmann::json(*m.to_90.median) : nlohmann::json(nullptr)},
-                                               {"reached", m.to_90.reached}, {"seeds", m.seeds_finished},
-                                               {"per_seed", reach},
-                                               {"evaluation_interval", number_or_null(m.to_90.eval_interval)},
-                                               {"ties", m.to_90_ties}}},
-                          {"mean_score_over_span", number_or_null(m.auc)}};
-      if (!m.poi_of.empty()) {
-        j["probability_of_improvement"] = {{"of", m.poi_of}, {"over", method_name(m)}, {"point", number_or_null(m.poi.point)},
-                                           {"low", number_or_null(m.poi.low)}, {"high", number_or_null(m.poi.high)}};
-        improvement.push_back(j["probability_of_improvement"]);
-      }
+      nlohmann::json j = method_json(m);
+      if (j.contains("probability_of_improvement")) improvement.push_back(j["probability_of_improvement"]);
       methods.push_back(std::move(j));
     }
     panels.push_back({{"title", p.title}, {"methods", methods}, {"optimum", number_or_null(optimum)},
@@ -509,6 +544,34 @@ std::string write_results(const ExperimentResult& result) {
   meta["panels"] = panels;
   meta["machines"] = result.machines;
   io::write_file_atomic((result.dir / "results.json").string(), meta.dump(2) + "\n");
+}
+
+}  // namespace
+
+std::string write_results(const ExperimentResult& result) {
+  fs::create_directories(result.dir);
+  const ExperimentDef& e = *result.def;
+  write_curve_files(result);
+  std::string csv = kTableCsvHeader;
+  std::string md = fmt::format("### {}: {}\n\nPaper: {}\n\n", e.name, e.title, e.claim);
+  std::string last_panel = "\x01";
+  for (const auto& m : result.methods) {
+    csv += table_csv_row(m);
+    if (m.panel != last_panel) {
+      last_panel = m.panel;
+      md += panel_header_md(result, m);
+    }
+    md += method_row_md(m);
+    if (&m == &result.methods.back() || (&m + 1)->panel != m.panel) md += panel_notes_md(result, m);
+  }
+  if (!result.machines.empty()) {
+    md += "Ran with:";
+    for (const auto& [machine, count] : result.machines) md += fmt::format(" {} ({} runs);", machine, count);
+    md.back() = '\n';
+  }
+  io::write_file_atomic((result.dir / "table.csv").string(), csv);
+  io::write_file_atomic((result.dir / "table.md").string(), md);
+  write_results_json(result);
   return md;
 }
 

@@ -1,5 +1,6 @@
 // docs/ARCHITECTURE.md is the one-page map: at most 120 lines of at most 400 characters, and its room table
-// names every file stem of every room of src/ and nothing that is not there.
+// names every file stem of every room of src/ and nothing that is not there. No function of src/ or apps/ is
+// longer than 80 lines (scripts/function_lengths.py).
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -9,6 +10,8 @@
 #include <set>
 #include <string>
 #include <vector>
+
+#include "../common/shell.h"
 
 namespace {
 namespace fs = std::filesystem;
@@ -51,6 +54,12 @@ TEST(Architecture, TheRoomTableNamesEveryFileStemOfEveryRoomOfSrc) {
     for (const std::string& s : listed[room]) EXPECT_TRUE(stems.count(s)) << "the map names src/" << room << "/" << s << ", which is not in the tree";
   }
   for (const auto& [room, names] : listed) EXPECT_TRUE(tree.count(room)) << "the map has a room src/" << room << "/ not in the tree";
+}
+
+TEST(Architecture, NoFunctionIsLongerThanEightyLines) {
+  const auto r = msol::testing::shell("/usr/bin/python3 " + std::string(MSOL_SOURCE_DIR) +
+                                      "/scripts/function_lengths.py --check --max 80");
+  EXPECT_EQ(r.status, 0) << r.out;
 }
 
 }  // namespace
