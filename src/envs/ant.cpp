@@ -83,10 +83,7 @@ void AntEnv::write_obs(float* out) const {
 }
 
 void AntEnv::write_task_state(double* out) const {
-  out[0] = goals_[0][0];
-  out[1] = goals_[0][1];
-  out[2] = goals_[1][0];
-  out[3] = goals_[1][1];
+  write_goals(goals_, out);
 }
 
 void AntEnv::read_task_state(const double* in) {
@@ -97,14 +94,12 @@ void AntEnv::read_task_state(const double* in) {
         throw std::invalid_argument(fmt::format("ant-bandits: state goal {} is {} from the start, outside [{}, {}]", g,
                                                 r, kGoalNear, kGoalFar));
     }
-  set_goals(in[0], in[1], in[2], in[3]);
+  read_goals(goals_, in);
 }
 
 void AntEnv::set_goals(double g0x, double g0y, double g1x, double g1y) {
-  goals_[0][0] = g0x;
-  goals_[0][1] = g0y;
-  goals_[1][0] = g1x;
-  goals_[1][1] = g1y;
+  const double in[4] = {g0x, g0y, g1x, g1y};
+  read_goals(goals_, in);
 }
 
 ReadableState AntEnv::readable_state() const {

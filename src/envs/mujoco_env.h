@@ -16,6 +16,17 @@ struct mjData_;
 
 namespace msol::envs {
 
+// The two goals of the bandit families (point-bandits, ant-bandits, ant-directions) as their task state:
+// goals[g][axis] written to and read from g0x, g0y, g1x, g1y.
+inline void write_goals(const double (&goals)[2][2], double* out) {
+  for (int g = 0; g < 2; ++g)
+    for (int axis = 0; axis < 2; ++axis) out[2 * g + axis] = goals[g][axis];
+}
+inline void read_goals(double (&goals)[2][2], const double* in) {
+  for (int g = 0; g < 2; ++g)
+    for (int axis = 0; axis < 2; ++axis) goals[g][axis] = in[2 * g + axis];
+}
+
 class MujocoEnv : public Env {
  public:
   // `name` starts error messages; `task_state_size` values of the concrete env's own state (goals, ...) follow

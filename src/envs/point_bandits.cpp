@@ -51,24 +51,19 @@ void PointBanditsEnv::write_obs(float* out) const {
 }
 
 void PointBanditsEnv::write_task_state(double* out) const {
-  out[0] = goals_[0][0];
-  out[1] = goals_[0][1];
-  out[2] = goals_[1][0];
-  out[3] = goals_[1][1];
+  write_goals(goals_, out);
 }
 
 void PointBanditsEnv::read_task_state(const double* in) {
   for (int i = 0; i < 4; ++i)
     if (!(std::fabs(in[i]) <= kArenaHalf))
       throw std::invalid_argument(fmt::format("point-bandits: state goal coordinate {} is outside [-1, 1]", in[i]));
-  set_goals(in[0], in[1], in[2], in[3]);
+  read_goals(goals_, in);
 }
 
 void PointBanditsEnv::set_goals(double g0x, double g0y, double g1x, double g1y) {
-  goals_[0][0] = g0x;
-  goals_[0][1] = g0y;
-  goals_[1][0] = g1x;
-  goals_[1][1] = g1y;
+  const double in[4] = {g0x, g0y, g1x, g1y};
+  read_goals(goals_, in);
 }
 
 void PointBanditsEnv::reference_action(float* out) const {

@@ -38,16 +38,12 @@ StandardAntEnv::StandardAntEnv(MjModelPtr model, StandardAntConfig config)
 }
 
 void StandardAntEnv::set_goals(double g0x, double g0y, double g1x, double g1y) {
-  goals_[0][0] = g0x;
-  goals_[0][1] = g0y;
-  goals_[1][0] = g1x;
-  goals_[1][1] = g1y;
+  const double in[4] = {g0x, g0y, g1x, g1y};
+  read_goals(goals_, in);
 }
 
 void StandardAntEnv::write_task_state(double* out) const {
-  if (!config_.observe_goals) return;
-  for (int g = 0; g < 2; ++g)
-    for (int axis = 0; axis < 2; ++axis) out[2 * g + axis] = goals_[g][axis];
+  if (config_.observe_goals) write_goals(goals_, out);
 }
 
 void StandardAntEnv::read_task_state(const double* in) {
@@ -56,7 +52,7 @@ void StandardAntEnv::read_task_state(const double* in) {
     if (!(std::fabs(in[k]) <= kGoalDistance + 1e-9))
       throw std::invalid_argument(fmt::format("ant-directions: state goal coordinate {} is beyond {} m", in[k],
                                               kGoalDistance));
-  set_goals(in[0], in[1], in[2], in[3]);
+  read_goals(goals_, in);
 }
 
 void StandardAntEnv::start_episode(Rng& rng) {
@@ -90,11 +86,11 @@ bool StandardAntEnv::healthy() const {
 StepOutcome StandardAntEnv::score(const std::vector<double>& before, const float* action) {
   const double* q = qpos();
   const double* d = config_.direction;
-  double speed = ((q[0] - before[0]) * d[0] + (q[1] - before[1]) * d[1]) / control_dt();
-  if (config_.correct_goal >= 0) {
-    const double* g = goals_[config_.correct_goal];
-    speed = (std::hypot(before[0] - g[0], before[1] - g[1]) - std::hypot(q[0] - g[0], q[1] - g[1])) / control_dt();
-  }
+  const double* g = config_.correct_goal >= 0 ? goals_[config_.correct_goal] : nullptr;
+  // Along the direction, or the fall of the distance to the correct goal, per second.
+  const double speed = (g ? std::hypot(before[0] - g[0], before[1] - g[1]) - std::hypot(q[0] - g[0], q[1] - g[1])
+                          : (q[0] - before[0]) * d[0] + (q[1] - before[1]) * d[1]) /
+                       control_dt();
   double cost = 0.0;
   for (int u = 0; u < kNu; ++u) cost += double(action[u]) * double(action[u]);
   StepOutcome out;
