@@ -8,6 +8,10 @@ other stay distinguishable; a curve that is a limit (the paper's "Distral(+actio
 return) is drawn as one thin dotted line per seed and a bold dotted line at the median; the optimum of the
 evaluation's start states as a dashed line. The legend sits below the axes, outside the curves.
 
+<name>-scores.png/.svg: the same curves as normalised scores (each seed on its own scale: 0 at the family's floor,
+1 at the optimum of its evaluation starts), the interquartile mean over seeds bold with its 95% whole-seed interval;
+drawn when every run of the experiment has a score (an optimum).
+
 <name>-profile.png/.svg: the performance profiles, one panel per [[panel]]: for every method the fraction of its
 final scores (seeds x tasks) above tau, for tau in [0, 1], with the 95% whole-seed bootstrap band.
 
@@ -79,28 +83,51 @@ def legend_below(ax, title: str) -> None:
               title=title, title_fontsize=7, frameon=False)
 
 
-def curves_figure(results_dir: Path, meta) -> None:
-    medians = {}
-    for row in read_rows(results_dir / "curves.csv"):
-        c = medians.setdefault((row["panel"], row["method"]), {"x": [], "m": [], "lo": [], "hi": []})
+# The two kinds of curve figure: returns (median bold) and normalised scores (IQM bold).
+RETURNS = {"file": "curves.csv", "stat": "median", "seed_column": "return", "suffix": "", "ylabel": "evaluation return",
+           "bold": "median"}
+SCORES = {"file": "score_curves.csv", "stat": "iqm", "seed_column": "score", "suffix": "-scores",
+          "ylabel": "normalised score (0 floor, 1 optimum)", "bold": "IQM"}
+
+
+def read_curves(results_dir: Path, kind):
+    bold = {}
+    for row in read_rows(results_dir / kind["file"]):
+        c = bold.setdefault((row["panel"], row["method"]), {"x": [], "m": [], "lo": [], "hi": []})
         c["x"].append(float(row["frames_per_task"]))
-        c["m"].append(number(row["median"]))
-        c["lo"].append(number(row.get("median_low", "nan")))
-        c["hi"].append(number(row.get("median_high", "nan")))
+        c["m"].append(number(row.get(kind["stat"], "nan")))
+        c["lo"].append(number(row.get(kind["stat"] + "_low", "nan")))
+        c["hi"].append(number(row.get(kind["stat"] + "_high", "nan")))
     seeds = {}
     for row in read_rows(results_dir / "seed_curves.csv"):
         s = seeds.setdefault((row["panel"], row["method"]), {}).setdefault(row["seed"], {"x": [], "y": []})
         s["x"].append(float(row["frames_per_task"]))
-        s["y"].append(number(row["return"]))
+        s["y"].append(number(row.get(kind["seed_column"], "nan")))
+    return bold, seeds
+
+
+def curves_figure(results_dir: Path, meta, kind=RETURNS) -> None:
+    medians, seeds = read_curves(results_dir, kind)
+    scores = kind is SCORES
+    if scores and not any(not math.isnan(v) for c in medians.values() for v in c["m"]):
+        return
     panels = meta["panels"]
     fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 5.4), squeeze=False)
     for ax, panel in zip(axes[0], panels):
-        optimum = panel.get("optimum")
+        optimum = 1.0 if scores else panel.get("optimum")
         curves = [e for e in panel["methods"] if not e.get("limit")]
         for i, entry in enumerate(panel["methods"]):
             key = (panel["title"], method_key(entry))
             color = f"C{i % 10}"
             marker = MARKERS[i % len(MARKERS)]
+            if entry.get("limit") and scores:
+                finals = [v for v in entry.get("seed_final_scores", []) if v is not None]
+                for v in finals:
+                    ax.axhline(v, color=color, linestyle=":", linewidth=0.8, alpha=0.6)
+                if finals:
+                    ax.axhline(sorted(finals)[len(finals) // 2], color=color, linestyle=":", linewidth=2.2,
+                               label=f"{entry['label']} limit: each seed (thin)")
+                continue
             if entry.get("limit"):
                 finals = [v for v in entry.get("final_returns", []) if v is not None]
                 for v in finals:
@@ -117,7 +144,7 @@ def curves_figure(results_dir: Path, meta) -> None:
             keep = [k for k in range(len(c["x"])) if not math.isnan(c["m"][k])]
             x = [c["x"][k] for k in keep]
             m = [c["m"][k] for k in keep]
-            floor = entry.get("floor")
+            floor = 0.0 if scores else entry.get("floor")
             lo = clip([c["lo"][k] for k in keep], floor, optimum)
             hi = clip([c["hi"][k] for k in keep], floor, optimum)
             # Staggered markers: with n curves, curve i marks points i, i + step, i + 2 step, ... (step >= n), so
@@ -135,15 +162,16 @@ def curves_figure(results_dir: Path, meta) -> None:
         ax.set_title(panel["title"])
         ax.set_xlabel("frames per task")
         ax.xaxis.set_major_formatter(FuncFormatter(frames_label))
-        ax.set_ylabel("evaluation return")
+        ax.set_ylabel(kind["ylabel"])
         ax.grid(alpha=0.3)
-        legend_below(ax, "bold: median over seeds, band: its 95% interval (whole-seed bootstrap, clipped to\n"
+        legend_below(ax, f"bold: {kind['bold']} over seeds, band: its 95% interval (whole-seed bootstrap, clipped to\n"
                          "[floor, optimum]); thin: each seed; markers tell overlapping curves apart")
     width = max(40, int(60 * len(panels)))
-    fig.suptitle(textwrap.fill(f'{meta["name"]}: {meta["title"]}', width), fontsize=11)
+    what = "normalised scores" if scores else meta["title"]
+    fig.suptitle(textwrap.fill(f'{meta["name"]}: {what}', width), fontsize=11)
     fig.tight_layout()
     for ext in ("png", "svg"):
-        fig.savefig(results_dir / f'{meta["name"]}.{ext}', dpi=130, bbox_inches="tight")
+        fig.savefig(results_dir / f'{meta["name"]}{kind["suffix"]}.{ext}', dpi=130, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -191,6 +219,7 @@ def profile_figure(results_dir: Path, meta) -> None:
 def main(results_dir: Path) -> None:
     meta = json.loads((results_dir / "results.json").read_text())
     curves_figure(results_dir, meta)
+    curves_figure(results_dir, meta, SCORES)
     profile_figure(results_dir, meta)
 
 

@@ -74,6 +74,7 @@ MlshPolicyImpl::MlshPolicyImpl(const MlshNetConfig& c, at::Generator& gen) : con
   if (c.obs_dim < 1 || (c.num_actions < 1) == (c.action_dim < 1) || c.num_subpolicies < 1 || c.num_tasks < 1)
     throw std::invalid_argument("mlsh: obs_dim, num_subpolicies, num_tasks and one of num_actions and action_dim must be "
                                 "positive");
+  if (c.obs_norm && !c.continuous()) throw std::invalid_argument("mlsh: obs_norm needs continuous actions");
   const models::Activation tanh = models::Activation::Tanh;
   const int out = c.continuous() ? c.action_dim : c.num_actions;
   subpolicy_ = register_module(
@@ -83,6 +84,7 @@ MlshPolicyImpl::MlshPolicyImpl(const MlshNetConfig& c, at::Generator& gen) : con
   subpolicy_value_ = register_module(
       "subpolicy_value", models::GroupedMlp(c.num_subpolicies, c.obs_dim, c.hidden, c.layers, 1, tanh, kValueGain, gen));
   build_masters(c.num_tasks, gen);
+  if (c.obs_norm) obs_norm_ = models::ObsNormalizer(*this, c.obs_dim, c.clip_obs);
 }
 
 void MlshPolicyImpl::build_masters(int num_tasks, at::Generator& gen) {

@@ -24,6 +24,7 @@
 #include "algos/ppo.h"
 #include "models/gaussian.h"
 #include "models/mlp.h"
+#include "models/obs_norm.h"
 
 namespace msol::algos {
 
@@ -34,6 +35,8 @@ struct MlshNetConfig {
   int num_tasks = 1;
   int hidden = 32, layers = 2;  // 2x32 tanh for every network
   int action_dim = 0;           // continuous: floats per action; 0 with discrete ones
+  bool obs_norm = false;        // continuous: running observation statistics (buffers obs_mean, obs_var, obs_count)
+  double clip_obs = 10.0;       // standardised observations clipped to +-this
   bool continuous() const { return action_dim > 0; }
 };
 
@@ -67,6 +70,13 @@ class MlshPolicyImpl : public torch::nn::Module {
   std::vector<torch::Tensor> master_parameters();
   std::vector<torch::Tensor> subpolicy_parameters();
 
+  // With obs_norm every network sees observations standardised by running statistics, learnt while the
+  // sub-policies learn and frozen at transfer (as the Gaussian options'); the rollout stores them standardised
+  // at collection time (SB3's VecNormalize). Without obs_norm normalize() returns its input.
+  bool obs_norm() const { return obs_norm_.enabled(); }
+  torch::Tensor normalize(const torch::Tensor& raw) const { return obs_norm_.normalize(raw); }
+  void observe(const torch::Tensor& raw) { obs_norm_.observe(raw); }
+
   models::GroupedMlp master_{nullptr}, master_value_{nullptr};       // groups = tasks
   models::GroupedMlp subpolicy_{nullptr}, subpolicy_value_{nullptr}; // groups = sub-policies
   torch::Tensor subpolicy_log_std_;  // [m, A]: continuous actions only (undefined otherwise)
@@ -74,6 +84,7 @@ class MlshPolicyImpl : public torch::nn::Module {
  private:
   void build_masters(int num_tasks, at::Generator& gen);
   MlshNetConfig config_;
+  models::ObsNormalizer obs_norm_;
 };
 TORCH_MODULE(MlshPolicy);
 

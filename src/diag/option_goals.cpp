@@ -126,8 +126,8 @@ ContinuousOptionActor mlsh_continuous_subpolicy_actor(algos::MlshPolicyImpl& pol
   return [&policy, &bounds](const float* obs, int64_t rows, int dim, int option, float* actions) {
     torch::NoGradGuard g;
     const torch::Tensor z = torch::full({rows}, option, torch::kInt64);
-    const torch::Tensor a =
-        bounds.to_bounds(models::mode_squashed(policy.subpolicy_gaussian(obs_tensor(obs, rows, dim), z))).contiguous();
+    const torch::Tensor x = policy.normalize(obs_tensor(obs, rows, dim));  // as the sub-policies were trained
+    const torch::Tensor a = bounds.to_bounds(models::mode_squashed(policy.subpolicy_gaussian(x, z))).contiguous();
     std::memcpy(actions, a.data_ptr<float>(), size_t(a.numel()) * sizeof(float));
   };
 }

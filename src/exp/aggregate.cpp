@@ -179,6 +179,12 @@ void summarise_runs(MethodResult& m, const std::vector<RunResult>& runs) {
   }
   m.curve = aggregate(curves, common_grid(curves));
   m.seed_curves = curves;
+  bool all_scored = !runs.empty();
+  for (const RunResult& run : runs) all_scored = all_scored && run.scale.valid();
+  if (all_scored) {
+    for (const RunResult& run : runs) m.seed_score_curves.push_back(normalised(run.curve, run.scale));
+    m.score_curve = aggregate(m.seed_score_curves, common_grid(m.seed_score_curves));
+  }
   m.final_returns = finals;
   m.reach_per_seed = reach;
   m.final_median = median(finals);
@@ -321,15 +327,22 @@ std::string interval_text(const IntervalEstimate& e) {
   return fmt::format("{} [{}, {}]", cell(e.point), cell(e.low), cell(e.high));
 }
 
+// Each seed's final score; without a score scale (a family with no known optimum) each seed's final return.
 std::string seed_scores_text(const MethodResult& m) {
   if (m.seed_scores.empty()) return "-";
   std::string text;
+  if (!m.scored()) {
+    text = "returns";
+    for (double r : m.final_returns) text += " " + cell(r, 2);
+    return text;
+  }
   for (size_t i = 0; i < m.seed_scores.size(); ++i) text += (i ? " " : "") + cell(m.seed_scores[i], 2);
   return text;
 }
 
 // What a whole-seed interval of n seeds resamples, in words.
 std::string draws_text(size_t n) {
+  if (n == 0) return "none (no scores: no optimum is known)";
   if (n < 2) return fmt::format("no interval ({} seed)", n);
   if (seed_draws_exact(n)) return fmt::format("exact over all {}^{} = {} draws of {} seeds", n, n, seed_draw_count(n), n);
   return fmt::format("{} random draws of {} seeds (mt19937_64, seed 0)", kBootstrapResamples, n);
@@ -358,22 +371,34 @@ std::string method_name(const MethodResult& m) { return m.label + (m.limit ? " (
 
 namespace {
 
-// curves.csv (median curves with their intervals), seed_curves.csv (every seed), profiles.csv (score profiles).
+// curves.csv (median and IQM curves of the returns with their intervals), score_curves.csv (the same of the
+// normalised scores), seed_curves.csv (every seed), profiles.csv (score profiles).
 void write_curve_files(const ExperimentResult& result) {
-  std::string curves = "panel,method,frames_per_task,median,std,runs,median_low,median_high\n";
-  for (const auto& m : result.methods)
-    for (size_t k = 0; k < m.curve.frames.size(); ++k)
-      curves += fmt::format("\"{}\",\"{}\",{},{},{},{},{},{}\n", m.panel, method_name(m), m.curve.frames[k],
-                            cell(m.curve.median[k], 6), cell(m.curve.std[k], 6), m.curve.runs[k],
-                            cell(m.curve.low[k], 6), cell(m.curve.high[k], 6));
+  auto curve_rows = [](const MethodResult& m, const AggregateCurve& c) {
+    std::string rows;
+    for (size_t k = 0; k < c.frames.size(); ++k)
+      rows += fmt::format("\"{}\",\"{}\",{},{},{},{},{},{},{},{},{}\n", m.panel, method_name(m), c.frames[k],
+                          cell(c.median[k], 6), cell(c.std[k], 6), c.runs[k], cell(c.low[k], 6), cell(c.high[k], 6),
+                          cell(c.iqm[k], 6), cell(c.iqm_low[k], 6), cell(c.iqm_high[k], 6));
+    return rows;
+  };
+  const std::string header =
+      "panel,method,frames_per_task,median,std,runs,median_low,median_high,iqm,iqm_low,iqm_high\n";
+  std::string curves = header, scores = header;
+  for (const auto& m : result.methods) {
+    curves += curve_rows(m, m.curve);
+    scores += curve_rows(m, m.score_curve);
+  }
   io::write_file_atomic((result.dir / "curves.csv").string(), curves);
+  io::write_file_atomic((result.dir / "score_curves.csv").string(), scores);
 
-  std::string seed_curves = "panel,method,seed,frames_per_task,return\n";
+  std::string seed_curves = "panel,method,seed,frames_per_task,return,score\n";
   for (const auto& m : result.methods)
     for (size_t i = 0; i < m.seed_curves.size(); ++i)
       for (size_t k = 0; k < m.seed_curves[i].frames.size(); ++k)
-        seed_curves += fmt::format("\"{}\",\"{}\",{},{},{}\n", m.panel, method_name(m), m.seeds[i],
-                                   m.seed_curves[i].frames[k], cell(m.seed_curves[i].values[k], 6));
+        seed_curves += fmt::format("\"{}\",\"{}\",{},{},{},{}\n", m.panel, method_name(m), m.seeds[i],
+                                   m.seed_curves[i].frames[k], cell(m.seed_curves[i].values[k], 6),
+                                   cell(m.seed_score_curves.empty() ? kNaN : m.seed_score_curves[i].values[k], 6));
   io::write_file_atomic((result.dir / "seed_curves.csv").string(), seed_curves);
 
   std::string profiles = "panel,method,tau,fraction_above,low,high\n";
@@ -473,6 +498,9 @@ std::string panel_notes_md(const ExperimentResult& result, const MethodResult& m
     for (auto it = counts.begin(); it != counts.end(); ++it)
       md += (it == counts.begin() ? "" : "; ") + draws_text(*it);
     md += ". Final score per seed: the mean over its tasks of its final evaluation's scores.";
+    bool unscored = false;
+    for (const auto& o : result.methods) unscored |= o.panel == m.panel && !o.seed_scores.empty() && !o.scored();
+    if (unscored) md += " \"returns\": no optimum is known, so each seed's final evaluation return instead.";
     if (!joint.empty()) {
       md += fmt::format(" P({} > method): the chance that a run of {} scores above a run of the method on a task "
                         "(Mann-Whitney, ties counting 1/2), averaged over tasks; its interval resamples the seeds "

@@ -29,8 +29,10 @@ struct MethodResult {
   int64_t frames_per_task = 0;          // the planned budget of the drawn phase
   double frames_done = 0.0;             // median over seeds of the frames per task the runs did
   AggregateCurve curve;                 // raw returns
+  AggregateCurve score_curve;           // normalised scores, each run on its own scale (empty unless all are scored)
   std::vector<int> seeds;               // the finished seeds, in the experiment's order
   std::vector<Curve> seed_curves;       // each finished seed's raw curve
+  std::vector<Curve> seed_score_curves; // each finished seed's normalised curve (empty unless all are scored)
   std::vector<double> final_returns;    // each finished seed's raw final evaluation return
   std::vector<double> seed_scores;      // each finished seed's final score, the mean over its tasks
   std::vector<std::vector<double>> task_scores;  // seeds x tasks: the final per-task scores

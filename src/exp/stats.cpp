@@ -72,18 +72,22 @@ AggregateCurve aggregate(const std::vector<Curve>& curves, const std::vector<dou
       if (const auto v = value_at(c, x)) at.push_back(*v);
     out.runs.push_back(int(at.size()));
     if (at.empty()) {
-      for (auto* col : {&out.median, &out.std, &out.low, &out.high}) col->push_back(kNaN);
+      for (auto* col : {&out.median, &out.std, &out.low, &out.high, &out.iqm, &out.iqm_low, &out.iqm_high})
+        col->push_back(kNaN);
       continue;
     }
     out.std.push_back(sample_std(at));
     std::vector<std::vector<double>> seeds;
     for (double v : at) seeds.push_back({v});
-    const IntervalEstimate m = seed_bootstrap(seeds, [](const std::vector<double>& s) {
-      return std::vector<double>{median(s)};
-    })[0];
-    out.median.push_back(m.point);
-    out.low.push_back(m.low);
-    out.high.push_back(m.high);
+    const std::vector<IntervalEstimate> m = seed_bootstrap(seeds, [](const std::vector<double>& s) {
+      return std::vector<double>{median(s), interquartile_mean(s)};
+    });
+    out.median.push_back(m[0].point);
+    out.low.push_back(m[0].low);
+    out.high.push_back(m[0].high);
+    out.iqm.push_back(m[1].point);
+    out.iqm_low.push_back(m[1].low);
+    out.iqm_high.push_back(m[1].high);
   }
   return out;
 }

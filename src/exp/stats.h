@@ -27,6 +27,7 @@ struct AggregateCurve {
   std::vector<double> frames;
   std::vector<double> median, std;  // NaN where no run covers the point; std: the sample std (ddof 1)
   std::vector<double> low, high;    // the median's 95% whole-seed bootstrap interval (NaN below 2 runs)
+  std::vector<double> iqm, iqm_low, iqm_high;  // the interquartile mean over the runs with its interval (the same draws)
   std::vector<int> runs;            // how many runs cover each point
 };
 
@@ -34,8 +35,8 @@ struct AggregateCurve {
 std::vector<double> common_grid(const std::vector<Curve>& curves);
 // The value of `c` at `x`, linearly interpolated; nullopt outside [first, last] frame.
 std::optional<double> value_at(const Curve& c, double x);
-// Median (mean of the two middle values for an even count), sample standard deviation (ddof 1) and the median's
-// bootstrap interval over the runs (one a seed) covering each grid point.
+// Median (mean of the two middle values for an even count), sample standard deviation (ddof 1), the IQM, and the
+// median's and the IQM's bootstrap intervals over the runs (one a seed) covering each grid point.
 AggregateCurve aggregate(const std::vector<Curve>& curves, const std::vector<double>& grid);
 
 // Median of the values; +infinity sorts last, so a median of values half or more of which are infinite is infinite.

@@ -8,6 +8,8 @@
 // MSOL's PPO does), the clipped surrogate takes the sample's ln q^H + ln q^T + ln q^L of the rollout as the old
 // log-probability, and the prior NLL is its penalty term. A transfer splits the torso and starts fresh heads for
 // the test tasks (soft fine-tuning), or ties the posteriors to the frozen priors (transfer.mode = "frozen").
+// normalize.reward divides the environment's rewards by the running std of each env's discounted return before
+// the regularised reward is built (SB3's VecNormalize in front of the environment), per phase.
 #include "methods/gaussian_msol_method.h"
 
 #include <fmt/format.h>
@@ -23,6 +25,7 @@
 #include "algos/gaussian_msol.h"
 #include "algos/ppo.h"
 #include "algos/returns.h"
+#include "algos/running_norm.h"
 #include "diag/option_goals.h"
 #include "diag/option_stats.h"
 #include "envs/env.h"
@@ -41,6 +44,7 @@ models::GaussianOptionShape option_shape(const RunConfig& rc, const PolicyShape&
                                 rc.model.initial_termination, rc.model.prior_trains_torso};
   s.obs_norm = rc.normalize.obs;
   s.clip_obs = rc.normalize.clip_obs;
+  s.separate_value = rc.model.separate_value;
   return s;
 }
 
@@ -131,10 +135,13 @@ class GaussianMsolPolicy : public RolloutPolicy {
     const torch::Tensor next_z_prev = torch::where(r.done[s - 1] > 0.5, torch::full_like(z_cur_, m), z_cur_);
     // The task reward with the truncation bootstrap (a truncated state is not terminal: gamma V(s_T, z_T) folded
     // in), under the current parameters.
+    // Under normalize.reward the environment's rewards are first divided by the running std of the discounted
+    // return (SB3's VecNormalize in front of the environment); the regularised reward is built on them.
+    const torch::Tensor env_rewards = scaled_rewards(r);
     auto task_rewards = [&] {
-      if (!rc_.optim.truncation_bootstrap) return r.rewards;
+      if (!rc_.optim.truncation_bootstrap) return env_rewards;
       models::GaussianOptionPass final_pass(*net_, r.final_obs.reshape({s * n, -1}), tasks);
-      return algos::bootstrap_truncated(r.rewards, final_pass.value(batch.z).reshape({s, n}), r.done - r.terminated,
+      return algos::bootstrap_truncated(env_rewards, final_pass.value(batch.z).reshape({s, n}), r.done - r.terminated,
                                         rc_.optim.gamma);
     };
     double losses[4];
@@ -311,6 +318,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
     out.tensor("init_rng", init_.get_state());
     out.tensor("ppo_rng", ppo_gen_.get_state());
     if (act_.hierarchical) out.tensor("option_stats", torch::tensor(stats().state(), torch::kFloat64));
+    if (scaler_) out.tensor("reward_scale", torch::tensor(scaler_->state(), torch::kFloat64));
   }
   void load(const Checkpoint& in) override {
     in.load_optimizer("optimizer", *optimizer_);
@@ -328,6 +336,15 @@ class GaussianMsolPolicy : public RolloutPolicy {
       torch::Tensor saved = torch::zeros({int64_t(stats().state().size())}, torch::kFloat64);
       in.load_tensor("option_stats", saved);
       stats().set_state({saved.data_ptr<double>(), saved.data_ptr<double>() + saved.numel()});
+    }
+    if (scaler_) {
+      torch::Tensor st = torch::zeros({int64_t(scaler_->state().size())}, torch::kFloat64);
+      in.load_tensor("reward_scale", st);
+      try {
+        scaler_->load_state(std::vector<double>(st.data_ptr<double>(), st.data_ptr<double>() + st.numel()));
+      } catch (const std::invalid_argument& e) {
+        throw std::runtime_error(fmt::format("checkpoint '{}': {}", in.path(), e.what()));
+      }
     }
   }
 
@@ -368,6 +385,20 @@ class GaussianMsolPolicy : public RolloutPolicy {
     beta_schedule_ = LinearSchedule{phase.beta_start, phase.beta_end, total_updates};
     entropy_schedule_ = LinearSchedule{phase.entropy_start, phase.entropy_end, total_updates};
     optimizer_ = phase_optimizer(rc_, net_->trainable_parameters(), phase.lr);
+    scaler_.reset();  // every phase scales its own returns from the start, as the flat method
+    if (rc_.normalize.reward)
+      scaler_ = std::make_unique<algos::RewardScaler>(net_->shape().tasks * rc_.env.envs_per_task, rc_.optim.gamma,
+                                                      rc_.normalize.clip_reward);
+  }
+
+  // The rollout's rewards, scaled step by step in time order under normalize.reward ([S, N]).
+  torch::Tensor scaled_rewards(const Rollout& r) {
+    if (!scaler_) return r.rewards;
+    torch::Tensor rewards = r.rewards.clone().contiguous();
+    const torch::Tensor done = r.done.contiguous();
+    const int64_t s = rewards.size(0), n = rewards.size(1);
+    for (int64_t t = 0; t < s; ++t) scaler_->scale(rewards.data_ptr<float>() + t * n, done.data_ptr<float>() + t * n);
+    return rewards;
   }
 
   void reset_tasks() {
@@ -384,6 +415,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
   const RunConfig& rc_;
   at::Generator init_;     // fresh heads (transfer, task resets) are drawn from it; saved in checkpoints
   at::Generator ppo_gen_;  // PPO's minibatch shuffles; saved in checkpoints
+  std::unique_ptr<algos::RewardScaler> scaler_;  // normalize.reward: this phase's return statistics
   models::ActionBounds bounds_;
   std::shared_ptr<models::GaussianOptionPolicy> net_;
   std::unique_ptr<torch::optim::Optimizer> optimizer_;

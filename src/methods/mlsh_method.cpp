@@ -30,7 +30,8 @@ constexpr double kAdamEps = 1e-5;  // as the baselines' MPI Adam that MLSH used
 nlohmann::json structure_json(const algos::MlshNetConfig& c) {
   return {{"obs_dim", c.obs_dim}, {"num_actions", c.num_actions}, {"action_dim", c.action_dim},
           {"num_subpolicies", c.num_subpolicies},
-          {"num_tasks", c.num_tasks}, {"hidden", c.hidden}, {"layers", c.layers}};
+          {"num_tasks", c.num_tasks}, {"hidden", c.hidden}, {"layers", c.layers},
+          {"obs_norm", c.obs_norm}, {"clip_obs", c.clip_obs}};
 }
 
 algos::MlshNetConfig structure_from_json(const nlohmann::json& j) {
@@ -42,6 +43,8 @@ algos::MlshNetConfig structure_from_json(const nlohmann::json& j) {
   c.num_tasks = j.at("num_tasks");
   c.hidden = j.at("hidden");
   c.layers = j.at("layers");
+  c.obs_norm = j.value("obs_norm", false);  // checkpoints before observation statistics had none
+  c.clip_obs = j.value("clip_obs", 10.0);
   return c;
 }
 
@@ -76,6 +79,7 @@ class MlshEvalActor : public EvalActor {
       left_.assign(size_t(n), 0);
     }
     env.write_dense_obs(obs_.data_ptr<float>());
+    if (policy_.obs_norm()) obs_.copy_(policy_.normalize(obs_));
     const torch::Tensor choice = algos::choose_subpolicies(policy_.master_logp(obs_), 0.0, true, unused_).contiguous();
     int64_t* zp = z_.data_ptr<int64_t>();
     for (int i = 0; i < n; ++i) {
@@ -231,6 +235,7 @@ void MlshLearner::collect() {
     const int64_t row0 = t * n;
     env_.write_dense_obs(obs + row0 * dim);
     const torch::Tensor obs_t = rollout_.obs[t];
+    standardise(obs_t);
     // The master chooses at every episode start and then every `duration` steps: a fixed option duration.
     const uint8_t* start = env_.episode_start();
     bool any = false;
@@ -272,10 +277,25 @@ void MlshLearner::collect() {
       reward[row0 + i] = env_.rewards()[i];
       terminated[row0 + i] = env_.terminated()[i];
       truncated[row0 + i] = env_.truncated()[i];
-      if (env_.truncated()[i]) env_.write_dense_final_obs(int(i), final_obs + (row0 + i) * dim);
+      if (env_.truncated()[i]) {
+        env_.write_dense_final_obs(int(i), final_obs + (row0 + i) * dim);
+        if (policy_->obs_norm()) {
+          const torch::Tensor row = rollout_.final_obs[t].narrow(0, i, 1);
+          row.copy_(policy_->normalize(row));
+        }
+      }
     }
   }
   env_.write_dense_obs(rollout_.next_obs.data_ptr<float>());
+  if (policy_->obs_norm()) rollout_.next_obs.copy_(policy_->normalize(rollout_.next_obs));
+}
+
+// Observation statistics (obs_norm): the sub-policies' learning phase merges this step's raw observations into
+// them; every phase then stores the rows standardised (frozen statistics at transfer).
+void MlshLearner::standardise(const torch::Tensor& obs_t) {
+  if (!policy_->obs_norm()) return;
+  if (!transfer_) policy_->observe(obs_t);
+  obs_t.copy_(policy_->normalize(obs_t));
 }
 
 MlshLearner::Report MlshLearner::iterate(int64_t rollout) {
@@ -508,8 +528,8 @@ class MlshMethod : public Method {
   void init(Start how, const Checkpoint* c, const std::string& label) override {
     const envs::EnvSpec& es = family_.spec();
     const int train_tasks = int(family_.tasks(envs::Phase::Train).size());
-    const algos::MlshNetConfig net{es.obs_dim, es.num_actions, ms_.subpolicies, train_tasks,
-                                   ms_.hidden, ms_.layers,     es.action_dim};
+    const algos::MlshNetConfig net{es.obs_dim,  es.num_actions, ms_.subpolicies, train_tasks, ms_.hidden,
+                                   ms_.layers,  es.action_dim,  rc_.normalize.obs,  rc_.normalize.clip_obs};
     if (how == Start::Fresh) {
       policy_ = algos::MlshPolicy(net, gen_);
       return;
@@ -521,11 +541,12 @@ class MlshMethod : public Method {
       throw std::runtime_error(fmt::format("{}: checkpoint '{}' is not an MLSH checkpoint: {}", label, c->path(), e.what()));
     }
     if (saved.obs_dim != net.obs_dim || saved.num_actions != net.num_actions || saved.action_dim != net.action_dim ||
-        saved.num_subpolicies != net.num_subpolicies || saved.hidden != net.hidden || saved.layers != net.layers)
+        saved.num_subpolicies != net.num_subpolicies || saved.hidden != net.hidden || saved.layers != net.layers ||
+        saved.obs_norm != net.obs_norm)
       throw std::runtime_error(fmt::format("{}: the checkpoint's networks (obs_dim {}, actions {}, action_dim {}, "
-                                           "sub-policies {}, {}x{}) do not fit this config", label, saved.obs_dim,
-                                           saved.num_actions, saved.action_dim, saved.num_subpolicies, saved.layers,
-                                           saved.hidden));
+                                           "sub-policies {}, {}x{}, normalize.obs = {}) do not fit this config", label,
+                                           saved.obs_dim, saved.num_actions, saved.action_dim, saved.num_subpolicies,
+                                           saved.layers, saved.hidden, saved.obs_norm));
     policy_ = algos::MlshPolicy(saved, gen_);
     c->load_model(*policy_);
     if (how == Start::Resume) c->load_rng(gen_);  // the run's one RNG continues; --from keeps this run's

@@ -73,6 +73,7 @@ class MlshLearner {
 
  private:
   void new_master_optimizer();
+  void standardise(const torch::Tensor& obs_t);  // in place, [N, D]
   Report iterate_staggered(int64_t rollout);
   std::vector<double> usage() const;  // each sub-policy's share of the last rollout's decisions
 

@@ -56,6 +56,10 @@ GaussianOptionPolicy::GaussianOptionPolicy(const GaussianOptionShape& shape, at:
         "all be positive", shape.obs_dim, shape.action_dim, shape.options, shape.tasks, shape.hidden, shape.hidden2,
         shape.features));
   torsos_.push_back(make_torso("torso0_", init));
+  if (shape.separate_value) {
+    torsos_.push_back(make_torso("value_torso_", init));
+    role_torso_[Value] = 1;
+  }
   if (shape.obs_norm) obs_norm_ = ObsNormalizer(*this, shape.obs_dim, shape.clip_obs);
   const int64_t f = shape.features, a = shape.action_dim, m = shape.options;
   if (shape.per_option_heads) {
@@ -128,7 +132,8 @@ void GaussianOptionPolicy::prepare_transfer(const TransferSetup& setup, at::Gene
       }
       torsos_.push_back(copy);
     }
-    role_torso_ = {0, 1, 2};
+    const int n = int(torsos_.size());  // the copies are the last two; a separate value torso stays where it was
+    role_torso_ = {0, n - 2, n - 1, shape_.separate_value ? role_torso_[Value] : n - 1};
     for (const at::Tensor& p : {torsos_[0].w1, torsos_[0].b1, torsos_[0].w2, torsos_[0].b2, torsos_[0].last_w,
                                 torsos_[0].last_b, torsos_[0].option_vec})
       p.requires_grad_(false);
@@ -161,7 +166,8 @@ std::vector<at::Tensor> GaussianOptionPolicy::task_head_parameters() {
 
 GaussianOptionPass::GaussianOptionPass(GaussianOptionPolicy& policy, const at::Tensor& obs, const at::Tensor& tasks)
     : policy_(policy), obs_(policy.normalize(obs)), tasks_(tasks),
-      no_option_(torch::full({obs.size(0)}, policy.shape().options, torch::kInt64)) {}
+      no_option_(torch::full({obs.size(0)}, policy.shape().options, torch::kInt64)),
+      state_part_(policy.torsos_.size()) {}
 
 at::Tensor GaussianOptionPass::features(GaussianOptionPolicy::Role role, const at::Tensor& option) {
   const int k = policy_.role_torso_[size_t(role)];
@@ -192,7 +198,7 @@ at::Tensor GaussianOptionPass::termination_logp(const at::Tensor& z_prev) {
 
 at::Tensor GaussianOptionPass::value(const at::Tensor& z_prev) {
   const auto& h = policy_.heads_;
-  return (features(GaussianOptionPolicy::Master, z_prev) * h.value_w.index_select(0, tasks_)).sum(-1) +
+  return (features(GaussianOptionPolicy::Value, z_prev) * h.value_w.index_select(0, tasks_)).sum(-1) +
          h.value_b.index_select(0, tasks_);
 }
 

@@ -7,7 +7,9 @@
 // q^T(b|s, z_prev), value V(s, z_prev), option mean of q^L(a|s, z) with a learned log-std per task, option and
 // action dimension) and the shared priors (mean of p^L with a log-std per option and dimension, p^T). During
 // option learning one torso serves every head; a transfer splits it, as the discrete policy does, into a frozen
-// prior copy, a fine-tuned option copy and a master copy (optionally re-initialised).
+// prior copy, a fine-tuned option copy and a master copy (optionally re-initialised). With separate_value the
+// value V(s, z_prev) reads a torso of its own (SB3's PPO keeps the value apart from the policy), which a
+// transfer keeps and fine-tunes.
 #pragma once
 
 #include <ATen/core/Generator.h>
@@ -37,11 +39,12 @@ struct GaussianOptionShape {
   // that the frozen priors keep reading what they were trained on.
   bool obs_norm = false;
   double clip_obs = 10.0;
+  bool separate_value = false;  // V(s, z_prev) on a torso of its own (value_torso_*), not the master's
 };
 
 class GaussianOptionPolicy : public torch::nn::Module {
  public:
-  enum Role : int { Prior = 0, Option = 1, Master = 2 };
+  enum Role : int { Prior = 0, Option = 1, Master = 2, Value = 3 };
 
   GaussianOptionPolicy(const GaussianOptionShape& shape, at::Generator& init);
   const GaussianOptionShape& shape() const { return shape_; }
@@ -90,7 +93,7 @@ class GaussianOptionPolicy : public torch::nn::Module {
 
   GaussianOptionShape shape_;
   std::vector<Torso> torsos_;
-  std::array<int, 3> role_torso_{0, 0, 0};
+  std::array<int, 4> role_torso_{0, 0, 0, 0};
   Heads heads_;
   ObsNormalizer obs_norm_;
   bool tied_ = false, priors_frozen_ = false;
@@ -114,7 +117,7 @@ class GaussianOptionPass {
   at::Tensor prior_features(const at::Tensor& option);  // detached unless the distillation trains the torso
   GaussianOptionPolicy& policy_;
   at::Tensor obs_, tasks_, no_option_;
-  std::array<std::optional<at::Tensor>, 3> state_part_;  // per torso: W s_emb + b, [B, F]
+  std::vector<std::optional<at::Tensor>> state_part_;  // per torso: W s_emb + b, [B, F]
   struct Cached {
     int torso;
     const void* option;

@@ -74,8 +74,8 @@ void add_model_keys(B& b) {
     return F<bool>([member](RunConfig& r) -> bool& { return r.model.*member; });
   };
   b.choice<bool>("model.value_network", model_flag(&ModelSettings::separate_value),
-                 "flat on continuous actions: shared = one torso for actions and values; separate = a torso of its "
-                 "own for the value (SB3's PPO)", {{"shared", false}, {"separate", true}});
+                 "continuous actions (flat, Gaussian options): shared = one torso for actions and values; separate = "
+                 "a torso of its own for the value (SB3's PPO)", {{"shared", false}, {"separate", true}});
   b.choice<bool>("model.actions", model_flag(&ModelSettings::squash_actions),
                  "flat on continuous actions: tanh = squashed Gaussian; clip = Gaussian draws clipped to the bounds "
                  "(SB3's PPO)", {{"tanh", true}, {"clip", false}});
@@ -96,11 +96,12 @@ void add_model_keys(B& b) {
         true);
   auto norm = [](auto member) { return [member](RunConfig& r) -> auto& { return r.normalize.*member; }; };
   b.add("normalize.obs", F<bool>(norm(&NormalizeRunSettings::obs)),
-        "continuous actions (flat, Gaussian options): standardise observations by their running mean and std "
-        "(kept in checkpoints, frozen in evaluation; for options learnt during option learning and frozen at "
-        "transfer)");
+        "continuous actions (flat, Gaussian options, MLSH): standardise observations by their running mean and std "
+        "(kept in checkpoints, frozen in evaluation; for options and sub-policies learnt during option learning and "
+        "frozen at transfer)");
   b.add("normalize.reward", F<bool>(norm(&NormalizeRunSettings::reward)),
-        "flat on continuous actions: divide rewards by the running std of the discounted return (optim.gamma)");
+        "continuous actions (flat, Gaussian options): divide the environment's rewards by the running std of the "
+        "discounted return (optim.gamma), per phase; Gaussian options build the regularised reward on them");
   b.add("normalize.clip_obs", F<double>(norm(&NormalizeRunSettings::clip_obs)),
         "normalize.obs: clip standardised observations to +-this", 0.0, 1e6, true);
   b.add("normalize.clip_reward", F<double>(norm(&NormalizeRunSettings::clip_reward)),
@@ -268,6 +269,54 @@ void resolve_family_defaults(io::Config& config) {
   config.set_value("env.time_limit", int64_t(envs::default_time_limit(family)));
 }
 
+namespace {
+
+// The keys that apply to some continuous-action methods only (the continuous flat actor-critic of
+// methods/gaussian_flat_method.cpp, the Gaussian options of methods/gaussian_msol_method.cpp, MLSH): refused, in one
+// line naming the key, anywhere else.
+void check_continuous_keys(const RunConfig& r, const envs::TaskFamily& family) {
+  const ModelSettings defaults;
+  // The keys only the continuous flat actor-critic reads (methods/gaussian_flat_method.cpp).
+  const bool continuous_flat = family.spec().continuous() && r.algo == "flat";
+  const std::pair<const char*, bool> flat_only[] = {
+      {"model.actions = \"clip\"", !r.model.squash_actions},
+      {"model.init = \"orthogonal\"", r.model.orthogonal_init},
+      {"ppo.advantage_norm = \"minibatch\"", r.ppo.advantage_norm == PpoRunSettings::AdvantageNorm::Minibatch}};
+  for (const auto& [key, set] : flat_only)
+    if (set && !continuous_flat)
+      throw io::ConfigError(fmt::format("{} applies to algo = \"flat\" on a continuous family only (this run: algo = "
+                                        "\"{}\", env.family = \"{}\"); remove it", key, r.algo, r.env.family));
+  // The keys only the Gaussian options read (methods/gaussian_msol_method.cpp).
+  const bool gaussian_options = family.spec().continuous() && (r.algo == "msol" || r.algo == "distral");
+  const std::pair<const char*, bool> continuous_only[] = {
+      {"normalize.reward = true", r.normalize.reward}, {"model.value_network = \"separate\"", r.model.separate_value}};
+  for (const auto& [key, set] : continuous_only)
+    if (set && !continuous_flat && !gaussian_options)
+      throw io::ConfigError(fmt::format("{} applies to continuous families with algo = \"flat\", \"msol\" or "
+                                        "\"distral\" (this run: algo = \"{}\", env.family = \"{}\"); remove it", key,
+                                        r.algo, r.env.family));
+  const std::pair<const char*, bool> options_only[] = {
+      {"model.option_heads = \"per_option\"", r.model.per_option_heads},
+      {"model.initial_termination", r.model.initial_termination != defaults.initial_termination},
+      {"model.prior_gradient = \"heads\"", !r.model.prior_trains_torso},
+      {"optim.advantage_norm = \"task\"", r.optim.task_advantage_norm},
+      {"optim.action_entropy = false", !r.optim.action_entropy},
+      {"optim.action_entropy_form = \"squashed\"", r.optim.squashed_entropy},
+      {"ppo.advantage_norm = \"task\"", r.ppo.advantage_norm == PpoRunSettings::AdvantageNorm::Task}};
+  const bool continuous_mlsh = family.spec().continuous() && r.algo == "mlsh";
+  if (r.normalize.obs && !continuous_flat && !gaussian_options && !continuous_mlsh)
+    throw io::ConfigError(fmt::format("normalize.obs = true applies to continuous families with algo = \"flat\", "
+                                      "\"msol\", \"distral\" or \"mlsh\" (this run: algo = \"{}\", env.family = "
+                                      "\"{}\"); remove it", r.algo, r.env.family));
+  for (const auto& [key, set] : options_only)
+    if (set && !gaussian_options)
+      throw io::ConfigError(fmt::format("{} applies to algo = \"msol\" or \"distral\" on a continuous family only "
+                                        "(this run: algo = \"{}\", env.family = \"{}\"); remove it", key, r.algo,
+                                        r.env.family));
+}
+
+}  // namespace
+
 RunConfig resolve_run_config(const io::Config& c) {
   RunConfig r = binding().read(c);
   if (r.ppo.enabled && int64_t(r.ppo.minibatches) > int64_t(r.optim.n_steps) * r.env.envs_per_task)
@@ -294,38 +343,8 @@ RunConfig resolve_run_config(const io::Config& c) {
     throw io::ConfigError(e.what());
   }
   r.env.family_settings.time_limit = family->spec().time_limit;  // 0 resolved to the family's own
-  // The keys only the continuous flat actor-critic reads (methods/gaussian_flat_method.cpp).
-  const bool continuous_flat = family->spec().continuous() && r.algo == "flat";
-  const std::pair<const char*, bool> flat_only[] = {
-      {"model.value_network = \"separate\"", r.model.separate_value},
-      {"model.actions = \"clip\"", !r.model.squash_actions},
-      {"model.init = \"orthogonal\"", r.model.orthogonal_init},
-      {"normalize.reward = true", r.normalize.reward},
-      {"ppo.advantage_norm = \"minibatch\"", r.ppo.advantage_norm == PpoRunSettings::AdvantageNorm::Minibatch}};
-  for (const auto& [key, set] : flat_only)
-    if (set && !continuous_flat)
-      throw io::ConfigError(fmt::format("{} applies to algo = \"flat\" on a continuous family only (this run: algo = "
-                                        "\"{}\", env.family = \"{}\"); remove it", key, r.algo, r.env.family));
-  // The keys only the Gaussian options read (methods/gaussian_msol_method.cpp).
-  const bool gaussian_options = family->spec().continuous() && (r.algo == "msol" || r.algo == "distral");
+  check_continuous_keys(r, *family);
   const ModelSettings defaults;
-  const std::pair<const char*, bool> options_only[] = {
-      {"model.option_heads = \"per_option\"", r.model.per_option_heads},
-      {"model.initial_termination", r.model.initial_termination != defaults.initial_termination},
-      {"model.prior_gradient = \"heads\"", !r.model.prior_trains_torso},
-      {"optim.advantage_norm = \"task\"", r.optim.task_advantage_norm},
-      {"optim.action_entropy = false", !r.optim.action_entropy},
-      {"optim.action_entropy_form = \"squashed\"", r.optim.squashed_entropy},
-      {"ppo.advantage_norm = \"task\"", r.ppo.advantage_norm == PpoRunSettings::AdvantageNorm::Task}};
-  if (r.normalize.obs && !continuous_flat && !gaussian_options)
-    throw io::ConfigError(fmt::format("normalize.obs = true applies to continuous families with algo = \"flat\", "
-                                      "\"msol\" or \"distral\" (this run: algo = \"{}\", env.family = \"{}\"); "
-                                      "remove it", r.algo, r.env.family));
-  for (const auto& [key, set] : options_only)
-    if (set && !gaussian_options)
-      throw io::ConfigError(fmt::format("{} applies to algo = \"msol\" or \"distral\" on a continuous family only "
-                                        "(this run: algo = \"{}\", env.family = \"{}\"); remove it", key, r.algo,
-                                        r.env.family));
   if (r.model.initial_log_std != defaults.initial_log_std && !family->spec().continuous())
     throw io::ConfigError(fmt::format("model.initial_log_std applies to continuous families only (env.family = "
                                       "\"{}\" has discrete actions); remove it", r.env.family));

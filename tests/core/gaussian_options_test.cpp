@@ -269,6 +269,48 @@ TEST(GaussianOptions, WithObsNormEveryPassReadsObservationsStandardisedByTheRunn
   EXPECT_TRUE(torch::allclose(raw_pass.master_logp(), hand_pass.master_logp(), 1e-5, 1e-5));
 }
 
+// model.value_network = "separate": the value reads a torso of its own, so the value loss's gradient reaches that
+// torso only and the action's never does; a transfer keeps it (trainable) beside the three copies of the shared one.
+TEST(GaussianOptions, ASeparateValueTorsoTakesTheValueGradientAloneAndSurvivesTheTransfer) {
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(11);
+  GaussianOptionShape shape{kObs, kActions, kOptions, kTasks, 8, 8, 6};
+  shape.separate_value = true;
+  GaussianOptionPolicy policy(shape, gen);
+  ASSERT_EQ(policy.torsos(), 2);
+  const auto& value_torso = policy.torso(GaussianOptionPolicy::Value);
+  const auto& shared = policy.torso(GaussianOptionPolicy::Option);
+  EXPECT_FALSE(value_torso.w1.is_same(shared.w1));
+  EXPECT_TRUE(shared.w1.is_same(policy.torso(GaussianOptionPolicy::Master).w1));
+  const torch::Tensor obs = some_obs(8, 4), z = torch::tensor({0, 1, 2, 3, 0, 1, 2, 3}, torch::kInt64);
+  {
+    GaussianOptionPass p(policy, obs, rows_tasks());
+    p.value(z).sum().backward();
+  }
+  EXPECT_GT(value_torso.w1.grad().abs().sum().item<double>(), 0.0);
+  EXPECT_FALSE(shared.w1.grad().defined() && shared.w1.grad().abs().sum().item<double>() > 0.0);
+  for (auto& t : policy.parameters())
+    if (t.grad().defined()) t.grad().zero_();
+  {
+    GaussianOptionPass p(policy, obs, rows_tasks());
+    const SquashedGaussian d = p.option(torch::tensor({0, 1, 2, 0, 1, 2, 0, 1}, torch::kInt64));
+    (d.mean.sum() + p.master_logp().sum()).backward();
+  }
+  EXPECT_GT(shared.w1.grad().abs().sum().item<double>(), 0.0);
+  EXPECT_EQ(value_torso.w1.grad().abs().sum().item<double>(), 0.0);
+  // The transfer: prior, option and master copies of the shared torso beside the value torso, which is trained on.
+  const torch::Tensor trained_value_w1 = value_torso.w1.clone();
+  policy.prepare_transfer({3, true, true, false}, gen);
+  EXPECT_EQ(policy.torsos(), 4);
+  const auto& after = policy.torso(GaussianOptionPolicy::Value);
+  EXPECT_TRUE(torch::equal(after.w1, trained_value_w1));
+  EXPECT_TRUE(after.w1.requires_grad());
+  bool listed = false;
+  for (const at::Tensor& t : policy.trainable_parameters()) listed |= t.is_same(after.w1);
+  EXPECT_TRUE(listed);
+  for (GaussianOptionPolicy::Role r : {GaussianOptionPolicy::Prior, GaussianOptionPolicy::Option, GaussianOptionPolicy::Master})
+    EXPECT_FALSE(policy.torso(r).w1.is_same(after.w1)) << r;
+}
+
 TEST(GaussianOptions, ATransferToAnotherNumberOfTasksTrainsAfterTheTrainingPhasesGradients) {
   // Option learning on 2 tasks leaves gradients on the [2, ...] heads; the transfer's heads are [3, ...], and the
   // first backward after it must start their gradients afresh (ant-directions: 4 training tasks, 6 test tasks).

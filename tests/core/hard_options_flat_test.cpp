@@ -197,6 +197,17 @@ TEST(Flat, ConfigChecksNameTheKeyToChange) {
     EXPECT_EQ(message({set}, "point-bandits-msol.toml"), "no error") << set;
     EXPECT_EQ(message({set}, "point-bandits-distral.toml"), "no error") << set;
   }
+  // Reward scaling and a separate value torso: the continuous flat method and the Gaussian options, nothing else;
+  // observation statistics: those and MLSH's Gaussian sub-policies.
+  for (const std::string set : {"normalize.reward=true", "model.value_network=separate"}) {
+    const std::string key = set.substr(0, set.find('='));
+    EXPECT_NE(message({set}, "taxi-msol.toml").find(key), std::string::npos) << set;
+    EXPECT_NE(message({set}, "point-bandits-mlsh.toml").find("applies to continuous families"), std::string::npos) << set;
+    for (const char* ok : {"point-bandits-msol.toml", "point-bandits-distral.toml", "point-bandits-flat.toml"})
+      EXPECT_EQ(message({set}, ok), "no error") << set << " " << ok;
+  }
+  EXPECT_EQ(message({"normalize.obs=true"}, "point-bandits-mlsh.toml"), "no error");
+  EXPECT_NE(message({"normalize.obs=true"}, "moving-bandits-mlsh.toml").find("normalize.obs"), std::string::npos);
   EXPECT_NE(message({"optim.action_entropy_form=bounded"}, "point-bandits-msol.toml").find("squashed"), std::string::npos);
   EXPECT_EQ(message({}), "no error");
   EXPECT_EQ(message({}, "taxi-msol-frozen-primitives.toml"), "no error");

@@ -432,6 +432,61 @@ TEST(MlshTransfer, ContinuousSubPoliciesLearnOnJointRolloutsAndStayFrozenAtTrans
   EXPECT_FALSE(same(masters, snapshot(p->master_parameters())));
 }
 
+// normalize.obs with MLSH (continuous actions): every network reads the rows standardised by the running
+// statistics at collection time; option learning merges its observations into them, a transfer leaves them alone.
+TEST(MlshObservationStatistics, RolloutsStoreStandardisedRowsLearntInTrainingAndFrozenAtTransfer) {
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(5);
+  const auto family = envs::make_family("ant-directions", {});
+  const envs::EnvSpec& es = family->spec();
+  const train::MlshSettings s = small_settings(20);
+  algos::MlshNetConfig net{es.obs_dim, 0, 2, 4, 8, 2, es.action_dim};
+  net.obs_norm = true;
+  algos::MlshPolicy p(net, gen);
+  ASSERT_TRUE(p->obs_norm());
+  auto count = [&] { return p->named_buffers()["obs_count"].item<double>(); };
+  train::MlshLearner learner(p, *family, envs::Phase::Train, 2, s, false, 1, 0, gen);
+  learner.collect();
+  EXPECT_NEAR(count(), 20 * 8 + 1e-4, 1e-9);  // 20 steps x 4 tasks x 2 envs
+  torch::Tensor raw = torch::empty({8, es.obs_dim});
+  learner.engine().write_dense_obs(raw.data_ptr<float>());
+  const torch::Tensor stored = learner.rollout().next_obs;
+  EXPECT_TRUE(torch::allclose(stored, p->normalize(raw)));
+  EXPECT_FALSE(torch::allclose(stored, raw));  // the ant's speeds and joint angles are not standard already
+  EXPECT_LE(stored.abs().max().item<double>(), net.clip_obs);
+  const torch::Tensor mean = p->named_buffers()["obs_mean"].clone();
+  p->replace_masters(int(family->tasks(envs::Phase::Test).size()), gen);
+  train::MlshLearner transfer(p, *family, envs::Phase::Test, 2, s, true, 1, 1, gen);
+  transfer.iterate(0);
+  EXPECT_NEAR(count(), 20 * 8 + 1e-4, 1e-9);
+  EXPECT_TRUE(torch::equal(mean, p->named_buffers()["obs_mean"]));
+}
+
+// The statistics travel in the run's checkpoints, so that the transfer (and `msol watch`) read what the
+// sub-policies were trained on.
+TEST(MlshObservationStatistics, TravelInCheckpointsThroughTheTransfer) {
+  const fs::path dir = fresh_dir("mlsh_obs_norm");
+  const io::Config c = testing::config_from(
+      "point-bandits-mlsh.toml", {"env.bandit_tasks=3", "env.envs_per_task=2", "train.frames_per_task=600",
+                                  "transfer.frames_per_task=300", "mlsh.rollout_steps=50", "mlsh.warmup=2",
+                                  "mlsh.joint=1", "mlsh.epochs=1", "log.interval_frames=100",
+                                  "eval.interval_frames=300", "eval.episodes_per_task=2", "mlsh.goal_episodes=10",
+                                  "normalize.obs=true"});
+  train::RunOptions o;
+  o.out_dir = dir.string();
+  o.quiet = true;
+  const train::RunSummary s = train::run(c, o);
+  ASSERT_TRUE(s.train && s.transfer);
+  const auto trained = testing::network_tensors(dir / "checkpoints" / "train-final.ckpt");
+  const auto transferred = testing::network_tensors(dir / "checkpoints" / "transfer-final.ckpt");
+  for (const char* name : {"obs_mean", "obs_var", "obs_count"}) {
+    ASSERT_TRUE(trained.count(name) && transferred.count(name)) << name;
+    EXPECT_TRUE(torch::equal(trained.at(name), transferred.at(name))) << name << " changed in the transfer";
+  }
+  // 6 rollouts (600 frames per task in rollouts of 2 envs x 50 steps) x 50 steps x 6 envs.
+  EXPECT_NEAR(trained.at("obs_count").item<double>(), 1800.0001, 1e-6);
+  fs::remove_all(dir);
+}
+
 TEST(MlshChoice, EpsilonReplacesTheMastersChoiceByAUniformSubPolicy) {
   at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(6);
   const torch::Tensor logp = torch::log_softmax(torch::tensor({{-30.0f, 30.0f, -30.0f}}).repeat({20000, 1}), -1);

@@ -122,6 +122,10 @@ INSTANTIATE_TEST_SUITE_P(
                       StopCase{"msol_point_bandits_obs_norm", "point-bandits-msol.toml",
                                {"model.hidden=16", "model.hidden2=16", "model.features=16", "normalize.obs=true"},
                                20, 30, true},
+                      // ... and their reward scaling's return statistics (normalize.reward).
+                      StopCase{"msol_point_bandits_reward_norm", "point-bandits-msol.toml",
+                               {"model.hidden=16", "model.hidden2=16", "model.features=16", "normalize.reward=true"},
+                               20, 30, true},
                       StopCase{"msol_ppo_point_bandits", "point-bandits-msol-ppo.toml",
                                {"model.hidden=16", "model.hidden2=16", "model.features=16", "train.task_reset_interval=3",
                                 "ppo.epochs=2"},
@@ -152,6 +156,39 @@ TEST(ObservationStatistics, GaussianOptionsLearnThemInOptionLearningAndFreezeThe
   const torch::Tensor var = trained.at("obs_var");
   for (int j = 4; j < 8; ++j) EXPECT_NEAR(var[j].item<double>(), 1.0 / 3.0, 0.05) << "goal coordinate " << j;
   fs::remove_all(a);
+}
+
+// normalize.reward on Gaussian options: every step's rewards of every env go through the return's statistics
+// (which each phase starts afresh and keeps in its checkpoints), and what the options learn from changes with it.
+TEST(RewardScaling, GaussianOptionsScaleEveryStepsRewardsPerPhaseAndLearnFromTheScaledOnes) {
+  const fs::path a = fresh("reward_norm_options"), b = fresh("reward_norm_options_off");
+  std::vector<std::string> sets = kSmallResume;
+  for (const char* s : {"model.hidden=16", "model.hidden2=16", "model.features=16"}) sets.emplace_back(s);
+  train::RunOptions o;
+  o.quiet = true;
+  o.out_dir = b.string();
+  train::run(testing::config_from("point-bandits-msol.toml", sets), o);
+  sets.emplace_back("normalize.reward=true");
+  o.out_dir = a.string();
+  train::run(testing::config_from("point-bandits-msol.toml", sets), o);
+  auto scale_state = [&](const char* file, int64_t envs) {
+    torch::Tensor st = torch::zeros({3 + envs}, torch::kFloat64);
+    train::Checkpoint::read((a / "checkpoints" / file).string()).load_tensor("reward_scale", st);
+    return st;
+  };
+  // Option learning: 37 updates of 5 steps x 80 envs (10 tasks x 8) = 14,800 returns on the count's 1e-4; the
+  // transfer's own: 22 updates (900 frames per task) x 5 steps x 80 envs (10 test tasks x 8).
+  const torch::Tensor train = scale_state("train-final.ckpt", 80), transfer = scale_state("transfer-final.ckpt", 80);
+  EXPECT_NEAR(train[2].item<double>(), 14800.0001, 1e-6);
+  EXPECT_NEAR(transfer[2].item<double>(), 22 * 5 * 80 + 1e-4, 1e-6);
+  EXPECT_GT(train[1].item<double>(), 0.0);
+  EXPECT_FALSE(testing::same_networks(a / "checkpoints" / "train-final.ckpt", b / "checkpoints" / "train-final.ckpt"));
+  // The reported returns are the environment's own: the first evaluation (before any update) is the same.
+  const auto with = testing::read_csv(a / "metrics.csv"), without = testing::read_csv(b / "metrics.csv");
+  ASSERT_FALSE(with.empty());
+  EXPECT_EQ(with.front().at("eval_return"), without.front().at("eval_return"));
+  fs::remove_all(a);
+  fs::remove_all(b);
 }
 
 bool io_no_ckpt(const fs::path& run) {

@@ -67,6 +67,19 @@ TEST(ExperimentAggregate, ScoresFramesToNinetyAndAreaFromHandMadeRuns) {
   EXPECT_NEAR(soft.iqm.point, 0.45, 1e-12);
   EXPECT_DOUBLE_EQ(soft.auc_span, 200.0);
   EXPECT_NEAR(soft.auc, 0.5 * ((25.0 + 70.0) / 200.0 + 0.0), 1e-12);  // seed 1: 0 -> 0.5 -> 0.9 over 0-200
+  // The score curves: each seed on its own scale, then the IQM over the seeds at each evaluation (of two seeds
+  // their mean: nothing is trimmed).
+  ASSERT_EQ(soft.seed_score_curves.size(), 2u);
+  EXPECT_NEAR(soft.seed_score_curves[0].values[1], 0.5, 1e-12);
+  EXPECT_NEAR(soft.seed_score_curves[0].values[2], 0.9, 1e-12);
+  ASSERT_FALSE(soft.score_curve.frames.empty());
+  for (size_t k = 0; k < soft.score_curve.frames.size(); ++k) {
+    const double x = soft.score_curve.frames[k];
+    const auto a = value_at(soft.seed_score_curves[0], x), b = value_at(soft.seed_score_curves[1], x);
+    if (a && b) {
+      EXPECT_NEAR(soft.score_curve.iqm[k], 0.5 * (*a + *b), 1e-12) << "at " << x;
+    }
+  }
   const MethodResult& hard = method(r, "hard");
   ASSERT_TRUE(hard.to_90.median.has_value());
   // Seed 1 (optimum 1): score 0.9 is a return of 0.4 at 100. Seed 2 (optimum 0): 0.9 is -0.5, at 300.
@@ -120,6 +133,12 @@ TEST(ExperimentAggregate, ScoresFramesToNinetyAndAreaFromHandMadeRuns) {
   EXPECT_NE(profile.find("\"Taxi\",\"soft\",0.50,0.500000,"), std::string::npos) << profile;  // 1 and 0.9 of 4 above 0.5
   const std::string seeds = slurp(r.dir / "seed_curves.csv");
   EXPECT_NE(seeds.find("\"Taxi\",\"soft\",2,300,-5"), std::string::npos) << seeds;
+  EXPECT_NE(seeds.find("\"Taxi\",\"soft\",1,100,"), std::string::npos) << seeds;
+  EXPECT_NE(seeds.find(",0.500000\n"), std::string::npos) << seeds;  // seed 1's score at 100
+  const std::string scores = slurp(r.dir / "score_curves.csv");
+  EXPECT_EQ(scores.rfind("panel,method,frames_per_task,median,std,runs,median_low,median_high,iqm,iqm_low,iqm_high\n", 0),
+            0u) << scores;
+  EXPECT_NE(scores.find("\"Taxi\",\"soft\",0,"), std::string::npos) << scores;
 }
 
 // Taxi's returns are float sums: a run that never delivers ends at -5.0000000745, a score of -1.3e-8.

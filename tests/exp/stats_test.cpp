@@ -298,6 +298,26 @@ TEST(ExperimentStats, GridMedianAndStdUseOnlyTheRunsThatReachAPoint) {
   // the 2.5% quantile is 0 and the 97.5% quantile 2.
   EXPECT_DOUBLE_EQ(g.low[0], 0.0);
   EXPECT_DOUBLE_EQ(g.high[0], 2.0);
+  // The IQM of 2 or 3 values trims nothing: their mean. At 0, a draw's mean is 2k/3 with k of its 3 seeds seed b
+  // (8, 12, 6 and 1 of 27 draws for k = 0..3): quantiles 0 and 2. At 20 the draws' means are 2, 3, 3, 4.
+  EXPECT_NEAR(g.iqm[0], 2.0 / 3.0, 1e-12);
+  EXPECT_DOUBLE_EQ(g.iqm_low[0], 0.0);
+  EXPECT_DOUBLE_EQ(g.iqm_high[0], 2.0);
+  EXPECT_DOUBLE_EQ(g.iqm[2], 3.0);
+  EXPECT_DOUBLE_EQ(g.iqm_low[2], 2.0);
+  EXPECT_DOUBLE_EQ(g.iqm_high[2], 4.0);
+}
+
+TEST(ExperimentStats, GridIqmTrimsAQuarterOfTheSeedsFromEachEnd) {
+  std::vector<Curve> five;
+  for (double v : {0.0, 1.0, 2.0, 6.0, 10.0}) five.push_back(Curve{{0}, {v}});
+  const AggregateCurve g = aggregate(five, {0});
+  EXPECT_DOUBLE_EQ(g.median[0], 2.0);
+  EXPECT_DOUBLE_EQ(g.iqm[0], 3.0);  // 0 and 10 trimmed: (1 + 2 + 6) / 3
+  EXPECT_LE(g.iqm_low[0], g.iqm[0]);
+  EXPECT_GE(g.iqm_high[0], g.iqm[0]);
+  EXPECT_GE(g.iqm_low[0], 0.0);
+  EXPECT_LE(g.iqm_high[0], 10.0);
 }
 
 TEST(ExperimentStats, ValuesAreInterpolatedButNeverExtrapolated) {
