@@ -98,7 +98,7 @@ def plot(runs, tables, verdicts, steps, seconds, out):
         ax.grid(alpha=0.3)
         ax.set_xlabel("x - start (m)")
         ax.set_ylabel("y - start (m)")
-        ax.set_title(os.path.basename(os.path.normpath(run)) + ": " + verdict.split(":")[1].split("(")[0].strip(),
+        ax.set_title("/".join(os.path.normpath(run).split(os.sep)[-2:]) + ": " + verdict.split(":")[1].split("(")[0].strip(),
                      fontsize=9)
         ax.legend(fontsize=7, loc="best")
     fig.suptitle(f"each option's prior followed alone (mean actions) from 4 starts; dots: after {seconds:g} s; "
