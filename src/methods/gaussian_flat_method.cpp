@@ -82,7 +82,7 @@ class GaussianFlatPolicy : public RolloutPolicy {
     const torch::Tensor tasks = r.tasks.repeat({s});
     const torch::Tensor obs = norm ? torch::stack(norm_obs_).reshape({s * n, -1}) : r.obs.reshape({s * n, -1});
     norm_obs_.clear();
-    torch::Tensor rewards = scaled_rewards(r), bootstrap;
+    torch::Tensor rewards = scaled_rewards(scaler_.get(), r), bootstrap;
     {
       torch::NoGradGuard no_grad;
       bootstrap = net_->forward(net_->normalize(r.next_obs), r.tasks).value;
@@ -195,15 +195,6 @@ class GaussianFlatPolicy : public RolloutPolicy {
                                                       rc_.normalize.clip_reward);
   }
 
-  // The rollout's rewards, scaled step by step in time order under normalize.reward.
-  torch::Tensor scaled_rewards(const Rollout& r) {
-    if (!scaler_) return r.rewards;
-    torch::Tensor rewards = r.rewards.clone().contiguous();
-    const torch::Tensor done = r.done.contiguous();
-    const int64_t s = rewards.size(0), n = rewards.size(1);
-    for (int64_t t = 0; t < s; ++t) scaler_->scale(rewards.data_ptr<float>() + t * n, done.data_ptr<float>() + t * n);
-    return rewards;
-  }
 
   const RunConfig& rc_;
   at::Generator init_;     // the heads of a transfer are drawn from it

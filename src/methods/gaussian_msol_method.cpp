@@ -137,7 +137,7 @@ class GaussianMsolPolicy : public RolloutPolicy {
     // in), under the current parameters.
     // Under normalize.reward the environment's rewards are first divided by the running std of the discounted
     // return (SB3's VecNormalize in front of the environment); the regularised reward is built on them.
-    const torch::Tensor env_rewards = scaled_rewards(r);
+    const torch::Tensor env_rewards = scaled_rewards(scaler_.get(), r);
     auto task_rewards = [&] {
       if (!rc_.optim.truncation_bootstrap) return env_rewards;
       models::GaussianOptionPass final_pass(*net_, r.final_obs.reshape({s * n, -1}), tasks);
@@ -391,15 +391,6 @@ class GaussianMsolPolicy : public RolloutPolicy {
                                                       rc_.normalize.clip_reward);
   }
 
-  // The rollout's rewards, scaled step by step in time order under normalize.reward ([S, N]).
-  torch::Tensor scaled_rewards(const Rollout& r) {
-    if (!scaler_) return r.rewards;
-    torch::Tensor rewards = r.rewards.clone().contiguous();
-    const torch::Tensor done = r.done.contiguous();
-    const int64_t s = rewards.size(0), n = rewards.size(1);
-    for (int64_t t = 0; t < s; ++t) scaler_->scale(rewards.data_ptr<float>() + t * n, done.data_ptr<float>() + t * n);
-    return rewards;
-  }
 
   void reset_tasks() {
     const int tasks = net_->shape().tasks;

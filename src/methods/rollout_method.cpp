@@ -4,6 +4,7 @@
 #include "methods/rollout_method.h"
 
 #include "algos/fused_optim.h"
+#include "algos/running_norm.h"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -310,6 +311,15 @@ std::unique_ptr<torch::optim::Optimizer> phase_optimizer(const RunConfig& rc, co
 
 std::unique_ptr<Method> make_rollout_method(const MethodContext& ctx, const std::string& name, PolicyFactory factory) {
   return std::make_unique<RolloutMethod>(ctx, name, factory);
+}
+
+torch::Tensor scaled_rewards(algos::RewardScaler* scaler, const Rollout& r) {
+  if (!scaler) return r.rewards;
+  torch::Tensor rewards = r.rewards.clone().contiguous();
+  const torch::Tensor done = r.done.contiguous();
+  const int64_t s = rewards.size(0), n = rewards.size(1);
+  for (int64_t t = 0; t < s; ++t) scaler->scale(rewards.data_ptr<float>() + t * n, done.data_ptr<float>() + t * n);
+  return rewards;
 }
 
 }  // namespace msol::train

@@ -17,6 +17,10 @@
 #include "train/registry.h"
 #include "train/run_loop.h"  // Method, complete: the factories return it
 
+namespace msol::algos {
+class RewardScaler;
+}
+
 namespace msol::train {
 
 // The last rollout of a phase, time-major: S = optim.n_steps steps of the N envs of the phase's tasks
@@ -102,5 +106,9 @@ void load_inspected_model(const Checkpoint& checkpoint, torch::nn::Module& model
 // with optim.rms_alpha and optim.rms_eps; `lr` the phase's.
 std::unique_ptr<torch::optim::Optimizer> phase_optimizer(const RunConfig& rc, const std::vector<torch::Tensor>& params,
                                                          double lr);
+
+// The rollout's rewards [S, N] divided step by step, in time order, by `scaler` (normalize.reward: the running
+// std of each env's discounted return); the rollout's own rewards when there is no scaler.
+torch::Tensor scaled_rewards(algos::RewardScaler* scaler, const Rollout& r);
 
 }  // namespace msol::train
